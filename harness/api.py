@@ -1,0 +1,157 @@
+"""Base classes a plugin subclasses: :class:`Task` and :class:`Algorithm`.
+
+A task is a PettingZoo ``ParallelEnv`` that also says what it is: its variants,
+reward modes, action kind, teams, primary metric, and a scripted heuristic. An
+algorithm says what it can serve (``supports``), trains through a
+:class:`RunContext` that the runner hands it, and acts as a policy afterwards.
+The runner refuses a pair that cannot work before any training starts.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Any, Callable, ClassVar
+
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from harness.config import option
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One leaderboard criterion: a key of the episode summary and its direction."""
+
+    key: str
+    higher_is_better: bool
+    label: str = ""
+
+
+class Task(ParallelEnv):
+    """A multi-agent task. Subclasses set the class attributes and implement the env.
+
+    Constructor convention: ``Task(backend="pymunk", variant=..., config=...,
+    backend_config=..., render_mode=None)`` where ``config`` is an instance of
+    ``Task.Config`` (or a dict of its fields).
+    """
+
+    name: ClassVar[str] = ""
+    description: ClassVar[str] = ""
+    variants: ClassVar[dict[str, str]] = {}
+    """Variant name -> one-line description; the first is the default."""
+    action_kind: ClassVar[str] = "discrete"
+    """'discrete' or 'continuous'."""
+    competitive: ClassVar[bool] = False
+    ranking: ClassVar[tuple[Metric, ...]] = ()
+    """Leaderboard order: first metric first, ties broken by the next."""
+    required_features: ClassVar[frozenset[str]] = frozenset()
+    """Backend features the task needs (see World.features)."""
+    Config: ClassVar[type]
+
+    def teams(self) -> dict[str, list[str]]:
+        """Team name -> its agents. Agents of a team share one controller."""
+        return {"team": list(self.possible_agents)}
+
+    def heuristic_action(self, agent: str) -> Any:
+        """The scripted heuristic's action for ``agent`` in the current state."""
+        raise NotImplementedError(f"task {self.name!r} has no scripted heuristic")
+
+    def heuristic_actions(self) -> dict[str, Any]:
+        return {a: self.heuristic_action(a) for a in self.agents}
+
+    @abc.abstractmethod
+    def episode_summary(self) -> dict[str, float]:
+        """Metrics of the episode so far: at least ``length``, ``success``, ``return_mean``."""
+
+
+@dataclass
+class RunConfig:
+    """Options of the run itself (``--set run.KEY=VALUE``)."""
+
+    eval_episodes: int = option(10, "Evaluation episodes of the final policy.")
+    eval_seed: int = option(10_000, "Seed of the first evaluation episode (then +1 each).")
+    checkpoint_every: int = option(50_000, "Agent-steps between checkpoints.")
+    n_envs: int = option(4, "Environment copies stepped together while training.")
+    progress: bool = option(True, "Show a progress bar.")
+
+
+class RunContext(abc.ABC):
+    """What the runner gives an algorithm while it trains."""
+
+    run_dir: str
+    seed: int
+    total_steps: int
+    """Budget in agent-steps summed over the learning agents (ML-Agents' count)."""
+
+    @abc.abstractmethod
+    def report(self, step: int, metrics: dict[str, float]) -> None:
+        """Record metrics at agent-step ``step`` (e.g. one finished episode's summary)."""
+
+    @abc.abstractmethod
+    def progress(self, step: int) -> None:
+        """Tell the runner how many agent-steps are done (progress bar, checkpoints)."""
+
+    @abc.abstractmethod
+    def should_stop(self) -> bool:
+        """True after Ctrl-C / SIGTERM: save state and return from ``learn`` soon."""
+
+    @abc.abstractmethod
+    def checkpoint_due(self, step: int) -> bool:
+        """True when a checkpoint should be written now."""
+
+    @abc.abstractmethod
+    def log(self, message: str) -> None: ...
+
+
+class Algorithm(abc.ABC):
+    """A controller-learning algorithm (or a fixed policy such as ``random``).
+
+    Life cycle, driven by the runner: ``__init__`` → (``load`` when resuming) →
+    ``learn`` → ``save`` → ``act`` during evaluation.
+    """
+
+    name: ClassVar[str] = ""
+    description: ClassVar[str] = ""
+    Config: ClassVar[type]
+    action_kinds: ClassVar[tuple[str, ...]] = ("discrete",)
+    competitive_ok: ClassVar[bool] = False
+    trains: ClassVar[bool] = True
+    """False for fixed policies: the runner skips training and checkpoints."""
+
+    @classmethod
+    def supports(cls, task_cls: type[Task]) -> str | None:
+        """None when this algorithm can serve the task, else a sentence saying why not."""
+        if task_cls.action_kind not in cls.action_kinds:
+            return (f"algorithm {cls.name!r} handles {' and '.join(cls.action_kinds)} actions, "
+                    f"but task {task_cls.name!r} has {task_cls.action_kind} actions")
+        if task_cls.competitive and not cls.competitive_ok:
+            return (f"algorithm {cls.name!r} cannot train on the competitive task "
+                    f"{task_cls.name!r} (it has no self-play)")
+        return None
+
+    def __init__(self, config, make_env: Callable[[int], Task], seed: int):
+        """``make_env(seed)`` builds a fresh task instance with the run's options."""
+        self.config = config
+        self.make_env = make_env
+        self.seed = seed
+        self.steps_done = 0
+
+    def learn(self, ctx: RunContext) -> None:
+        """Train until ``ctx.total_steps`` agent-steps or ``ctx.should_stop()``."""
+        if not self.trains:
+            return
+        self._learn(ctx)
+
+    def _learn(self, ctx: RunContext) -> None:
+        raise NotImplementedError
+
+    @abc.abstractmethod
+    def act(self, env: Task, observations: dict[str, np.ndarray]) -> dict[str, Any]:
+        """Actions for every live agent (deterministic where the policy allows)."""
+
+    def save(self, path: str) -> None:
+        """Write everything needed to resume training or act later into directory ``path``."""
+
+    def load(self, path: str) -> None:
+        """Restore what ``save`` wrote."""

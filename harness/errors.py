@@ -1,0 +1,9 @@
+"""Errors the CLI turns into exit codes."""
+
+
+class UsageError(Exception):
+    """The user asked for something that cannot be done as asked (exit code 2)."""
+
+
+class PluginError(Exception):
+    """A plugin failed to load or register; carries the plugin's name."""

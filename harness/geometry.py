@@ -1,0 +1,119 @@
+"""Backend-free 2D geometry: body outlines, convex pieces, batched ray casts.
+
+Everything here is numpy over arrays of rays and shapes, so a sensor sweep over
+all robots is a handful of array operations, not a Python loop per ray. The
+physics backends use these functions for their fast path and keep their own
+engine queries as the reference the tests compare against.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SHAPES = ("disc", "box", "triangle", "pentagram")
+
+
+def outline(shape: str, size: float) -> np.ndarray | None:
+    """Outline vertices (k, 2), counter-clockwise, in the body frame; None for a disc.
+
+    ``size`` is the shape's width across: the diameter of a disc, the side of a
+    box, and the diameter of the circle through the corners of a triangle or
+    pentagram (so every shape of one ``size`` fits the same footprint).
+    """
+    if shape == "disc":
+        return None
+    r = size / 2.0
+    if shape == "box":
+        return np.array([[-r, -r], [r, -r], [r, r], [-r, r]], dtype=np.float64)
+    if shape == "triangle":
+        a = np.pi / 2 + np.arange(3) * 2 * np.pi / 3
+        return np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+    if shape == "pentagram":
+        # Ten vertices alternating outer points and inner corners; the inner
+        # radius of a regular {5/2} star is r * cos(72°) / cos(36°).
+        inner = r * math.cos(math.radians(72)) / math.cos(math.radians(36))
+        a = np.pi / 2 + np.arange(10) * np.pi / 5
+        rad = np.where(np.arange(10) % 2 == 0, r, inner)
+        return np.stack([rad * np.cos(a), rad * np.sin(a)], axis=1)
+    raise ValueError(f"unknown shape {shape!r}; valid shapes: {', '.join(SHAPES)}")
+
+
+def convex_pieces(shape: str, size: float) -> list[np.ndarray]:
+    """Convex polygons whose union is the shape (for engines that need convex parts)."""
+    v = outline(shape, size)
+    if v is None:
+        return []
+    if shape != "pentagram":
+        return [v]
+    inner = v[1::2]
+    pieces = [inner]  # the central pentagon
+    for i in range(5):  # one triangle per point
+        pieces.append(np.stack([v[(2 * i - 1) % 10], v[2 * i], v[2 * i + 1]]))
+    return pieces
+
+
+def area(shape: str, size: float) -> float:
+    v = outline(shape, size)
+    if v is None:
+        return math.pi * (size / 2) ** 2
+    x, y = v[:, 0], v[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def rect_edges(start, end, thickness: float) -> np.ndarray:
+    """The four edges (4, 2, 2) of a wall of ``thickness`` centred on start→end."""
+    a, b = np.asarray(start, float), np.asarray(end, float)
+    d = b - a
+    n = np.array([-d[1], d[0]]) / (np.linalg.norm(d) + 1e-12) * thickness / 2
+    c = np.array([a + n, b + n, b - n, a - n])
+    return np.stack([c, np.roll(c, -1, axis=0)], axis=1)
+
+
+def transform(local: np.ndarray, pos: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Local points (n, k, 2) of n bodies to world frame with poses pos (n, 2), angle (n,)."""
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    x, y = local[..., 0], local[..., 1]
+    return np.stack([c * x - s * y + pos[:, None, 0], s * x + c * y + pos[:, None, 1]], axis=-1)
+
+
+def ray_circles(o: np.ndarray, d: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Distance along each ray (m) to each circle (c): (m, c), inf where missed.
+
+    A ray that starts inside a circle reads 0.
+    """
+    if len(centers) == 0:
+        return np.full((len(o), 0), np.inf)
+    f = o[:, None, :] - centers[None, :, :]
+    b = np.einsum("mck,mk->mc", f, d)
+    cc = np.einsum("mck,mck->mc", f, f) - radii[None, :] ** 2
+    disc = b * b - cc
+    with np.errstate(invalid="ignore"):
+        t = -b - np.sqrt(disc)
+    t = np.where((disc >= 0) & (t >= 0), t, np.inf)
+    return np.where(cc < 0, 0.0, t)
+
+
+def ray_segments(o: np.ndarray, d: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance along each ray (m) to each segment a→b (s): (m, s), inf where missed."""
+    if len(a) == 0:
+        return np.full((len(o), 0), np.inf)
+    e = b - a  # (s, 2)
+    denom = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]
+    ao = a[None, :, :] - o[:, None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (ao[..., 0] * e[None, :, 1] - ao[..., 1] * e[None, :, 0]) / denom
+        s = (ao[..., 0] * d[:, None, 1] - ao[..., 1] * d[:, None, 0]) / denom
+    ok = (np.abs(denom) > 1e-12) & (t >= 0) & (s >= 0) & (s <= 1)
+    return np.where(ok, t, np.inf)
+
+
+def points_in_polygons(p: np.ndarray, polys: np.ndarray) -> np.ndarray:
+    """(n, q) mask: point n inside polygon q (polys (q, k, 2), even-odd rule)."""
+    x, y = p[:, None, None, 0], p[:, None, None, 1]
+    x1, y1 = polys[None, :, :, 0], polys[None, :, :, 1]
+    x2, y2 = np.roll(polys, -1, axis=1)[None, :, :, 0], np.roll(polys, -1, axis=1)[None, :, :, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = ((y1 > y) != (y2 > y)) & (x < (x2 - x1) * (y - y1) / (y2 - y1) + x1)
+    return (cross.sum(axis=2) % 2) == 1

@@ -1,0 +1,343 @@
+"""The physics-backend interface: what a task may ask of a world.
+
+Tasks never import an engine. They describe a world here — robots (discs with
+holonomic or differential drive), static walls, movable bodies of several
+shapes with mass and ground friction, removable barriers (doors), sensing zones
+— and read it back as numpy arrays. A backend plugin subclasses :class:`World`
+and implements the abstract methods; the geometry that does not depend on the
+engine (zones, the vectorised ray cast, the top-view drawing) lives here so
+every backend shares one definition of it.
+
+Units: metres, seconds, kilograms, newtons, radians; headings counter-clockwise
+from +x. The world lies in the plane; ``bounds`` is (xmin, ymin, xmax, ymax).
+
+Ground friction is modelled as Coulomb friction against the floor: a body
+resists being pushed with up to ``ground_friction`` newtons. A robot pushes with
+up to ``max_force`` newtons (its traction). So a body with ground friction F
+needs more than F / max_force robots pushing together — this is how a task
+says "food needs more than three robots".
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from harness import geometry
+from harness.config import option
+
+# What a ray hit: the classes every backend reports.
+HIT_NONE, HIT_WALL, HIT_BARRIER, HIT_ROBOT, HIT_BODY = range(5)
+HIT_NAMES = ("none", "wall", "barrier", "robot", "body")
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    radius: float
+    mass: float
+    max_speed: float
+    """Top linear speed, m/s."""
+    max_turn_rate: float
+    """Top angular speed, rad/s."""
+    max_force: float
+    """Traction: the most force the wheels put on the ground, N."""
+    drive: str = "holonomic"
+    """'holonomic' (moves forward/back/sideways) or 'differential' (no sideways motion)."""
+    height: float = 0.3
+
+
+@dataclass(frozen=True)
+class BodySpec:
+    shape: str
+    """One of geometry.SHAPES: disc, box, triangle, pentagram."""
+    size: float
+    """Width across, m (see geometry.outline)."""
+    mass: float
+    ground_friction: float
+    """Coulomb friction against the floor, N: the push needed to move it."""
+    contact_friction: float = 1.0
+    """Friction coefficient between this body and robots."""
+    height: float = 0.3
+
+
+@dataclass
+class BackendConfig:
+    """Options shared by every backend (``--set backend.KEY=VALUE``)."""
+
+    substeps: int = option(2, "Physics steps per world step (small steps keep contacts stiff).")
+    solver_iterations: int = option(10, "Constraint-solver iterations per physics step.")
+
+
+@dataclass
+class Zone:
+    name: str
+    center: np.ndarray
+    radius: float | None = None
+    half_extents: np.ndarray | None = None
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        d = np.asarray(points, float) - self.center
+        if self.radius is not None:
+            return np.einsum("nk,nk->n", d, d) <= self.radius ** 2
+        return np.all(np.abs(d) <= self.half_extents, axis=-1)
+
+
+class World(abc.ABC):
+    """One simulated world. Build it with the ``add_*`` methods, then ``step()``.
+
+    Subclasses implement the abstract methods. Robots are added once, in one
+    call, so their state lives in arrays indexed 0..n_robots-1; bodies, walls
+    and barriers get integer ids in the order they were added.
+    """
+
+    name: str = "abstract"
+    description: str = ""
+    Config = BackendConfig
+
+    def __init__(self, bounds, dt: float, config: BackendConfig | None = None):
+        self.bounds = tuple(float(b) for b in bounds)
+        self.dt = float(dt)
+        self.config = config or self.Config()
+        self.time = 0.0
+        self.robot_spec: RobotSpec | None = None
+        self.n_robots = 0
+        self.body_specs: list[BodySpec] = []
+        self.zones: dict[str, Zone] = {}
+        self._walls: list[np.ndarray] = []       # (4, 2, 2) edges per wall
+        self._barriers: list[np.ndarray] = []    # (4, 2, 2) edges per barrier
+        self._barrier_present: list[bool] = []
+        self._static_edges: np.ndarray | None = None
+        self._body_cache: dict | None = None
+
+    # ---- building -------------------------------------------------------
+    def add_robots(self, spec: RobotSpec, positions, headings) -> None:
+        if self.n_robots:
+            raise RuntimeError("robots are added once, in one call")
+        if spec.drive not in ("holonomic", "differential"):
+            raise ValueError(f"drive must be 'holonomic' or 'differential', not {spec.drive!r}")
+        positions = np.asarray(positions, float).reshape(-1, 2)
+        self.robot_spec = spec
+        self.n_robots = len(positions)
+        self._add_robots(spec, positions, np.asarray(headings, float).reshape(-1))
+
+    def add_wall(self, start, end, thickness: float = 0.1) -> int:
+        self._walls.append(geometry.rect_edges(start, end, thickness))
+        self._static_edges = None
+        self._add_wall(np.asarray(start, float), np.asarray(end, float), thickness)
+        return len(self._walls) - 1
+
+    def add_barrier(self, start, end, thickness: float = 0.1) -> int:
+        """A removable static wall (a door). Present until ``set_barrier(id, False)``."""
+        self._barriers.append(geometry.rect_edges(start, end, thickness))
+        self._barrier_present.append(True)
+        self._add_barrier(len(self._barriers) - 1, np.asarray(start, float),
+                          np.asarray(end, float), thickness)
+        return len(self._barriers) - 1
+
+    def set_barrier(self, barrier_id: int, present: bool) -> None:
+        if self._barrier_present[barrier_id] == bool(present):
+            return
+        self._barrier_present[barrier_id] = bool(present)
+        self._set_barrier(barrier_id, bool(present))
+
+    def barrier_present(self, barrier_id: int) -> bool:
+        return self._barrier_present[barrier_id]
+
+    def add_body(self, spec: BodySpec, position, angle: float = 0.0) -> int:
+        if spec.shape not in geometry.SHAPES:
+            raise ValueError(f"unknown shape {spec.shape!r}; valid shapes: {', '.join(geometry.SHAPES)}")
+        self.body_specs.append(spec)
+        self._body_cache = None
+        self._add_body(len(self.body_specs) - 1, spec, np.asarray(position, float), float(angle))
+        return len(self.body_specs) - 1
+
+    def add_zone(self, name: str, center, radius: float | None = None, half_extents=None) -> Zone:
+        """A sensing area on the floor (button, goal, nest); it has no physics."""
+        if (radius is None) == (half_extents is None):
+            raise ValueError("a zone has either a radius or half_extents")
+        z = Zone(name, np.asarray(center, float), radius,
+                 None if half_extents is None else np.asarray(half_extents, float))
+        self.zones[name] = z
+        return z
+
+    def in_zone(self, name: str, points) -> np.ndarray:
+        return self.zones[name].contains(points)
+
+    # ---- engine hooks (subclasses) --------------------------------------
+    @abc.abstractmethod
+    def _add_robots(self, spec: RobotSpec, positions: np.ndarray, headings: np.ndarray) -> None: ...
+
+    @abc.abstractmethod
+    def _add_wall(self, start: np.ndarray, end: np.ndarray, thickness: float) -> None: ...
+
+    @abc.abstractmethod
+    def _add_barrier(self, barrier_id: int, start: np.ndarray, end: np.ndarray, thickness: float) -> None: ...
+
+    @abc.abstractmethod
+    def _set_barrier(self, barrier_id: int, present: bool) -> None: ...
+
+    @abc.abstractmethod
+    def _add_body(self, body_id: int, spec: BodySpec, position: np.ndarray, angle: float) -> None: ...
+
+    @abc.abstractmethod
+    def set_robot_commands(self, forward, lateral, turn) -> None:
+        """Desired velocities in each robot's frame: forward and lateral (m/s), turn (rad/s).
+
+        Arrays of length n_robots; values are clipped to the robot's limits.
+        A differential-drive robot ignores ``lateral``.
+        """
+
+    @abc.abstractmethod
+    def step(self) -> None:
+        """Advance the world by ``dt`` seconds (in ``config.substeps`` physics steps)."""
+
+    @abc.abstractmethod
+    def robot_positions(self) -> np.ndarray:
+        """(n_robots, 2) positions."""
+
+    @abc.abstractmethod
+    def robot_headings(self) -> np.ndarray:
+        """(n_robots,) headings, radians."""
+
+    @abc.abstractmethod
+    def robot_velocities(self) -> np.ndarray:
+        """(n_robots, 2) world-frame velocities."""
+
+    @abc.abstractmethod
+    def body_positions(self) -> np.ndarray:
+        """(n_bodies, 2)."""
+
+    @abc.abstractmethod
+    def body_angles(self) -> np.ndarray:
+        """(n_bodies,)."""
+
+    @abc.abstractmethod
+    def body_velocities(self) -> np.ndarray:
+        """(n_bodies, 2)."""
+
+    @abc.abstractmethod
+    def robot_body_contacts(self) -> np.ndarray:
+        """(n_robots, n_bodies) bool: touching at the end of the last step, as the engine reports it."""
+
+    @abc.abstractmethod
+    def ray_cast_engine(self, origins, angles, max_range: float, exclude_robot=None):
+        """The engine's own ray queries; the reference that :meth:`ray_cast` is tested against.
+
+        Same arguments and results as :meth:`ray_cast`.
+        """
+
+    # ---- shared, vectorised queries -------------------------------------
+    def robot_states(self):
+        """Positions, headings and velocities in one call (backends may batch it)."""
+        return self.robot_positions(), self.robot_headings(), self.robot_velocities()
+
+    def _static_segments(self):
+        if self._static_edges is None:
+            walls = np.concatenate(self._walls) if self._walls else np.zeros((0, 2, 2))
+            self._static_edges = walls
+        return self._static_edges
+
+    def _bodies_geometry(self):
+        """Cached local geometry of the movable bodies: discs and polygon edges."""
+        if self._body_cache is None:
+            disc_ids, disc_r, edge_local, edge_body = [], [], [], []
+            for i, spec in enumerate(self.body_specs):
+                v = geometry.outline(spec.shape, spec.size)
+                if v is None:
+                    disc_ids.append(i)
+                    disc_r.append(spec.size / 2)
+                else:
+                    edge_local.append(np.stack([v, np.roll(v, -1, axis=0)], axis=1))
+                    edge_body.extend([i] * len(v))
+            self._body_cache = dict(
+                disc_ids=np.array(disc_ids, int), disc_r=np.array(disc_r, float),
+                edge_local=np.concatenate(edge_local) if edge_local else np.zeros((0, 2, 2)),
+                edge_body=np.array(edge_body, int))
+        return self._body_cache
+
+    def body_edges(self, positions=None, angles=None):
+        """World-frame edges (e, 2, 2) of polygon bodies and the body id of each."""
+        g = self._bodies_geometry()
+        if len(g["edge_body"]) == 0:
+            return np.zeros((0, 2, 2)), g["edge_body"]
+        pos = self.body_positions() if positions is None else positions
+        ang = self.body_angles() if angles is None else angles
+        eb = g["edge_body"]
+        return geometry.transform(g["edge_local"], pos[eb], ang[eb]), eb
+
+    def ray_cast(self, origins, angles, max_range: float, exclude_robot=None,
+                 robot_positions=None):
+        """Cast m rays at once. Returns (distance (m,), hit class (m,), hit index (m,)).
+
+        ``origins`` (m, 2), ``angles`` (m,) world-frame directions. A ray that
+        hits nothing within ``max_range`` reads ``max_range``, class HIT_NONE,
+        index -1. ``exclude_robot`` (m,) names a robot each ray ignores (its
+        own body), -1 for none. Hit index is the robot, body, wall or barrier id.
+        """
+        o = np.asarray(origins, float).reshape(-1, 2)
+        ang = np.asarray(angles, float).reshape(-1)
+        d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        m = len(o)
+        best = np.full(m, float(max_range))
+        cls = np.zeros(m, int)
+        idx = np.full(m, -1)
+
+        def take(t, klass, ids):
+            nonlocal best, cls, idx
+            if t.shape[1] == 0:
+                return
+            j = np.argmin(t, axis=1)
+            tj = t[np.arange(m), j]
+            better = tj < best
+            best = np.where(better, tj, best)
+            cls = np.where(better, klass, cls)
+            idx = np.where(better, ids[j], idx)
+
+        walls = self._static_segments()
+        if len(walls):
+            take(geometry.ray_segments(o, d, walls[:, 0], walls[:, 1]), HIT_WALL,
+                 np.repeat(np.arange(len(self._walls)), 4))
+        present = [i for i, p in enumerate(self._barrier_present) if p]
+        if present:
+            bar = np.concatenate([self._barriers[i] for i in present])
+            take(geometry.ray_segments(o, d, bar[:, 0], bar[:, 1]), HIT_BARRIER,
+                 np.repeat(np.array(present), 4))
+        if self.n_robots:
+            rp = self.robot_positions() if robot_positions is None else robot_positions
+            t = geometry.ray_circles(o, d, rp, np.full(self.n_robots, self.robot_spec.radius))
+            if exclude_robot is not None:
+                ex = np.asarray(exclude_robot).reshape(-1)
+                t[np.arange(m)[ex >= 0], ex[ex >= 0]] = np.inf
+            take(t, HIT_ROBOT, np.arange(self.n_robots))
+        if self.body_specs:
+            g = self._bodies_geometry()
+            pos, angb = self.body_positions(), self.body_angles()
+            if len(g["disc_ids"]):
+                take(geometry.ray_circles(o, d, pos[g["disc_ids"]], g["disc_r"]), HIT_BODY, g["disc_ids"])
+            if len(g["edge_body"]):
+                edges, eb = self.body_edges(pos, angb)
+                take(geometry.ray_segments(o, d, edges[:, 0], edges[:, 1]), HIT_BODY, eb)
+        return best, cls, idx
+
+    # ---- drawing ----------------------------------------------------------
+    def render_top(self, px_per_m: float = 40.0, colours: dict | None = None) -> np.ndarray:
+        """A top view as an (H, W, 3) uint8 image, y up. Zones, walls, bodies, robots."""
+        from harness.render import draw_top
+        return draw_top(self, px_per_m, colours or {})
+
+    def describe(self) -> dict:
+        return {"backend": self.name, "dt": self.dt, "config": dataclasses.asdict(self.config)}
+
+
+def ray_origins(positions: np.ndarray, headings: np.ndarray, n_rays: int, spread: float, radius: float):
+    """Origins on each robot's rim and world angles for n_rays per robot, ``spread`` apart,
+    the first straight ahead. Returns origins (n*k, 2), angles (n*k,), owner (n*k,)."""
+    n = len(positions)
+    rel = np.arange(n_rays) * spread
+    ang = (headings[:, None] + rel[None, :]).reshape(-1)
+    owner = np.repeat(np.arange(n), n_rays)
+    o = positions[owner] + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    return o, ang, owner
