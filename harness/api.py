@@ -155,3 +155,12 @@ class Algorithm(abc.ABC):
 
     def load(self, path: str) -> None:
         """Restore what ``save`` wrote."""
+
+
+def resolve_backend(backend) -> type:
+    """A backend class from a class or a registered name (UsageError lists the valid names)."""
+    if isinstance(backend, str):
+        from harness import plugins
+
+        return plugins.get()[1].backend(backend)
+    return backend

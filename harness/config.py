@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import types
 import typing
 from typing import Any, Mapping
 
@@ -67,7 +68,7 @@ def coerce(value: Any, tp, key: str, choices: tuple | None = None) -> Any:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
     try:
-        if origin is typing.Union:  # Optional[X]
+        if origin is typing.Union or origin is types.UnionType:  # Optional[X], X | None
             if value is None or (isinstance(value, str) and value.lower() in ("none", "null")):
                 if type(None) in args:
                     return None

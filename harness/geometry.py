@@ -71,6 +71,14 @@ def rect_edges(start, end, thickness: float) -> np.ndarray:
     return np.stack([c, np.roll(c, -1, axis=0)], axis=1)
 
 
+def box_frame(start, end, thickness: float):
+    """Centre, first unit axis and half extents of a wall of ``thickness`` along start→end."""
+    a, b = np.asarray(start, float), np.asarray(end, float)
+    d = b - a
+    length = float(np.linalg.norm(d))
+    return (a + b) / 2, d / (length + 1e-12), np.array([length / 2, thickness / 2])
+
+
 def transform(local: np.ndarray, pos: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Local points (n, k, 2) of n bodies to world frame with poses pos (n, 2), angle (n,)."""
     c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
@@ -81,32 +89,81 @@ def transform(local: np.ndarray, pos: np.ndarray, angle: np.ndarray) -> np.ndarr
 def ray_circles(o: np.ndarray, d: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
     """Distance along each ray (m) to each circle (c): (m, c), inf where missed.
 
-    A ray that starts inside a circle reads 0.
+    ``d`` holds unit directions. A ray that starts inside a circle reads 0.
+    Written with matrix products instead of (m, c, 2) broadcasts: this is the
+    sensor hot path, and the products are several times faster at these sizes.
     """
     if len(centers) == 0:
         return np.full((len(o), 0), np.inf)
-    f = o[:, None, :] - centers[None, :, :]
-    b = np.einsum("mck,mk->mc", f, d)
-    cc = np.einsum("mck,mck->mc", f, f) - radii[None, :] ** 2
+    ct = centers.T
+    # b = (o - c)·d ; cc = |o - c|^2 - r^2
+    b = np.einsum("mk,mk->m", o, d)[:, None] - d @ ct
+    cc = (np.einsum("mk,mk->m", o, o)[:, None] - 2.0 * (o @ ct)
+          + (np.einsum("ck,ck->c", centers, centers) - radii * radii)[None, :])
     disc = b * b - cc
     with np.errstate(invalid="ignore"):
         t = -b - np.sqrt(disc)
-    t = np.where((disc >= 0) & (t >= 0), t, np.inf)
-    return np.where(cc < 0, 0.0, t)
+    t[~((disc >= 0) & (t >= 0))] = np.inf
+    t[cc < 0] = 0.0
+    return t
 
 
 def ray_segments(o: np.ndarray, d: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance along each ray (m) to each segment a→b (s): (m, s), inf where missed."""
+    """Distance along each ray (m) to each segment a→b (s): (m, s), inf where missed.
+
+    With e = b - a and cross(u, v) = u_x v_y - u_y v_x, the hit is at
+    t = cross(a - o, e) / cross(d, e) along the ray and
+    u = cross(a - o, d) / cross(d, e) along the segment; each cross product
+    of a ray quantity with a segment quantity is one matrix product.
+    """
     if len(a) == 0:
         return np.full((len(o), 0), np.inf)
-    e = b - a  # (s, 2)
-    denom = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]
-    ao = a[None, :, :] - o[:, None, :]
+    e = b - a
+    e_perp = np.stack([e[:, 1], -e[:, 0]])          # (2, s): cross(u, e) = u @ e_perp
+    denom = d @ e_perp
+    t_num = (a[:, 0] * e[:, 1] - a[:, 1] * e[:, 0])[None, :] - o @ e_perp
+    d_perp = np.stack([d[:, 1], -d[:, 0]], axis=1)  # (m, 2): cross(u, d) = u @ d_perp.T
+    u_num = a @ d_perp.T - (o[:, 0] * d[:, 1] - o[:, 1] * d[:, 0])[None, :]
+    u_num = u_num.T
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = (ao[..., 0] * e[None, :, 1] - ao[..., 1] * e[None, :, 0]) / denom
-        s = (ao[..., 0] * d[:, None, 1] - ao[..., 1] * d[:, None, 0]) / denom
-    ok = (np.abs(denom) > 1e-12) & (t >= 0) & (s >= 0) & (s <= 1)
-    return np.where(ok, t, np.inf)
+        inv = 1.0 / denom
+        t = t_num * inv
+        u = u_num * inv
+    t[~((t >= 0) & (u >= 0) & (u <= 1) & np.isfinite(inv))] = np.inf
+    return t
+
+
+def box_table(centers: np.ndarray, axes: np.ndarray, half: np.ndarray):
+    """Precomputed form of b oriented boxes for :func:`ray_boxes`: (uv (2, 2b), c_uv (2b,), h (2b,))."""
+    u = axes.T
+    v = np.stack([-axes[:, 1], axes[:, 0]])
+    uv = np.concatenate([u, v], axis=1)
+    return uv, np.einsum("bk,kb->b", np.concatenate([centers, centers]), uv), half.T.reshape(-1)
+
+
+def ray_boxes(o: np.ndarray, d: np.ndarray, table) -> np.ndarray:
+    """Distance along each ray (m) to each oriented rectangle (b): (m, b), inf where missed.
+
+    ``table`` comes from :func:`box_table`. Slab test in each box's frame, both
+    axes in one array: walls and doors are boxes, and one slab test per box is a
+    fraction of the work of four segment tests. A ray starting inside reads 0.
+    """
+    uv, c_uv, h = table
+    b = len(h) // 2
+    if b == 0:
+        return np.full((len(o), 0), np.inf)
+    p = o @ uv - c_uv                      # ray origins in the box frames, (m, 2b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / (d @ uv)
+        lo = (-h - p) * inv
+        hi = (h - p) * inv
+    # nan (a ray along a slab's edge) compares false below: a miss.
+    near = np.minimum(lo, hi)
+    far = np.maximum(lo, hi)
+    t = np.maximum(np.maximum(near[:, :b], near[:, b:]), 0.0)
+    t_far = np.minimum(far[:, :b], far[:, b:])
+    t[~(t_far >= t)] = np.inf
+    return t
 
 
 def points_in_polygons(p: np.ndarray, polys: np.ndarray) -> np.ndarray:

@@ -111,6 +111,9 @@ class World(abc.ABC):
         self._barrier_present: list[bool] = []
         self._static_edges: np.ndarray | None = None
         self._body_cache: dict | None = None
+        self._seg_cache: dict = {}
+        self._wall_frames: list = []
+        self._barrier_frames: list = []
 
     # ---- building -------------------------------------------------------
     def add_robots(self, spec: RobotSpec, positions, headings) -> None:
@@ -125,14 +128,18 @@ class World(abc.ABC):
 
     def add_wall(self, start, end, thickness: float = 0.1) -> int:
         self._walls.append(geometry.rect_edges(start, end, thickness))
+        self._wall_frames.append(geometry.box_frame(start, end, thickness))
         self._static_edges = None
+        self._seg_cache = {}
         self._add_wall(np.asarray(start, float), np.asarray(end, float), thickness)
         return len(self._walls) - 1
 
     def add_barrier(self, start, end, thickness: float = 0.1) -> int:
         """A removable static wall (a door). Present until ``set_barrier(id, False)``."""
         self._barriers.append(geometry.rect_edges(start, end, thickness))
+        self._barrier_frames.append(geometry.box_frame(start, end, thickness))
         self._barrier_present.append(True)
+        self._seg_cache = {}
         self._add_barrier(len(self._barriers) - 1, np.asarray(start, float),
                           np.asarray(end, float), thickness)
         return len(self._barriers) - 1
@@ -268,6 +275,27 @@ class World(abc.ABC):
         eb = g["edge_body"]
         return geometry.transform(g["edge_local"], pos[eb], ang[eb]), eb
 
+    def _box_table(self):
+        """Walls and present barriers as oriented boxes: (box table, class, id)."""
+        key = tuple(self._barrier_present)
+        cached = self._seg_cache.get(key)
+        if cached is None:
+            frames, cls, ids = [], [], []
+            for i, f in enumerate(self._wall_frames):
+                frames.append(f), cls.append(HIT_WALL), ids.append(i)
+            for i, present in enumerate(self._barrier_present):
+                if present:
+                    frames.append(self._barrier_frames[i]), cls.append(HIT_BARRIER), ids.append(i)
+            if frames:
+                table = geometry.box_table(np.array([f[0] for f in frames]),
+                                           np.array([f[1] for f in frames]),
+                                           np.array([f[2] for f in frames]))
+            else:
+                table = geometry.box_table(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)))
+            cached = (table, np.array(cls, int), np.array(ids, int))
+            self._seg_cache[key] = cached
+        return cached
+
     def ray_cast(self, origins, angles, max_range: float, exclude_robot=None,
                  robot_positions=None):
         """Cast m rays at once. Returns (distance (m,), hit class (m,), hit index (m,)).
@@ -276,50 +304,61 @@ class World(abc.ABC):
         hits nothing within ``max_range`` reads ``max_range``, class HIT_NONE,
         index -1. ``exclude_robot`` (m,) names a robot each ray ignores (its
         own body), -1 for none. Hit index is the robot, body, wall or barrier id.
+        Two batched intersection tests (all segments, all circles), no loop over rays.
         """
         o = np.asarray(origins, float).reshape(-1, 2)
         ang = np.asarray(angles, float).reshape(-1)
         d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
         m = len(o)
+        rows = np.arange(m)
+        if self.body_specs:
+            bpos, bang = self.body_positions(), self.body_angles()
+        else:
+            bpos = bang = None
         best = np.full(m, float(max_range))
-        cls = np.zeros(m, int)
+        cls = np.full(m, HIT_NONE)
         idx = np.full(m, -1)
 
-        def take(t, klass, ids):
+        def take(t, t_cls, t_ids):
             nonlocal best, cls, idx
-            if t.shape[1] == 0:
-                return
             j = np.argmin(t, axis=1)
-            tj = t[np.arange(m), j]
-            better = tj < best
-            best = np.where(better, tj, best)
-            cls = np.where(better, klass, cls)
-            idx = np.where(better, ids[j], idx)
+            tj = t[rows, j]
+            hit = tj < best
+            best = np.where(hit, tj, best)
+            cls = np.where(hit, t_cls[j], cls)
+            idx = np.where(hit, t_ids[j], idx)
 
-        walls = self._static_segments()
-        if len(walls):
-            take(geometry.ray_segments(o, d, walls[:, 0], walls[:, 1]), HIT_WALL,
-                 np.repeat(np.arange(len(self._walls)), 4))
-        present = [i for i, p in enumerate(self._barrier_present) if p]
-        if present:
-            bar = np.concatenate([self._barriers[i] for i in present])
-            take(geometry.ray_segments(o, d, bar[:, 0], bar[:, 1]), HIT_BARRIER,
-                 np.repeat(np.array(present), 4))
-        if self.n_robots:
+        table, b_cls, b_ids = self._box_table()
+        if len(b_cls):
+            take(geometry.ray_boxes(o, d, table), b_cls, b_ids)
+        g = self._bodies_geometry()
+        if len(g["edge_body"]):
+            edges, eb = self.body_edges(bpos, bang)
+            t = geometry.ray_segments(o, d, edges[:, 0], edges[:, 1])
+            # Outlines run counter-clockwise, so an edge's outward normal is (e_y, -e_x).
+            # A ray whose first edge is an exit started inside the body: it reads 0,
+            # as an engine's query does.
+            j = np.argmin(t, axis=1)
+            e = edges[j, 1] - edges[j, 0]
+            exiting = ((d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0]) > 0) & np.isfinite(t[rows, j])
+            t[rows[exiting], j[exiting]] = 0.0
+            take(t, np.full(len(eb), HIT_BODY), eb)
+        if "circles" not in g:
+            r = self.robot_spec.radius if self.n_robots else 0.0
+            g["circles"] = (np.concatenate([np.full(self.n_robots, r), g["disc_r"]]),
+                            np.concatenate([np.full(self.n_robots, HIT_ROBOT),
+                                            np.full(len(g["disc_ids"]), HIT_BODY)]).astype(int),
+                            np.concatenate([np.arange(self.n_robots), g["disc_ids"]]).astype(int))
+        radii, c_cls, c_ids = g["circles"]
+        if len(radii):
             rp = self.robot_positions() if robot_positions is None else robot_positions
-            t = geometry.ray_circles(o, d, rp, np.full(self.n_robots, self.robot_spec.radius))
-            if exclude_robot is not None:
+            centers = np.concatenate([rp.reshape(-1, 2), bpos[g["disc_ids"]]]) if len(g["disc_ids"]) else rp
+            t = geometry.ray_circles(o, d, centers, radii)
+            if exclude_robot is not None and self.n_robots:
                 ex = np.asarray(exclude_robot).reshape(-1)
-                t[np.arange(m)[ex >= 0], ex[ex >= 0]] = np.inf
-            take(t, HIT_ROBOT, np.arange(self.n_robots))
-        if self.body_specs:
-            g = self._bodies_geometry()
-            pos, angb = self.body_positions(), self.body_angles()
-            if len(g["disc_ids"]):
-                take(geometry.ray_circles(o, d, pos[g["disc_ids"]], g["disc_r"]), HIT_BODY, g["disc_ids"])
-            if len(g["edge_body"]):
-                edges, eb = self.body_edges(pos, angb)
-                take(geometry.ray_segments(o, d, edges[:, 0], edges[:, 1]), HIT_BODY, eb)
+                sel = ex >= 0
+                t[rows[sel], ex[sel]] = np.inf
+            take(t, c_cls, c_ids)
         return best, cls, idx
 
     # ---- drawing ----------------------------------------------------------

@@ -1,0 +1,254 @@
+"""The ``harness`` command: list, options, run, leaderboard.
+
+Only argument parsing and printing live here; the work is done by
+:mod:`harness.runner` and :mod:`leaderboard`. Exit codes: 0 ok, 1 a run
+failed, 2 a usage or configuration error (message on stderr as
+``harness: error: ...``), 130 a run was interrupted (resumable).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from harness import __version__
+from harness.config import ConfigError, describe
+from harness.errors import UsageError
+
+LIST_KINDS = {"tasks": "tasks", "task": "tasks", "algos": "algos", "algo": "algos",
+              "algorithms": "algos", "backends": "backends", "backend": "backends"}
+FORMATS = ("table", "csv", "json")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="harness",
+        description="A benchmark for learning-based controllers of multi-agent systems.")
+    parser.add_argument("--version", action="version", version=f"harness {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("list", help="tasks, algorithms and backends, and which fit together",
+                       description="List registered tasks, algorithms and backends.")
+    p.add_argument("what", nargs="?", choices=sorted(set(LIST_KINDS)), metavar="WHAT",
+                   help="tasks, algos or backends (default: all three)")
+
+    p = sub.add_parser("options", help="the options of a task, algorithm or backend",
+                       description="Print the options of a task, algorithm or backend "
+                                   "(or of the run itself: `harness options run`), "
+                                   "as set with --set SECTION.KEY=VALUE.")
+    p.add_argument("name", help="a task, algorithm or backend name, or 'run'")
+
+    p = sub.add_parser(
+        "run", help="train and evaluate one algorithm on one task",
+        description="Train an algorithm on a task, evaluate the result and record it "
+                    "in the leaderboard. Options of the task, the backend, the run and "
+                    "the algorithm are set with --set SECTION.KEY=VALUE or a TOML file; "
+                    "`harness options NAME` lists them.",
+        epilog="examples:\n"
+               "  harness run --task key_to_door --algo heuristic\n"
+               "  harness run --task key_to_door --algo ppo --variant door_opening "
+               "--set task.reward=opendoor --steps 20000\n"
+               "  harness run --resume RUN_ID\n\n"
+               "sections: task, backend, run, and the algorithm's name (or 'algo');\n"
+               "see `harness options run`, `harness options key_to_door`, ...",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", help="task name (see `harness list tasks`)")
+    p.add_argument("--algo", help="algorithm name (see `harness list algos`)")
+    p.add_argument("--backend", help="physics backend (default: the first that fits the task)")
+    p.add_argument("--variant", help="task variant (default: the task's first)")
+    p.add_argument("--seed", type=int, help="training seed (default 0)")
+    p.add_argument("--steps", type=int,
+                   help="training budget in agent-steps, summed over learning agents")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one option; repeatable")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="TOML file with [task], [backend], [run], [ALGO] sections; "
+                        "flags and --set override it")
+    p.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
+    p.add_argument("--resume", metavar="RUN_ID",
+                   help="continue an interrupted run from its latest checkpoint")
+
+    p = sub.add_parser("leaderboard", help="rank the recorded runs of each task",
+                       description="Rank finished runs per task by the task's ranking "
+                                   "metrics, aggregated over seeds.")
+    p.add_argument("--task", help="only this task (default: every task with runs)")
+    p.add_argument("--format", choices=FORMATS, default="table")
+    p.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
+    p.add_argument("--report", metavar="DIR",
+                   help="also write a report (tables and learning curves) into DIR")
+    return parser
+
+
+def _err(message: str) -> None:
+    print(message, file=sys.stderr)
+
+
+def _report_plugin_errors(registry) -> None:
+    from harness.runner import plugin_errors
+
+    for name, error in plugin_errors(registry).items():
+        _err(f"harness: plugin {name!r} failed to load: {error}")
+
+
+def _cmd_list(args, pm, registry) -> int:
+    from harness.runner import backend_supports, fitting_algorithms, fitting_backends
+
+    what = LIST_KINDS.get(args.what) if args.what else None
+    names = [*registry.tasks, *registry.algorithms, *registry.backends]
+    w = max(map(len, names), default=0) + 2
+    blocks = []
+    if what in (None, "tasks"):
+        lines = ["tasks:"]
+        for name, cls in registry.tasks.items():
+            lines.append(f"  {name:<{w}} {cls.description}")
+            variants = list(getattr(cls, "variants", {}) or {})
+            if variants:
+                lines.append(f"  {'':<{w}} variants: {variants[0]} (default), "
+                             f"{', '.join(variants[1:])}".rstrip(", "))
+            lines.append(f"  {'':<{w}} backends: {', '.join(fitting_backends(registry, cls)) or '(none)'}")
+            lines.append(f"  {'':<{w}} algorithms: "
+                         f"{', '.join(fitting_algorithms(registry, cls)) or '(none)'}")
+        blocks.append(lines)
+    if what in (None, "algos"):
+        lines = ["algorithms:"]
+        for name, cls in registry.algorithms.items():
+            kind = "trains" if cls.trains else "fixed policy"
+            lines.append(f"  {name:<{w}} {cls.description} ({kind})")
+            fits = [t for t, tc in registry.tasks.items() if cls.supports(tc) is None]
+            lines.append(f"  {'':<{w}} tasks: {', '.join(fits) or '(none registered)'}")
+        blocks.append(lines)
+    if what in (None, "backends"):
+        lines = ["backends:"]
+        for name, cls in registry.backends.items():
+            lines.append(f"  {name:<{w}} {cls.description}")
+            fits = [t for t, tc in registry.tasks.items() if backend_supports(cls, tc) is None]
+            lines.append(f"  {'':<{w}} tasks: {', '.join(fits) or '(none registered)'}")
+        blocks.append(lines)
+    print("\n\n".join("\n".join(b) for b in blocks))
+    _report_plugin_errors(registry)
+    return 0
+
+
+def _cmd_options(args, pm, registry) -> int:
+    from harness.api import RunConfig
+    from harness.runner import config_class
+
+    found = []
+    if args.name == "run":
+        found.append(("run", "run", RunConfig))
+    for kind, section, table in (("task", "task", registry.tasks),
+                                 ("algorithm", args.name, registry.algorithms),
+                                 ("backend", "backend", registry.backends)):
+        if args.name in table:
+            found.append((f"{kind} {args.name}", section, config_class(table[args.name])))
+    if not found:
+        names = sorted({*registry.tasks, *registry.algorithms, *registry.backends, "run"})
+        raise UsageError(f"no task, algorithm or backend named {args.name!r}; "
+                         f"known: {', '.join(names)}")
+    for i, (title, section, cls) in enumerate(found):
+        if i:
+            print()
+        print(f"{title} (--set {section}.KEY=VALUE):")
+        rows = describe(cls)
+        if not rows:
+            print("  (no options)")
+        for key, type_name, default, help_text in rows:
+            print(f"  {section}.{key} ({type_name}, default {default!r})")
+            if help_text:
+                print(f"      {help_text}")
+    return 0
+
+
+def _cmd_run(args, pm, registry) -> int:
+    from harness import runner
+
+    if args.resume:
+        given = [f"--{k}" for k in ("task", "algo", "backend", "variant", "seed", "steps",
+                                     "config") if getattr(args, k) is not None]
+        given += ["--set"] if args.sets else []
+        if given:
+            raise UsageError(f"--resume takes its options from the run's config.json; "
+                             f"drop {', '.join(given)}")
+        result = runner.resume(args.resume, results=args.results, pm=pm, registry=registry)
+    else:
+        spec = runner.RunSpec.from_sources(
+            config_file=args.config, sets=args.sets, task=args.task, algo=args.algo,
+            backend=args.backend, variant=args.variant, seed=args.seed, steps=args.steps)
+        result = runner.run(spec, results=args.results, pm=pm, registry=registry)
+    return result.exit_code
+
+
+def _cmd_leaderboard(args, pm, registry) -> int:
+    from harness import runner
+    from leaderboard import report
+
+    path = runner.store_path(args.results)
+    if not path.exists():
+        print(f"no runs recorded in {path.parent} yet; start one with "
+              f"`harness run --task TASK --algo ALGO`")
+        return 0
+    with runner.open_store(args.results) as store:
+        if args.task:
+            tasks = [args.task]
+            registry.task(args.task)  # unknown name -> UsageError listing valid ones
+        else:
+            tasks = list(dict.fromkeys(r["task"] for r in store.runs()))
+        if not tasks:
+            print(f"no runs recorded in {path.parent} yet")
+            return 0
+        if args.format == "csv" and len(tasks) > 1:
+            raise UsageError(f"--format csv shows one task at a time; pick one with --task "
+                             f"(tasks with runs: {', '.join(tasks)})")
+        tables, documents = [], {}
+        for task in tasks:
+            if task not in registry.tasks:
+                _err(f"harness: skipping task {task!r}: no plugin registers it now")
+                continue
+            ranking = registry.tasks[task].ranking
+            rows = report.leaderboard_rows(store, task, ranking)
+            text = report.format_rows(rows, ranking, args.format)
+            if args.format == "json":
+                documents[task] = json.loads(text)
+            elif args.format == "csv":
+                tables.append(text.rstrip("\n"))
+            else:
+                tables.append(f"{task}\n{text.rstrip()}")
+            if args.report:
+                written = report.write_report(store, task, ranking, args.report)
+                _err(f"harness: report for {task} written to {written}")
+        if args.format == "json":
+            # One JSON document either way: the rows of --task, else task -> rows.
+            print(json.dumps(documents[args.task] if args.task else documents, indent=2))
+        else:
+            print("\n\n".join(tables))
+    return 0
+
+
+COMMANDS = {"list": _cmd_list, "options": _cmd_options, "run": _cmd_run,
+            "leaderboard": _cmd_leaderboard}
+
+
+def main(argv: list[str] | None = None, *, plugins: tuple | None = None) -> int:
+    """Run the command line; ``plugins`` = (plugin manager, registry) replaces the loaded ones."""
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) and argparse errors (2)
+        return int(exc.code or 0)
+    try:
+        if plugins is None:
+            from harness import plugins as plugin_manager
+
+            plugins = plugin_manager.get()
+        pm, registry = plugins
+        return COMMANDS[args.command](args, pm, registry)
+    except (UsageError, ConfigError) as exc:
+        _err(f"harness: error: {exc}")
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

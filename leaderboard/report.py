@@ -1,0 +1,233 @@
+"""Leaderboards and learning curves computed from a :class:`~leaderboard.store.Store`.
+
+:func:`leaderboard_rows` ranks the (algorithm, backend, variant) entries of one
+task by the task's ranking metrics; :func:`format_rows` prints them as a text
+table, CSV or JSON; :func:`plot_learning_curves` draws training metrics over
+agent-steps; :func:`write_report` puts a table and its curves into one Markdown
+file. Everything here only reads the store; which metrics rank a task comes
+from the caller (a task's ``ranking``), never from here.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+from harness.api import Metric
+from leaderboard.store import Store
+
+FORMATS = ("table", "csv", "json")
+
+
+def _run_means(store: Store, run: dict) -> tuple[int, dict[str, float | None]] | None:
+    """(eval_id, per-key episode means) of the run's latest evaluation, or None."""
+    evaluation = store.latest_evaluation(run["run_id"])
+    if evaluation is None:
+        return None
+    return evaluation["eval_id"], evaluation["summary"].get("mean", {})
+
+
+def leaderboard_rows(store: Store, task: str, ranking: tuple[Metric, ...], *,
+                     include_status: tuple[str, ...] = ("finished",)) -> list[dict]:
+    """One row per (algo, backend, variant) of ``task``, best first.
+
+    Each run contributes the episode means of its latest evaluation; a row
+    holds, per ranking metric, ``metrics[key] = {"mean", "std"}`` over its seeds
+    (population std, 0 for one seed; both None when no seed has the key), and
+    ``n_seeds``, ``seeds``, ``run_ids`` and a 1-based ``rank``. Entries that tie
+    on every ranking metric share a rank. Runs without an evaluation, or whose
+    status is not in ``include_status``, are left out.
+    """
+    groups: dict[tuple[str, str, str], dict[int, tuple[int, dict, str]]] = {}
+    for run in store.runs(task=task):
+        if run["status"] not in include_status:
+            continue
+        found = _run_means(store, run)
+        if found is None:
+            continue
+        eval_id, means = found
+        by_seed = groups.setdefault((run["algo"], run["backend"], run["variant"]), {})
+        # A seed that was run twice counts once, with its most recent
+        # evaluation, so a rerun replaces a result rather than weighting it double.
+        previous = by_seed.get(run["seed"])
+        if previous is None or eval_id > previous[0]:
+            by_seed[run["seed"]] = (eval_id, means, run["run_id"])
+
+    rows = []
+    for (algo, backend, variant), by_seed in groups.items():
+        seeds = sorted(by_seed)
+        metrics = {}
+        for metric in ranking:
+            values = [by_seed[s][1].get(metric.key) for s in seeds]
+            values = [v for v in values if v is not None and math.isfinite(v)]
+            metrics[metric.key] = ({"mean": float(np.mean(values)), "std": float(np.std(values))}
+                                   if values else {"mean": None, "std": None})
+        rows.append({"rank": 0, "algo": algo, "backend": backend, "variant": variant,
+                     "metrics": metrics, "n_seeds": len(seeds), "seeds": seeds,
+                     "run_ids": [by_seed[s][2] for s in seeds]})
+
+    def order(row: dict) -> tuple:
+        key: list = []
+        for metric in ranking:
+            mean = row["metrics"][metric.key]["mean"]
+            # A missing metric sorts after every value, whatever the direction.
+            key.append((1, 0.0) if mean is None
+                       else (0, -mean if metric.higher_is_better else mean))
+        # Name order last, only so that equal rows always print the same way.
+        return (*key, row["algo"], row["backend"], row["variant"])
+
+    rows.sort(key=order)
+    for i, row in enumerate(rows):
+        means = [row["metrics"][m.key]["mean"] for m in ranking]
+        if i > 0 and means == [rows[i - 1]["metrics"][m.key]["mean"] for m in ranking]:
+            row["rank"] = rows[i - 1]["rank"]
+        else:
+            row["rank"] = i + 1
+    return rows
+
+
+def _number(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3g}"
+
+
+def _metric_cell(row: dict, key: str) -> str:
+    cell = row["metrics"].get(key, {"mean": None, "std": None})
+    if cell["mean"] is None:
+        return "-"
+    return f"{_number(cell['mean'])} ± {_number(cell['std'])}"
+
+
+def _table(rows: list[dict], ranking: tuple[Metric, ...]) -> str:
+    header = ["rank", "algo", "backend", "variant",
+              *[m.label or m.key for m in ranking], "n_seeds"]
+    body = [[str(r["rank"]), r["algo"], r["backend"], r["variant"],
+             *[_metric_cell(r, m.key) for m in ranking], str(r["n_seeds"])] for r in rows]
+    widths = [max(len(line[i]) for line in [header, *body]) for i in range(len(header))]
+    numeric = {0, len(header) - 1, *range(4, 4 + len(ranking))}
+
+    def line(cells: list[str]) -> str:
+        return "  ".join(c.rjust(w) if i in numeric else c.ljust(w)
+                         for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
+
+    out = [line(header), "  ".join("-" * w for w in widths)]
+    out += [line(cells) for cells in body]
+    return "\n".join(out) + "\n"
+
+
+def _csv(rows: list[dict], ranking: tuple[Metric, ...]) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["rank", "algo", "backend", "variant",
+                     *[f"{m.key}_{stat}" for m in ranking for stat in ("mean", "std")],
+                     "n_seeds", "seeds", "run_ids"])
+    for r in rows:
+        stats = []
+        for m in ranking:
+            cell = r["metrics"].get(m.key, {"mean": None, "std": None})
+            stats += ["" if cell[s] is None else repr(cell[s]) for s in ("mean", "std")]
+        # Lists joined with ';' so that each stays one CSV field.
+        writer.writerow([r["rank"], r["algo"], r["backend"], r["variant"], *stats,
+                         r["n_seeds"], ";".join(map(str, r["seeds"])), ";".join(r["run_ids"])])
+    return buffer.getvalue()
+
+
+def format_rows(rows: list[dict], ranking: tuple[Metric, ...], fmt: str) -> str:
+    """``rows`` from :func:`leaderboard_rows` as ``'table'``, ``'csv'`` or ``'json'``."""
+    if fmt == "table":
+        return _table(rows, ranking)
+    if fmt == "csv":
+        return _csv(rows, ranking)
+    if fmt == "json":
+        return json.dumps(rows, indent=2, allow_nan=False) + "\n"
+    raise ValueError(f"unknown leaderboard format {fmt!r}; valid: {', '.join(FORMATS)}")
+
+
+def plot_learning_curves(store: Store, task: str, key: str,
+                         out_path: str | os.PathLike) -> str | None:
+    """A PNG of training metric ``key`` over agent-steps, one line per run of ``task``.
+
+    All runs are drawn, whatever their status, so that a run in progress can
+    be watched. Returns ``out_path``, or None (and writes nothing) when no run
+    has a finite value of ``key``.
+    """
+    runs = store.runs(task=task)
+    lines = []
+    for run in runs:
+        series = [(s, v) for s, v in store.metric_series(run["run_id"], key) if math.isfinite(v)]
+        if series:
+            lines.append((run, series))
+    if not lines:
+        return None
+
+    import matplotlib
+    matplotlib.use("Agg")  # files only: no display is needed or wanted
+    import matplotlib.pyplot as plt
+
+    several_variants = len({run["variant"] for run, _ in lines}) > 1
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    try:
+        for run, series in lines:
+            steps, values = zip(*series)
+            label = f"{run['algo']}/{run['backend']}/seed {run['seed']}"
+            if several_variants:
+                label = f"{run['algo']}/{run['backend']}/{run['variant']}/seed {run['seed']}"
+            ax.plot(steps, values, label=label, linewidth=1.2)
+        ax.set_title(f"{task}: {key}")
+        ax.set_xlabel("agent-steps")
+        ax.set_ylabel(key)
+        ax.grid(True, alpha=0.3)
+        if len(lines) <= 20:  # beyond that a legend hides the curves it explains
+            ax.legend(fontsize="small")
+        fig.tight_layout()
+        Path(out_path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out_path, dpi=100)
+    finally:
+        plt.close(fig)
+    return str(out_path)
+
+
+def _file_part(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text)
+
+
+def write_report(store: Store, task: str, ranking: tuple[Metric, ...],
+                 out_dir: str | os.PathLike) -> str:
+    """Write ``leaderboard_<task>.md`` (table and learning curves) into ``out_dir``; its path."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = leaderboard_rows(store, task, ranking)
+    order = ", ".join(f"{m.label or m.key} ({'higher' if m.higher_is_better else 'lower'} "
+                      "is better)" for m in ranking)
+    lines = [f"# Leaderboard: {task}", ""]
+    if order:
+        lines += [f"Ranked by {order}; ties are broken by the next metric.", ""]
+    lines += ["Each cell is the mean ± std over seeds of each run's latest evaluation "
+              "(finished runs only).", ""]
+    if rows:
+        lines += ["```", format_rows(rows, ranking, "table").rstrip("\n"), "```", ""]
+    else:
+        lines += ["No finished run of this task has been evaluated yet.", ""]
+
+    curve_keys = [ranking[0].key] if ranking else []
+    if "length" not in curve_keys:
+        curve_keys.append("length")
+    pictures = []
+    for key in curve_keys:
+        name = f"curves_{_file_part(task)}_{_file_part(key)}.png"
+        if plot_learning_curves(store, task, key, out_dir / name) is not None:
+            pictures.append(f"![{key} over agent-steps]({name})")
+    if pictures:
+        lines += ["## Learning curves", ""]
+        for picture in pictures:
+            lines += [picture, ""]
+
+    path = out_dir / f"leaderboard_{_file_part(task)}.md"
+    path.write_text("\n".join(lines))
+    return str(path)

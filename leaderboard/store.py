@@ -1,0 +1,484 @@
+"""The results store: one SQLite file holding runs, their training metrics,
+evaluations and head-to-head matches.
+
+:class:`Store` is the only thing here. It is written to by the runner while
+training (several runs may share one file, each in its own process) and read
+by :mod:`leaderboard.report`. Nothing here knows about tasks, algorithms or
+how a leaderboard is ranked.
+
+Concurrency: the file is opened in WAL mode with a 30 s busy timeout, and
+every write is one short ``BEGIN IMMEDIATE`` transaction, so writers queue on
+the lock instead of failing and no row is lost. A connection must not cross a
+``fork``; open one :class:`Store` per process.
+
+Non-finite numbers: a NaN or infinite metric, episode value or match score is
+stored as SQL NULL (read back as ``nan``) rather than rejected, so one
+diverged loss cannot crash a long training run, and the file never holds a
+value that other SQLite readers would misread. Summaries skip such values.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import numbers
+import os
+import random
+import sqlite3
+import time
+import warnings
+from pathlib import Path
+from typing import Any, Callable, Iterable, TypeVar
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+RUN_STATUSES = ("running", "finished", "interrupted", "failed")
+MATCH_WINNERS = ("a", "b", "draw")
+
+_T = TypeVar("_T")
+
+# busy_timeout already makes SQLite wait for the lock; these retries cover the
+# few cases where SQLite reports "locked"/"busy" without consulting the busy
+# handler (WAL recovery after a crash, a journal-mode switch by another opener).
+_LOCK_RETRIES = 6
+_LOCK_BACKOFF_S = 0.05
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS schema_version (
+    version INTEGER NOT NULL
+);
+CREATE TABLE IF NOT EXISTS runs (
+    run_id       TEXT PRIMARY KEY,
+    task         TEXT NOT NULL,
+    algo         TEXT NOT NULL,
+    backend      TEXT NOT NULL,
+    variant      TEXT NOT NULL,
+    seed         INTEGER NOT NULL,
+    status       TEXT NOT NULL
+                 CHECK (status IN ('running', 'finished', 'interrupted', 'failed')),
+    error        TEXT,
+    config_json  TEXT NOT NULL,
+    run_dir      TEXT,
+    steps_budget INTEGER,
+    steps_done   INTEGER NOT NULL DEFAULT 0,
+    created_at   REAL NOT NULL,
+    updated_at   REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS runs_task ON runs (task, status);
+CREATE TABLE IF NOT EXISTS metrics (
+    run_id TEXT NOT NULL REFERENCES runs (run_id) ON DELETE CASCADE,
+    step   INTEGER NOT NULL,
+    key    TEXT NOT NULL,
+    value  REAL
+);
+CREATE INDEX IF NOT EXISTS metrics_run_key_step ON metrics (run_id, key, step);
+CREATE TABLE IF NOT EXISTS evaluations (
+    eval_id      INTEGER PRIMARY KEY AUTOINCREMENT,
+    run_id       TEXT NOT NULL REFERENCES runs (run_id) ON DELETE CASCADE,
+    created_at   REAL NOT NULL,
+    n_episodes   INTEGER NOT NULL,
+    summary_json TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS evaluations_run ON evaluations (run_id, eval_id);
+CREATE TABLE IF NOT EXISTS eval_episodes (
+    eval_id INTEGER NOT NULL REFERENCES evaluations (eval_id) ON DELETE CASCADE,
+    episode INTEGER NOT NULL,
+    seed    INTEGER,
+    key     TEXT NOT NULL,
+    value   REAL
+);
+CREATE INDEX IF NOT EXISTS eval_episodes_eval ON eval_episodes (eval_id, episode);
+CREATE TABLE IF NOT EXISTS matches (
+    match_id   INTEGER PRIMARY KEY AUTOINCREMENT,
+    task       TEXT NOT NULL,
+    player_a   TEXT NOT NULL,
+    player_b   TEXT NOT NULL,
+    side_a     TEXT,
+    winner     TEXT NOT NULL CHECK (winner IN ('a', 'b', 'draw')),
+    score_a    REAL,
+    score_b    REAL,
+    length     INTEGER,
+    seed       INTEGER,
+    created_at REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS matches_task ON matches (task, match_id);
+"""
+
+_RUN_COLUMNS = ("run_id", "task", "algo", "backend", "variant", "seed", "status", "error",
+                "config_json", "run_dir", "steps_budget", "steps_done", "created_at",
+                "updated_at")
+_MATCH_COLUMNS = ("match_id", "task", "player_a", "player_b", "side_a", "winner", "score_a",
+                  "score_b", "length", "seed", "created_at")
+
+
+def _is_locked(exc: sqlite3.OperationalError) -> bool:
+    message = str(exc).lower()
+    return "locked" in message or "busy" in message
+
+
+def _retry_locked(fn: Callable[[], _T]) -> _T:
+    """Call ``fn``, again with growing, jittered pauses while the file is locked."""
+    for attempt in range(_LOCK_RETRIES):
+        try:
+            return fn()
+        except sqlite3.OperationalError as exc:
+            if not _is_locked(exc) or attempt == _LOCK_RETRIES - 1:
+                raise
+            # Jitter so that processes that collided once do not collide again.
+            time.sleep(_LOCK_BACKOFF_S * 2 ** attempt * (0.5 + random.random()))
+    raise AssertionError("unreachable")
+
+
+_SKIP = object()
+
+
+def _number(value: Any) -> float | None | object:
+    """A value as stored: float, None for NaN/inf, or ``_SKIP`` if it is not a number."""
+    if isinstance(value, (bool, np.bool_)):
+        return float(bool(value))
+    if isinstance(value, numbers.Real):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    return _SKIP
+
+
+def _as_float(value: float | None) -> float:
+    return math.nan if value is None else float(value)
+
+
+class Store:
+    """Runs, metrics, evaluations and matches in one SQLite file.
+
+    ``Store(path)`` creates the file (and its parent directory) and the schema
+    when they are missing, and leaves existing rows as they are.
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = str(path)
+        if self.path != ":memory:":
+            Path(self.path).parent.mkdir(parents=True, exist_ok=True)
+        self._pid = os.getpid()
+        # isolation_level="IMMEDIATE": the implicit transaction that `with conn:`
+        # commits starts with BEGIN IMMEDIATE, so a writer takes the write lock up
+        # front (waiting via busy_timeout) instead of failing on a lock upgrade.
+        self._conn: sqlite3.Connection | None = sqlite3.connect(
+            self.path, timeout=30.0, isolation_level="IMMEDIATE")
+        self._conn.row_factory = sqlite3.Row
+        try:
+            self._conn.execute("PRAGMA busy_timeout = 30000")
+            self._conn.execute("PRAGMA foreign_keys = ON")
+            mode = _retry_locked(
+                lambda: self.conn.execute("PRAGMA journal_mode = WAL").fetchone()[0])
+            if mode.lower() != "wal" and self.path != ":memory:":
+                # Some network file systems cannot do WAL; the busy timeout still
+                # serialises writers, only more slowly, so this is not fatal.
+                warnings.warn(f"results store {self.path}: journal mode is {mode!r}, not WAL; "
+                              "concurrent writers will wait longer", RuntimeWarning,
+                              stacklevel=2)
+            _retry_locked(self._create_schema)
+        except BaseException:
+            self.close()
+            raise
+
+    def _create_schema(self) -> None:
+        conn = self.conn
+        # One transaction, so two processes opening a fresh file at once cannot
+        # both insert the version row. (executescript would commit the open
+        # transaction first, hence the statements one by one.)
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            for statement in _SCHEMA.split(";"):
+                if statement.strip():
+                    conn.execute(statement)
+            rows = conn.execute("SELECT version FROM schema_version").fetchall()
+            if not rows:
+                conn.execute("INSERT INTO schema_version (version) VALUES (?)",
+                             (SCHEMA_VERSION,))
+            elif rows[0][0] != SCHEMA_VERSION:
+                raise RuntimeError(
+                    f"results store {self.path} has schema version {rows[0][0]}, "
+                    f"this code reads version {SCHEMA_VERSION}")
+            conn.commit()
+        except BaseException:
+            conn.rollback()
+            raise
+
+    @property
+    def conn(self) -> sqlite3.Connection:
+        if self._conn is None:
+            raise sqlite3.ProgrammingError(f"results store {self.path} is closed")
+        if os.getpid() != self._pid:
+            # SQLite's locks are per process; a connection used from a forked
+            # child can corrupt the file, so refuse rather than try.
+            raise RuntimeError(f"results store {self.path} was opened in process {self._pid}; "
+                               "open a new Store in this process")
+        return self._conn
+
+    def close(self) -> None:
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    def _write(self, fn: Callable[[sqlite3.Connection], _T]) -> _T:
+        """Run ``fn(conn)`` as one short transaction, retried while the file is locked."""
+        conn = self.conn
+
+        def attempt() -> _T:
+            with conn:
+                return fn(conn)
+
+        return _retry_locked(attempt)
+
+    def _read(self, sql: str, params: Iterable[Any] = ()) -> list[sqlite3.Row]:
+        conn = self.conn
+        return _retry_locked(lambda: conn.execute(sql, tuple(params)).fetchall())
+
+    # --- runs -------------------------------------------------------------
+
+    def create_run(self, run_id: str, *, task: str, algo: str, backend: str, variant: str,
+                   seed: int, config: dict, run_dir: str | os.PathLike | None,
+                   steps_budget: int | None) -> None:
+        """Record a new run with status ``running``; ``ValueError`` if ``run_id`` exists.
+
+        ``config`` is stored as JSON; values JSON cannot hold (paths, enums) are
+        stored as their ``str``.
+        """
+        config_json = json.dumps(config, sort_keys=True, default=str)
+        now = time.time()
+        row = (run_id, task, algo, backend, variant, int(seed), "running", None, config_json,
+               None if run_dir is None else str(run_dir),
+               None if steps_budget is None else int(steps_budget), 0, now, now)
+
+        def insert(conn: sqlite3.Connection) -> None:
+            conn.execute(f"INSERT INTO runs ({', '.join(_RUN_COLUMNS)}) "
+                         f"VALUES ({', '.join('?' * len(_RUN_COLUMNS))})", row)
+
+        try:
+            self._write(insert)
+        except sqlite3.IntegrityError as exc:
+            if "UNIQUE" in str(exc) or "PRIMARY KEY" in str(exc):
+                raise ValueError(f"run {run_id!r} already exists in {self.path}") from None
+            raise
+
+    def set_status(self, run_id: str, status: str, *, error: str | None = None,
+                   steps_done: int | None = None) -> None:
+        """Change a run's status; ``error`` replaces the stored one (None clears it).
+
+        ``steps_done`` is updated only when given.
+        """
+        if status not in RUN_STATUSES:
+            raise ValueError(f"unknown run status {status!r}; valid: {', '.join(RUN_STATUSES)}")
+
+        def update(conn: sqlite3.Connection) -> int:
+            if steps_done is None:
+                cur = conn.execute(
+                    "UPDATE runs SET status = ?, error = ?, updated_at = ? WHERE run_id = ?",
+                    (status, error, time.time(), run_id))
+            else:
+                cur = conn.execute(
+                    "UPDATE runs SET status = ?, error = ?, steps_done = ?, updated_at = ? "
+                    "WHERE run_id = ?", (status, error, int(steps_done), time.time(), run_id))
+            return cur.rowcount
+
+        if self._write(update) == 0:
+            raise KeyError(f"unknown run {run_id!r}")
+
+    @staticmethod
+    def _run_dict(row: sqlite3.Row) -> dict:
+        run = dict(row)
+        run["config"] = json.loads(run.pop("config_json"))
+        return run
+
+    def get_run(self, run_id: str) -> dict:
+        rows = self._read(f"SELECT {', '.join(_RUN_COLUMNS)} FROM runs WHERE run_id = ?",
+                          (run_id,))
+        if not rows:
+            raise KeyError(f"unknown run {run_id!r}")
+        return self._run_dict(rows[0])
+
+    def runs(self, task: str | None = None, status: str | None = None) -> list[dict]:
+        """Runs in creation order, optionally only those of one task and/or status."""
+        if status is not None and status not in RUN_STATUSES:
+            raise ValueError(f"unknown run status {status!r}; valid: {', '.join(RUN_STATUSES)}")
+        where, params = [], []
+        if task is not None:
+            where.append("task = ?")
+            params.append(task)
+        if status is not None:
+            where.append("status = ?")
+            params.append(status)
+        sql = f"SELECT {', '.join(_RUN_COLUMNS)} FROM runs"
+        if where:
+            sql += " WHERE " + " AND ".join(where)
+        return [self._run_dict(r) for r in self._read(sql + " ORDER BY created_at, rowid",
+                                                        params)]
+
+    # --- training metrics -------------------------------------------------
+
+    def _insert_metrics(self, run_id: str, rows: list[tuple[int, str, float | None]]) -> None:
+        def insert(conn: sqlite3.Connection) -> None:
+            conn.executemany("INSERT INTO metrics (run_id, step, key, value) VALUES (?, ?, ?, ?)",
+                             [(run_id, step, key, value) for step, key, value in rows])
+
+        try:
+            self._write(insert)
+        except sqlite3.IntegrityError as exc:
+            if "FOREIGN KEY" in str(exc):
+                raise KeyError(f"unknown run {run_id!r}") from None
+            raise
+
+    def add_metrics(self, run_id: str, step: int, values: dict[str, float]) -> None:
+        """Record ``values`` at ``step``; non-numeric values are skipped, bools become 0/1."""
+        self.add_metrics_many(run_id, [(step, key, value) for key, value in values.items()])
+
+    def add_metrics_many(self, run_id: str, rows: list[tuple[int, str, float]]) -> None:
+        """Record ``(step, key, value)`` rows in one transaction (same rules as ``add_metrics``)."""
+        stored = []
+        for step, key, value in rows:
+            number = _number(value)
+            if number is not _SKIP:
+                stored.append((int(step), str(key), number))
+        if stored:
+            self._insert_metrics(run_id, stored)
+
+    def metric_series(self, run_id: str, key: str) -> list[tuple[int, float]]:
+        """``(step, value)`` of one metric, by step (then by insertion); NULL reads as nan."""
+        rows = self._read("SELECT step, value FROM metrics WHERE run_id = ? AND key = ? "
+                          "ORDER BY step, rowid", (run_id, key))
+        return [(int(r["step"]), _as_float(r["value"])) for r in rows]
+
+    def metric_keys(self, run_id: str) -> list[str]:
+        rows = self._read("SELECT DISTINCT key FROM metrics WHERE run_id = ? ORDER BY key",
+                          (run_id,))
+        return [r["key"] for r in rows]
+
+    # --- evaluations ------------------------------------------------------
+
+    def add_evaluation(self, run_id: str, episodes: list[dict[str, float]],
+                       seeds: list[int] | None = None) -> int:
+        """Record one evaluation of ``run_id``'s policy; returns its ``eval_id``.
+
+        Each episode's numeric values are stored (non-numeric ones skipped,
+        bools as 0/1, NaN/inf as NULL). The summary holds ``n`` (episodes) and,
+        per key, ``mean`` and ``std`` (population) over the episodes where the
+        value is finite, or None where it never is.
+        """
+        if not episodes:
+            raise ValueError(f"evaluation of run {run_id!r} has no episodes")
+        if seeds is not None and len(seeds) != len(episodes):
+            raise ValueError(f"evaluation of run {run_id!r}: {len(seeds)} seeds for "
+                             f"{len(episodes)} episodes")
+        rows: list[tuple[int, int | None, str, float | None]] = []
+        finite: dict[str, list[float]] = {}
+        for i, episode in enumerate(episodes):
+            seed = None if seeds is None else int(seeds[i])
+            for key, value in episode.items():
+                number = _number(value)
+                if number is _SKIP:
+                    continue
+                rows.append((i, seed, str(key), number))
+                finite.setdefault(str(key), [])
+                if number is not None:
+                    finite[str(key)].append(number)
+        summary = {
+            "n": len(episodes),
+            "mean": {k: float(np.mean(v)) if v else None for k, v in sorted(finite.items())},
+            "std": {k: float(np.std(v)) if v else None for k, v in sorted(finite.items())},
+        }
+        summary_json = json.dumps(summary, allow_nan=False)
+
+        def insert(conn: sqlite3.Connection) -> int:
+            cur = conn.execute("INSERT INTO evaluations (run_id, created_at, n_episodes, "
+                               "summary_json) VALUES (?, ?, ?, ?)",
+                               (run_id, time.time(), len(episodes), summary_json))
+            eval_id = cur.lastrowid
+            conn.executemany("INSERT INTO eval_episodes (eval_id, episode, seed, key, value) "
+                             "VALUES (?, ?, ?, ?, ?)", [(eval_id, *r) for r in rows])
+            return eval_id
+
+        try:
+            return self._write(insert)
+        except sqlite3.IntegrityError as exc:
+            if "FOREIGN KEY" in str(exc):
+                raise KeyError(f"unknown run {run_id!r}") from None
+            raise
+
+    def _evaluations(self, run_id: str, latest_only: bool) -> list[dict]:
+        sql = ("SELECT eval_id, created_at, n_episodes, summary_json FROM evaluations "
+               "WHERE run_id = ? ORDER BY eval_id")
+        if latest_only:
+            sql += " DESC LIMIT 1"
+        out = []
+        for ev in self._read(sql, (run_id,)):
+            n = int(ev["n_episodes"])
+            # Built from n_episodes, so an episode with no numeric value still
+            # appears (as an empty dict) and the list lines up with the seeds.
+            episodes: list[dict[str, float]] = [{} for _ in range(n)]
+            seeds: list[int | None] = [None] * n
+            for r in self._read("SELECT episode, seed, key, value FROM eval_episodes "
+                                "WHERE eval_id = ? ORDER BY episode, rowid", (ev["eval_id"],)):
+                episodes[r["episode"]][r["key"]] = _as_float(r["value"])
+                seeds[r["episode"]] = r["seed"]
+            out.append({"eval_id": ev["eval_id"], "run_id": run_id,
+                        "created_at": ev["created_at"], "n_episodes": n,
+                        "summary": json.loads(ev["summary_json"]),
+                        "episodes": episodes, "seeds": seeds})
+        return out
+
+    def evaluations(self, run_id: str) -> list[dict]:
+        """Evaluations of a run, oldest first: ``eval_id``, ``created_at``, ``n_episodes``,
+        ``summary``, ``episodes`` (one dict of values each) and ``seeds``."""
+        return self._evaluations(run_id, latest_only=False)
+
+    def latest_evaluation(self, run_id: str) -> dict | None:
+        found = self._evaluations(run_id, latest_only=True)
+        return found[0] if found else None
+
+    # --- matches ----------------------------------------------------------
+
+    def add_match(self, *, task: str, player_a: str, player_b: str, side_a: str | None,
+                  winner: str, score_a: float, score_b: float, length: int,
+                  seed: int | None) -> int:
+        """Record one head-to-head game between two players; returns its ``match_id``.
+
+        ``winner`` is ``'a'``, ``'b'`` or ``'draw'``; non-finite scores are stored as NULL.
+        """
+        if winner not in MATCH_WINNERS:
+            raise ValueError(f"unknown match winner {winner!r}; valid: {', '.join(MATCH_WINNERS)}")
+        scores = []
+        for name, score in (("score_a", score_a), ("score_b", score_b)):
+            number = _number(score)
+            if number is _SKIP:
+                raise TypeError(f"match {name} must be a number, not {score!r}")
+            scores.append(number)
+        row = (task, player_a, player_b, side_a, winner, *scores, int(length),
+               None if seed is None else int(seed), time.time())
+
+        def insert(conn: sqlite3.Connection) -> int:
+            cur = conn.execute(f"INSERT INTO matches ({', '.join(_MATCH_COLUMNS[1:])}) "
+                               f"VALUES ({', '.join('?' * (len(_MATCH_COLUMNS) - 1))})", row)
+            return cur.lastrowid
+
+        return self._write(insert)
+
+    def matches(self, task: str | None = None) -> list[dict]:
+        """Matches in the order they were recorded, optionally of one task only."""
+        sql = f"SELECT {', '.join(_MATCH_COLUMNS)} FROM matches"
+        params: tuple = ()
+        if task is not None:
+            sql += " WHERE task = ?"
+            params = (task,)
+        out = []
+        for r in self._read(sql + " ORDER BY match_id", params):
+            match = dict(r)
+            match["score_a"] = _as_float(match["score_a"])
+            match["score_b"] = _as_float(match["score_b"])
+            out.append(match)
+        return out

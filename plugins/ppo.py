@@ -1,0 +1,202 @@
+"""Algorithm plugin ``ppo``: Stable-Baselines3 PPO with one policy shared by all robots.
+
+Every robot of every environment copy is one sub-env of a
+:class:`harness.vec.SharedPolicyVecEnv`, so a step of the vec env is
+``n_envs * n_agents`` agent-steps, which is what SB3 counts in
+``num_timesteps`` and what ML-Agents (and so the thesis) counts as steps.
+
+Defaults are the thesis's Table 5.2 (task 3) where it gives a value and Unity
+ML-Agents' PPO defaults where it does not; Table 4.3 (task 2) is
+``--set ppo.buffer_size=20480 ppo.batch_size=2048 ppo.learning_rate=2e-4
+ppo.gamma=0.96 ppo.clip_range=0.15``. As in ML-Agents the actor and the critic
+are separate networks.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.utils import set_random_seed
+
+from harness.api import Algorithm, RunContext, Task
+from harness.config import option
+from harness.hookspecs import hookimpl
+from harness.vec import SharedPolicyVecEnv
+
+ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "swish": torch.nn.SiLU}
+
+
+@dataclass
+class Config:
+    learning_rate: float = option(3e-4, "Adam learning rate (Table 5.2: 0.0003; Table 4.3: 0.0002).")
+    buffer_size: int = option(
+        2048, "Agent-steps collected per update, summed over all robots and env copies "
+              "(ML-Agents buffer_size; Table 5.2: 2048, Table 4.3: 20480). SB3's per-sub-env "
+              "n_steps is max(1, buffer_size // num_envs), num_envs = n_envs * robots.")
+    batch_size: int = option(128, "Agent-steps per gradient mini-batch (Table 5.2: 128; Table 4.3: 2048).")
+    n_epochs: int = option(3, "Passes over the buffer per update (ML-Agents num_epoch default).")
+    gamma: float = option(0.95, "Discount factor (Table 5.2: 0.95; Table 4.3: 0.96).")
+    gae_lambda: float = option(0.95, "GAE lambda (ML-Agents lambd default).")
+    clip_range: float = option(0.2, "PPO clip epsilon (Table 5.2: 0.2; Table 4.3: 0.15).")
+    ent_coef: float = option(0.005, "Entropy bonus coefficient (ML-Agents beta default).")
+    hidden_units: int = option(256, "Units per hidden layer of the actor and of the critic (Tables 4.3, 5.2).")
+    num_layers: int = option(2, "Hidden layers of the actor and of the critic (Tables 4.3, 5.2).")
+    activation: str = option("tanh", "Hidden-layer activation (SB3 uses tanh; ML-Agents uses swish).",
+                             choices=tuple(ACTIVATIONS))
+    device: str = option("cpu", "Torch device: cpu, cuda or auto.")
+
+
+class _RunCallback(BaseCallback):
+    """Connects SB3's loop to the runner: progress, episode reports, checkpoints, stop."""
+
+    def __init__(self, algo: "PPOAlgorithm", ctx: RunContext):
+        super().__init__()
+        self.algo = algo
+        self.ctx = ctx
+        self.stopped = False
+
+    def _on_step(self) -> bool:
+        step = self.num_timesteps
+        self.algo.steps_done = step
+        for info in self.locals["infos"]:
+            summary = info.get("episode_summary")
+            if summary is not None:
+                self.ctx.report(step, summary)
+        self.ctx.progress(step)
+        if self.ctx.checkpoint_due(step):
+            self.algo.save(os.path.join(self.ctx.run_dir, "checkpoints", "latest"))
+        if self.ctx.should_stop():
+            self.stopped = True
+            return False
+        return True
+
+
+class PPOAlgorithm(Algorithm):
+    name = "ppo"
+    description = "PPO (Stable-Baselines3), one policy shared by all robots."
+    Config = Config
+    action_kinds = ("discrete", "continuous")
+    competitive_ok = False
+
+    def __init__(self, config: Config, make_env, seed: int):
+        super().__init__(config, make_env, seed)
+        self.model: PPO | None = None
+        self.venv: SharedPolicyVecEnv | None = None
+        self._checkpoint: str | None = None
+        """model.zip of a loaded checkpoint, read when training or acting needs it."""
+        self._episode_counts: list[int] | None = None
+
+    # -- training -------------------------------------------------------------------
+
+    def _hyperparameters(self, num_envs: int) -> dict[str, Any]:
+        c = self.config
+        return dict(
+            learning_rate=c.learning_rate,
+            # SB3 counts n_steps per sub-env; the thesis's buffer counts all agent-steps.
+            n_steps=max(1, c.buffer_size // num_envs),
+            batch_size=c.batch_size,
+            n_epochs=c.n_epochs,
+            gamma=c.gamma,
+            gae_lambda=c.gae_lambda,
+            clip_range=c.clip_range,
+            ent_coef=c.ent_coef,
+        )
+
+    def _policy_kwargs(self) -> dict[str, Any]:
+        layers = [self.config.hidden_units] * self.config.num_layers
+        return dict(net_arch=dict(pi=layers, vf=list(layers)), activation_fn=ACTIVATIONS[self.config.activation])
+
+    def _learn(self, ctx: RunContext) -> None:
+        # set_random_seed, not PPO(seed=...): the latter also seeds the vec env's spaces
+        # and resets it in SB3's own way; the vec env seeds its copies itself.
+        set_random_seed(self.seed)
+        venv = SharedPolicyVecEnv(self.make_env, n_envs=getattr(ctx, "n_envs", 4), seed=self.seed)
+        if self._episode_counts is not None and len(self._episode_counts) == venv.n_copies:
+            venv.episode_counts = list(self._episode_counts)  # resume: no episode seed twice
+        hyper = self._hyperparameters(venv.num_envs)
+        tensorboard_log = os.path.join(ctx.run_dir, "tensorboard")
+        if self._checkpoint is not None:
+            # PPO.load with the env, not set_env: the number of sub-envs (so n_steps) may
+            # differ from the saved run's; the current config's hyperparameters win.
+            self.model = PPO.load(self._checkpoint, env=venv, device=self.config.device,
+                                  tensorboard_log=tensorboard_log, **hyper)
+            self.model.num_timesteps = self.steps_done
+            self._checkpoint = None
+        elif self.model is not None:  # learn() again on the same object
+            self.model.set_env(venv)
+        else:
+            self.model = PPO("MlpPolicy", venv, policy_kwargs=self._policy_kwargs(),
+                             tensorboard_log=tensorboard_log, device=self.config.device, verbose=0, **hyper)
+        if self.venv is not None:
+            self.venv.close()
+        self.venv = venv
+        callback = _RunCallback(self, ctx)
+        remaining = ctx.total_steps - self.steps_done
+        if remaining > 0:
+            # reset_num_timesteps=False: the budget counts from steps_done on resume.
+            self.model.learn(total_timesteps=remaining, callback=callback,
+                             reset_num_timesteps=False, tb_log_name="ppo", progress_bar=False)
+        self.steps_done = self.model.num_timesteps
+        if callback.stopped:
+            ctx.log(f"ppo: stopped at {self.steps_done} agent-steps; saving a checkpoint")
+            self.save(os.path.join(ctx.run_dir, "checkpoints", "latest"))
+
+    # -- acting ------------------------------------------------------------------------
+
+    def act(self, env: Task, observations: dict[str, np.ndarray]) -> dict[str, Any]:
+        if self.model is None:
+            if self._checkpoint is None:
+                raise RuntimeError("ppo: act() before learn() or load()")
+            self.model = PPO.load(self._checkpoint, device=self.config.device)
+        agents = list(observations)
+        if not agents:
+            return {}
+        stacked = np.stack([np.asarray(observations[a], dtype=np.float32) for a in agents])
+        actions, _ = self.model.predict(stacked, deterministic=True)
+        if isinstance(self.model.action_space, spaces.Discrete):
+            return {a: int(u) for a, u in zip(agents, actions)}
+        return {a: u for a, u in zip(agents, actions)}
+
+    # -- checkpoints -------------------------------------------------------------------
+
+    def _save_model(self, path: str) -> str:
+        os.makedirs(path, exist_ok=True)
+        target = os.path.join(path, "model.zip")
+        tmp = os.path.join(path, "model.tmp.zip")  # a Ctrl-C mid-write keeps the old model
+        self.model.save(tmp)
+        os.replace(tmp, target)
+        return target
+
+    def save(self, path: str) -> None:
+        if self.model is None:
+            raise RuntimeError("ppo: nothing to save before learn() or load()")
+        self._save_model(path)
+        counts = self.venv.episode_counts if self.venv is not None else self._episode_counts
+        state = {"algorithm": self.name, "steps_done": int(self.steps_done), "episode_counts": counts}
+        tmp = os.path.join(path, "state.tmp.json")
+        with open(tmp, "w") as f:
+            json.dump(state, f)
+        os.replace(tmp, os.path.join(path, "state.json"))
+
+    def load(self, path: str) -> None:
+        with open(os.path.join(path, "state.json")) as f:
+            state = json.load(f)
+        self.steps_done = int(state["steps_done"])
+        self._episode_counts = state.get("episode_counts")
+        self._checkpoint = os.path.join(path, "model.zip")
+        if not os.path.exists(self._checkpoint):
+            raise FileNotFoundError(f"ppo checkpoint {path!r} has state.json but no model.zip")
+        self.model = None  # read lazily: learn() needs the env to size the rollout buffer
+
+
+@hookimpl
+def harness_register(registry) -> None:
+    registry.add_algorithm(PPOAlgorithm)

@@ -1,0 +1,526 @@
+"""Key-to-door collective transport (thesis chapter 5; SPEC task 3).
+
+A swarm must open a door by crowding a button, then push heavy food through the
+door into the goal area. The world is built through the physics-backend
+interface only; no engine is imported here.
+
+=================  ==========================================================
+Agents             ``robot_0`` … ``robot_{n-1}`` (default 9), one shared policy
+Action space       Discrete(7): 0 forward, 1 backward, 2 left, 3 right,
+                   4 turn clockwise, 5 turn counter-clockwise, 6 stay
+Observation space  Box(-1, 1, (4 + 12·(1 + 4),)) float32, default 64 values:
+                   velocity in the robot's frame (forward, lateral) / max speed;
+                   compass (sin, cos of heading); per distance sensor the
+                   distance / range (1 = nothing within 4 m) and, with
+                   ``ray_tags`` (default), a one-hot of what it hit
+                   (wall, door, robot, food). 12 sensors 30° apart, range 4 m.
+Rewards            ``sparse``: R_sparse = 2.5 to every robot on the step the
+                   door opens and on each step a food item reaches the goal.
+                   ``opendoor``: R_opendoor = 1 per step a robot is on the button.
+                   ``transport``: R_transport = v_F · d_FtoG per touched moving food.
+                   ``dense``: R_opendoor + R_transport.
+Variants           ``full`` — open the door, then deliver all food;
+                   ``door_opening`` — the episode ends when the door opens;
+                   ``transport`` — the door starts open; deliver all food.
+Episode end        success (see variant) → terminated; ``max_steps`` (4000) → truncated
+Success            full/transport: all food in the goal; door_opening: door open
+=================  ==========================================================
+
+Scene (metres; the thesis gives no dimensions, its top-view figures put the
+button near (550, 150) and the goal near (850, 300), read here as centimetres):
+a 10 × 5 room; an inner wall at x = 7 with a 1.5 m door centred at y = 3
+separates the goal area (x ≥ 7.5, 1.5 ≤ y ≤ 4.5) from the main room. The nest
+(radius 1 m) is at (1.2, 2.5); the button (radius 0.5 m, room for about seven
+robots) at (5.5, 1.5), or at a random place in the room with ``button=random``.
+Robots: diameter 0.3 m, holonomic, 1 m/s, 2 rad/s. One env step is 0.1 s
+(ML-Agents' decision period of 5 physics steps of 0.02 s).
+
+Thresholds are physical, not scripted: the door opens while more than four
+robots (``button_robots_needed`` = 5) stand on the button; a food item's floor
+friction is (``food_robots_needed`` − 0.5) × a robot's traction, so one robot
+cannot move it and four pushing together can. By default the door stays open
+once opened (``door_latch``), as in the thesis's procedure where robots leave
+the button to push food; with ``door_latch=false`` it closes again when the
+button has too few robots and the doorway is clear.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+
+from harness.api import Metric, Task
+from harness.config import build, option
+from harness.hookspecs import hookimpl
+from harness.physics import (HIT_BARRIER, HIT_BODY, HIT_ROBOT, HIT_WALL, BodySpec, RobotSpec,
+                             ray_origins)
+
+FORWARD, BACKWARD, LEFT, RIGHT, TURN_CW, TURN_CCW, STAY = range(7)
+# (forward, lateral, turn) unit commands of the seven actions
+_ACTION_TABLE = np.array([
+    [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, -1], [0, 0, 1], [0, 0, 0]], dtype=float)
+# hit class -> one-hot column (none maps to no column)
+_TAG_OF_HIT = {HIT_WALL: 0, HIT_BARRIER: 1, HIT_ROBOT: 2, HIT_BODY: 3}
+N_TAGS = 4
+
+ROOM = (0.0, 0.0, 10.0, 5.0)
+INNER_WALL_X = 7.0
+DOOR_Y, DOOR_WIDTH = 3.0, 1.5
+GOAL_CENTER, GOAL_HALF = (8.75, 3.0), (1.25, 1.5)
+NEST_CENTER, NEST_RADIUS = (1.2, 2.5), 1.0
+BUTTON_FIXED, BUTTON_RADIUS = (5.5, 1.5), 0.5
+WALL_T = 0.1
+
+
+@dataclass
+class KeyToDoorConfig:
+    """Options of ``key_to_door`` (``--set task.KEY=VALUE``)."""
+
+    reward: str = option("sparse", "Reward mode: sparse (R_sparse), dense (R_opendoor + R_transport), "
+                         "opendoor or transport.", choices=("sparse", "dense", "opendoor", "transport"))
+    n_robots: int = option(9, "Robots in the swarm (thesis: 9; scalability 4, 6, 9, 18, 36).")
+    n_food: int = option(3, "Food items (thesis: 3; flexibility 2, 3, 4, 6, 8).")
+    food_shape: str = option("disc", "Food shape: disc (cylinder), box (cube), triangle (prism), pentagram.",
+                             choices=("disc", "box", "triangle", "pentagram"))
+    food_size: float = option(0.8, "Food width across, m.")
+    food_mass: float = option(5.0, "Food mass, kg.")
+    food_robots_needed: int = option(4, "Robots needed to move a food item (thesis: more than three).")
+    button: str = option("fixed", "Button position: fixed at (5.5, 1.5) or random in the room.",
+                         choices=("fixed", "random"))
+    button_robots_needed: int = option(5, "Robots on the button that open the door (thesis: more than four).")
+    door_latch: bool = option(True, "The door stays open once opened.")
+    max_steps: int = option(4000, "Episode step limit (thesis: 4000).")
+    robot_radius: float = option(0.15, "Robot radius, m (thesis: 0.3 m diameter).")
+    robot_mass: float = option(1.0, "Robot mass, kg.")
+    robot_force: float = option(10.0, "Robot traction, N.")
+    max_speed: float = option(1.0, "Robot top speed, m/s.")
+    max_turn_rate: float = option(2.0, "Robot top turn rate, rad/s.")
+    n_sensors: int = option(12, "Distance sensors (thesis: 12, 30° apart).")
+    sensor_range: float = option(4.0, "Distance-sensor range, m (thesis: 4).")
+    ray_tags: bool = option(True, "Each sensor also reports what it hit (wall, door, robot, food).")
+    dt: float = option(0.1, "Seconds per env step.")
+
+
+class KeyToDoor(Task):
+    name = "key_to_door"
+    description = "Open a door by crowding a button, then push heavy food to the goal (thesis ch. 5)"
+    variants = {
+        "full": "open the door, then push all food into the goal area",
+        "door_opening": "sub-task: the episode ends when the door opens",
+        "transport": "sub-task: the door starts open; push all food into the goal area",
+    }
+    action_kind = "discrete"
+    competitive = False
+    ranking = (Metric("success", True, "success rate"), Metric("length", False, "episode length"))
+    Config = KeyToDoorConfig
+    metadata = {"name": "key_to_door_v0", "render_modes": ["rgb_array"], "render_fps": 10,
+                "is_parallelizable": True}
+
+    def __init__(self, backend="pymunk", variant: str = "full", config=None, backend_config=None,
+                 render_mode: str | None = None):
+        from harness.api import resolve_backend
+
+        if variant not in self.variants:
+            raise ValueError(f"unknown variant {variant!r} of task {self.name!r}; "
+                             f"valid variants: {', '.join(self.variants)}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
+        self.cfg = config if isinstance(config, KeyToDoorConfig) else build(KeyToDoorConfig, config, "task")
+        c = self.cfg
+        if c.n_robots < 1 or c.n_food < 1 or c.n_sensors < 1:
+            raise ValueError("task.n_robots, task.n_food and task.n_sensors must be at least 1")
+        self.backend_cls = resolve_backend(backend)
+        self.backend_config = backend_config
+        self.variant = variant
+        self.render_mode = render_mode
+        self.possible_agents = [f"robot_{i}" for i in range(c.n_robots)]
+        self.agents = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        n_obs = 4 + c.n_sensors * (1 + (N_TAGS if c.ray_tags else 0))
+        self._obs_space = spaces.Box(-1.0, 1.0, (n_obs,), np.float32)
+        self._act_space = spaces.Discrete(7)
+        self.robot_spec = RobotSpec(radius=c.robot_radius, mass=c.robot_mass, max_speed=c.max_speed,
+                                    max_turn_rate=c.max_turn_rate, max_force=c.robot_force,
+                                    drive="holonomic", height=2 * c.robot_radius)
+        self.food_spec = BodySpec(shape=c.food_shape, size=c.food_size, mass=c.food_mass,
+                                  ground_friction=(c.food_robots_needed - 0.5) * c.robot_force,
+                                  contact_friction=1.0, height=0.3)
+        self._rng = np.random.default_rng()
+        self.world = None
+
+    # ---- spaces -----------------------------------------------------------
+    @functools.lru_cache(maxsize=None)
+    def observation_space(self, agent):
+        return self._obs_space
+
+    @functools.lru_cache(maxsize=None)
+    def action_space(self, agent):
+        return self._act_space
+
+    # ---- scene --------------------------------------------------------------
+    def _place_food(self, button):
+        c, rng = self.cfg, self._rng
+        half = c.food_size / 2
+        placed = []
+        for _ in range(c.n_food):
+            for _attempt in range(1000):
+                p = np.array([rng.uniform(2.6 + half, INNER_WALL_X - 0.5 - half),
+                              rng.uniform(0.5 + half, ROOM[3] - 0.5 - half)])
+                if np.linalg.norm(p - button) < BUTTON_RADIUS + half + 0.3:
+                    continue
+                if np.linalg.norm(p - NEST_CENTER) < NEST_RADIUS + half + 0.2:
+                    continue
+                if all(np.linalg.norm(p - q) > c.food_size + 0.3 for q in placed):
+                    placed.append(p)
+                    break
+            else:
+                raise ValueError(f"cannot place {c.n_food} food items of size {c.food_size} m "
+                                 f"in the room; lower task.n_food or task.food_size")
+        return placed
+
+    def _nest_positions(self, n):
+        """n robot positions in and around the nest, at least a diameter apart."""
+        r = self.cfg.robot_radius
+        spacing = 2 * r + 0.08
+        pts = []
+        ring = 0
+        while len(pts) < n:
+            if ring == 0:
+                pts.append(np.zeros(2))
+            else:
+                k = int(2 * math.pi * ring * spacing // spacing)
+                a0 = self._rng.uniform(0, 2 * math.pi)
+                for j in range(k):
+                    a = a0 + 2 * math.pi * j / k
+                    pts.append(ring * spacing * np.array([math.cos(a), math.sin(a)]))
+            ring += 1
+        pts = np.array(pts[:n]) + NEST_CENTER
+        self._rng.shuffle(pts)
+        if np.any(pts[:, 0] < 0.2 + r):
+            raise ValueError(f"{n} robots do not fit the nest area; lower task.n_robots")
+        return pts
+
+    def _build_world(self):
+        c = self.cfg
+        w = self.backend_cls(ROOM, c.dt, self.backend_config)
+        x0, y0, x1, y1 = ROOM
+        t = WALL_T
+        # Outer walls sit just outside the room so its inside is exactly ROOM.
+        w.add_wall((x0 - t / 2, y0 - t), (x0 - t / 2, y1 + t), t)
+        w.add_wall((x1 + t / 2, y0 - t), (x1 + t / 2, y1 + t), t)
+        w.add_wall((x0 - t, y0 - t / 2), (x1 + t, y0 - t / 2), t)
+        w.add_wall((x0 - t, y1 + t / 2), (x1 + t, y1 + t / 2), t)
+        lo, hi = DOOR_Y - DOOR_WIDTH / 2, DOOR_Y + DOOR_WIDTH / 2
+        w.add_wall((INNER_WALL_X, y0), (INNER_WALL_X, lo), t)
+        w.add_wall((INNER_WALL_X, hi), (INNER_WALL_X, y1), t)
+        self.door = w.add_barrier((INNER_WALL_X, lo), (INNER_WALL_X, hi), t)
+        if c.button == "fixed":
+            button = np.array(BUTTON_FIXED)
+        else:
+            while True:
+                button = np.array([self._rng.uniform(2.6, INNER_WALL_X - 0.8),
+                                   self._rng.uniform(0.7, y1 - 0.7)])
+                if np.linalg.norm(button - NEST_CENTER) > NEST_RADIUS + BUTTON_RADIUS + 0.3:
+                    break
+        w.add_zone("nest", NEST_CENTER, radius=NEST_RADIUS)
+        w.add_zone("button", button, radius=BUTTON_RADIUS)
+        w.add_zone("goal", GOAL_CENTER, half_extents=GOAL_HALF)
+        w.add_robots(self.robot_spec, self._nest_positions(c.n_robots),
+                     self._rng.uniform(-math.pi, math.pi, c.n_robots))
+        for p in self._place_food(button):
+            w.add_body(self.food_spec, p, float(self._rng.uniform(-math.pi, math.pi)))
+        if self.variant == "transport":
+            w.set_barrier(self.door, False)
+        return w
+
+    # ---- PettingZoo API -------------------------------------------------------
+    def reset(self, seed=None, options=None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.world = self._build_world()
+        self.agents = list(self.possible_agents)
+        self.steps = 0
+        self.door_open = self.variant == "transport"
+        self.door_open_step = 0 if self.door_open else -1
+        self.delivered = np.zeros(self.cfg.n_food, bool)
+        self.returns = np.zeros(self.cfg.n_robots)
+        self._touching = np.zeros((self.cfg.n_robots, self.cfg.n_food), bool)
+        self._aligned = np.zeros(self.cfg.n_food, bool)   # heuristic's memory
+        self._stuck = np.zeros(self.cfg.n_robots, int)
+        self._escape = np.zeros(self.cfg.n_robots, int)
+        obs = self._observe()
+        return obs, {a: {} for a in self.agents}
+
+    def _observe(self):
+        c, w = self.cfg, self.world
+        pos, head, vel = w.robot_states()
+        o, ang, owner = ray_origins(pos, head, c.n_sensors, 2 * math.pi / c.n_sensors, c.robot_radius)
+        dist, cls, _ = w.ray_cast(o, ang, c.sensor_range, exclude_robot=owner, robot_positions=pos)
+        n, k = c.n_robots, c.n_sensors
+        cos, sin = np.cos(head), np.sin(head)
+        obs = np.empty((n, self._obs_space.shape[0]), np.float32)
+        obs[:, 0] = (cos * vel[:, 0] + sin * vel[:, 1]) / c.max_speed
+        obs[:, 1] = (-sin * vel[:, 0] + cos * vel[:, 1]) / c.max_speed
+        obs[:, 2] = sin
+        obs[:, 3] = cos
+        obs[:, 4:4 + k] = (dist / c.sensor_range).reshape(n, k)
+        if c.ray_tags:
+            obs[:, 4 + k:] = _TAG_ONEHOT[cls].reshape(n, k * N_TAGS)
+        np.clip(obs[:, :2], -1.0, 1.0, out=obs[:, :2])
+        return {a: obs[i] for i, a in enumerate(self.agents)}
+
+    def step(self, actions):
+        c, w = self.cfg, self.world
+        idx = np.fromiter((actions.get(a, STAY) for a in self.possible_agents), int, c.n_robots)
+        cmd = _ACTION_TABLE[idx]
+        w.set_robot_commands(cmd[:, 0] * c.max_speed, cmd[:, 1] * c.max_speed, cmd[:, 2] * c.max_turn_rate)
+        w.step()
+        self.steps += 1
+
+        pos = w.robot_positions()
+        on_button = w.in_zone("button", pos)
+        sparse = 0.0
+        if not self.door_open and on_button.sum() >= c.button_robots_needed:
+            self.door_open, self.door_open_step = True, self.steps
+            w.set_barrier(self.door, False)
+            sparse += 2.5
+        elif (self.door_open and not c.door_latch and self.variant == "full"
+              and on_button.sum() < c.button_robots_needed and self._doorway_clear()):
+            self.door_open = False
+            w.set_barrier(self.door, True)
+        food_pos, food_vel = w.body_positions(), w.body_velocities()
+        newly = w.in_zone("goal", food_pos) & ~self.delivered
+        sparse += 2.5 * newly.sum()
+        self.delivered |= newly
+
+        touching = w.robot_body_contacts()
+        self._touching = touching
+        reward = self._reward(sparse, on_button, touching, food_pos, food_vel)
+        self.returns += reward
+
+        if self.variant == "door_opening":
+            done = self.door_open
+        else:
+            done = bool(self.delivered.all())
+        truncated = not done and self.steps >= c.max_steps
+        obs = self._observe()
+        agents = self.agents
+        rewards = {a: float(reward[i]) for i, a in enumerate(agents)}
+        terms = dict.fromkeys(agents, done)
+        truncs = dict.fromkeys(agents, truncated)
+        infos = {a: {} for a in agents}
+        if done or truncated:
+            self.agents = []
+        return obs, rewards, terms, truncs, infos
+
+    def _reward(self, sparse, on_button, touching, food_pos, food_vel):
+        mode = self.cfg.reward
+        n = self.cfg.n_robots
+        if mode == "sparse":
+            return np.full(n, sparse)
+        r = np.zeros(n)
+        if mode in ("opendoor", "dense"):
+            r += on_button
+        if mode in ("transport", "dense"):
+            to_goal = np.asarray(GOAL_CENTER) - food_pos
+            to_goal /= np.linalg.norm(to_goal, axis=1, keepdims=True) + 1e-9
+            progress = np.einsum("fk,fk->f", food_vel, to_goal)
+            moving = np.linalg.norm(food_vel, axis=1) > 1e-2
+            r += touching @ np.where(moving, progress, 0.0)
+        return r
+
+    def _doorway_clear(self):
+        w = self.world
+        half = np.array([0.3 + self.cfg.food_size / 2, DOOR_WIDTH / 2])
+        ctr = np.array([INNER_WALL_X, DOOR_Y])
+        inside = lambda p: np.all(np.abs(p - ctr) <= half, axis=-1)  # noqa: E731
+        return not (inside(w.robot_positions()).any() or inside(w.body_positions()).any())
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self.world is None:
+            return None
+        return self.world.render_top(px_per_m=40.0)
+
+    def close(self):
+        self.world = None
+
+    # ---- metrics ----------------------------------------------------------------
+    def episode_summary(self):
+        c = self.cfg
+        success = self.door_open if self.variant == "door_opening" else bool(self.delivered.all())
+        return {
+            "length": float(self.steps),
+            "success": float(success),
+            "return_mean": float(self.returns.mean()),
+            "door_open": float(self.door_open),
+            "door_open_step": float(self.door_open_step if self.door_open_step >= 0 else c.max_steps),
+            "food_delivered": float(self.delivered.sum()),
+        }
+
+    # ---- scripted heuristic -------------------------------------------------------
+    def heuristic_actions(self):
+        """A scripted swarm (privileged state): crowd the button, then push food, one item
+        at a time, through the door into the goal."""
+        c, w = self.cfg, self.world
+        pos, head = w.robot_positions(), w.robot_headings()
+        n = c.n_robots
+        if not self.door_open:
+            button = w.zones["button"].center
+            ring = 0.28 * np.stack([np.cos(2 * np.pi * np.arange(n) / max(n - 1, 1)),
+                                    np.sin(2 * np.pi * np.arange(n) / max(n - 1, 1))], axis=1)
+            ring[0] = 0.0
+            targets = button + np.where(np.arange(n)[:, None] < 7, ring, 0.0)
+            want = targets - pos
+            dist = np.linalg.norm(want, axis=1)
+            want = np.where(dist[:, None] > 0.05, want, 0.0)
+        else:
+            want = self._push_directions(pos)
+        acts = _steer(want, head)
+        # Jams: a robot that wants to move but has not for a while takes a few random
+        # moves (the classic swarm escape); the task's RNG keeps episodes reproducible.
+        moving = np.linalg.norm(w.robot_velocities(), axis=1) > 0.05
+        trying = np.linalg.norm(want, axis=1) > 1e-6
+        self._stuck = np.where(trying & ~moving, self._stuck + 1, 0)
+        self._escape = np.where(self._stuck > 8, 6, np.maximum(self._escape - 1, 0))
+        self._stuck[self._stuck > 8] = 0
+        if self._escape.any():
+            rnd = self._rng.integers(0, 4, n)
+            acts = np.where(self._escape > 0, rnd, acts)
+        return {a: int(acts[i]) for i, a in enumerate(self.agents)}
+
+    def heuristic_action(self, agent):
+        return self.heuristic_actions()[agent]
+
+    def _push_directions(self, pos):
+        """Wanted directions while transporting: the whole swarm works on the food item
+        nearest to delivery. Robots behind it push along the line to its next waypoint;
+        the others circle round it (never through it) to a place behind it."""
+        c, w = self.cfg, self.world
+        food = w.body_positions()
+        left = np.flatnonzero(~self.delivered)
+        if len(left) == 0:
+            return np.zeros_like(pos)
+        reach = c.food_size / 2 + c.robot_radius          # centre distance when touching
+        # Delivered food still in front of the door would block the next item:
+        # clear it deeper into the goal area first.
+        blocking = np.flatnonzero(self.delivered & (food[:, 0] < INNER_WALL_X + 1.4)
+                                  & (np.abs(food[:, 1] - DOOR_Y) < DOOR_WIDTH))
+        door = np.array([INNER_WALL_X + 0.5, DOOR_Y])
+        if len(blocking):
+            k = blocking[0]
+        else:
+            cost = np.linalg.norm(door - food[left], axis=1) + 0.3 * np.linalg.norm(
+                food[left] - pos.mean(axis=0), axis=1)
+            k = left[int(np.argmin(cost))]
+        f = food[k]
+        # Hysteresis: food counts as lined up with the door once close to the
+        # door's axis in front of it, until it drifts well off that axis.
+        off_axis = abs(f[1] - DOOR_Y)
+        if f[0] > LINEUP[0] - 0.3 and off_axis < 0.12:
+            self._aligned[k] = True
+        elif off_axis > 0.35 or f[0] < LINEUP[0] - 0.6:
+            self._aligned[k] = False
+        d = _push_direction(f, self._aligned[k])
+        perp = np.array([-d[1], d[0]])
+        rel = pos - f
+        dist = np.linalg.norm(rel, axis=1) + 1e-9
+        radial = rel / dist[:, None]
+        along, lat = rel @ d, rel @ perp
+        n = len(pos)
+        # Six pushers (four are needed; two spare for losses at the corners) in two
+        # lanes behind the food; the rest wait further back out of the crowd.
+        stage_c = f - d * (reach + 0.3)
+        order = np.argsort(np.linalg.norm(pos - stage_c, axis=1), kind="stable")
+        pusher = np.zeros(n, bool)
+        pusher[order[:6]] = True
+        lane = np.where(np.arange(n) % 2 == 0, -1.0, 1.0) * 0.17
+        behind = (along < -0.5 * reach) & (np.abs(lat) < reach) & pusher
+        push = d[None, :] + perp[None, :] * np.clip(3.0 * (lane - lat), -0.7, 0.7)[:, None]
+        depth = np.where(pusher, reach + 0.3, reach + 1.3)
+        stage = f - d * depth[:, None] + perp * np.where(pusher, lane, 2.5 * lane)[:, None]
+        to_stage = stage - pos
+        # Does the straight way to the staging point pass through the food?
+        seg_len = np.linalg.norm(to_stage, axis=1) + 1e-9
+        u = to_stage / seg_len[:, None]
+        proj = np.clip(np.einsum("nk,nk->n", f - pos, u), 0, seg_len)
+        closest = pos + u * proj[:, None]
+        blocked = np.linalg.norm(closest - f, axis=1) < reach + 0.08
+        # Circle round: tangent toward the back side, holding a small gap.
+        tangent = np.stack([-radial[:, 1], radial[:, 0]], axis=1)
+        tangent *= np.where(tangent @ d > 0, -1.0, 1.0)[:, None]
+        orbit = tangent + radial * np.clip(3.0 * (reach + 0.15 - dist), -1, 1)[:, None]
+        want = np.where(behind[:, None], push, np.where(blocked[:, None], orbit, to_stage))
+        waiting = ~pusher & (np.linalg.norm(to_stage, axis=1) < 0.3)
+        want[waiting] = 0.0
+        return _through_door(pos, want, f)
+
+
+LINEUP = np.array([INNER_WALL_X - 1.4, DOOR_Y])   # where food is lined up with the door
+
+
+def _push_direction(f, aligned):
+    """Unit direction to push food at f: to the line-up point in front of the door,
+    then straight through the door, then into the goal. Where robots cannot get
+    behind the food for that (it lies against a wall), push it along the wall
+    toward the door's axis, or else toward the room's middle."""
+    if f[0] > INNER_WALL_X:
+        d = np.array([ROOM[2] - 0.3, DOOR_Y]) - f
+    elif aligned:
+        d = np.array([INNER_WALL_X + 1.5, DOOR_Y]) - f
+    else:
+        for d in (LINEUP - f, np.array([0.0, DOOR_Y - f[1]]), np.array([4.0, 2.5]) - f):
+            d = d / (np.linalg.norm(d) + 1e-9)
+            back = f - d * 0.9
+            if 0.25 < back[0] < INNER_WALL_X - 0.25 and 0.25 < back[1] < ROOM[3] - 0.25:
+                break
+    return d / (np.linalg.norm(d) + 1e-9)
+
+
+def _through_door(pos, want, f):
+    """Robots on the other side of the inner wall from the food go via the door."""
+    door = np.array([INNER_WALL_X, DOOR_Y])
+    other_side = (pos[:, 0] - INNER_WALL_X) * (f[0] - INNER_WALL_X) < 0
+    far_from_door = np.abs(pos[:, 1] - DOOR_Y) > DOOR_WIDTH / 2 - 0.25
+    away = np.where(pos[:, 0] > INNER_WALL_X, 0.4, -0.4)
+    via = np.stack([INNER_WALL_X + away, np.full(len(pos), DOOR_Y)], axis=1)
+    cross = np.stack([np.where(pos[:, 0] > INNER_WALL_X, -1.0, 1.0), DOOR_Y - pos[:, 1]], axis=1)
+    detour = np.where(far_from_door[:, None], via - pos, cross)
+    del door
+    return np.where(other_side[:, None], detour, want)
+
+
+def _steer(want, head):
+    """Discrete actions that move each robot along ``want`` (world frame): translate along
+    the body axis nearest the wanted direction, or turn until one is near it."""
+    speed = np.linalg.norm(want, axis=1)
+    err = np.arctan2(want[:, 1], want[:, 0]) - head
+    quadrant = np.round(err / (np.pi / 2))
+    resid = (err - quadrant * np.pi / 2 + np.pi) % (2 * np.pi) - np.pi
+    q = quadrant.astype(int) % 4  # 0 forward, 1 left, 2 backward, 3 right
+    move = np.array([FORWARD, LEFT, BACKWARD, RIGHT])[q]
+    acts = np.where(np.abs(resid) < math.radians(22), move, np.where(resid > 0, TURN_CCW, TURN_CW))
+    return np.where(speed < 1e-6, STAY, acts)
+
+
+# hit class -> its one-hot row (HIT_NONE -> zeros)
+_TAG_ONEHOT = np.zeros((5, N_TAGS), np.float32)
+for _hit, _col in _TAG_OF_HIT.items():
+    _TAG_ONEHOT[_hit, _col] = 1.0
+
+
+def parallel_env(**kwargs):
+    return KeyToDoor(**kwargs)
+
+
+def env(**kwargs):
+    from pettingzoo.utils.conversions import parallel_to_aec
+    return parallel_to_aec(KeyToDoor(**kwargs))
+
+
+@hookimpl
+def harness_register(registry):
+    registry.add_task(KeyToDoor)

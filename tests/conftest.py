@@ -1,0 +1,35 @@
+"""Shared fixtures: the toy plugins registered explicitly, and a fresh results directory."""
+
+from __future__ import annotations
+
+import pytest
+
+import toy_task
+from harness import plugins
+
+
+@pytest.fixture
+def toy_plugins():
+    """(plugin manager, registry) holding only the toy task, backend and algorithms."""
+    return plugins.build(builtin=(), entry_points=False, extra=[("toy", toy_task)])
+
+
+@pytest.fixture
+def results(tmp_path, monkeypatch):
+    """An empty results directory; $HARNESS_RESULTS points elsewhere so tests never use ./results."""
+    monkeypatch.setenv("HARNESS_RESULTS", str(tmp_path / "env-results"))
+    return tmp_path / "results"
+
+
+@pytest.fixture
+def toy_cli(toy_plugins, results):
+    """Call the command line with the toy plugins: ``toy_cli("run", "--task", ...)`` -> exit code."""
+    from harness.cli import main
+
+    def call(*argv, results_dir=results):
+        argv = list(argv)
+        if argv and argv[0] in ("run", "leaderboard") and "--results" not in argv:
+            argv += ["--results", str(results_dir)]
+        return main(argv, plugins=toy_plugins)
+
+    return call
