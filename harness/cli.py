@@ -108,9 +108,10 @@ def _cmd_list(args, pm, registry) -> int:
             if variants:
                 lines.append(f"  {'':<{w}} variants: {variants[0]} (default), "
                              f"{', '.join(variants[1:])}".rstrip(", "))
-            lines.append(f"  {'':<{w}} backends: {', '.join(fitting_backends(registry, cls)) or '(none)'}")
-            lines.append(f"  {'':<{w}} algorithms: "
-                         f"{', '.join(fitting_algorithms(registry, cls)) or '(none)'}")
+            backends = ", ".join(fitting_backends(registry, cls)) or "(none)"
+            algorithms = ", ".join(fitting_algorithms(registry, cls)) or "(none)"
+            lines.append(f"  {'':<{w}} backends: {backends}")
+            lines.append(f"  {'':<{w}} algorithms: {algorithms}")
         blocks.append(lines)
     if what in (None, "algos"):
         lines = ["algorithms:"]

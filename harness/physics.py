@@ -226,6 +226,10 @@ class World(abc.ABC):
         """(n_bodies, 2)."""
 
     @abc.abstractmethod
+    def set_robot_poses(self, positions, headings=None) -> None:
+        """Place robots at once (resets, tests, conformance checks); their velocities become zero."""
+
+    @abc.abstractmethod
     def robot_body_contacts(self) -> np.ndarray:
         """(n_robots, n_bodies) bool: touching at the end of the last step, as the engine reports it."""
 

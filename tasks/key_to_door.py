@@ -86,7 +86,7 @@ class KeyToDoorConfig:
     n_food: int = option(3, "Food items (thesis: 3; flexibility 2, 3, 4, 6, 8).")
     food_shape: str = option("disc", "Food shape: disc (cylinder), box (cube), triangle (prism), pentagram.",
                              choices=("disc", "box", "triangle", "pentagram"))
-    food_size: float = option(0.8, "Food width across, m.")
+    food_size: float = option(0.6, "Food width across, m (thesis: not given; twice a robot).")
     food_mass: float = option(5.0, "Food mass, kg.")
     food_robots_needed: int = option(4, "Robots needed to move a food item (thesis: more than three).")
     button: str = option("fixed", "Button position: fixed at (5.5, 1.5) or random in the room.",
@@ -183,25 +183,26 @@ class KeyToDoor(Task):
         return placed
 
     def _nest_positions(self, n):
-        """n robot positions in and around the nest, at least a diameter apart."""
+        """n robot positions: the points of a randomly shifted hexagonal lattice nearest the
+        nest's centre (large swarms spill out of the nest into the room's left end)."""
         r = self.cfg.robot_radius
         spacing = 2 * r + 0.08
-        pts = []
-        ring = 0
-        while len(pts) < n:
-            if ring == 0:
-                pts.append(np.zeros(2))
-            else:
-                k = int(2 * math.pi * ring * spacing // spacing)
-                a0 = self._rng.uniform(0, 2 * math.pi)
-                for j in range(k):
-                    a = a0 + 2 * math.pi * j / k
-                    pts.append(ring * spacing * np.array([math.cos(a), math.sin(a)]))
-            ring += 1
-        pts = np.array(pts[:n]) + NEST_CENTER
+        shift = self._rng.uniform(0, spacing, 2)
+        xs = np.arange(-1, int(ROOM[2] / spacing) + 1) * spacing
+        ys = np.arange(-1, int(ROOM[3] / (spacing * 0.866)) + 1) * spacing * 0.866
+        gx, gy = np.meshgrid(xs, ys)
+        gx = gx + (np.arange(len(ys))[:, None] % 2) * spacing / 2
+        pts = np.stack([gx.ravel(), gy.ravel()], axis=1) + shift
+        margin = r + 0.05
+        ok = ((pts[:, 0] > margin) & (pts[:, 0] < 2.6) & (pts[:, 1] > margin)
+              & (pts[:, 1] < ROOM[3] - margin))
+        pts = pts[ok]
+        if len(pts) < n:
+            raise ValueError(f"{n} robots do not fit the nest end of the room (at most {len(pts)}); "
+                             f"lower task.n_robots")
+        order = np.argsort(np.linalg.norm(pts - NEST_CENTER, axis=1), kind="stable")
+        pts = pts[order[:n]]
         self._rng.shuffle(pts)
-        if np.any(pts[:, 0] < 0.2 + r):
-            raise ValueError(f"{n} robots do not fit the nest area; lower task.n_robots")
         return pts
 
     def _build_world(self):
@@ -251,6 +252,8 @@ class KeyToDoor(Task):
         self._touching = np.zeros((self.cfg.n_robots, self.cfg.n_food), bool)
         self._aligned = np.zeros(self.cfg.n_food, bool)   # heuristic's memory
         self._stuck = np.zeros(self.cfg.n_robots, int)
+        self._banned = np.zeros(self.cfg.n_food, int)
+        self._focus, self._focus_best, self._focus_since = -1, -np.inf, 0
         self._escape = np.zeros(self.cfg.n_robots, int)
         obs = self._observe()
         return obs, {a: {} for a in self.agents}
@@ -415,7 +418,16 @@ class KeyToDoor(Task):
         else:
             cost = np.linalg.norm(door - food[left], axis=1) + 0.3 * np.linalg.norm(
                 food[left] - pos.mean(axis=0), axis=1)
+            cost = cost + 100.0 * (self._banned[left] > self.steps)
             k = left[int(np.argmin(cost))]
+        # A focus item that makes no progress for a while (jammed against a wall or
+        # another item) is set aside for a while and the swarm tries another.
+        progress = -np.linalg.norm(door - food[k]) if food[k][0] < INNER_WALL_X else food[k][0]
+        if k != self._focus or progress > self._focus_best + 0.1:
+            self._focus, self._focus_best, self._focus_since = k, progress, self.steps
+        elif self.steps - self._focus_since > 250:
+            self._banned[k] = self.steps + 400
+            self._focus = -1
         f = food[k]
         # Hysteresis: food counts as lined up with the door once close to the
         # door's axis in front of it, until it drifts well off that axis.
@@ -425,6 +437,19 @@ class KeyToDoor(Task):
         elif off_axis > 0.35 or f[0] < LINEUP[0] - 0.6:
             self._aligned[k] = False
         d = _push_direction(f, self._aligned[k])
+        # Steer round other food in the way: turn the push away from the nearest
+        # item ahead within reach.
+        others = np.delete(food, k, axis=0)
+        if len(others):
+            rel_o = others - f
+            ahead = rel_o @ d
+            side = rel_o @ np.array([-d[1], d[0]])
+            in_way = (ahead > 0) & (ahead < 1.6 * c.food_size) & (np.abs(side) < 1.1 * c.food_size)
+            if in_way.any():
+                j = np.flatnonzero(in_way)[np.argmin(ahead[in_way])]
+                turn = -np.sign(side[j]) if side[j] != 0 else 1.0
+                a = math.radians(45) * turn
+                d = np.array([math.cos(a) * d[0] - math.sin(a) * d[1], math.sin(a) * d[0] + math.cos(a) * d[1]])
         perp = np.array([-d[1], d[0]])
         rel = pos - f
         dist = np.linalg.norm(rel, axis=1) + 1e-9

@@ -242,8 +242,7 @@ class PymunkWorld(World):
     def body_velocities(self):
         return self._state("body_vel", self._bodies)
 
-    def teleport_robots(self, positions, headings=None):
-        """Place robots (tests and conformance checks); velocities are zeroed."""
+    def set_robot_poses(self, positions, headings=None):
         for i, body in enumerate(self._robots):
             body.position = tuple(map(float, positions[i]))
             body.velocity = (0.0, 0.0)

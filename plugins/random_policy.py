@@ -1,0 +1,44 @@
+"""Algorithm ``random``: uniform random actions, the floor of every leaderboard."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from harness.api import Algorithm
+from harness.hookspecs import hookimpl
+
+
+@dataclass
+class RandomConfig:
+    """``random`` has no options."""
+
+
+class RandomPolicy(Algorithm):
+    name = "random"
+    description = "uniform random actions (the floor of every leaderboard)"
+    Config = RandomConfig
+    action_kinds = ("discrete", "continuous")
+    competitive_ok = True
+    trains = False
+
+    def __init__(self, config, make_env, seed):
+        super().__init__(config, make_env, seed)
+        self._rng = np.random.default_rng(seed)
+
+    def act(self, env, observations):
+        # Draw from our own generator (not space.sample()) so evaluations are reproducible.
+        out = {}
+        for agent in observations:
+            space = env.action_space(agent)
+            if hasattr(space, "n"):
+                out[agent] = int(self._rng.integers(space.n))
+            else:
+                out[agent] = self._rng.uniform(space.low, space.high).astype(space.dtype)
+        return out
+
+
+@hookimpl
+def harness_register(registry):
+    registry.add_algorithm(RandomPolicy)

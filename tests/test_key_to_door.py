@@ -1,0 +1,166 @@
+"""key_to_door on every registered backend: PettingZoo API, determinism, rules, rewards."""
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+
+from harness import plugins
+from harness.config import ConfigError
+from tasks.key_to_door import BUTTON_FIXED, STAY, KeyToDoor
+
+_, REGISTRY = plugins.build(entry_points=False)
+BACKENDS = sorted(REGISTRY.backends)
+
+
+def make(backend, variant="full", **cfg):
+    return KeyToDoor(backend=REGISTRY.backends[backend], variant=variant, config=cfg)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("variant", list(KeyToDoor.variants))
+def test_parallel_api(backend, variant):
+    parallel_api_test(make(backend, variant), num_cycles=300)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_same_seed_same_actions_identical_for_1000_steps(backend):
+    a, b = make(backend, reward="dense"), make(backend, reward="dense")
+    oa, _ = a.reset(seed=7)
+    ob, _ = b.reset(seed=7)
+    rng = np.random.default_rng(0)
+    for t in range(1000):
+        for k in oa:
+            np.testing.assert_array_equal(oa[k], ob[k])
+        acts = {agent: int(rng.integers(7)) for agent in a.agents}
+        oa, ra, ta, tra, _ = a.step(acts)
+        ob, rb, tb, trb, _ = b.step(acts)
+        assert ra == rb and ta == tb and tra == trb
+    c = make(backend)
+    oc, _ = c.reset(seed=8)
+    assert not all(np.array_equal(oc[k], a.reset(seed=7)[0][k]) for k in oc)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_observations_in_space_and_normalised(backend):
+    env = make(backend)
+    obs, _ = env.reset(seed=0)
+    space = env.observation_space("robot_0")
+    assert space.shape == (64,)
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        obs, *_ = env.step({a: int(rng.integers(7)) for a in env.agents})
+        for o in obs.values():
+            assert space.contains(o)
+    dist = np.stack(list(obs.values()))[:, 4:16]
+    assert (dist < 1).any() and (dist <= 1).all()
+    plain = make(backend, ray_tags=False)
+    assert plain.observation_space("robot_0").shape == (16,)
+
+
+def _place_on_button(env, k):
+    """Put k robots on the button, the rest in the nest; return the first step's results."""
+    w = env.world
+    pos = w.robot_positions().copy()
+    ring = 0.3 * np.stack([np.cos(np.arange(k) * 2 * np.pi / max(k - 1, 1)),
+                           np.sin(np.arange(k) * 2 * np.pi / max(k - 1, 1))], axis=1)
+    ring[0] = 0
+    pos[:k] = np.asarray(BUTTON_FIXED) + ring
+    w.set_robot_poses(pos)
+    return env.step({a: STAY for a in env.agents})
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_four_on_button_do_not_open_the_door_five_do(backend):
+    env = make(backend, reward="opendoor")
+    env.reset(seed=0)
+    _, rewards, *_ = _place_on_button(env, 4)
+    assert not env.door_open and env.world.barrier_present(env.door)
+    assert sum(rewards.values()) == 4           # R_opendoor: one per robot on the button
+    env = make(backend, reward="sparse")
+    env.reset(seed=0)
+    _, rewards, terms, *_ = _place_on_button(env, 5)
+    assert env.door_open and not env.world.barrier_present(env.door)
+    assert set(rewards.values()) == {2.5}       # R_sparse to every robot when the door opens
+    assert not any(terms.values())              # the full task goes on
+    assert env.episode_summary()["door_open_step"] == 1
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_door_opening_variant_ends_when_door_opens(backend):
+    env = make(backend, "door_opening")
+    env.reset(seed=0)
+    _, _, terms, truncs, _ = _place_on_button(env, 5)
+    assert all(terms.values()) and not any(truncs.values()) and env.agents == []
+    assert env.episode_summary()["success"] == 1.0
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_transport_variant_starts_open_and_truncates(backend):
+    env = make(backend, "transport", max_steps=20)
+    env.reset(seed=0)
+    assert env.door_open and not env.world.barrier_present(env.door)
+    for _ in range(20):
+        _, _, terms, truncs, _ = env.step({a: STAY for a in env.agents})
+    assert all(truncs.values()) and not any(terms.values())
+    assert env.episode_summary()["length"] == 20
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_transport_reward_rewards_pushing_toward_goal(backend):
+    env = make(backend, "transport", reward="transport", n_food=1)
+    env.reset(seed=0)
+    w = env.world
+    f = w.body_positions()[0]
+    goal = np.array([8.75, 3.0])
+    d = (goal - f) / np.linalg.norm(goal - f)
+    perp = np.array([-d[1], d[0]])
+    pos = w.robot_positions().copy()
+    for j in range(4):
+        pos[j] = f - d * (0.3 + 0.16 + 0.31 * (j // 2)) + perp * (0.16 if j % 2 else -0.16)
+    heading = np.arctan2(d[1], d[0])
+    w.set_robot_poses(pos, np.full(len(pos), heading))
+    total = 0.0
+    from tasks.key_to_door import FORWARD
+    for _ in range(15):
+        acts = {a: (FORWARD if i < 4 else STAY) for i, a in enumerate(env.agents)}
+        _, rewards, *_ = env.step(acts)
+        total += sum(rewards.values())
+    assert total > 0.5
+    assert all(r == 0 for a, r in rewards.items() if int(a.split("_")[1]) >= 4)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_heuristic_completes_full_task(backend):
+    env = make(backend)
+    env.reset(seed=3)
+    while env.agents:
+        env.step(env.heuristic_actions())
+    s = env.episode_summary()
+    assert s["door_open"] == 1.0 and s["success"] == 1.0 and s["length"] < 4000
+
+
+def test_render_top_view():
+    env = KeyToDoor(backend=REGISTRY.backends[BACKENDS[0]], render_mode="rgb_array")
+    env.reset(seed=0)
+    img = env.render()
+    assert img.dtype == np.uint8 and img.shape == (200, 400, 3)
+    # the button (red) is drawn where it is: (5.5, 1.5) m -> column 220, row 140
+    assert tuple(img[140, 220]) == (230, 80, 80)
+
+
+def test_bad_options_are_clear():
+    with pytest.raises(ValueError, match="valid variants: full, door_opening, transport"):
+        KeyToDoor(variant="nope")
+    with pytest.raises(ConfigError, match="task.reward"):
+        KeyToDoor(config={"reward": "shiny"})
+    with pytest.raises(ConfigError, match="n_robotz"):
+        KeyToDoor(config={"n_robotz": 3})
+
+
+@pytest.mark.parametrize("n_robots,n_food,shape", [(4, 2, "box"), (18, 4, "triangle"), (36, 6, "pentagram")])
+def test_scalability_and_flexibility_settings(n_robots, n_food, shape):
+    env = KeyToDoor(backend=REGISTRY.backends[BACKENDS[0]],
+                    config={"n_robots": n_robots, "n_food": n_food, "food_shape": shape, "button": "random"})
+    obs, _ = env.reset(seed=1)
+    assert len(obs) == n_robots and len(env.world.body_specs) == n_food
+    env.step({a: 0 for a in env.agents})
