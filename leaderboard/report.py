@@ -94,7 +94,12 @@ def leaderboard_rows(store: Store, task: str, ranking: tuple[Metric, ...], *,
 
 
 def _number(value: float | None) -> str:
-    return "-" if value is None else f"{value:.3g}"
+    """Three significant figures, but whole numbers up to 10^6 in full (episode lengths)."""
+    if value is None:
+        return "-"
+    if abs(value) >= 100 and abs(value) < 1e6:
+        return f"{value:.0f}"
+    return f"{value:.3g}"
 
 
 def _metric_cell(row: dict, key: str) -> str:

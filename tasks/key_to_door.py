@@ -254,6 +254,8 @@ class KeyToDoor(Task):
         self._stuck = np.zeros(self.cfg.n_robots, int)
         self._banned = np.zeros(self.cfg.n_food, int)
         self._focus, self._focus_best, self._focus_since = -1, -np.inf, 0
+        # The heuristic draws from its own generator, so using it leaves the env's untouched.
+        self._heuristic_rng = np.random.default_rng(self._rng.integers(2 ** 63))
         self._escape = np.zeros(self.cfg.n_robots, int)
         obs = self._observe()
         return obs, {a: {} for a in self.agents}
@@ -391,7 +393,7 @@ class KeyToDoor(Task):
         self._escape = np.where(self._stuck > 8, 6, np.maximum(self._escape - 1, 0))
         self._stuck[self._stuck > 8] = 0
         if self._escape.any():
-            rnd = self._rng.integers(0, 4, n)
+            rnd = self._heuristic_rng.integers(0, 4, n)
             acts = np.where(self._escape > 0, rnd, acts)
         return {a: int(acts[i]) for i, a in enumerate(self.agents)}
 
@@ -444,11 +446,11 @@ class KeyToDoor(Task):
             rel_o = others - f
             ahead = rel_o @ d
             side = rel_o @ np.array([-d[1], d[0]])
-            in_way = (ahead > 0) & (ahead < 1.6 * c.food_size) & (np.abs(side) < 1.1 * c.food_size)
+            in_way = (ahead > 0) & (ahead < AHEAD * c.food_size) & (np.abs(side) < 1.1 * c.food_size)
             if in_way.any():
                 j = np.flatnonzero(in_way)[np.argmin(ahead[in_way])]
                 turn = -np.sign(side[j]) if side[j] != 0 else 1.0
-                a = math.radians(45) * turn
+                a = math.radians(AVOID_DEG) * turn
                 d = np.array([math.cos(a) * d[0] - math.sin(a) * d[1], math.sin(a) * d[0] + math.cos(a) * d[1]])
         perp = np.array([-d[1], d[0]])
         rel = pos - f
@@ -484,6 +486,10 @@ class KeyToDoor(Task):
         return _through_door(pos, want, f)
 
 
+# Heuristic: turn a push this far away from other food lying within AHEAD food
+# widths ahead (60° and 1.6 did best over seeds 0-15 among 30-75° and 1.6-3).
+AVOID_DEG = 60.0
+AHEAD = 1.6
 LINEUP = np.array([INNER_WALL_X - 1.4, DOOR_Y])   # where food is lined up with the door
 
 

@@ -36,6 +36,7 @@ from harness.physics import (HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WAL
 
 _CAT_WALL, _CAT_BARRIER, _CAT_ROBOT, _CAT_BODY = 1, 2, 4, 8
 _CT_ROBOT, _CT_BODY = 1, 2
+BODY_BODY_FRICTION = 0.2
 
 
 @dataclass
@@ -62,6 +63,7 @@ class PymunkWorld(World):
         self._contacts = np.zeros((0, 0), dtype=np.int32)
         self._cache: dict[str, np.ndarray] = {}
         self.space.on_collision(_CT_ROBOT, _CT_BODY, begin=self._on_begin, separate=self._on_separate)
+        self.space.on_collision(_CT_BODY, _CT_BODY, pre_solve=self._body_body)
 
     # ---- building -------------------------------------------------------
     def _add_robots(self, spec: RobotSpec, positions, headings):
@@ -171,6 +173,10 @@ class PymunkWorld(World):
         pair = self._pair(arbiter)
         if pair and self._contacts[pair] > 0:
             self._contacts[pair] -= 1
+
+    def _body_body(self, arbiter, space, data):
+        # Movable bodies slide on one another (BODY_BODY_FRICTION) rather than lock.
+        arbiter.friction = BODY_BODY_FRICTION
 
     def robot_body_contacts(self):
         return self._contacts > 0
