@@ -97,13 +97,11 @@ def ray_circles(o: np.ndarray, d: np.ndarray, centers: np.ndarray, radii: np.nda
         return np.full((len(o), 0), np.inf)
     ct = centers.T
     # b = (o - c)·d ; cc = |o - c|^2 - r^2
-    b = np.einsum("mk,mk->m", o, d)[:, None] - d @ ct
-    cc = (np.einsum("mk,mk->m", o, o)[:, None] - 2.0 * (o @ ct)
-          + (np.einsum("ck,ck->c", centers, centers) - radii * radii)[None, :])
+    b = (o * d).sum(1)[:, None] - d @ ct
+    cc = (o * o).sum(1)[:, None] - 2.0 * (o @ ct) + ((centers * centers).sum(1) - radii * radii)
     disc = b * b - cc
-    with np.errstate(invalid="ignore"):
-        t = -b - np.sqrt(disc)
-    t[~((disc >= 0) & (t >= 0))] = np.inf
+    t = -b - np.sqrt(np.maximum(disc, 0.0))
+    t = np.where((disc >= 0) & (t >= 0), t, np.inf)
     t[cc < 0] = 0.0
     return t
 

@@ -78,6 +78,11 @@ class _RunCallback(BaseCallback):
             return False
         return True
 
+    def _on_rollout_end(self) -> None:
+        # A learning signal even before the first (possibly 4000-step) episode ends.
+        rewards = self.model.rollout_buffer.rewards
+        self.ctx.report(self.num_timesteps, {"reward_per_agent_step": float(np.mean(rewards))})
+
 
 class PPOAlgorithm(Algorithm):
     name = "ppo"

@@ -161,3 +161,18 @@ def test_geometry_shapes():
                                            - np.dot(v[:, 1], np.roll(v[:, 0], -1)))
             total = sum(shoelace(p) for p in pieces)
             assert abs(total - a) < 1e-9
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_differential_drive_ignores_lateral(backend):
+    spec = RobotSpec(radius=R, mass=1.0, max_speed=1.0, max_turn_rate=2.0, max_force=F, drive="differential")
+    w = REGISTRY.backends[backend]((0, 0, 10, 5), 0.1)
+    w.add_robots(spec, [[2.0, 2.0]], [0.0])
+    for _ in range(10):
+        w.set_robot_commands([0.5], [1.0], [0.0])
+        w.step()
+    p = w.robot_positions()[0]
+    assert 0.4 < p[0] - 2.0 < 0.51 and abs(p[1] - 2.0) < 0.01
+    with pytest.raises(ValueError, match="drive"):
+        REGISTRY.backends[backend]((0, 0, 1, 1), 0.1).add_robots(
+            RobotSpec(R, 1.0, 1.0, 1.0, F, drive="legs"), [[0.5, 0.5]], [0.0])

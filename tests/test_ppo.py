@@ -93,9 +93,13 @@ def test_tiny_training_run_reports_saves_loads_and_acts(tmp_path):
     # 2 copies x 3 robots = 6 sub-envs; n_steps = 2048 // 6 = 341 -> rollouts of 2046 agent-steps
     assert algo.model.n_steps == 341 and algo.model.n_envs == 6
     assert algo.steps_done == 2 * 2046 and ctx.progress_steps[-1] == algo.steps_done
-    assert ctx.reports and all({"length", "success", "return_mean"} <= set(m) for _, m in ctx.reports)
+    episodes = [m for _, m in ctx.reports if "length" in m]
+    rollouts = [(s, m) for s, m in ctx.reports if "reward_per_agent_step" in m]
+    assert episodes and all({"length", "success", "return_mean"} <= set(m) for m in episodes)
+    assert len(episodes) + len(rollouts) == len(ctx.reports)
+    assert [s for s, _ in rollouts] == [2046, 4092]  # one report per rollout
     # at most 20 steps per episode: every copy finished at least 4092 / 6 / 20 episodes
-    assert len(ctx.reports) >= 2 * (4092 // 6 // 20)
+    assert len(episodes) >= 2 * (4092 // 6 // 20)
     assert ctx.checkpoints == [2004, 4002]  # the first vec step (6 agent-steps) at or past 2000, 4000
     assert os.path.exists(tmp_path / "checkpoints" / "latest" / "model.zip")
     assert os.listdir(tmp_path / "tensorboard")
