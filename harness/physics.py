@@ -29,6 +29,18 @@ import numpy as np
 from harness import geometry
 from harness.config import option
 
+class UnsupportedFeature(NotImplementedError):
+    """A backend was asked for a feature it does not offer (see ``World.features``)."""
+
+
+# Features a backend may offer (``World.features``); tasks list what they need in
+# ``Task.required_features`` and the runner refuses a pair that does not fit.
+FEATURES = {
+    "vertical": "gravity along z, robot heights and jumps (set_gravity, robot_jump, robot_heights)",
+    "ball": "a ballistic 3D ball with floor bounces and robot/wall contacts (add_ball, ball_state, ...)",
+    "camera_native": "the engine's own image renderer for robot cameras (besides the ray-cast fast path)",
+}
+
 # What a ray hit: the classes every backend reports.
 HIT_NONE, HIT_WALL, HIT_BARRIER, HIT_ROBOT, HIT_BODY = range(5)
 HIT_NAMES = ("none", "wall", "barrier", "robot", "body")
@@ -96,6 +108,8 @@ class World(abc.ABC):
     name: str = "abstract"
     description: str = ""
     Config = BackendConfig
+    features: frozenset[str] = frozenset()
+    """Which of FEATURES this backend offers."""
 
     def __init__(self, bounds, dt: float, config: BackendConfig | None = None):
         self.bounds = tuple(float(b) for b in bounds)
@@ -113,6 +127,7 @@ class World(abc.ABC):
         self._body_cache: dict | None = None
         self._seg_cache: dict = {}
         self._wall_frames: list = []
+        self.wall_heights: list[float | None] = []
         self._barrier_frames: list = []
 
     # ---- building -------------------------------------------------------
@@ -126,7 +141,10 @@ class World(abc.ABC):
         self.n_robots = len(positions)
         self._add_robots(spec, positions, np.asarray(headings, float).reshape(-1))
 
-    def add_wall(self, start, end, thickness: float = 0.1) -> int:
+    def add_wall(self, start, end, thickness: float = 0.1, height: float | None = None) -> int:
+        """A static wall. ``height`` (m) matters only to the vertical axis (a ball flies over
+        a wall lower than itself, e.g. a net); robots and ground bodies never pass a wall."""
+        self.wall_heights.append(height)
         self._walls.append(geometry.rect_edges(start, end, thickness))
         self._wall_frames.append(geometry.box_frame(start, end, thickness))
         self._static_edges = None
@@ -240,6 +258,57 @@ class World(abc.ABC):
         Same arguments and results as :meth:`ray_cast`.
         """
 
+    # ---- the vertical axis (feature "vertical" and "ball") ----------------
+    def require(self, *features: str) -> None:
+        """Raise UnsupportedFeature unless this backend offers every named feature."""
+        missing = [f for f in features if f not in self.features]
+        if missing:
+            have = ", ".join(sorted(self.features)) or "none"
+            raise UnsupportedFeature(
+                f"backend {self.name!r} does not offer {', '.join(missing)} "
+                f"({'; '.join(FEATURES.get(f, f) for f in missing)}); it offers: {have}")
+
+    def set_gravity(self, g: float = 9.81) -> None:
+        """Switch on the vertical axis with gravity ``g`` (m/s², pulling toward -z)."""
+        self.require("vertical")
+        raise NotImplementedError
+
+    def robot_heights(self) -> np.ndarray:
+        """(n_robots,) height of each robot's base above the floor (0 when standing)."""
+        if "vertical" not in self.features:
+            return np.zeros(self.n_robots)
+        raise NotImplementedError
+
+    def robot_jump(self, mask, speed: float) -> None:
+        """Robots in boolean ``mask`` that stand on the floor leave it at ``speed`` m/s upward
+        (a jump of height speed² / 2g). Airborne robots ignore it."""
+        self.require("vertical")
+        raise NotImplementedError
+
+    def add_ball(self, radius: float, mass: float, restitution: float, position, velocity) -> None:
+        """One ball (3D position and velocity); it bounces on the floor, walls and robots."""
+        self.require("ball")
+        raise NotImplementedError
+
+    def ball_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The ball's position (3,) and velocity (3,)."""
+        self.require("ball")
+        raise NotImplementedError
+
+    def set_ball_state(self, position, velocity) -> None:
+        self.require("ball")
+        raise NotImplementedError
+
+    def ball_robot_contacts(self) -> np.ndarray:
+        """(n_robots,) bool: which robots touched the ball during the last step."""
+        self.require("ball")
+        raise NotImplementedError
+
+    def ball_floor_contact(self) -> bool:
+        """True when the ball touched the floor during the last step."""
+        self.require("ball")
+        raise NotImplementedError
+
     # ---- shared, vectorised queries -------------------------------------
     def robot_states(self):
         """Positions, headings and velocities in one call (backends may batch it)."""
@@ -264,6 +333,7 @@ class World(abc.ABC):
                     edge_local.append(np.stack([v, np.roll(v, -1, axis=0)], axis=1))
                     edge_body.extend([i] * len(v))
             self._body_cache = dict(
+                body_top=np.array([b.height for b in self.body_specs], float),
                 disc_ids=np.array(disc_ids, int), disc_r=np.array(disc_r, float),
                 edge_local=np.concatenate(edge_local) if edge_local else np.zeros((0, 2, 2)),
                 edge_body=np.array(edge_body, int))
@@ -280,61 +350,44 @@ class World(abc.ABC):
         return geometry.transform(g["edge_local"], pos[eb], ang[eb]), eb
 
     def _box_table(self):
-        """Walls and present barriers as oriented boxes: (box table, class, id)."""
+        """Walls and present barriers as oriented boxes: (box table, class, id, top height)."""
         key = tuple(self._barrier_present)
         cached = self._seg_cache.get(key)
         if cached is None:
-            frames, cls, ids = [], [], []
+            frames, cls, ids, tops = [], [], [], []
             for i, f in enumerate(self._wall_frames):
                 frames.append(f), cls.append(HIT_WALL), ids.append(i)
+                tops.append(np.inf if self.wall_heights[i] is None else self.wall_heights[i])
             for i, present in enumerate(self._barrier_present):
                 if present:
                     frames.append(self._barrier_frames[i]), cls.append(HIT_BARRIER), ids.append(i)
+                    tops.append(np.inf)
             if frames:
                 table = geometry.box_table(np.array([f[0] for f in frames]),
                                            np.array([f[1] for f in frames]),
                                            np.array([f[2] for f in frames]))
             else:
                 table = geometry.box_table(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)))
-            cached = (table, np.array(cls, int), np.array(ids, int))
+            cached = (table, np.array(cls, int), np.array(ids, int), np.array(tops, float))
             self._seg_cache[key] = cached
         return cached
 
-    def ray_cast(self, origins, angles, max_range: float, exclude_robot=None,
-                 robot_positions=None):
-        """Cast m rays at once. Returns (distance (m,), hit class (m,), hit index (m,)).
-
-        ``origins`` (m, 2), ``angles`` (m,) world-frame directions. A ray that
-        hits nothing within ``max_range`` reads ``max_range``, class HIT_NONE,
-        index -1. ``exclude_robot`` (m,) names a robot each ray ignores (its
-        own body), -1 for none. Hit index is the robot, body, wall or barrier id.
-        Two batched intersection tests (all segments, all circles), no loop over rays.
+    def ray_hits(self, o: np.ndarray, d: np.ndarray, exclude_robot=None, robot_positions=None):
+        """Every ray against every shape group, without reducing: a list of
+        ``(t (m, k), hit class (k,), hit id (k,), top height (k,))``, one per group
+        (walls and doors, polygon bodies, discs). ``d`` holds unit directions.
+        :meth:`ray_cast` keeps the nearest hit; the camera keeps several layers.
         """
-        o = np.asarray(origins, float).reshape(-1, 2)
-        ang = np.asarray(angles, float).reshape(-1)
-        d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
         m = len(o)
         rows = np.arange(m)
         if self.body_specs:
             bpos, bang = self.body_positions(), self.body_angles()
         else:
             bpos = bang = None
-        best = np.full(m, float(max_range))
-        cls = np.full(m, HIT_NONE)
-        idx = np.full(m, -1)
-
-        def take(t, t_cls, t_ids):
-            nonlocal best, cls, idx
-            j = np.argmin(t, axis=1)
-            tj = t[rows, j]
-            hit = tj < best
-            best = np.where(hit, tj, best)
-            cls = np.where(hit, t_cls[j], cls)
-            idx = np.where(hit, t_ids[j], idx)
-
-        table, b_cls, b_ids = self._box_table()
+        groups = []
+        table, b_cls, b_ids, b_top = self._box_table()
         if len(b_cls):
-            take(geometry.ray_boxes(o, d, table), b_cls, b_ids)
+            groups.append((geometry.ray_boxes(o, d, table), b_cls, b_ids, b_top))
         g = self._bodies_geometry()
         if len(g["edge_body"]):
             edges, eb = self.body_edges(bpos, bang)
@@ -346,14 +399,16 @@ class World(abc.ABC):
             e = edges[j, 1] - edges[j, 0]
             exiting = ((d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0]) > 0) & np.isfinite(t[rows, j])
             t[rows[exiting], j[exiting]] = 0.0
-            take(t, np.full(len(eb), HIT_BODY), eb)
+            groups.append((t, np.full(len(eb), HIT_BODY), eb, g["body_top"][eb]))
         if "circles" not in g:
             r = self.robot_spec.radius if self.n_robots else 0.0
+            h = self.robot_spec.height if self.n_robots else 0.0
             g["circles"] = (np.concatenate([np.full(self.n_robots, r), g["disc_r"]]),
                             np.concatenate([np.full(self.n_robots, HIT_ROBOT),
                                             np.full(len(g["disc_ids"]), HIT_BODY)]).astype(int),
-                            np.concatenate([np.arange(self.n_robots), g["disc_ids"]]).astype(int))
-        radii, c_cls, c_ids = g["circles"]
+                            np.concatenate([np.arange(self.n_robots), g["disc_ids"]]).astype(int),
+                            np.concatenate([np.full(self.n_robots, h), g["body_top"][g["disc_ids"]]]))
+        radii, c_cls, c_ids, c_top = g["circles"]
         if len(radii):
             rp = self.robot_positions() if robot_positions is None else robot_positions
             centers = np.concatenate([rp.reshape(-1, 2), bpos[g["disc_ids"]]]) if len(g["disc_ids"]) else rp
@@ -362,8 +417,48 @@ class World(abc.ABC):
                 ex = np.asarray(exclude_robot).reshape(-1)
                 sel = ex >= 0
                 t[rows[sel], ex[sel]] = np.inf
-            take(t, c_cls, c_ids)
+            groups.append((t, c_cls, c_ids, c_top))
+        return groups
+
+    def ray_cast(self, origins, angles, max_range: float, exclude_robot=None,
+                 robot_positions=None):
+        """Cast m rays at once. Returns (distance (m,), hit class (m,), hit index (m,)).
+
+        ``origins`` (m, 2), ``angles`` (m,) world-frame directions. A ray that
+        hits nothing within ``max_range`` reads ``max_range``, class HIT_NONE,
+        index -1. ``exclude_robot`` (m,) names a robot each ray ignores (its
+        own body), -1 for none. Hit index is the robot, body, wall or barrier id.
+        A few batched intersection tests (boxes, polygon edges, circles), no loop over rays.
+        """
+        o = np.asarray(origins, float).reshape(-1, 2)
+        ang = np.asarray(angles, float).reshape(-1)
+        d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        m = len(o)
+        rows = np.arange(m)
+        best = np.full(m, float(max_range))
+        cls = np.full(m, HIT_NONE)
+        idx = np.full(m, -1)
+        for t, t_cls, t_ids, _ in self.ray_hits(o, d, exclude_robot, robot_positions):
+            j = np.argmin(t, axis=1)
+            tj = t[rows, j]
+            hit = tj < best
+            best = np.where(hit, tj, best)
+            cls = np.where(hit, t_cls[j], cls)
+            idx = np.where(hit, t_ids[j], idx)
         return best, cls, idx
+
+    def robot_cameras(self, camera=None, labels: bool = False):
+        """Egocentric images of every robot in one call: (n, H, W, 3) uint8.
+
+        ``camera`` is a :class:`harness.camera.CameraSpec` (default 128×128, 90°).
+        With ``labels=True`` also returns the (n, H, W) int8 label image (see
+        harness.camera.LABELS), from which rewards count food or nest pixels.
+        The default is the backend-free ray-cast renderer; backends with the
+        feature ``camera_native`` may offer their engine's renderer as an option.
+        """
+        from harness.camera import CameraSpec, render_raycast
+
+        return render_raycast(self, camera or CameraSpec(), labels)
 
     # ---- drawing ----------------------------------------------------------
     def render_top(self, px_per_m: float = 40.0, colours: dict | None = None) -> np.ndarray:
