@@ -14,12 +14,58 @@ How the interface's physics maps onto pymunk:
 - Ray casts use the shared numpy implementation (``World.ray_cast``);
   ``ray_cast_engine`` runs pymunk's own ``segment_query_first`` per ray and is
   the reference the tests hold the fast path to.
+
+The vertical axis (features "vertical" and "ball") is a 2.5D model layered on
+the planar engine, integrated in numpy after each pymunk substep of length h:
+
+- Robots. The plane stays pymunk's; each robot also has a base height z
+  (0 standing) and a vertical speed vz. ``set_gravity(g)`` switches it on;
+  ``robot_jump`` gives standing robots vz = speed (airborne ones ignore it).
+  Airborne robots follow free flight with the exact constant-gravity update
+  z += vz·h - g·h²/2, vz -= g·h (exact, so a jump at speed v peaks at v²/2g
+  whatever dt is; plain Euler would overshoot by about v·h/2, 15 cm for a 2 m
+  jump at h = 0.05 s); on reaching z <= 0 they land: z = 0, vz = 0. Planar
+  control goes on in the air (a robot may steer mid-jump), and robots collide
+  with one another and with walls in the plane whatever their heights: a
+  jumping robot does not pass over another one (a simplification; the
+  thesis's agents never jump over each other).
+- The ball is a sphere of radius r that lives outside the pymunk space: the
+  backend integrates it in 3D with the same exact update (gravity g once
+  set_gravity is called, none before). Each substep is split into as many
+  ball steps as keep the ball's motion relative to walls and robots under r
+  per step, so it cannot tunnel through a wall or a robot; where the ball is
+  far from every wall and robot (its reach over the whole step is checked
+  once, vectorised) the substep is one ballistic step.
+- Floor: the bounce is solved at the exact time of impact inside a ball step
+  (vz -> -restitution·vz, horizontal velocity kept: no rolling friction), so
+  the first bounce of a ball dropped from height H peaks at r + e²(H - r).
+- Walls are oriented boxes from the floor to ``wall_heights[i]`` (None and
+  present barriers: unbounded). The ball is pushed out along the normal from
+  the closest point of the box to its centre, and the inward normal component
+  of its velocity is reflected with restitution. So a ball above a low wall (a
+  net) flies over it, one striking its side bounces back, and one falling on
+  its top bounces up as from a floor at that height; edges give the oblique
+  normal. A centre inside a box leaves by the face of least penetration.
+- Robots are vertical cylinders (radius and height from RobotSpec, from z to
+  z + height), at positions interpolated over the substep. On contact the
+  ball is pushed out along the closest-point normal and its velocity relative
+  to the robot's 3D velocity (planar velocity and vz) is reflected about the
+  normal with restitution. Robots are treated as immovable in this exchange
+  (they are far heavier than the ball: 20 kg against a few hundred grams), so
+  the ball's mass moves nothing and a hit never slows a robot.
+- The ball's one restitution e serves for the floor, walls and robots alike.
+  Contacts: ``ball_robot_contacts()`` and ``ball_floor_contact()`` report what
+  happened at any time during the last step (a ball resting on a robot's top
+  touches it every step: count touches on rising edges).
+
+Without a ball and with no robot in the air, ``step`` is the planar loop
+alone: the vertical axis costs nothing to tasks that do not use it.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pymunk
@@ -37,6 +83,8 @@ from harness.physics import (HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WAL
 _CAT_WALL, _CAT_BARRIER, _CAT_ROBOT, _CAT_BODY = 1, 2, 4, 8
 _CT_ROBOT, _CT_BODY = 1, 2
 BODY_BODY_FRICTION = 0.2
+MAX_BALL_STEPS = 64
+"""Most ball steps per physics substep (a ball faster than 64 radii per substep may tunnel)."""
 
 
 @dataclass
@@ -48,7 +96,7 @@ class PymunkWorld(World):
     name = "pymunk"
     description = "2D top-down rigid bodies (Chipmunk2D); floor friction by joints"
     Config = PymunkConfig
-    features = frozenset({"planar"})
+    features = frozenset({"planar", "vertical", "ball"})
 
     def __init__(self, bounds, dt: float, config: PymunkConfig | None = None):
         super().__init__(bounds, dt, config)
@@ -62,6 +110,11 @@ class PymunkWorld(World):
         self._shape_info: dict[pymunk.Shape, tuple[int, int]] = {}
         self._contacts = np.zeros((0, 0), dtype=np.int32)
         self._cache: dict[str, np.ndarray] = {}
+        self._gravity: float | None = None       # None: the vertical axis is off
+        self._z = np.zeros(0)                    # robot base heights
+        self._vz = np.zeros(0)
+        self._airborne = False                   # any robot in the air
+        self._ball: _Ball | None = None
         self.space.on_collision(_CT_ROBOT, _CT_BODY, begin=self._on_begin, separate=self._on_separate)
         self.space.on_collision(_CT_BODY, _CT_BODY, pre_solve=self._body_body)
 
@@ -90,6 +143,8 @@ class PymunkWorld(World):
             self._controls.append(control)
             self._shape_info[shape] = (HIT_ROBOT, i)
         self._contacts = np.zeros((self.n_robots, len(self._bodies)), dtype=np.int32)
+        self._z = np.zeros(self.n_robots)
+        self._vz = np.zeros(self.n_robots)
         self._cache.clear()
 
     def _static_box(self, start, end, thickness, category):
@@ -205,8 +260,11 @@ class PymunkWorld(World):
 
     def step(self):
         h = self.dt / self.config.substeps
-        for _ in range(self.config.substeps):
-            self.space.step(h)
+        if self._ball is None and not self._airborne:
+            for _ in range(self.config.substeps):
+                self.space.step(h)
+        else:
+            self._step_vertical(h)
         self.time += self.dt
         self._cache.clear()
 
@@ -256,7 +314,161 @@ class PymunkWorld(World):
                 body.angle = float(headings[i])
             self._controls[i].position = body.position
             self.space.reindex_shapes_for_body(body)
+        # Placing a robot puts it on the floor.
+        self._z[:] = 0.0
+        self._vz[:] = 0.0
+        self._airborne = False
         self._cache.clear()
+
+    # ---- the vertical axis (the 2.5D model of the module docstring) -----------
+    def set_gravity(self, g: float = 9.81) -> None:
+        self.require("vertical")
+        if not g > 0:
+            raise ValueError(f"gravity is a positive acceleration toward -z (m/s²), not {g!r}")
+        self._gravity = float(g)
+
+    def robot_heights(self):
+        if "vertical" not in self.features or self._gravity is None:
+            return np.zeros(self.n_robots)
+        return self._z.copy()
+
+    def robot_jump(self, mask, speed: float) -> None:
+        self.require("vertical")
+        if self._gravity is None:
+            raise RuntimeError(f"backend {self.name!r}: robots cannot jump while gravity is off; "
+                               "call set_gravity(g) first")
+        mask = np.asarray(mask, bool).reshape(-1)
+        if mask.shape != (self.n_robots,):
+            raise ValueError(f"robot_jump needs a mask of {self.n_robots} robots, not {mask.shape[0]}")
+        if not speed >= 0:
+            raise ValueError(f"jump speed must be >= 0 m/s, not {speed!r}")
+        standing = mask & (self._z <= 0.0) & (self._vz <= 0.0)
+        if speed > 0 and standing.any():
+            self._vz[standing] = float(speed)
+            self._airborne = True
+
+    def add_ball(self, radius, mass, restitution, position, velocity) -> None:
+        self.require("ball")
+        if self._ball is not None:
+            raise RuntimeError("a world holds one ball; move it with set_ball_state")
+        if not radius > 0 or not mass > 0:
+            raise ValueError(f"ball radius and mass must be positive, not {radius!r} and {mass!r}")
+        if not 0.0 <= restitution <= 1.0:
+            raise ValueError(f"ball restitution must lie in [0, 1], not {restitution!r}")
+        self._ball = _Ball(float(radius), float(mass), float(restitution),
+                           _vec3(position, "position"), _vec3(velocity, "velocity"))
+
+    def _the_ball(self) -> _Ball:
+        self.require("ball")
+        if self._ball is None:
+            raise RuntimeError(f"backend {self.name!r}: this world has no ball; call add_ball first")
+        return self._ball
+
+    def ball_state(self):
+        ball = self._the_ball()
+        return ball.position.copy(), ball.velocity.copy()
+
+    def set_ball_state(self, position, velocity) -> None:
+        ball = self._the_ball()
+        ball.position = _vec3(position, "position")
+        ball.velocity = _vec3(velocity, "velocity")
+
+    def ball_robot_contacts(self):
+        contacts = self._the_ball().robot_contacts
+        return contacts.copy() if len(contacts) == self.n_robots else np.zeros(self.n_robots, bool)
+
+    def ball_floor_contact(self) -> bool:
+        return bool(self._the_ball().floor_contact)
+
+    def _step_vertical(self, h: float) -> None:
+        """``step`` when a ball exists or a robot is in the air: planar substeps, heights, ball."""
+        g = self._gravity or 0.0
+        ball = self._ball
+        if ball is None:
+            for _ in range(self.config.substeps):
+                self.space.step(h)
+                self._fly_robots(h, g)
+            return
+        ball.robot_contacts = np.zeros(self.n_robots, bool)
+        ball.floor_contact = False
+        walls, robot_speed = self._ball_neighbours(g)
+        near_robots = robot_speed is not None
+        if near_robots:
+            pos0 = self.robot_positions()
+        for _ in range(self.config.substeps):
+            self.space.step(h)
+            z0 = self._z
+            if self._airborne:
+                self._fly_robots(h, g)
+            robots = None
+            if near_robots:
+                # Robot poses over this substep, interpolated between its ends in _move_ball.
+                self._cache.clear()
+                pos1, vel1 = self.robot_positions(), self.robot_velocities()
+                robots = (pos0, pos1 - pos0, z0, self._z - z0, np.column_stack([vel1, self._vz]))
+                pos0 = pos1
+            self._move_ball(ball, h, g, walls, robots, robot_speed)
+
+    def _fly_robots(self, h: float, g: float) -> None:
+        z = self._z + self._vz * h - 0.5 * g * h * h
+        vz = self._vz - g * h
+        landed = z <= 0.0
+        z[landed] = 0.0
+        vz[landed] = 0.0
+        self._z, self._vz = z, vz
+        self._airborne = not landed.all()
+
+    def _ball_walls(self):
+        """Walls and present barriers for the ball: (box table, top height of each box)."""
+        key = ("ball",) + tuple(self._barrier_present)
+        if key not in self._seg_cache:
+            table, cls, ids = self._box_table()[:3]   # same boxes, same order as the ray casts
+            top = np.array([self.wall_heights[i] if c == HIT_WALL and self.wall_heights[i] is not None
+                            else np.inf for c, i in zip(cls.tolist(), ids.tolist())], float)
+            self._seg_cache[key] = (table, top) if len(top) else None
+        return self._seg_cache[key]
+
+    def _ball_neighbours(self, g: float):
+        """What the ball may reach during this step: (walls or None, robot speed bound or None).
+
+        One vectorised distance test per step, so a ball in open air costs one
+        ballistic update per substep.
+        """
+        ball = self._ball
+        dt = self.dt
+        travel = float(np.linalg.norm(ball.velocity)) * dt + 0.5 * g * dt * dt + 1e-6
+        walls = self._ball_walls()
+        if walls is not None and _box_gaps(walls, ball.position)[-1].min() > (ball.radius + travel) ** 2:
+            walls = None
+        if not self.n_robots:
+            return walls, None
+        spec = self.robot_spec
+        vel = self.robot_velocities()
+        robot_speed = (float(np.sqrt(np.einsum("nk,nk->n", vel, vel).max())) + spec.max_speed
+                       + float(np.abs(self._vz).max()) + g * dt)
+        gaps = _cylinder_gaps(self.robot_positions(), self._z, spec, ball.position)[-1]
+        if gaps.min() > (ball.radius + travel + robot_speed * dt) ** 2:
+            robot_speed = None
+        return walls, robot_speed
+
+    def _move_ball(self, ball: _Ball, h: float, g: float, walls, robots, robot_speed) -> None:
+        """One substep of the ball, in steps short enough that it cannot pass through anything."""
+        r, e, p, v = ball.radius, ball.restitution, ball.position, ball.velocity
+        m = 1
+        if walls is not None or robots is not None:
+            speed = float(np.linalg.norm(v)) + g * h + (robot_speed if robots is not None else 0.0)
+            m = min(MAX_BALL_STEPS, max(1, math.ceil(speed * h / r)))
+        tau = h / m
+        for k in range(m):
+            if _fly_ball(p, v, tau, g, r, e):
+                ball.floor_contact = True
+            if walls is not None:
+                _bounce_off_boxes(walls, p, v, r, e)
+            if robots is not None:
+                pos0, dpos, z0, dz, vel = robots
+                s = (k + 1) / m
+                hits = _bounce_off_robots(pos0 + dpos * s, z0 + dz * s, vel, self.robot_spec, p, v, r, e)
+                ball.robot_contacts[hits] = True
 
     # ---- the engine's own ray queries (reference) ---------------------------
     def ray_cast_engine(self, origins, angles, max_range, exclude_robot=None):
@@ -276,6 +488,125 @@ class PymunkWorld(World):
                 dist[k] = hit.alpha * max_range
                 cls[k], idx[k] = self._shape_info[hit.shape]
         return dist, cls, idx
+
+
+@dataclass
+class _Ball:
+    radius: float
+    mass: float
+    restitution: float
+    position: np.ndarray
+    velocity: np.ndarray
+    robot_contacts: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    """Which robots touched the ball during the last step."""
+    floor_contact: bool = False
+
+
+def _vec3(x, what: str) -> np.ndarray:
+    a = np.array(x, dtype=float).reshape(-1)
+    if a.shape != (3,):
+        raise ValueError(f"ball {what} is (x, y, z), not {x!r}")
+    return a
+
+
+def _fly_ball(p: np.ndarray, v: np.ndarray, tau: float, g: float, r: float, e: float) -> bool:
+    """Free flight of the ball for ``tau`` s in place, bouncing on the floor at the exact time
+    of impact. Returns whether it touched the floor."""
+    p[0] += v[0] * tau
+    p[1] += v[1] * tau
+    z0, vz0 = float(p[2]), float(v[2])
+    z1 = z0 + vz0 * tau - 0.5 * g * tau * tau
+    if z1 > r:
+        p[2], v[2] = z1, vz0 - g * tau
+        return False
+    if z0 <= r:
+        t = 0.0
+    elif g > 0:
+        t = (vz0 + math.sqrt(vz0 * vz0 + 2.0 * g * (z0 - r))) / g
+    else:
+        t = (z0 - r) / -vz0
+    t = min(max(t, 0.0), tau)
+    vz = vz0 - g * t
+    if vz < 0:
+        vz = -e * vz
+    rest = tau - t
+    z = r + vz * rest - 0.5 * g * rest * rest
+    # A bounce too small to leave the floor within the step: the ball rests (and rolls) on it.
+    p[2], v[2] = (z, vz - g * rest) if z >= r else (r, 0.0)
+    return True
+
+
+def _reflect(v: np.ndarray, n: np.ndarray, e: float) -> None:
+    vn = float(v @ n)
+    if vn < 0:
+        v -= (1.0 + e) * vn * n
+
+
+def _box_gaps(walls, p: np.ndarray):
+    """The ball centre against every box: (local coordinates (2b,), offsets from the closest
+    point (2b,) and above the top (b,), squared distances (b,))."""
+    (uv, c_uv, half), top = walls
+    b = len(top)
+    local = p[:2] @ uv - c_uv
+    off = local - np.clip(local, -half, half)
+    above = np.maximum(p[2] - top, 0.0)
+    return local, off, above, off[:b] ** 2 + off[b:] ** 2 + above ** 2
+
+
+def _bounce_off_boxes(walls, p: np.ndarray, v: np.ndarray, r: float, e: float) -> None:
+    local, off, above, dist2 = _box_gaps(walls, p)
+    (uv, _, half), top = walls
+    b = len(top)
+    for i in np.flatnonzero(dist2 < r * r).tolist():   # the boxes touched: almost always 0 or 1
+        u, w = uv[:, i], uv[:, b + i]
+        if dist2[i] > 1e-18:
+            dist = math.sqrt(dist2[i])
+            n = np.array([*(off[i] * u + off[b + i] * w), above[i]]) / dist
+            depth = r - dist
+        else:  # centre inside: leave by the face of least penetration
+            pen = (half[i] - abs(local[i]), half[b + i] - abs(local[b + i]), top[i] - p[2])
+            k = int(np.argmin(pen))
+            if k == 2:
+                n = np.array([0.0, 0.0, 1.0])
+            else:
+                axis, x = (u, local[i]) if k == 0 else (w, local[b + i])
+                n = np.array([*(axis if x >= 0 else -axis), 0.0])
+            depth = pen[k] + r
+        p += depth * n
+        _reflect(v, n, e)
+
+
+def _cylinder_gaps(pos: np.ndarray, z: np.ndarray, spec: RobotSpec, p: np.ndarray):
+    """The ball centre against every robot cylinder: (planar offsets (n, 2), their lengths,
+    distance outside the rim, vertical offset from the closest point, squared distances)."""
+    d = p[:2] - pos
+    rho = np.hypot(d[:, 0], d[:, 1])
+    out = np.maximum(rho - spec.radius, 0.0)
+    dz = p[2] - np.clip(p[2], z, z + spec.height)
+    return d, rho, out, dz, out * out + dz * dz
+
+
+def _bounce_off_robots(pos, z, vel, spec: RobotSpec, p, v, r: float, e: float) -> np.ndarray:
+    """Push the ball out of the robots it overlaps and reflect its velocity relative to each
+    (robots immovable); returns the robots touched."""
+    d, rho, out, dz, dist2 = _cylinder_gaps(pos, z, spec, p)
+    hits = np.flatnonzero(dist2 < r * r)
+    for i in hits.tolist():   # the robots touched: almost always 0 or 1
+        radial = d[i] / rho[i] if rho[i] > 1e-12 else np.array([1.0, 0.0])
+        if dist2[i] > 1e-18:
+            dist = math.sqrt(dist2[i])
+            n = np.array([*(radial * out[i]), dz[i]]) / dist
+            depth = r - dist
+        else:  # centre inside: leave by the side, the top or the bottom, whichever is nearest
+            pen = (spec.radius - rho[i], z[i] + spec.height - p[2], p[2] - z[i])
+            k = int(np.argmin(pen))
+            n = (np.array([*radial, 0.0]), np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -1.0]))[k]
+            depth = pen[k] + r
+        p += depth * n
+        rel = v - vel[i]
+        _reflect(rel, n, e)
+        v[:] = rel + vel[i]
+    return hits
 
 
 def _poly_area(v: np.ndarray) -> float:
