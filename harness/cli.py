@@ -79,6 +79,14 @@ def _parser() -> argparse.ArgumentParser:
                    "(default: $HARNESS_RESULTS, else ./results)")
     p.add_argument("--report", metavar="DIR",
                    help="also write a report (tables and learning curves) into DIR")
+
+    p = sub.add_parser("conformance", help="run the backend conformance suite (needs pytest)",
+                       description="Check physics backends against the conformance suite "
+                                   "(harness/conformance.py): the same checks every built-in "
+                                   "backend passes.")
+    p.add_argument("backends", nargs="*", metavar="BACKEND",
+                   help="backends to check (default: every registered backend)")
+    p.add_argument("-k", dest="select", metavar="EXPR", help="only checks matching EXPR (pytest -k)")
     return parser
 
 
@@ -228,8 +236,25 @@ def _cmd_leaderboard(args, pm, registry) -> int:
     return 0
 
 
+def _cmd_conformance(args, pm, registry) -> int:
+    import importlib.util
+    import os
+    import subprocess
+
+    for name in args.backends:
+        registry.backend(name)  # UsageError listing the valid names
+    if importlib.util.find_spec("pytest") is None:
+        raise UsageError("the conformance suite needs pytest: pip install pytest")
+    import harness.conformance as suite  # noqa: F401  (only its path is needed)
+
+    env = dict(os.environ, HARNESS_BACKENDS=",".join(args.backends))
+    extra = ["-k", args.select] if args.select else []
+    return subprocess.call([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                            suite.__file__, *extra], env=env)
+
+
 COMMANDS = {"list": _cmd_list, "options": _cmd_options, "run": _cmd_run,
-            "leaderboard": _cmd_leaderboard}
+            "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance}
 
 
 def main(argv: list[str] | None = None, *, plugins: tuple | None = None) -> int:

@@ -165,3 +165,10 @@ def test_python_dash_m_harness():
     done = subprocess.run([sys.executable, "-m", "harness", "--version"], capture_output=True,
                           text=True, timeout=60)
     assert done.returncode == 0 and done.stdout.startswith("harness ")
+
+
+def test_conformance_command_checks_a_named_backend(capsys):
+    assert main(["conformance", "no_such_backend"]) == 2
+    assert "valid backends: pymunk" in capsys.readouterr().err
+    # the real suite on a real backend, one check of it
+    assert main(["conformance", "pymunk", "-k", "units_and_frames"]) == 0
