@@ -69,3 +69,15 @@ def test_ray_cast_all_robots(benchmark, backend, method):
     cast = w.ray_cast if method == "vectorised" else w.ray_cast_engine
     benchmark(cast, o, ang, 4.0, exclude_robot=owner)
     benchmark.extra_info["rays_per_s"] = len(o) / benchmark.stats.stats.mean
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("n_robots,size", [(9, 128), (36, 32), (36, 128)])
+def test_robot_cameras_fast_path(benchmark, backend, n_robots, size):
+    """Every robot's egocentric RGB image in one call (the ray-cast renderer)."""
+    from harness.camera import CameraSpec
+
+    env = _env(backend, n_robots)
+    spec = CameraSpec(width=size, height=size)
+    benchmark.pedantic(env.world.robot_cameras, args=(spec,), rounds=100, warmup_rounds=3)
+    benchmark.extra_info["images_per_s"] = n_robots / benchmark.stats.stats.mean

@@ -115,11 +115,11 @@ def render_raycast(world, spec: CameraSpec, labels: bool = False):
     if below.any() and cam_z > 0:
         depth = cam_z / -y[below]                            # (Hb,)
         dist = depth[None, :] / cos_off[:, None]             # (m, Hb) along the column
-        pts = o[:, None, :] + d[:, None, :] * dist[..., None]
         floor = np.full(dist.shape, FLOOR, np.int8)
-        flat = pts.reshape(-1, 2)
         for name, zone in world.zones.items():
-            inside = zone.contains(flat).reshape(dist.shape)
+            # A zone covers one interval of each column's floor: compare, no points.
+            t_in, t_out = zone.ray_interval(o, d)
+            inside = (dist >= t_in[:, None]) & (dist <= t_out[:, None])
             floor[inside] = ZONE_LABELS.get(name, ZONE)
         floor[dist > spec.max_range] = SKY
         img[:, below] = floor

@@ -96,6 +96,23 @@ class Zone:
             return np.einsum("nk,nk->n", d, d) <= self.radius ** 2
         return np.all(np.abs(d) <= self.half_extents, axis=-1)
 
+    def ray_interval(self, o: np.ndarray, d: np.ndarray):
+        """Where each ray (origins o, unit directions d, (m, 2)) runs over the zone:
+        (t_in, t_out), both (m,), t_in > t_out where it misses."""
+        f = o - self.center
+        if self.radius is not None:
+            b = (f * d).sum(1)
+            disc = b * b - ((f * f).sum(1) - self.radius ** 2)
+            root = np.sqrt(np.maximum(disc, 0.0))
+            return np.where(disc >= 0, -b - root, np.inf), np.where(disc >= 0, -b + root, -np.inf)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / d
+            lo = (-self.half_extents - f) * inv
+            hi = (self.half_extents - f) * inv
+        near = np.nan_to_num(np.minimum(lo, hi), nan=-np.inf).max(axis=1)
+        far = np.nan_to_num(np.maximum(lo, hi), nan=np.inf).min(axis=1)
+        return near, far
+
 
 class World(abc.ABC):
     """One simulated world. Build it with the ``add_*`` methods, then ``step()``.
