@@ -60,9 +60,10 @@ def test_backend_step(benchmark, backend, n_robots):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("method", ["vectorised", "engine"])
-def test_ray_cast_all_robots(benchmark, backend, method):
-    """12 distance sensors on each of 9 robots (108 rays) in one call."""
-    env = _env(backend, 9)
+@pytest.mark.parametrize("n_robots", [9, 36])
+def test_ray_cast_all_robots(benchmark, backend, method, n_robots):
+    """12 distance sensors on each robot (108 rays for 9 robots) in one call."""
+    env = _env(backend, n_robots)
     w = env.world
     pos, head, _ = w.robot_states()
     o, ang, owner = ray_origins(pos, head, 12, math.pi / 6, env.cfg.robot_radius)
