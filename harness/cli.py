@@ -1,4 +1,4 @@
-"""The ``harness`` command: list, options, run, leaderboard.
+"""The ``harness`` command: list, options, run, match, leaderboard.
 
 Only argument parsing and printing live here; the work is done by
 :mod:`harness.runner` and :mod:`leaderboard`. Exit codes: 0 ok, 1 a run
@@ -70,9 +70,27 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", metavar="RUN_ID",
                    help="continue an interrupted run from its latest checkpoint")
 
+    p = sub.add_parser(
+        "match", help="play two policies against each other on a competitive task",
+        description="Play head-to-head games between two players on a competitive task: "
+                    "each is a run id (its trained policy) or 'random' / 'heuristic'. "
+                    "Player A takes the first team in even games and the second in odd "
+                    "ones. Every game is recorded; `harness leaderboard` rates all "
+                    "recorded games.")
+    p.add_argument("player_a", metavar="RUN_A", help="a run id, 'random' or 'heuristic'")
+    p.add_argument("player_b", metavar="RUN_B", help="a run id, 'random' or 'heuristic'")
+    p.add_argument("--games", type=int, default=100, help="games to play (default 100)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the first game (then +1 each; default 0)")
+    p.add_argument("--task", help="the task, needed only when neither player is a run")
+    p.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
+
     p = sub.add_parser("leaderboard", help="rank the recorded runs of each task",
                        description="Rank finished runs per task by the task's ranking "
-                                   "metrics, aggregated over seeds.")
+                                   "metrics, aggregated over seeds; competitive tasks by "
+                                   "Bradley-Terry ratings (Elo scale, random = 1200, "
+                                   "bootstrap 95% intervals) from all recorded matches.")
     p.add_argument("--task", help="only this task (default: every task with runs)")
     p.add_argument("--format", choices=FORMATS, default="table")
     p.add_argument("--results", metavar="DIR", help="results directory "
@@ -190,6 +208,32 @@ def _cmd_run(args, pm, registry) -> int:
     return result.exit_code
 
 
+def _cmd_match(args, pm, registry) -> int:
+    from harness import runner
+    from leaderboard.ratings import wilson_interval
+
+    result = runner.match(args.player_a, args.player_b, games=args.games, seed=args.seed,
+                          task=args.task, results=args.results, registry=registry)
+    n = len(result.games)
+    a, b, draws = result.count("a"), result.count("b"), result.count("draw")
+    low, high = wilson_interval(a, n)
+    sides = {}
+    for g in result.games:
+        sides[g["side_a"]] = sides.get(g["side_a"], 0) + 1
+    print(f"{result.task}: {args.player_a} (A) vs {args.player_b} (B), {n} games, seeds "
+          f"{args.seed} to {args.seed + max(n - 1, 0)}; A played "
+          + ", ".join(f"{side} in {k}" for side, k in sides.items()))
+    print(f"  A wins {a}, B wins {b}, draws {draws}")
+    if n:
+        print(f"  A win rate {a / n:.1%} (95% Wilson CI {low:.1%} to {high:.1%}); "
+              f"score rate with draws as half {(a + draws / 2) / n:.1%}")
+    print(f"  recorded in {runner.store_path(args.results)}")
+    if not result.complete:
+        _err(f"harness: interrupted after {n} of {args.games} games; those are recorded")
+        return runner.EXIT_INTERRUPTED
+    return 0
+
+
 def _cmd_leaderboard(args, pm, registry) -> int:
     from harness import runner
     from leaderboard import report
@@ -204,7 +248,8 @@ def _cmd_leaderboard(args, pm, registry) -> int:
             tasks = [args.task]
             registry.task(args.task)  # unknown name -> UsageError listing valid ones
         else:
-            tasks = list(dict.fromkeys(r["task"] for r in store.runs()))
+            tasks = list(dict.fromkeys([*(r["task"] for r in store.runs()),
+                                        *(m["task"] for m in store.matches())]))
         if not tasks:
             print(f"no runs recorded in {path.parent} yet")
             return 0
@@ -219,6 +264,13 @@ def _cmd_leaderboard(args, pm, registry) -> int:
             ranking = registry.tasks[task].ranking
             rows = report.leaderboard_rows(store, task, ranking)
             text = report.format_rows(rows, ranking, args.format)
+            if registry.tasks[task].competitive:  # ranked by ratings from head-to-head games
+                rated = report.rating_rows(store, task)
+                if rated:
+                    text = report.format_rating_rows(rated, args.format)
+                elif args.format == "table":
+                    text = (f"no matches recorded: rate players with `harness match RUN_A RUN_B`; "
+                            f"evaluations of the runs:\n{text}")
             if args.format == "json":
                 documents[task] = json.loads(text)
             elif args.format == "csv":
@@ -253,7 +305,7 @@ def _cmd_conformance(args, pm, registry) -> int:
                             suite.__file__, *extra], env=env)
 
 
-COMMANDS = {"list": _cmd_list, "options": _cmd_options, "run": _cmd_run,
+COMMANDS = {"list": _cmd_list, "options": _cmd_options, "run": _cmd_run, "match": _cmd_match,
             "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance}
 
 

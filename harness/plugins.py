@@ -23,7 +23,11 @@ BUILTIN_PLUGINS = (
     "plugins.random_policy",
     "plugins.heuristic",
     "plugins.ppo",
+    "plugins.dne",
+    "plugins.dqn",
     "tasks.key_to_door",
+    "tasks.volleyball",
+    "tasks.collective_transport",
 )
 
 ENTRY_POINT_GROUP = "harness"

@@ -15,6 +15,11 @@ reset. An agent that finishes while its copy goes on is done at that step and
 then fed zero observations and zero rewards until the copy resets
 (SuperSuit's ``black_death``), because SB3 needs a fixed number of sub-envs.
 
+Observations are a Box, handed to SB3 as ``float32``, or a ``spaces.Dict`` of
+Boxes (e.g. a camera ``"image"`` and ``"sensors"``), handed over as a dict of
+arrays stacked per key: ``uint8`` entries (images) stay ``uint8`` so a replay
+buffer stores them at one byte a value, the others become ``float32``.
+
 Nothing here knows about a particular task or algorithm.
 """
 
@@ -29,6 +34,13 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvO
 
 EPISODE_SEED_STRIDE = 1000
 """Reset seed of copy ``c`` in its ``k``-th episode: ``seed + c + 1000 * k``."""
+
+
+def _as_handed_over(space: spaces.Box) -> spaces.Box:
+    """A Dict entry as SB3 gets it: uint8 stays uint8, everything else becomes float32."""
+    if space.dtype == np.uint8:
+        return space
+    return spaces.Box(space.low.astype(np.float32), space.high.astype(np.float32), dtype=np.float32)
 
 
 class SharedPolicyVecEnv(VecEnv):
@@ -78,11 +90,18 @@ class SharedPolicyVecEnv(VecEnv):
                     f"parameter sharing needs identical spaces, but agent {a!r} has "
                     f"observation space {first.observation_space(a)} and action space "
                     f"{first.action_space(a)} while {self.agent_names[0]!r} has {obs_space} and {act_space}")
-        if not isinstance(obs_space, spaces.Box):
-            raise ValueError(f"SharedPolicyVecEnv needs Box observations, got {obs_space}")
-        # Observations are handed to SB3 as float32, so the space says so too.
-        obs_space = spaces.Box(obs_space.low.astype(np.float32), obs_space.high.astype(np.float32),
-                               dtype=np.float32)
+        if isinstance(obs_space, spaces.Dict):
+            if not all(isinstance(s, spaces.Box) for s in obs_space.spaces.values()):
+                raise ValueError(f"SharedPolicyVecEnv needs a Dict of Box observations, got {obs_space}")
+            obs_space = spaces.Dict({k: _as_handed_over(s) for k, s in obs_space.spaces.items()})
+            self._dict_keys: tuple[str, ...] | None = tuple(obs_space.spaces)
+        elif isinstance(obs_space, spaces.Box):
+            # Observations are handed to SB3 as float32, so the space says so too.
+            obs_space = spaces.Box(obs_space.low.astype(np.float32), obs_space.high.astype(np.float32),
+                                   dtype=np.float32)
+            self._dict_keys = None
+        else:
+            raise ValueError(f"SharedPolicyVecEnv needs Box or Dict-of-Box observations, got {obs_space}")
         self._discrete = isinstance(act_space, spaces.Discrete)
         self._obs_shape = obs_space.shape
 
@@ -115,15 +134,26 @@ class SharedPolicyVecEnv(VecEnv):
         obs, infos = env.reset(seed=seed, options=options) if options else env.reset(seed=seed)
         self._last_obs[c] = obs
         base = c * self.n_agents
+        keys = self._dict_keys
         for j, agent in enumerate(self.agent_names):
-            obs_out[base + j] = obs[agent]
+            if keys is None:
+                obs_out[base + j] = obs[agent]
+            else:
+                for k in keys:
+                    obs_out[k][base + j] = obs[agent][k]
             self.reset_infos[base + j] = infos.get(agent, {}) if infos else {}
         self._alive[base:base + self.n_agents] = True
         self._ep_returns[base:base + self.n_agents] = 0.0
         self._ep_lengths[c] = 0
 
+    def _zero_obs(self) -> VecEnvObs:
+        if self._dict_keys is None:
+            return np.zeros((self.num_envs, *self._obs_shape), dtype=np.float32)
+        return {k: np.zeros((self.num_envs, *s.shape), dtype=s.dtype)
+                for k, s in self.observation_space.spaces.items()}
+
     def reset(self) -> VecEnvObs:
-        obs_out = np.zeros((self.num_envs, *self._obs_shape), dtype=np.float32)
+        obs_out = self._zero_obs()
         for c in range(self.n_copies):
             self._reset_copy(c, obs_out)
         self._reset_seeds()
@@ -136,7 +166,8 @@ class SharedPolicyVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         n = self.n_agents
         # A fresh array every step: SB3 keeps the previous one as ``_last_obs``.
-        obs_out = np.zeros((self.num_envs, *self._obs_shape), dtype=np.float32)
+        obs_out = self._zero_obs()
+        keys = self._dict_keys
         rewards = np.zeros(self.num_envs, dtype=np.float32)
         dones = np.zeros(self.num_envs, dtype=bool)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
@@ -157,7 +188,8 @@ class SharedPolicyVecEnv(VecEnv):
                 if not alive[i]:  # finished earlier, waiting for its copy (black death)
                     if episode_over:
                         dones[i] = True
-                        infos[i]["terminal_observation"] = obs_out[i].copy()
+                        infos[i]["terminal_observation"] = (
+                            obs_out[i].copy() if keys is None else {k: obs_out[k][i].copy() for k in keys})
                         infos[i]["TimeLimit.truncated"] = False
                     continue
                 rewards[i] = rew.get(agent, 0.0)
@@ -167,14 +199,19 @@ class SharedPolicyVecEnv(VecEnv):
                 terminated, truncated = term.get(agent, False), trunc.get(agent, False)
                 if terminated or truncated or episode_over:
                     dones[i] = True
-                    infos[i]["terminal_observation"] = np.array(obs[agent], dtype=np.float32)
+                    infos[i]["terminal_observation"] = (
+                        np.array(obs[agent], dtype=np.float32) if keys is None else
+                        {k: np.array(obs[agent][k], dtype=obs_out[k].dtype) for k in keys})
                     infos[i]["TimeLimit.truncated"] = bool(truncated and not terminated)
                     alive[i] = False
                     # SB3's Monitor convention, so rollout/ep_rew_mean is logged.
                     infos[i]["episode"] = {"r": float(self._ep_returns[i] + rewards[i]),
                                            "l": int(self._ep_lengths[c])}
-                else:
+                elif keys is None:
                     obs_out[i] = obs[agent]
+                else:
+                    for k in keys:
+                        obs_out[k][i] = obs[agent][k]
             if episode_over:
                 infos[base]["episode_summary"] = env.episode_summary()
                 self._reset_copy(c, obs_out)

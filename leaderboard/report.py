@@ -4,7 +4,10 @@
 task by the task's ranking metrics; :func:`format_rows` prints them as a text
 table, CSV or JSON; :func:`plot_learning_curves` draws training metrics over
 agent-steps; :func:`write_report` puts a table and its curves into one Markdown
-file. Everything here only reads the store; which metrics rank a task comes
+file. Competitive tasks are ranked instead by :func:`rating_rows`: batch
+Bradley–Terry ratings (:mod:`leaderboard.ratings`) from every recorded match,
+``random`` held at 1200, with bootstrap intervals; :func:`format_rating_rows`
+prints them. Everything here only reads the store; which metrics rank a task comes
 from the caller (a task's ``ranking``), never from here.
 """
 
@@ -152,6 +155,89 @@ def format_rows(rows: list[dict], ranking: tuple[Metric, ...], fmt: str) -> str:
     if fmt == "json":
         return json.dumps(rows, indent=2, allow_nan=False) + "\n"
     raise ValueError(f"unknown leaderboard format {fmt!r}; valid: {', '.join(FORMATS)}")
+
+
+RATING_ANCHOR = "random"
+"""The player held at the initial rating (1200) when it has played; else the mean is."""
+
+
+def rating_rows(store: Store, task: str, *, bootstrap: int = 1000, seed: int = 0,
+                level: float = 0.95) -> list[dict]:
+    """One row per player of ``task``'s recorded matches, best first.
+
+    Each row: ``rank``, ``player`` (run id, ``random`` or ``heuristic``),
+    ``algo``, ``rating`` and ``ci_low``/``ci_high`` (Elo scale, ``random`` =
+    1200; a ``level`` bootstrap interval over ``bootstrap`` resamples of the
+    games), ``games``, ``wins``, ``draws``, ``losses`` and ``component``
+    (players in different components never met, even through others; their
+    ratings do not compare). Empty when no match is recorded.
+    """
+    from leaderboard.ratings import INITIAL_RATING, bradley_terry, games_from_matches
+
+    games = games_from_matches(store.matches(task))
+    if not games:
+        return []
+    r = bradley_terry(games, anchor=RATING_ANCHOR, anchor_rating=INITIAL_RATING,
+                      bootstrap=bootstrap, seed=seed, level=level)
+
+    def algo_of(player: str) -> str:
+        try:
+            return store.get_run(player)["algo"]
+        except KeyError:
+            return player
+
+    rows = []
+    for i, player in enumerate(r.ranked()):
+        rows.append({"rank": i + 1, "player": player, "algo": algo_of(player),
+                     "rating": r.rating[player], "ci_low": r.ci_low[player],
+                     "ci_high": r.ci_high[player], "games": r.games[player],
+                     "wins": r.wins[player], "draws": r.draws[player],
+                     "losses": r.losses[player], "component": r.component[player]})
+    return rows
+
+
+def format_rating_rows(rows: list[dict], fmt: str) -> str:
+    """``rows`` from :func:`rating_rows` as ``'table'``, ``'csv'`` or ``'json'``."""
+    if fmt == "json":
+        clean = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                  for k, v in row.items()} for row in rows]
+        return json.dumps(clean, indent=2, allow_nan=False) + "\n"
+    columns = ["rank", "player", "algo", "rating", "ci_low", "ci_high", "games", "wins",
+               "draws", "losses", "component"]
+    if fmt == "csv":
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        writer.writerow(columns)
+        for row in rows:
+            writer.writerow([repr(row[c]) if isinstance(row[c], float) else row[c] for c in columns])
+        return buffer.getvalue()
+    if fmt != "table":
+        raise ValueError(f"unknown leaderboard format {fmt!r}; valid: {', '.join(FORMATS)}")
+    several = len({row["component"] for row in rows}) > 1
+    header = ["rank", "player", "algo", "rating", "95% CI", "games", "W-D-L"]
+    header += ["group"] if several else []
+    body = []
+    for row in rows:
+        ci = ("-" if not math.isfinite(row["ci_low"])
+              else f"{row['ci_low']:.0f} to {row['ci_high']:.0f}")
+        cells = [str(row["rank"]), row["player"], row["algo"], f"{row['rating']:.0f}", ci,
+                 str(row["games"]), f"{row['wins']}-{row['draws']}-{row['losses']}"]
+        body.append(cells + ([str(row["component"])] if several else []))
+    widths = [max(len(line[i]) for line in [header, *body]) for i in range(len(header))]
+    numeric = {0, 3, 4, 5, 6}
+
+    def line(cells: list[str]) -> str:
+        return "  ".join(c.rjust(w) if i in numeric else c.ljust(w)
+                         for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
+
+    out = [line(header), "  ".join("-" * w for w in widths), *map(line, body)]
+    anchor = ("random = 1200" if any(row["player"] == RATING_ANCHOR for row in rows)
+              else "mean = 1200")
+    note = (f"ratings: Bradley-Terry from {sum(r['games'] for r in rows) // 2} games, "
+            f"Elo scale, {anchor}")
+    if several:
+        note += "; players in different groups never met, their ratings do not compare"
+    return "\n".join(out) + "\n" + note + "\n"
 
 
 def plot_learning_curves(store: Store, task: str, key: str,

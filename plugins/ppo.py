@@ -10,6 +10,14 @@ ML-Agents' PPO defaults where it does not; Table 4.3 (task 2) is
 ``--set ppo.buffer_size=20480 ppo.batch_size=2048 ppo.learning_rate=2e-4
 ppo.gamma=0.96 ppo.clip_range=0.15``. As in ML-Agents the actor and the critic
 are separate networks.
+
+On a competitive task (``Task.competitive``) PPO trains by self-play
+(:mod:`harness.selfplay`, ML-Agents' semantics): the policy controls the
+learning team only, a frozen snapshot plays the other, and the ``ppo.selfplay_*``
+options are Table 4.1's. Each game's summary gains the learner's ``elo``.
+``ppo.attention=true`` puts an entity self-attention layer
+(:mod:`plugins.attention`, SPEC 4.2.3) in front of the actor and of the critic,
+splitting observations by the task's ``entity_layout()``.
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ from stable_baselines3.common.utils import set_random_seed
 from harness.api import Algorithm, RunContext, Task
 from harness.config import option
 from harness.hookspecs import hookimpl
+from harness.selfplay import SelfPlay, SelfPlayConfig, option_of
 from harness.vec import SharedPolicyVecEnv
 
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "swish": torch.nn.SiLU}
@@ -52,6 +61,21 @@ class Config:
     activation: str = option("tanh", "Hidden-layer activation (SB3 uses tanh; ML-Agents uses swish).",
                              choices=tuple(ACTIVATIONS))
     device: str = option("cpu", "Torch device: cpu, cuda or auto.")
+    # Self-play, used on competitive tasks only; help texts from harness.selfplay.
+    selfplay_save_steps: int = option_of("save_steps")
+    selfplay_team_change: int = option_of("team_change")
+    selfplay_swap_steps: int = option_of("swap_steps")
+    selfplay_play_against_latest_model_ratio: float = option_of("play_against_latest_model_ratio")
+    selfplay_window: int = option_of("window")
+    selfplay_elo_k: float = option_of("elo_k")
+    attention: bool = option(False, "Entity self-attention layer before the hidden layers of the "
+                                    "actor and the critic (SPEC 4.2.3); needs the task's "
+                                    "entity_layout().")
+    attention_units: int = option(64, "Width of the attention layer's entity embeddings and "
+                                      "Query/Key/Value.")
+
+    def __post_init__(self):
+        SelfPlayConfig.from_prefixed(self)  # a bad selfplay_* value is a ConfigError before training
 
 
 class _RunCallback(BaseCallback):
@@ -66,6 +90,8 @@ class _RunCallback(BaseCallback):
     def _on_step(self) -> bool:
         step = self.num_timesteps
         self.algo.steps_done = step
+        if self.algo.selfplay is not None:
+            self.algo.selfplay.on_step(step)
         for info in self.locals["infos"]:
             summary = info.get("episode_summary")
             if summary is not None:
@@ -89,7 +115,7 @@ class PPOAlgorithm(Algorithm):
     description = "PPO (Stable-Baselines3), one policy shared by all robots."
     Config = Config
     action_kinds = ("discrete", "continuous")
-    competitive_ok = False
+    competitive_ok = True
 
     def __init__(self, config: Config, make_env, seed: int):
         super().__init__(config, make_env, seed)
@@ -98,6 +124,9 @@ class PPOAlgorithm(Algorithm):
         self._checkpoint: str | None = None
         """model.zip of a loaded checkpoint, read when training or acting needs it."""
         self._episode_counts: list[int] | None = None
+        self.selfplay: SelfPlay | None = None
+        """Self-play state on a competitive task (snapshots, opponent, Elo)."""
+        self._selfplay_checkpoint: str | None = None
 
     # -- training -------------------------------------------------------------------
 
@@ -115,15 +144,36 @@ class PPOAlgorithm(Algorithm):
             ent_coef=c.ent_coef,
         )
 
-    def _policy_kwargs(self) -> dict[str, Any]:
+    def _policy_kwargs(self, env: Task) -> dict[str, Any]:
         layers = [self.config.hidden_units] * self.config.num_layers
-        return dict(net_arch=dict(pi=layers, vf=list(layers)), activation_fn=ACTIVATIONS[self.config.activation])
+        kwargs = dict(net_arch=dict(pi=layers, vf=list(layers)), activation_fn=ACTIVATIONS[self.config.activation])
+        if self.config.attention:
+            from plugins.attention import EntityAttention, layout_of
+
+            # One attention layer each for the actor and the critic, as in ML-Agents.
+            kwargs.update(features_extractor_class=EntityAttention, share_features_extractor=False,
+                          features_extractor_kwargs=dict(layout=layout_of(env),
+                                                         units=self.config.attention_units))
+        return kwargs
 
     def _learn(self, ctx: RunContext) -> None:
         # set_random_seed, not PPO(seed=...): the latter also seeds the vec env's spaces
         # and resets it in SB3's own way; the vec env seeds its copies itself.
         set_random_seed(self.seed)
-        venv = SharedPolicyVecEnv(self.make_env, n_envs=getattr(ctx, "n_envs", 4), seed=self.seed)
+        probe = self.make_env(self.seed)  # what the task is: competitive? its entity layout?
+        make_env, team_kwargs = self.make_env, {}
+        if getattr(probe, "competitive", False):
+            if self.selfplay is None:
+                self.selfplay = SelfPlay(SelfPlayConfig.from_prefixed(self.config), probe.teams(),
+                                         seed=self.seed)
+                if self._selfplay_checkpoint is not None:
+                    self.selfplay.load(self._selfplay_checkpoint)
+            self.selfplay.log = ctx.log
+            make_env = self.selfplay.wrap(self.make_env)
+            team_kwargs = dict(agents=self.selfplay.learner_agents,
+                               other_actions=self.selfplay.opponent_actions)
+        venv = SharedPolicyVecEnv(make_env, n_envs=getattr(ctx, "n_envs", 4), seed=self.seed,
+                                  **team_kwargs)
         if self._episode_counts is not None and len(self._episode_counts) == venv.n_copies:
             venv.episode_counts = list(self._episode_counts)  # resume: no episode seed twice
         hyper = self._hyperparameters(venv.num_envs)
@@ -138,8 +188,11 @@ class PPOAlgorithm(Algorithm):
         elif self.model is not None:  # learn() again on the same object
             self.model.set_env(venv)
         else:
-            self.model = PPO("MlpPolicy", venv, policy_kwargs=self._policy_kwargs(),
+            self.model = PPO("MlpPolicy", venv, policy_kwargs=self._policy_kwargs(probe),
                              tensorboard_log=tensorboard_log, device=self.config.device, verbose=0, **hyper)
+        probe.close()
+        if self.selfplay is not None:
+            self.selfplay.attach(self.model, self.steps_done)
         if self.venv is not None:
             self.venv.close()
         self.venv = venv
@@ -190,6 +243,8 @@ class PPOAlgorithm(Algorithm):
         with open(tmp, "w") as f:
             json.dump(state, f)
         os.replace(tmp, os.path.join(path, "state.json"))
+        if self.selfplay is not None:
+            self.selfplay.save(path)  # snapshots and opponent, so a resume plays on as before
 
     def load(self, path: str) -> None:
         with open(os.path.join(path, "state.json")) as f:
@@ -197,6 +252,8 @@ class PPOAlgorithm(Algorithm):
         self.steps_done = int(state["steps_done"])
         self._episode_counts = state.get("episode_counts")
         self._checkpoint = os.path.join(path, "model.zip")
+        self.selfplay = None
+        self._selfplay_checkpoint = path if SelfPlay.saved_in(path) else None
         if not os.path.exists(self._checkpoint):
             raise FileNotFoundError(f"ppo checkpoint {path!r} has state.json but no model.zip")
         self.model = None  # read lazily: learn() needs the env to size the rollout buffer

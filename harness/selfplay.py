@@ -1,0 +1,478 @@
+"""Competitive self-play with Unity ML-Agents' semantics (SPEC 4.2.5, Table 4.1).
+
+One team learns while the other is played by a frozen copy of the learner:
+a snapshot drawn uniformly from the last ``window`` snapshots, or, with
+probability ``play_against_latest_model_ratio``, the latest policy (frozen
+when drawn). A snapshot of the learning policy is saved every ``save_steps``
+agent-steps (the first one at the start, as ML-Agents does), a new opponent
+is drawn every ``swap_steps``, and the learning team changes every
+``team_change`` agent-steps (followed at once by a new draw). All step counts
+are the learner's agent-steps, the count the budget uses; in a symmetric game
+that is also ML-Agents' ghost-step count for swaps.
+
+Departures from ML-Agents, each for a reason:
+
+* The learning team and the opponent of an environment copy change only when
+  that copy starts a new game, so every trajectory and every game result
+  belongs to one learner side and one opponent.
+* The learner's Elo changes once per game, from the task's ``winner``
+  (ML-Agents updates once per agent trajectory, from the sign of the last
+  reward, which a dense reward makes meaningless). It plays the opponent's
+  rating: a snapshot keeps the rating it had when saved and moves opposite to
+  the learner; the latest policy counts as rated like the learner.
+* K is explicit (``elo_k``, default 16; see :mod:`leaderboard.ratings`).
+
+What lives here: :class:`SelfPlayConfig`; :class:`SelfPlaySchedule`, the
+clock-driven bookkeeping, which holds policy weights as opaque objects and
+knows no learning library; :class:`SelfPlayEnv`, a view of a two-team task in
+which ``learner_i`` / ``opponent_i`` stand for the agents of whichever team
+learns; :class:`SB3Policies`, snapshots and frozen copies of a
+Stable-Baselines3 policy; and :class:`SelfPlay`, which ties them together for
+an algorithm (``plugins/ppo.py`` is the user).
+
+Task contract: ``competitive = True``, ``teams()`` gives two teams of the same
+size whose agents share observation and action spaces (each agent sees the
+game in its own mirrored frame), and ``episode_summary()["winner"]`` is +1
+when the first team of ``teams()`` won, −1 when the second did, 0 for a draw.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import os
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from harness.config import ConfigError, option
+from leaderboard.ratings import DEFAULT_K, INITIAL_RATING, update
+
+LEARNER, OPPONENT = "learner", "opponent"
+STATE_FILE = "selfplay.json"
+WEIGHTS_FILE = "selfplay_snapshots.pt"
+
+
+@dataclass
+class SelfPlayConfig:
+    """Self-play options; an algorithm exposes them as ``selfplay_<name>`` (see :func:`option_of`)."""
+
+    save_steps: int = option(20_000, "Self-play: learner agent-steps between snapshots of the "
+                                     "learning policy (ML-Agents save_steps; Table 4.1: 20000).")
+    team_change: int = option(100_000, "Self-play: learner agent-steps before the other team "
+                                       "learns (ML-Agents team_change; Table 4.1: 100000).")
+    swap_steps: int = option(10_000, "Self-play: agent-steps between drawing a new opponent "
+                                     "(ML-Agents swap_steps; Table 4.1: 10000).")
+    play_against_latest_model_ratio: float = option(
+        0.5, "Self-play: chance that a draw picks the latest policy instead of a snapshot "
+             "from the window (Table 4.1: 0.5).")
+    window: int = option(10, "Self-play: snapshots kept to draw opponents from (ML-Agents "
+                             "window; Table 4.1: 10).")
+    elo_k: float = option(DEFAULT_K, "Self-play: Elo K factor of the learner's rating against "
+                                     "its opponents (ML-Agents' docs: 16; its code: 1).")
+
+    def __post_init__(self):
+        for name in ("save_steps", "team_change", "swap_steps", "window"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"bad value for self-play option {name}: "
+                                  f"{getattr(self, name)}; expected a number >= 1")
+        if not 0.0 <= self.play_against_latest_model_ratio <= 1.0:
+            raise ConfigError("bad value for self-play option play_against_latest_model_ratio: "
+                              f"{self.play_against_latest_model_ratio}; expected a number in [0, 1]")
+
+    @classmethod
+    def from_prefixed(cls, config: Any, prefix: str = "selfplay_") -> SelfPlayConfig:
+        """The self-play options held by another config as ``prefix + name`` fields."""
+        return cls(**{f.name: getattr(config, prefix + f.name) for f in dataclasses.fields(cls)})
+
+
+def option_of(name: str):
+    """A fresh config field with the default and help of :class:`SelfPlayConfig`'s ``name``,
+    for an algorithm's ``Config`` (``selfplay_save_steps: int = option_of("save_steps")``)."""
+    f = {f.name: f for f in dataclasses.fields(SelfPlayConfig)}[name]
+    return option(f.default, f.metadata["help"])
+
+
+# --- the schedule ---------------------------------------------------------------
+
+@dataclass
+class Snapshot:
+    id: int
+    """Save order, from 0 (the initial policy)."""
+    step: int
+    weights: Any
+    elo: float
+
+
+@dataclass(frozen=True)
+class Opponent:
+    """A frozen policy drawn to play the other team."""
+
+    key: str
+    """Unique name: ``snapshot<id>`` or ``latest<draw>``."""
+    snapshot_id: int | None
+    """The window snapshot it is, or None for the latest policy frozen when drawn."""
+    step: int
+    """Learner agent-step at which its weights were taken."""
+    weights: Any = dataclasses.field(compare=False, repr=False)
+    elo: float = 0.0
+    """Its rating when drawn (used if its snapshot leaves the window mid-game)."""
+
+
+def _next_multiple(step: int, every: int) -> int:
+    return (int(step) // every + 1) * every
+
+
+class SelfPlaySchedule:
+    """When to snapshot, swap opponents and change the learning team; the Elo bookkeeping.
+
+    Driven by a clock: :meth:`start` once, then :meth:`advance` with the
+    learner's agent-step count as often as convenient. ``get_weights()`` is
+    called only when weights are needed (a snapshot, or a draw of the latest
+    policy). Events happen at the first call at or past each multiple of their
+    period, so the schedule does not drift with the caller's step size.
+    """
+
+    def __init__(self, config: SelfPlayConfig, teams: Sequence[str], seed: int = 0):
+        if len(teams) != 2:
+            raise ValueError(f"self-play needs exactly two teams, got {list(teams)}")
+        self.config = config
+        self.teams = list(teams)
+        self.rng = np.random.default_rng(seed)
+        self.team_index = 0
+        self.snapshots: deque[Snapshot] = deque(maxlen=config.window)
+        self.next_id = 0
+        self.draws = 0
+        self.games = 0
+        self.elo = INITIAL_RATING
+        self.opponent: Opponent | None = None
+        self.next_save = self.next_swap = self.next_team_change = 0
+        self.started = False
+
+    @property
+    def learning_team(self) -> str:
+        return self.teams[self.team_index]
+
+    def start(self, step: int, get_weights: Callable[[], Any]) -> list[tuple]:
+        """Snapshot the initial policy and draw the first opponent."""
+        if self.started:
+            raise RuntimeError("the self-play schedule has already started")
+        self.started = True
+        events = [self._save(step, get_weights), self._swap(step, get_weights)]
+        self.next_save = _next_multiple(step, self.config.save_steps)
+        self.next_swap = _next_multiple(step, self.config.swap_steps)
+        self.next_team_change = _next_multiple(step, self.config.team_change)
+        return events
+
+    def advance(self, step: int, get_weights: Callable[[], Any]) -> list[tuple]:
+        """Do what is due at ``step``; returns the events as ``(kind, step, detail)`` tuples."""
+        if not self.started:
+            raise RuntimeError("call start() before advance()")
+        c = self.config
+        events = []
+        team_changed = step >= self.next_team_change
+        if team_changed:
+            self.team_index = 1 - self.team_index
+            self.next_team_change = _next_multiple(step, c.team_change)
+            events.append(("team_change", step, self.learning_team))
+        if step >= self.next_save:
+            events.append(self._save(step, get_weights))
+            self.next_save = _next_multiple(step, c.save_steps)
+        if team_changed or step >= self.next_swap:
+            events.append(self._swap(step, get_weights))
+            self.next_swap = _next_multiple(step, c.swap_steps)
+        return events
+
+    def _save(self, step: int, get_weights) -> tuple:
+        snapshot = Snapshot(self.next_id, int(step), get_weights(), self.elo)
+        self.snapshots.append(snapshot)  # the oldest falls out of the window
+        self.next_id += 1
+        return ("save", step, snapshot.id)
+
+    def _swap(self, step: int, get_weights) -> tuple:
+        self.draws += 1
+        if self.rng.random() < self.config.play_against_latest_model_ratio:
+            self.opponent = Opponent(f"latest{self.draws}", None, int(step), get_weights(), self.elo)
+        else:
+            s = self.snapshots[int(self.rng.integers(len(self.snapshots)))]
+            self.opponent = Opponent(f"snapshot{s.id}", s.id, s.step, s.weights, s.elo)
+        return ("swap", step, self.opponent.key)
+
+    def snapshot(self, snapshot_id: int) -> Snapshot | None:
+        for s in self.snapshots:
+            if s.id == snapshot_id:
+                return s
+        return None
+
+    def record_game(self, opponent: Opponent, learner_score: float) -> float:
+        """Update the Elo ratings after a game against ``opponent``; the learner's new rating."""
+        snapshot = None if opponent.snapshot_id is None else self.snapshot(opponent.snapshot_id)
+        if opponent.snapshot_id is None:
+            rating = self.elo  # the latest policy is as strong as the learner, as in ML-Agents
+        else:
+            rating = snapshot.elo if snapshot is not None else opponent.elo
+        self.elo, rating = update(self.elo, rating, learner_score, self.config.elo_k)
+        if snapshot is not None:
+            snapshot.elo = rating
+        self.games += 1
+        return self.elo
+
+    # -- checkpoints: JSON state here, weights by the caller ---------------------------
+
+    def state(self) -> dict:
+        o = self.opponent
+        return {
+            "teams": self.teams, "team_index": self.team_index, "elo": self.elo,
+            "games": self.games, "draws": self.draws, "next_id": self.next_id,
+            "next_save": self.next_save, "next_swap": self.next_swap,
+            "next_team_change": self.next_team_change, "started": self.started,
+            "snapshots": [{"id": s.id, "step": s.step, "elo": s.elo} for s in self.snapshots],
+            "opponent": None if o is None else {"key": o.key, "snapshot_id": o.snapshot_id,
+                                                "step": o.step, "elo": o.elo},
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def weights(self) -> dict[str, Any]:
+        """Weights to save with :meth:`state`: ``snapshot<id>`` and, if drawn, the latest."""
+        out = {f"snapshot{s.id}": s.weights for s in self.snapshots}
+        if self.opponent is not None and self.opponent.snapshot_id is None:
+            out[self.opponent.key] = self.opponent.weights
+        return out
+
+    def load_state(self, state: dict, weights: dict[str, Any]) -> None:
+        if state["teams"] != self.teams:
+            raise ValueError(f"self-play state is for teams {state['teams']}, not {self.teams}")
+        for key in ("team_index", "elo", "games", "draws", "next_id", "next_save", "next_swap",
+                    "next_team_change", "started"):
+            setattr(self, key, state[key])
+        self.snapshots.clear()
+        for s in state["snapshots"][-self.config.window:]:
+            self.snapshots.append(Snapshot(s["id"], s["step"], weights[f"snapshot{s['id']}"], s["elo"]))
+        o = state["opponent"]
+        self.opponent = None if o is None else Opponent(
+            o["key"], o["snapshot_id"], o["step"],
+            weights[o["key"] if o["snapshot_id"] is None else f"snapshot{o['snapshot_id']}"],
+            o["elo"])
+        self.rng.bit_generator.state = state["rng"]
+
+
+# --- the environment view ---------------------------------------------------------
+
+def learner_score(summary: dict, teams: Sequence[str], team: str) -> float:
+    """1 if ``team`` won the game ``summary`` describes, 0.5 for a draw, 0 if it lost."""
+    if "winner" not in summary:
+        raise KeyError("a competitive task's episode_summary() must give 'winner' "
+                       "(+1 first team of teams(), -1 second, 0 draw)")
+    winner = float(summary["winner"])
+    if winner == 0:
+        return 0.5
+    return 1.0 if (winner > 0) == (team == teams[0]) else 0.0
+
+
+class SelfPlayEnv:
+    """A two-team task seen as ``learner_i`` and ``opponent_i`` agents.
+
+    At each reset the learner slots map to the agents of the schedule's
+    learning team and the copy takes the schedule's current opponent. When the
+    game ends, its result goes into the schedule's Elo, and the episode
+    summary gains ``elo`` (the learner's rating after the game) and
+    ``learner_score`` (1 win, 0.5 draw, 0 loss).
+    """
+
+    def __init__(self, task, schedule: SelfPlaySchedule):
+        self.task = task
+        self.schedule = schedule
+        self.teams = task.teams()
+        names = list(self.teams)
+        if names != schedule.teams:
+            raise ValueError(f"task teams {names} differ from the schedule's {schedule.teams}")
+        sizes = {len(v) for v in self.teams.values()}
+        if len(sizes) != 1:
+            raise ValueError(f"self-play needs teams of one size, got {self.teams}")
+        n = sizes.pop()
+        self.learner_agents = [f"{LEARNER}_{i}" for i in range(n)]
+        self.opponent_agents = [f"{OPPONENT}_{i}" for i in range(n)]
+        self.possible_agents = self.learner_agents + self.opponent_agents
+        self.metadata = getattr(task, "metadata", {})
+        self.render_mode = getattr(task, "render_mode", None)
+        self.opponent: Opponent | None = None
+        self._summary: dict | None = None
+        self._assign(schedule.learning_team)
+
+    def _assign(self, learning_team: str) -> None:
+        other = next(t for t in self.teams if t != learning_team)
+        self.learning_team = learning_team
+        self._to_task = dict(zip(self.learner_agents, self.teams[learning_team]))
+        self._to_task.update(zip(self.opponent_agents, self.teams[other]))
+        self._from_task = {v: k for k, v in self._to_task.items()}
+
+    @property
+    def agents(self) -> list[str]:
+        return [self._from_task[a] for a in self.task.agents]
+
+    @property
+    def unwrapped(self):
+        return self.task
+
+    def observation_space(self, agent: str):
+        return self.task.observation_space(self._to_task[agent])
+
+    def action_space(self, agent: str):
+        return self.task.action_space(self._to_task[agent])
+
+    def _slots(self, per_agent: dict | None) -> dict:
+        return {self._from_task[a]: v for a, v in (per_agent or {}).items()}
+
+    def reset(self, seed=None, options=None):
+        if self.schedule.opponent is None:
+            raise RuntimeError("the self-play schedule has not started: no opponent to play")
+        self._assign(self.schedule.learning_team)
+        self.opponent = self.schedule.opponent
+        self._summary = None
+        observations, infos = self.task.reset(seed=seed, options=options)
+        return self._slots(observations), self._slots(infos)
+
+    def step(self, actions: dict):
+        observations, rewards, terms, truncs, infos = self.task.step(
+            {self._to_task[s]: a for s, a in actions.items()})
+        if not self.task.agents:
+            summary = dict(self.task.episode_summary())
+            score = learner_score(summary, list(self.teams), self.learning_team)
+            elo = self.schedule.record_game(self.opponent, score)
+            self._summary = {**summary, "elo": elo, "learner_score": score}
+        return (self._slots(observations), self._slots(rewards), self._slots(terms),
+                self._slots(truncs), self._slots(infos))
+
+    def episode_summary(self) -> dict:
+        return dict(self._summary) if self._summary is not None else self.task.episode_summary()
+
+    def close(self) -> None:
+        self.task.close()
+
+
+# --- Stable-Baselines3 policies -----------------------------------------------------
+
+_CRITIC_KEYS = ("value_net.", "mlp_extractor.value_net.", "vf_features_extractor.")
+"""State-dict prefixes of an SB3 actor-critic's critic: an opponent never needs them."""
+
+
+class SB3Policies:
+    """Weights of an SB3 model's policy, and frozen copies of it that act for opponents."""
+
+    def __init__(self, model):
+        self.model = model
+        self._frozen: dict[str, Any] = {}
+
+    def weights(self) -> dict:
+        """A CPU copy of the actor's parameters (what a snapshot holds; the critic is left
+        out, which halves the snapshots that checkpoints carry)."""
+        return {k: v.detach().to("cpu", copy=True) for k, v in self.model.policy.state_dict().items()
+                if not k.startswith(_CRITIC_KEYS)}
+
+    def act(self, opponent: Opponent, observations: np.ndarray) -> np.ndarray:
+        """Sampled actions of the frozen ``opponent`` (stochastic, as ML-Agents' ghosts)."""
+        policy = self._frozen.get(opponent.key)
+        if policy is None:
+            policy = copy.deepcopy(self.model.policy)
+            missing, unexpected = policy.load_state_dict(opponent.weights, strict=False)
+            if unexpected or not all(k.startswith(_CRITIC_KEYS) for k in missing):
+                raise ValueError(f"snapshot {opponent.key} does not fit the policy: missing "
+                                 f"{missing}, unexpected {unexpected}")
+            policy.set_training_mode(False)
+            self._frozen[opponent.key] = policy
+        actions, _ = policy.predict(observations, deterministic=False)
+        return actions
+
+    def keep_only(self, keys: set[str]) -> None:
+        for key in [k for k in self._frozen if k not in keys]:
+            del self._frozen[key]
+
+
+class SelfPlay:
+    """Self-play for an algorithm that trains one SB3 policy over a SharedPolicyVecEnv.
+
+    Use: ``wrap(make_env)`` builds the environment copies; pass
+    ``agents=learner_agents`` and ``other_actions=opponent_actions`` to the vec
+    env; ``attach(model, step)`` once the model exists; ``on_step(step)`` from
+    the training callback; ``save``/``load`` with the checkpoints.
+    """
+
+    def __init__(self, config: SelfPlayConfig, teams: dict[str, list[str]], seed: int = 0):
+        self.schedule = SelfPlaySchedule(config, list(teams), seed)
+        n = len(next(iter(teams.values())))
+        self.learner_agents = [f"{LEARNER}_{i}" for i in range(n)]
+        self.policies: SB3Policies | None = None
+        self._views: list[SelfPlayEnv] = []
+        self.log: Callable[[str], None] = lambda message: None
+
+    def wrap(self, make_env: Callable[[int], Any]) -> Callable[[int], SelfPlayEnv]:
+        def make(seed: int) -> SelfPlayEnv:
+            view = SelfPlayEnv(make_env(seed), self.schedule)
+            self._views.append(view)
+            return view
+
+        self._views = []
+        return make
+
+    def attach(self, model, step: int) -> None:
+        self.policies = SB3Policies(model)
+        if not self.schedule.started:
+            self._log_events(self.schedule.start(step, self.policies.weights))
+
+    def on_step(self, step: int) -> None:
+        events = self.schedule.advance(step, self.policies.weights)
+        if events:
+            self._log_events(events)
+            in_use = {v.opponent.key for v in self._views if v.opponent is not None}
+            self.policies.keep_only(in_use | {self.schedule.opponent.key})
+
+    def _log_events(self, events: list[tuple]) -> None:
+        # Team changes only: saves and swaps come every 10-20 k steps, too many for a log.
+        for kind, step, detail in events:
+            if kind == "team_change":
+                s = self.schedule
+                self.log(f"self-play at {step:,} agent-steps: team {detail} learns now; learner "
+                         f"Elo {s.elo:.1f} after {s.games:,} games, {len(s.snapshots)} snapshots")
+
+    def opponent_actions(self, view: SelfPlayEnv, observations: dict) -> dict:
+        agents = [a for a in view.agents if a in view.opponent_agents]
+        if not agents:
+            return {}
+        stacked = np.stack([np.asarray(observations[a], dtype=np.float32) for a in agents])
+        actions = self.policies.act(view.opponent, stacked)
+        if actions.ndim == 1:  # Discrete: plain ints, as the learner's actions are
+            return {a: int(u) for a, u in zip(agents, actions)}
+        return dict(zip(agents, actions))
+
+    @property
+    def elo(self) -> float:
+        return self.schedule.elo
+
+    def save(self, path: str) -> None:
+        """Write the schedule (``selfplay.json``) and its snapshots' weights into ``path``."""
+        import torch
+
+        os.makedirs(path, exist_ok=True)
+        # Each file through a temporary, so a Ctrl-C mid-write keeps the previous one.
+        target = os.path.join(path, WEIGHTS_FILE)
+        torch.save(self.schedule.weights(), target + ".tmp")
+        os.replace(target + ".tmp", target)
+        target = os.path.join(path, STATE_FILE)
+        with open(target + ".tmp", "w") as f:
+            json.dump(self.schedule.state(), f)
+        os.replace(target + ".tmp", target)
+
+    @staticmethod
+    def saved_in(path: str) -> bool:
+        return os.path.exists(os.path.join(path, STATE_FILE))
+
+    def load(self, path: str) -> None:
+        import torch
+
+        with open(os.path.join(path, STATE_FILE)) as f:
+            state = json.load(f)
+        weights = torch.load(os.path.join(path, WEIGHTS_FILE), map_location="cpu")
+        self.schedule.load_state(state, weights)

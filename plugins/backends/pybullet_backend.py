@@ -1,0 +1,551 @@
+"""The pybullet backend: 3D rigid bodies (Bullet, DIRECT mode, headless) that mean
+the same as the planar pymunk backend, so a task keeps its thresholds.
+
+How the interface's physics maps onto Bullet:
+
+- World. Each world owns one ``p.connect(p.DIRECT)`` client; ``close()`` (and
+  ``__del__``) disconnects it. Gravity is -9.81 along z. One ``step()`` is
+  ``substeps`` calls of ``stepSimulation`` (pybullet's own ``numSubSteps`` would
+  scale every motor's force limit by the count). Floors are static boxes whose
+  top is z = 0; walls and barriers static boxes 2 m high (the wall height of the
+  interface only matters to a ball, which this backend does not offer).
+- Floor friction is Coulomb friction against the floor: a body resting under
+  gravity with coefficient mu = ground_friction / (mass g) resists with exactly
+  ``ground_friction`` newtons, in any direction. Bullet multiplies the two
+  objects' coefficients, so the floor carries mu / contact_friction and the body
+  contact_friction: body-floor = mu, robot (1.0) - body = contact_friction,
+  robot-robot 1, robot-wall 0.5, body-wall 0.5 contact_friction, all as on
+  pymunk. Bodies whose ratio differs get floors of their own (collision groups
+  keep each body on its floor). Turning a body costs, on top, torsional friction
+  (2/3) F R (Bullet's spinning friction; pymunk's gear joint uses the same
+  value), and friction anchors with 20 solver iterations keep a body pushed with
+  less than its friction from creeping. Deviation: body-body friction is
+  contact_friction squared (1.0 by default) where pymunk lets food slide on food
+  (0.2); pybullet has no per-pair coefficient.
+- A body is a compound: its prism (cylinder, box, or convex hulls, a pentagram
+  the hulls of its convex pieces) standing on three to five small spheres. Its
+  contacts with the floor are then points that Bullet keeps every step; a
+  cylinder or hull standing on the floor itself keeps one or two, and a pushed
+  body tips into the floor. Hulls get Bullet's 1 mm margin outside, so their
+  outlines are inset by it. Its yaw inertia is the planar one pymunk uses.
+- Robots never touch the floor (collision groups) and live in the plane by
+  construction: each is a multibody whose fixed base carries a light carriage
+  on a prismatic x joint and the robot on a prismatic y joint. Velocity motors
+  on the two joints drive it toward the commanded world velocity with force
+  limits: motors are constraints, stiff within a physics step as pymunk's
+  force-limited pivot joint is, so a blocked robot pushes with its traction and
+  robots in a row add their forces. The two motors are clamped separately; the
+  limits F (e² + (1 - e²) u²)^½ per axis, with u the unit direction the robot is
+  driven in, give the full F = ``max_force`` along u and never more than
+  F (1 + e²)^½ = 1.044 F (e = 0.3) in any direction. A differential robot's
+  command has no lateral part, so its drive cancels sideways motion. Headings
+  follow the commanded turn rate exactly (pymunk's gear joint turns robots with
+  up to 4 F r, more than contacts ever put on them), so there is no yaw joint.
+- Robots are spheres of the robot's radius centred at that height: their section
+  at sensor height is exactly the robot's disc, and sphere contacts and ray tests
+  are analytic. Their friction is horizontal only (anisotropic friction 1, 1, 0):
+  robots are held at their height, so vertical friction would let them carry
+  the food they push and unload it from the floor.
+- Barriers open by moving 10 m below the floor, where nothing collides with them
+  and no ray reaches them, and close by moving back (no shape is rebuilt).
+- Rays: ``ray_cast`` is one ``rayTestBatch`` for all rays, at the robot radius
+  above the floor. The shared numpy geometry (``World.ray_cast``) first says
+  where each ray's first hit lies; Bullet is asked about the ray up to 2 cm past
+  it, and about the rest of the ray only where it saw nothing there. Bullet
+  walks its broadphase along the whole segment, so short segments halve the cost
+  in a crowd, and every result is still Bullet's own first hit along the full
+  ray. A ray ignores its own robot by starting inside or on it (Bullet does not
+  report a shape a ray starts in). ``ray_cast_engine`` casts the same segments
+  one ``rayTest`` at a time, so the two agree exactly; tests/test_pybullet_backend
+  compares both with the numpy geometry (boxes and spheres agree to 1e-9,
+  cylinders and hulls, whose casts Bullet iterates, to a few mm).
+- Contacts: ``robot_body_contacts`` reads each body's contact points after the
+  step (one call per body) and counts those closer than 1 mm.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+from harness import geometry
+from harness.config import option
+from harness.hookspecs import hookimpl
+from harness.physics import (HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL,
+                             BackendConfig, BodySpec, RobotSpec, World)
+
+G = 9.81
+ROBOT_FRICTION = 1.0
+WALL_FRICTION = 0.5
+WALL_HEIGHT = 2.0
+BARRIER_AWAY = -10.0       # z of an opened barrier's centre
+HULL_MARGIN = 0.001        # pybullet's collision margin around convex hulls
+CONTACT_GAP = 1e-3         # contact points closer than this count as touching
+FOOT = 0.02                # radius of a body's feet, m
+FOOT_AT = 0.6              # feet sit this far out toward the outline's corners
+FOOT_LIFT = 0.005          # a body's prism starts this far above the floor, on its feet
+CARRIAGE_MASS = 1e-3       # a robot's x carriage, per kg of robot
+TRACTION_FLOOR = 0.3       # e: the share of its traction each axis keeps in any drive direction
+HORIZONTAL = [1.0, 1.0, 0.0]   # robots' anisotropic friction: none along z
+RAY_SLACK = 0.02           # m past the shared geometry's first hit that Bullet is asked about
+_JOINTS = [0, 1]           # a robot's x and y joints
+_ROBOT_LINK = 1
+# Collision groups. A ray hits an object when the object's group is in the ray's
+# mask and the object's mask has bit 1 (the ray's own group), so _RAY is in the
+# mask of everything rays see and in no object's group.
+_RAY, _WALL, _BARRIER, _ROBOT, _BODY, _FLOOR0 = 1, 2, 4, 8, 16, 32
+_MAX_FLOORS = 26
+_RAY_MASK = _WALL | _BARRIER | _ROBOT | _BODY
+
+
+@dataclass
+class PybulletConfig(BackendConfig):
+    """pybullet options (``--set backend.KEY=VALUE``)."""
+
+    substeps: int = option(8, "Physics steps per world step (8 at dt = 0.1 s: 1/80 s; fewer let a body "
+                           "pushed below its friction creep).")
+    solver_iterations: int = option(20, "Constraint-solver iterations per physics step (fewer let static "
+                                    "friction creep).")
+
+
+class PybulletWorld(World):
+    name = "pybullet"
+    description = "3D rigid bodies (Bullet via pybullet, headless); Coulomb floor friction, motor-driven robots"
+    Config = PybulletConfig
+    features = frozenset({"3d"})
+
+    def __init__(self, bounds, dt: float, config: PybulletConfig | None = None):
+        super().__init__(bounds, dt, config)
+        self._tmpdir = tempfile.mkdtemp(prefix="harness_pybullet_")   # mesh files of hull pieces
+        self._cid = cid = p.connect(p.DIRECT)
+        p.setGravity(0, 0, -G, physicsClientId=cid)
+        self._substeps = int(self.config.substeps)
+        p.setPhysicsEngineParameter(fixedTimeStep=self.dt / self._substeps,
+                                    numSolverIterations=int(self.config.solver_iterations),
+                                    deterministicOverlappingPairs=1, enableFileCaching=0, physicsClientId=cid)
+        call = functools.partial
+        self._step_sim = call(p.stepSimulation, physicsClientId=cid)
+        self._get_joints = call(p.getJointStates, physicsClientId=cid)
+        self._get_pose = call(p.getBasePositionAndOrientation, physicsClientId=cid)
+        self._get_vel = call(p.getBaseVelocity, physicsClientId=cid)
+        self._robot_ids: list[int] = []
+        self._body_ids: list[int] = []
+        self._barrier_ids: list[int] = []
+        self._barrier_poses: list[tuple] = []
+        self._floors: dict[float, int] = {}     # floor coefficient -> collision group bit
+        self._shapes: dict[tuple, int] = {}
+        self._hit_of_uid: dict[int, tuple[int, int]] = {}
+        self._hit_table: tuple[np.ndarray, np.ndarray] | None = None
+        self._robot_state: dict | None = None
+        self._body_pose: tuple | None = None
+        self._body_vel: np.ndarray | None = None
+        self._contacts: np.ndarray | None = None
+        self._heading = np.zeros(0)
+        self._v_cmd = np.zeros((0, 2))
+        self._w_cmd = np.zeros(0)
+
+    # ---- lifetime ---------------------------------------------------------
+    def close(self) -> None:
+        """Disconnect the physics client; the world is unusable afterwards."""
+        if getattr(self, "_cid", None) is not None:
+            try:
+                p.disconnect(physicsClientId=self._cid)
+            except p.error:  # already gone (interpreter shutdown)
+                pass
+            self._cid = None
+        if getattr(self, "_tmpdir", None) is not None:
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
+            self._tmpdir = None
+
+    def __del__(self):
+        self.close()
+
+    # ---- building -------------------------------------------------------
+    def _shape(self, key, make):
+        sid = self._shapes.get(key)
+        if sid is None:
+            sid = self._shapes[key] = make()
+        return sid
+
+    def _register(self, uid, hit_class, index):
+        self._hit_of_uid[uid] = (hit_class, index)
+        self._hit_table = None
+
+    def _add_robots(self, spec: RobotSpec, positions, headings):
+        cid, m, r = self._cid, spec.mass, spec.radius
+        shape = p.createCollisionShape(p.GEOM_SPHERE, radius=r, physicsClientId=cid)
+        links = dict(linkMasses=[CARRIAGE_MASS * m, m], linkCollisionShapeIndices=[-1, shape],
+                     linkVisualShapeIndices=[-1, -1], linkPositions=[[0, 0, 0]] * 2,
+                     linkOrientations=[[0, 0, 0, 1]] * 2, linkInertialFramePositions=[[0, 0, 0]] * 2,
+                     linkInertialFrameOrientations=[[0, 0, 0, 1]] * 2, linkParentIndices=[0, 1],
+                     linkJointTypes=[p.JOINT_PRISMATIC, p.JOINT_PRISMATIC], linkJointAxis=[[1, 0, 0], [0, 1, 0]])
+        for i, q in enumerate(positions.tolist()):
+            uid = p.createMultiBody(0, -1, -1, [0.0, 0.0, r], [0, 0, 0, 1], physicsClientId=cid, **links)
+            p.changeDynamics(uid, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=cid)
+            for link in _JOINTS:
+                p.changeDynamics(uid, link, jointDamping=0.0, lateralFriction=ROBOT_FRICTION, restitution=0.0,
+                                 rollingFriction=0.0, spinningFriction=0.0, anisotropicFriction=HORIZONTAL,
+                                 physicsClientId=cid)
+            p.setCollisionFilterGroupMask(uid, _ROBOT_LINK, _ROBOT, _RAY | _WALL | _BARRIER | _ROBOT | _BODY,
+                                          physicsClientId=cid)
+            p.resetJointStatesMultiDof(uid, _JOINTS, [[q[0]], [q[1]]], physicsClientId=cid)
+            self._robot_ids.append(uid)
+            self._register(uid, HIT_ROBOT, i)
+        self._heading = headings.copy()
+        self._v_cmd = np.zeros((self.n_robots, 2))
+        self._w_cmd = np.zeros(self.n_robots)
+        self._robot_state = None
+        self._contacts = None
+        self._apply_motors()
+
+    def _static_box(self, start, end, thickness, group):
+        (cx, cy), axis, half = geometry.box_frame(start, end, thickness)
+        shape = self._shape(("box", float(half[0]), float(half[1])), lambda: p.createCollisionShape(
+            p.GEOM_BOX, halfExtents=[half[0], half[1], WALL_HEIGHT / 2], physicsClientId=self._cid))
+        pose = ([float(cx), float(cy), WALL_HEIGHT / 2],
+                p.getQuaternionFromEuler([0, 0, math.atan2(axis[1], axis[0])]))
+        uid = p.createMultiBody(0, shape, -1, *pose, physicsClientId=self._cid)
+        p.changeDynamics(uid, -1, lateralFriction=WALL_FRICTION, restitution=0.0, physicsClientId=self._cid)
+        p.setCollisionFilterGroupMask(uid, -1, group, _RAY | _ROBOT | _BODY, physicsClientId=self._cid)
+        return uid, pose
+
+    def _add_wall(self, start, end, thickness):
+        uid, _ = self._static_box(start, end, thickness, _WALL)
+        self._register(uid, HIT_WALL, len(self._walls) - 1)
+
+    def _add_barrier(self, barrier_id, start, end, thickness):
+        uid, pose = self._static_box(start, end, thickness, _BARRIER)
+        self._barrier_ids.append(uid)
+        self._barrier_poses.append(pose)
+        self._register(uid, HIT_BARRIER, barrier_id)
+
+    def _set_barrier(self, barrier_id, present):
+        (x, y, z), orn = self._barrier_poses[barrier_id]
+        p.resetBasePositionAndOrientation(self._barrier_ids[barrier_id], [x, y, z if present else BARRIER_AWAY],
+                                          orn, physicsClientId=self._cid)
+        self._contacts = None
+
+    def _floor_group(self, coefficient: float) -> int:
+        """The collision group of the floor with this friction coefficient (built on first use)."""
+        key = round(coefficient, 12)
+        group = self._floors.get(key)
+        if group is None:
+            if len(self._floors) == _MAX_FLOORS:
+                raise ValueError(f"backend 'pybullet' supports at most {_MAX_FLOORS} distinct ratios "
+                                 "ground_friction / (mass * contact_friction) in one world")
+            group = _FLOOR0 << len(self._floors)
+            x0, y0, x1, y1 = self.bounds
+            half = [(x1 - x0) / 2 + 5.0, (y1 - y0) / 2 + 5.0, 0.5]
+            shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=self._cid)
+            uid = p.createMultiBody(0, shape, -1, [(x0 + x1) / 2, (y0 + y1) / 2, -0.5], physicsClientId=self._cid)
+            p.changeDynamics(uid, -1, lateralFriction=coefficient, spinningFriction=1.0, restitution=0.0,
+                             physicsClientId=self._cid)
+            p.setCollisionFilterGroupMask(uid, -1, group, group, physicsClientId=self._cid)
+            self._floors[key] = group
+        return group
+
+    def _body_shape(self, spec: BodySpec) -> int:
+        """The compound of the module docstring: prism on feet."""
+        h = spec.height
+        corners = geometry.outline(spec.shape, spec.size)
+        if corners is None:
+            a = np.pi / 2 + np.arange(3) * 2 * np.pi / 3
+            corners = spec.size / 2 * np.stack([np.cos(a), np.sin(a)], axis=1)
+        elif spec.shape == "pentagram":
+            corners = corners[::2]                           # its five points
+        types, kw = [], dict(radii=[], lengths=[], halfExtents=[], fileNames=[], collisionFramePositions=[])
+
+        def child(kind, radius=0.0, length=0.0, half=(0.0, 0.0, 0.0), file="", at=(0.0, 0.0, 0.0)):
+            types.append(kind)
+            for key, value in zip(kw, (radius, length, list(half), file, list(at))):
+                kw[key].append(value)
+
+        r, prism_h = spec.size / 2, h - FOOT_LIFT
+        if spec.shape == "disc":
+            child(p.GEOM_CYLINDER, radius=r, length=prism_h, at=(0.0, 0.0, FOOT_LIFT / 2))
+        elif spec.shape == "box":
+            child(p.GEOM_BOX, half=(r, r, prism_h / 2), at=(0.0, 0.0, FOOT_LIFT / 2))
+        else:
+            for piece in geometry.convex_pieces(spec.shape, spec.size):
+                # pybullet builds a hull from vertices only as a lone shape; in a compound
+                # each hull comes from a mesh file.
+                path = os.path.join(self._tmpdir, f"piece{len(os.listdir(self._tmpdir))}.obj")
+                with open(path, "w") as f:
+                    f.write(_obj_prism(_inset(piece, HULL_MARGIN), -h / 2 + FOOT_LIFT + HULL_MARGIN,
+                                       h / 2 - HULL_MARGIN))
+                child(p.GEOM_MESH, file=path)
+        for x, y in (FOOT_AT * corners).tolist():
+            child(p.GEOM_SPHERE, radius=FOOT, at=(x, y, -h / 2 + FOOT))
+        return p.createCollisionShapeArray(types, physicsClientId=self._cid, **kw)
+
+    def _add_body(self, body_id, spec: BodySpec, position, angle):
+        if self.n_robots and spec.height <= self.robot_spec.radius:
+            raise ValueError(f"backend 'pybullet' senses at the robot radius ({self.robot_spec.radius} m) "
+                             f"above the floor; a body {spec.height} m high would be invisible")
+        cid = self._cid
+        shape = self._shape(("body", spec.shape, spec.size, spec.height), lambda: self._body_shape(spec))
+        mu = spec.ground_friction / (spec.mass * G)
+        own = max(spec.contact_friction, mu / 10.0)      # Bullet caps a combined coefficient at 10
+        floor = self._floor_group(mu / own)
+        uid = p.createMultiBody(spec.mass, shape, -1, [float(position[0]), float(position[1]), spec.height / 2],
+                                p.getQuaternionFromEuler([0, 0, angle]), useMaximalCoordinates=True,
+                                physicsClientId=cid)
+        # Roll and pitch keep Bullet's inertia: a large one to lock them makes Bullet's
+        # gyroscopic term tip bodies over, and the feet keep them upright anyway.
+        ixx, iyy, _ = p.getDynamicsInfo(uid, -1, physicsClientId=cid)[2]
+        p.changeDynamics(uid, -1, mass=spec.mass, lateralFriction=own, restitution=0.0, rollingFriction=0.0,
+                         spinningFriction=mu * spec.size / 3.0, frictionAnchor=1, linearDamping=0.0,
+                         angularDamping=0.0, localInertiaDiagonal=[ixx, iyy, _yaw_inertia(spec)],
+                         activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=cid)
+        p.setCollisionFilterGroupMask(uid, -1, _BODY | floor, _RAY | _WALL | _BARRIER | _ROBOT | _BODY | floor,
+                                      physicsClientId=cid)
+        self._body_ids.append(uid)
+        self._register(uid, HIT_BODY, body_id)
+        self._body_pose = self._body_vel = None
+        self._contacts = None
+
+    # ---- control and stepping ---------------------------------------------
+    def set_robot_commands(self, forward, lateral, turn):
+        spec = self.robot_spec
+        f = np.asarray(forward, float).reshape(-1)
+        lat = np.zeros_like(f) if spec.drive == "differential" else np.asarray(lateral, float).reshape(-1)
+        speed = np.hypot(f, lat)
+        scale = np.where(speed > spec.max_speed, spec.max_speed / np.maximum(speed, 1e-12), 1.0)
+        f, lat = f * scale, lat * scale
+        c, s = np.cos(self._heading), np.sin(self._heading)
+        # Held in the world frame until the next command, as pymunk's control bodies.
+        self._v_cmd = np.stack([c * f - s * lat, s * f + c * lat], axis=1)
+        self._w_cmd = np.clip(np.asarray(turn, float).reshape(-1), -spec.max_turn_rate, spec.max_turn_rate)
+
+    def _apply_motors(self):
+        """Set each robot's two velocity motors: targets and force limits (module docstring)."""
+        st = self._robot_states_full()
+        # u: the velocity error where there is one, else the force the robot applies.
+        err = self._v_cmd - st["vel"]
+        u = np.where((np.hypot(err[:, 0], err[:, 1]) > 0.05)[:, None], err, st["force"])
+        norm = np.hypot(u[:, 0], u[:, 1])
+        u = np.where((norm > 1e-9)[:, None], u / np.maximum(norm, 1e-12)[:, None], math.sqrt(0.5))
+        limits = self.robot_spec.max_force * np.sqrt(TRACTION_FLOOR ** 2 + (1 - TRACTION_FLOOR ** 2) * u * u)
+        motor, cid, mode = p.setJointMotorControlArray, self._cid, p.VELOCITY_CONTROL
+        for uid, target, force in zip(self._robot_ids, self._v_cmd.tolist(), limits.tolist()):
+            motor(uid, _JOINTS, mode, targetVelocities=target, forces=force, physicsClientId=cid)
+
+    def step(self):
+        if self.n_robots:
+            self._apply_motors()
+        for _ in range(self._substeps):
+            self._step_sim()
+        self._heading = self._heading + self._w_cmd * self.dt
+        self.time += self.dt
+        self._robot_state = None
+        self._body_pose = self._body_vel = None
+        self._contacts = None
+
+    # ---- state --------------------------------------------------------------
+    def _robot_states_full(self):
+        """Positions, velocities and motor forces of all robots: one call per robot."""
+        st = self._robot_state
+        if st is None:
+            get = self._get_joints
+            j = np.array([[s[:2] + (s[3],) for s in get(uid, _JOINTS)] for uid in self._robot_ids],
+                         float).reshape(-1, 2, 3)
+            st = self._robot_state = dict(pos=j[:, :, 0], vel=j[:, :, 1], force=j[:, :, 2])
+        return st
+
+    def robot_positions(self):
+        return self._robot_states_full()["pos"]
+
+    def robot_headings(self):
+        return self._heading
+
+    def robot_velocities(self):
+        return self._robot_states_full()["vel"]
+
+    def robot_elevations(self):
+        """(n_robots,) height of each robot's centre above the floor (the robot radius, always)."""
+        return np.array([p.getLinkState(uid, _ROBOT_LINK, physicsClientId=self._cid)[0][2]
+                         for uid in self._robot_ids], float)
+
+    def _body_poses(self):
+        if self._body_pose is None:
+            poses = [self._get_pose(uid) for uid in self._body_ids]
+            xyz = np.array([q[0] for q in poses], float).reshape(-1, 3)
+            quat = np.array([q[1] for q in poses], float).reshape(-1, 4)
+            self._body_pose = (xyz[:, :2], _yaw(quat), xyz[:, 2], quat)
+        return self._body_pose
+
+    def body_positions(self):
+        return self._body_poses()[0]
+
+    def body_angles(self):
+        return self._body_poses()[1]
+
+    def body_elevations(self):
+        """(n_bodies,) height of each body's centre above the floor (half its height at rest)."""
+        return self._body_poses()[2]
+
+    def body_tilts(self):
+        """(n_bodies,) angle between each body's axis and the vertical, radians."""
+        x, y, _, _ = self._body_poses()[3].T
+        return np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))
+
+    def body_velocities(self):
+        if self._body_vel is None:
+            vels = [self._get_vel(uid)[0] for uid in self._body_ids]
+            self._body_vel = np.array(vels, float).reshape(-1, 3)[:, :2]
+        return self._body_vel
+
+    def set_robot_poses(self, positions, headings=None):
+        positions = np.asarray(positions, float).reshape(-1, 2)
+        if headings is not None:
+            self._heading = np.asarray(headings, float).reshape(-1).copy()
+        for uid, q in zip(self._robot_ids, positions.tolist()):
+            p.resetJointStatesMultiDof(uid, _JOINTS, [[q[0]], [q[1]]], targetVelocities=[[0.0], [0.0]],
+                                       physicsClientId=self._cid)
+        self._robot_state = None
+        self._contacts = None
+
+    def robot_body_contacts(self):
+        if self._contacts is None:
+            out = np.zeros((self.n_robots, len(self._body_ids)), bool)
+            robot_of = {uid: i for i, uid in enumerate(self._robot_ids)}
+            for j, uid in enumerate(self._body_ids):
+                for c in p.getContactPoints(bodyA=uid, physicsClientId=self._cid):
+                    i = robot_of.get(c[2])
+                    if i is not None and c[8] < CONTACT_GAP:
+                        out[i, j] = True
+            self._contacts = out
+        return self._contacts
+
+    # ---- rays -------------------------------------------------------------------
+    def _hits(self):
+        """Lookup arrays from pybullet body id + 1 (so -1, nothing, is 0) to hit class and index."""
+        if self._hit_table is None:
+            size = max(self._hit_of_uid, default=-1) + 2
+            cls, idx = np.full(size, HIT_NONE), np.full(size, -1)
+            for uid, (c, i) in self._hit_of_uid.items():
+                cls[uid + 1], idx[uid + 1] = c, i
+            self._hit_table = (cls, idx)
+        return self._hit_table
+
+    def _cast(self, cast, origins, angles, max_range, exclude_robot, bounded=True):
+        """Cast rays in segments with ``cast(starts, ends)`` (a Bullet query) and keep each
+        ray's first hit (module docstring)."""
+        o = np.asarray(origins, float).reshape(-1, 2)
+        ang = np.asarray(angles, float).reshape(-1)
+        m, max_range = len(o), float(max_range)
+        d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        z = self.robot_spec.radius if self.n_robots else 0.1
+        dist, cls, idx = np.full(m, max_range), np.full(m, HIT_NONE), np.full(m, -1)
+        ex = np.full(m, -1) if exclude_robot is None or not self.n_robots else np.asarray(exclude_robot).reshape(-1)
+        t0 = np.zeros(m)
+        if bounded:
+            t1 = np.minimum(World.ray_cast(self, o, ang, max_range, exclude_robot)[0] + RAY_SLACK, max_range)
+        else:
+            t1 = np.full(m, max_range)
+        cls_of, idx_of = self._hits()
+        todo = np.arange(m)
+        while len(todo):
+            ends = np.empty((2, len(todo), 3))
+            ends[0, :, :2] = o[todo] + t0[todo, None] * d[todo]
+            ends[1, :, :2] = o[todo] + t1[todo, None] * d[todo]
+            ends[:, :, 2] = z
+            uid, _, frac, _, _ = zip(*cast(*ends.tolist()))
+            uid, frac = np.array(uid), np.array(frac)
+            c, i = cls_of[uid + 1], idx_of[uid + 1]
+            t_hit = t0[todo] + frac * (t1[todo] - t0[todo])
+            # A ray that runs into its own robot (it started outside it) goes on from
+            # where it leaves the robot's disc.
+            own = (c == HIT_ROBOT) & (i == ex[todo])
+            hit = (uid >= 0) & ~own
+            dist[todo[hit]], cls[todo[hit]], idx[todo[hit]] = t_hit[hit], c[hit], i[hit]
+            if own.any():
+                k = todo[own]
+                rel = o[k] - self.robot_positions()[ex[k]]
+                b = np.einsum("ik,ik->i", rel, d[k])
+                cc = np.einsum("ik,ik->i", rel, rel) - self.robot_spec.radius ** 2
+                t0[k] = np.maximum(-b + np.sqrt(np.maximum(b * b - cc, 0.0)), t_hit[own]) + 1e-9
+                t1[k] = max_range
+            more = (uid < 0) & (t1[todo] < max_range)
+            t0[todo[more]], t1[todo[more]] = t1[todo[more]], max_range
+            todo = todo[own | more]
+            todo = todo[t0[todo] < max_range]
+        return dist, cls, idx
+
+    def ray_cast(self, origins, angles, max_range: float, exclude_robot=None, robot_positions=None):
+        """One ``rayTestBatch`` for all rays (a second one for the few that need the rest of
+        their range); arguments and results as :meth:`World.ray_cast`. ``robot_positions``
+        is not needed: the engine knows where its robots are."""
+        cid = self._cid
+
+        def cast(start, end):
+            return p.rayTestBatch(start, end, collisionFilterMask=_RAY_MASK, physicsClientId=cid)
+
+        return self._cast(cast, origins, angles, max_range, exclude_robot)
+
+    def ray_cast_engine(self, origins, angles, max_range, exclude_robot=None, bounded=True):
+        """The same segments, one ``rayTest`` each. ``bounded=False`` asks Bullet about every
+        ray's whole range at once, without the shared geometry."""
+        cid = self._cid
+
+        def cast(start, end):
+            return [p.rayTest(a, b, collisionFilterMask=_RAY_MASK, physicsClientId=cid)[0]
+                    for a, b in zip(start, end)]
+
+        return self._cast(cast, origins, angles, max_range, exclude_robot, bounded)
+
+    def describe(self) -> dict:
+        out = super().describe()
+        out["engine"] = f"pybullet (Bullet API {p.getAPIVersion(physicsClientId=self._cid)})"
+        return out
+
+
+def _yaw(quat: np.ndarray) -> np.ndarray:
+    """Heading (rotation about z) of (n, 4) quaternions x, y, z, w."""
+    x, y, z, w = quat.T
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _inset(v: np.ndarray, d: float) -> np.ndarray:
+    """A convex counter-clockwise polygon with every edge moved inward by d."""
+    e = np.roll(v, -1, axis=0) - v
+    n = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)  # inward
+    n_prev = np.roll(n, 1, axis=0)
+    return v + d * (n + n_prev) / (1.0 + np.einsum("ik,ik->i", n, n_prev))[:, None]
+
+
+def _obj_prism(v: np.ndarray, z0: float, z1: float) -> str:
+    """Wavefront OBJ text of the closed prism over polygon v from z0 to z1."""
+    n = len(v)
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for z in (z0, z1) for x, y in v]
+    lines.append("f " + " ".join(str(1 + i) for i in reversed(range(n))))
+    lines.append("f " + " ".join(str(1 + n + i) for i in range(n)))
+    lines += [f"f {1 + i} {1 + (i + 1) % n} {1 + n + (i + 1) % n} {1 + n + i}" for i in range(n)]
+    return "\n".join(lines) + "\n"
+
+
+def _yaw_inertia(spec: BodySpec) -> float:
+    """Moment of inertia about z as pymunk computes it (mass spread by area over the pieces)."""
+    pieces = geometry.convex_pieces(spec.shape, spec.size)
+    if not pieces:
+        return 0.5 * spec.mass * (spec.size / 2) ** 2
+    total = geometry.area(spec.shape, spec.size)
+    moment = 0.0
+    for v in pieces:
+        a, b = np.roll(v, -1, axis=0), v
+        cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+        dots = (b * b).sum(1) + (b * a).sum(1) + (a * a).sum(1)
+        moment += spec.mass * abs(cross.sum()) / 2 / total * (cross * dots).sum() / (6.0 * cross.sum())
+    return float(moment)
+
+
+@hookimpl
+def harness_register(registry):
+    registry.add_backend(PybulletWorld)

@@ -1,0 +1,382 @@
+"""Algorithm plugin ``dne``: deep neuroevolution, a genetic algorithm over network weights.
+
+After Such et al. (2017), "Deep Neuroevolution: Genetic Algorithms Are a
+Competitive Alternative for Training Deep Neural Networks for Reinforcement
+Learning", as the thesis uses it (SPEC task 1, 3.3.1 and 3.3.5):
+
+- an individual is the flattened parameter vector θ of :class:`plugins.nets.CameraNet`;
+  generation 0 is ``population_size`` independently initialised networks
+  (PyTorch's default initialisation);
+- its fitness is the episode's reward summed over all robots (the mean over
+  ``episodes_per_individual`` episodes); every robot of an individual runs that
+  individual's network, in one batched forward pass per env step, greedy
+  (argmax of the action scores) unless ``sample_actions``;
+- the next generation is the elite — the best individual, copied unchanged —
+  and ``population_size − 1`` children, each a uniformly chosen one of the
+  ``parents`` best individuals plus σ·ε, ε ~ N(0, I); no crossover;
+- the elite is evaluated again in each generation like everyone else, on that
+  generation's episodes (as Such et al. do), so a lucky episode does not keep
+  a weak individual on top.
+
+Budget: ``ctx.total_steps`` agent-steps (each episode adds its robots' steps,
+episode length × robots when no robot leaves early), checked between
+generations, so the last generation may overrun it; also ``max_generations``
+and ``patience``. A generation of the thesis's setting (24 individuals, 2000
+steps, 36 robots) is 1.73 M agent-steps: pass ``--steps`` accordingly.
+
+Episodes: individual ``i`` of generation ``g`` plays episode ``k`` with reset
+seed ``SeedSequence([seed, g, 0 if common_episodes else i + 1, k])``; with
+``common_episodes`` (default) all individuals of a generation meet the same
+start layouts, so their fitnesses differ by their weights, not by luck. The
+mutation noise comes from one ``numpy`` Generator seeded with the run seed;
+its state is checkpointed, so an interrupted run resumes on the same stream.
+
+Individuals are evaluated by ``workers`` processes (``spawn``), each with its
+own env from the runner's ``make_env`` (it must pickle; if it does not, the
+run logs why and evaluates in this process). ``workers=1`` evaluates here.
+Results do not depend on the number of workers.
+
+Checkpoints (every generation, to ``<run_dir>/checkpoints/latest``): one
+``population.npz`` (the last evaluated population, its fitnesses and the state
+as JSON: generation, steps, mutation RNG, best fitness, stall count) written
+atomically, and a readable copy of the state in ``state.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+import pickle
+import signal
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from torch.nn.utils import parameters_to_vector, vector_to_parameters
+
+from harness.api import Algorithm, RunContext, Task
+from harness.config import option
+from harness.hookspecs import hookimpl
+from plugins.nets import CameraNet, batch_observations
+
+
+@dataclass
+class Config:
+    population_size: int = option(24, "Individuals per generation, the elite included (thesis: N = 24).")
+    parents: int = option(2, "Best individuals that children are bred from (thesis: T = 2).")
+    sigma: float = option(0.02, "Mutation strength: child = parent + sigma * N(0, I) (thesis: 0.02).")
+    episodes_per_individual: int = option(1, "Episodes per fitness evaluation; fitness is their mean.")
+    common_episodes: bool = option(True, "All individuals of a generation play the same episode seeds.")
+    max_generations: int = option(1000, "Stop after this many generations.")
+    patience: int = option(0, "Stop when the best fitness has not improved for this many generations (0: never).")
+    workers: int = option(0, "Evaluation processes (0: one per CPU core; 1: in the training process).")
+    sample_actions: bool = option(False, "Sample actions from softmax(scores) instead of taking the argmax.")
+    hidden_units: int = option(256, "Units of each of the 2 fully connected layers (thesis: not given).")
+    conv_channels: int = option(64, "Channels of each of the 4 conv layers (thesis: 64).")
+    progress: bool = option(True, "Show a bar over each generation's individuals (on a terminal only).")
+
+
+# -- playing episodes (in this process or in a worker) ---------------------------------
+
+def build_net(env: Task, config: Config) -> CameraNet:
+    agent = env.possible_agents[0]
+    for other in env.possible_agents[1:]:
+        if env.observation_space(other) != env.observation_space(agent) or \
+                env.action_space(other) != env.action_space(agent):
+            raise ValueError(f"dne runs one network for all robots, but {other!r} has other spaces than {agent!r}")
+    return CameraNet(env.observation_space(agent), int(env.action_space(agent).n),
+                     hidden_units=config.hidden_units, conv_channels=config.conv_channels)
+
+
+@torch.no_grad()
+def play(env: Task, net: CameraNet, params: np.ndarray, seeds: list[int], sample_actions: bool) -> dict:
+    """Fitness (mean over the episodes of the reward summed over robots), mean summary, agent-steps."""
+    vector_to_parameters(torch.from_numpy(params), net.parameters())
+    agent = env.possible_agents[0]
+    space = env.observation_space(agent)
+    returns, summaries, agent_steps = [], [], 0
+    for seed in seeds:
+        observations, _ = env.reset(seed=seed)
+        generator = torch.Generator().manual_seed(seed)
+        total = 0.0
+        while env.agents:
+            agents = [a for a in env.agents if a in observations]
+            scores = net(batch_observations(observations, agents, space))
+            if sample_actions:
+                actions = torch.multinomial(torch.softmax(scores, dim=1), 1, generator=generator)[:, 0]
+            else:
+                actions = scores.argmax(dim=1)
+            observations, rewards, *_ = env.step(dict(zip(agents, actions.tolist())))
+            total += float(sum(rewards.values()))
+            agent_steps += len(agents)
+        returns.append(total)
+        summaries.append(env.episode_summary())
+    summary = {k: float(np.mean([s[k] for s in summaries])) for k in summaries[0]
+               if isinstance(summaries[0][k], (int, float, np.number, np.bool_))}
+    return {"fitness": float(np.mean(returns)), "summary": summary, "agent_steps": agent_steps}
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(make_env: Callable[[int], Task], seed: int, config: Config) -> None:
+    # Ctrl-C reaches the whole process group; only the runner decides when to stop.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    torch.set_num_threads(1)  # one core per worker
+    env = make_env(seed)
+    _WORKER.update(env=env, net=build_net(env, config), sample=config.sample_actions)
+
+
+def _worker_play(task: tuple[np.ndarray, list[int]]) -> dict:
+    params, seeds = task
+    return play(_WORKER["env"], _WORKER["net"], params, seeds, _WORKER["sample"])
+
+
+# -- the genetic algorithm ------------------------------------------------------------
+
+def next_generation(population: np.ndarray, fitness: np.ndarray, rng: np.random.Generator,
+                    parents: int, sigma: float) -> np.ndarray:
+    """The elite unchanged at index 0, then children of the ``parents`` best: parent + sigma·ε."""
+    order = np.argsort(-fitness, kind="stable")  # ties: the lower index (the old elite) wins
+    best = population[order[:parents]]
+    children = np.empty_like(population)
+    children[0] = population[order[0]]
+    for i in range(1, len(population)):
+        parent = best[rng.integers(parents)]
+        children[i] = parent + sigma * rng.standard_normal(parent.shape, dtype=np.float32)
+    return children
+
+
+INIT, EPISODE = 0, 1
+"""Purposes of derived seeds: initial weights, episode resets."""
+
+
+def derived_seed(seed: int, purpose: int, *keys: int) -> int:
+    """A well-mixed 32-bit seed from the run seed and integer keys."""
+    return int(np.random.SeedSequence([seed & 0xFFFFFFFF, purpose, *keys]).generate_state(1)[0])
+
+
+class DNEAlgorithm(Algorithm):
+    name = "dne"
+    description = "Deep neuroevolution (Such et al.): a genetic algorithm over the network's weights."
+    Config = Config
+    action_kinds = ("discrete",)
+    competitive_ok = False
+
+    def __init__(self, config: Config, make_env, seed: int):
+        super().__init__(config, make_env, seed)
+        if config.parents < 1 or config.population_size < 2 or config.parents > config.population_size:
+            raise ValueError(f"dne needs 1 <= parents <= population_size and population_size >= 2, "
+                             f"got parents={config.parents}, population_size={config.population_size}")
+        self.rng = np.random.default_rng(seed)
+        """Mutation noise; its state is checkpointed with each generation."""
+        self.population: np.ndarray | None = None
+        """The last evaluated generation, (population_size, n_params) float32."""
+        self.fitness: np.ndarray | None = None
+        self.generation = 0
+        """Generations evaluated so far."""
+        self.best_fitness = -math.inf
+        self.stall = 0
+        """Generations since the best fitness last improved."""
+        self._env: Task | None = None
+        self._net: CameraNet | None = None
+        self._acting_ready = False
+        """Whether ``_net`` holds the elite's weights (act); training overwrites them."""
+
+    # -- population ----------------------------------------------------------------
+
+    def _network(self, env: Task) -> CameraNet:
+        if self._net is None:
+            self._net = build_net(env, self.config)
+        return self._net
+
+    def _initial_population(self, env: Task) -> np.ndarray:
+        individuals = []
+        with torch.random.fork_rng():  # leave the global torch RNG alone
+            for i in range(self.config.population_size):
+                torch.manual_seed(derived_seed(self.seed, INIT, i))
+                individuals.append(parameters_to_vector(build_net(env, self.config).parameters()).detach().numpy())
+        return np.stack(individuals).astype(np.float32)
+
+    def _seeds(self, generation: int, individual: int) -> list[int]:
+        who = 0 if self.config.common_episodes else individual + 1
+        return [derived_seed(self.seed, EPISODE, generation, who, k)
+                for k in range(self.config.episodes_per_individual)]
+
+    def elite(self) -> np.ndarray:
+        """Parameters of the best individual of the last evaluated generation."""
+        if self.fitness is None:
+            raise RuntimeError("dne: no generation has been evaluated yet")
+        return self.population[int(np.argsort(-self.fitness, kind="stable")[0])]
+
+    # -- training ------------------------------------------------------------------
+
+    def _why_done(self, ctx: RunContext) -> str | None:
+        c = self.config
+        if self.steps_done >= ctx.total_steps:
+            return f"budget of {ctx.total_steps:,} agent-steps reached"
+        if self.generation >= c.max_generations:
+            return f"max_generations={c.max_generations} reached"
+        if c.patience and self.stall >= c.patience:
+            return f"best fitness {self.best_fitness:.4g} has not improved for {self.stall} generations"
+        return None
+
+    def _learn(self, ctx: RunContext) -> None:
+        c = self.config
+        if self._env is None:
+            self._env = self.make_env(self.seed)
+        n_params = parameters_to_vector(self._network(self._env).parameters()).numel()
+        if self.population is not None and self.population.shape[1] != n_params:
+            raise ValueError(f"dne: the checkpoint's networks have {self.population.shape[1]} parameters, "
+                             f"this config's {n_params} (hidden_units, conv_channels or the task changed?)")
+        pool = self._start_workers(ctx)
+        try:
+            while not ctx.should_stop():
+                why = self._why_done(ctx)
+                if why is not None:
+                    ctx.log(f"dne: stopping after generation {self.generation}: {why}")
+                    break
+                rng = np.random.Generator(type(self.rng.bit_generator)())
+                rng.bit_generator.state = self.rng.bit_generator.state
+                candidates = (self._initial_population(self._env) if self.population is None else
+                              next_generation(self.population, self.fitness, rng, c.parents, c.sigma))
+                results = self._evaluate(candidates, pool, ctx)
+                if results is None:  # stopped mid-generation: the checkpoint has the last whole one
+                    break
+                # Commit the generation only now, so save() always describes a finished one.
+                self.rng = rng
+                self.population = candidates
+                self.fitness = np.array([r["fitness"] for r in results])
+                self.generation += 1
+                self.steps_done += sum(r["agent_steps"] for r in results)
+                self._acting_ready = False
+                self._record(ctx, results)
+        finally:
+            if pool is not None:
+                pool.terminate()
+                pool.join()
+            self._env.close()
+            self._env = None
+
+    def _start_workers(self, ctx: RunContext):
+        workers = self.config.workers or len(os.sched_getaffinity(0))
+        workers = min(workers, self.config.population_size)
+        if workers <= 1:
+            return None
+        try:
+            pickle.dumps(self.make_env)
+        except Exception as exc:
+            ctx.log(f"dne: make_env cannot be sent to worker processes ({type(exc).__name__}: {exc}); "
+                    "evaluating in this process")
+            return None
+        # spawn, not fork: a forked torch (or pymunk) process can deadlock.
+        return multiprocessing.get_context("spawn").Pool(
+            workers, initializer=_worker_init, initargs=(self.make_env, self.seed, self.config))
+
+    def _evaluate(self, candidates: np.ndarray, pool, ctx: RunContext) -> list[dict] | None:
+        tasks = [(params, self._seeds(self.generation, i)) for i, params in enumerate(candidates)]
+        if pool is None:
+            net = self._network(self._env)
+            results_iter = (play(self._env, net, p, s, self.config.sample_actions) for p, s in tasks)
+        else:
+            results_iter = pool.imap(_worker_play, tasks)
+        bar = None
+        if self.config.progress and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(tasks), desc=f"dne generation {self.generation}", unit="ind",
+                       leave=False, dynamic_ncols=True)
+        results = []
+        try:
+            for r in results_iter:
+                results.append(r)
+                if bar is not None:
+                    fit = [x["fitness"] for x in results]
+                    bar.set_postfix(best=f"{max(fit):.4g}", mean=f"{np.mean(fit):.4g}")
+                    bar.update()
+                if len(results) < len(tasks) and ctx.should_stop():
+                    return None
+        finally:
+            if bar is not None:
+                bar.close()
+        return results
+
+    def _record(self, ctx: RunContext, results: list[dict]) -> None:
+        best = float(self.fitness.max())
+        if best > self.best_fitness:
+            self.best_fitness, self.stall = best, 0
+        else:
+            self.stall += 1
+        elite = results[int(np.argsort(-self.fitness, kind="stable")[0])]["summary"]
+        population_mean = {f"population_mean_{k}": float(np.mean([r["summary"][k] for r in results]))
+                           for k in elite}
+        ctx.report(self.steps_done, {
+            "generation": self.generation, "fitness_best": best, "fitness_mean": float(self.fitness.mean()),
+            "fitness_std": float(self.fitness.std()), "fitness_best_ever": self.best_fitness,
+            **elite, **population_mean})
+        ctx.log(f"dne: generation {self.generation}: fitness best {best:.4g}, mean "
+                f"{self.fitness.mean():.4g}; {self.steps_done:,} agent-steps")
+        ctx.progress(self.steps_done)
+        self.save(os.path.join(ctx.run_dir, "checkpoints", "latest"))
+
+    # -- acting --------------------------------------------------------------------
+
+    @torch.no_grad()
+    def act(self, env: Task, observations: dict[str, np.ndarray]) -> dict[str, Any]:
+        agents = [a for a in env.agents if a in observations]
+        if not agents:
+            return {}
+        net = self._network(env)
+        if not self._acting_ready:
+            if self.fitness is None:
+                raise RuntimeError("dne: act() before learn() or load()")
+            vector_to_parameters(torch.from_numpy(self.elite().copy()), net.parameters())
+            self._acting_ready = True
+        scores = net(batch_observations(observations, agents, env.observation_space(agents[0])))
+        if self.config.sample_actions:
+            actions = torch.multinomial(torch.softmax(scores, dim=1), 1)[:, 0]
+        else:
+            actions = scores.argmax(dim=1)
+        return dict(zip(agents, actions.tolist()))
+
+    # -- checkpoints ---------------------------------------------------------------
+
+    def _state(self) -> dict:
+        return {"algorithm": self.name, "generation": self.generation, "steps_done": int(self.steps_done),
+                "best_fitness": self.best_fitness if math.isfinite(self.best_fitness) else None,
+                "stall": self.stall, "rng": self.rng.bit_generator.state}
+
+    def save(self, path: str) -> None:
+        os.makedirs(path, exist_ok=True)
+        state = self._state()
+        arrays = {"state": np.array(json.dumps(state))}
+        if self.population is not None:
+            arrays.update(population=self.population, fitness=self.fitness)
+        tmp = os.path.join(path, "population.tmp.npz")
+        with open(tmp, "wb") as f:  # one file, replaced at once: a crash keeps the old generation
+            np.savez(f, **arrays)
+        os.replace(tmp, os.path.join(path, "population.npz"))
+        with open(os.path.join(path, "state.json"), "w") as f:
+            json.dump({**state, "fitness": None if self.fitness is None else self.fitness.tolist()}, f, indent=1)
+
+    def load(self, path: str) -> None:
+        with np.load(os.path.join(path, "population.npz")) as data:
+            state = json.loads(str(data["state"]))
+            self.population = data["population"] if "population" in data else None
+            self.fitness = data["fitness"] if "fitness" in data else None
+        self.generation = int(state["generation"])
+        self.steps_done = int(state["steps_done"])
+        self.best_fitness = -math.inf if state["best_fitness"] is None else float(state["best_fitness"])
+        self.stall = int(state["stall"])
+        self.rng = np.random.default_rng()
+        self.rng.bit_generator.state = state["rng"]
+        self._acting_ready = False
+
+
+@hookimpl
+def harness_register(registry) -> None:
+    registry.add_algorithm(DNEAlgorithm)

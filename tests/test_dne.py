@@ -1,0 +1,350 @@
+"""The ``dne`` plugin on a toy task with collective_transport's observation layout.
+
+``CameraGoal`` is also imported by tests/test_dqn.py.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+
+from harness.api import Metric, Task
+from harness.config import build, option
+from harness.plugins import build as build_plugins
+from plugins import dne as dne_module
+from plugins.dne import Config, DNEAlgorithm, next_generation, play
+from plugins.nets import CameraNet, batch_observations
+
+try:  # tests/ is not a package: pytest puts it on sys.path
+    from test_ppo import FakeContext
+except ImportError:
+    from tests.test_ppo import FakeContext
+
+LEFT, STAY, RIGHT = 0, 1, 2
+
+
+class CameraGoal(Task):
+    """1-D toy with camera-style observations: robots walk to one shared goal cell.
+
+    | agents       | robot_0 .. robot_{n-1} (default 3)                                   |
+    | actions      | Discrete(3): left, stay, right                                       |
+    | observations | Dict: "image" Box(0, 255, (12, 16, 16), uint8), 4 stacked RGB frames |
+    |              | lit on the goal's side; "sensors" Box(0, 1, (10,), float32): own     |
+    |              | position, goal to the right, goal to the left, on the goal, zeros    |
+    | rewards      | -0.05 * distance / size per step; +1 each when all are on the goal   |
+    | summary      | length, success, return_mean, food_nest_distance (mean distance)     |
+    """
+
+    name = "camera_goal"
+    description = "Toy 1-D task with image + sensor observations."
+    variants = {"default": "goal and starts at random"}
+    action_kind = "discrete"
+    ranking = (Metric("food_nest_distance", False), Metric("length", False))
+    metadata = {"name": "camera_goal_v0", "render_modes": []}
+
+    @dataclass
+    class Config:
+        size: int = option(5, "Cells either side of the centre.")
+        max_steps: int = option(20, "Steps before the episode is truncated.")
+        n_robots: int = option(3, "Number of robots.")
+        side: int = option(16, "Image height and width.")
+
+    def __init__(self, backend=None, variant="default", config=None, backend_config=None, render_mode=None):
+        self.config = config if isinstance(config, CameraGoal.Config) else CameraGoal.Config(**(config or {}))
+        self.render_mode = render_mode
+        c = self.config
+        self.possible_agents = [f"robot_{i}" for i in range(c.n_robots)]
+        self.agents = []
+        self._obs_space = spaces.Dict({"image": spaces.Box(0, 255, (12, c.side, c.side), np.uint8),
+                                       "sensors": spaces.Box(0.0, 1.0, (10,), np.float32)})
+        self._act_space = spaces.Discrete(3)
+        self._rng = np.random.default_rng()
+
+    def observation_space(self, agent):
+        return self._obs_space
+
+    def action_space(self, agent):
+        return self._act_space
+
+    def _obs(self, agent):
+        c = self.config
+        p = self.pos[agent]
+        image = np.zeros((12, c.side, c.side), np.uint8)
+        if self.goal > p:
+            image[:, :, c.side // 2:] = 255
+        elif self.goal < p:
+            image[:, :, :c.side // 2] = 255
+        sensors = np.zeros(10, np.float32)
+        sensors[:4] = [(p + c.size) / (2 * c.size), self.goal > p, self.goal < p, self.goal == p]
+        return {"image": image, "sensors": sensors}
+
+    def reset(self, seed=None, options=None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        s = self.config.size
+        self.agents = list(self.possible_agents)
+        self.goal = int(self._rng.integers(-s, s + 1))
+        self.pos = {}
+        for a in self.agents:
+            p = self.goal
+            while p == self.goal:
+                p = int(self._rng.integers(-s, s + 1))
+            self.pos[a] = p
+        self.t = 0
+        self.returns = {a: 0.0 for a in self.agents}
+        self.succeeded = False
+        return {a: self._obs(a) for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions):
+        s = self.config.size
+        self.t += 1
+        for a in self.agents:
+            self.pos[a] = int(np.clip(self.pos[a] + int(actions[a]) - 1, -s, s))
+        success = all(self.pos[a] == self.goal for a in self.agents)
+        rewards = {a: -0.05 * abs(self.goal - self.pos[a]) / s + (1.0 if success else 0.0) for a in self.agents}
+        terminations = {a: success for a in self.agents}
+        truncations = {a: self.t >= self.config.max_steps and not success for a in self.agents}
+        obs = {a: self._obs(a) for a in self.agents}
+        for a, r in rewards.items():
+            self.returns[a] += r
+        self.succeeded = self.succeeded or success
+        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
+        return obs, rewards, terminations, truncations, {a: {} for a in obs}
+
+    def episode_summary(self):
+        return {"length": float(self.t), "success": float(self.succeeded),
+                "return_mean": float(np.mean(list(self.returns.values()))),
+                "food_nest_distance": float(np.mean([abs(self.goal - p) for p in self.pos.values()]))}
+
+
+def make_env(seed=None):
+    """Module-level, so it pickles for worker processes."""
+    return CameraGoal()
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Tiny networks run fastest on one thread, the more so on a loaded machine."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+SMALL = dict(hidden_units=16, conv_channels=8, population_size=6, workers=1, progress=False)
+
+
+def test_registered_with_thesis_defaults():
+    _, registry = build_plugins(builtin=("plugins.dne",), entry_points=False)
+    assert registry.algorithm("dne") is DNEAlgorithm
+    assert DNEAlgorithm.supports(CameraGoal) is None
+    c = build(Config, {}, "dne")
+    assert (c.population_size, c.parents, c.sigma, c.episodes_per_individual) == (24, 2, 0.02, 1)
+    assert (c.conv_channels, c.patience, c.workers, c.sample_actions) == (64, 0, 0, False)
+
+
+def test_camera_net_shapes():
+    space = CameraGoal()._obs_space
+    for side, conv_features in ((16, 64), (32, 256), (128, 4096)):
+        s = spaces.Dict({"image": spaces.Box(0, 255, (12, side, side), np.uint8), "sensors": space["sensors"]})
+        net = CameraNet(s, 3, hidden_units=8)
+        assert net.encoder.out_dim == conv_features + 10
+        convs = [m for m in net.modules() if isinstance(m, torch.nn.Conv2d)]
+        assert len(convs) == 4 and all(m.kernel_size == (4, 4) and m.stride == (2, 2) for m in convs)
+        assert all(m.out_channels == 64 for m in convs)
+        obs = {"image": torch.zeros(5, 12, side, side, dtype=torch.uint8), "sensors": torch.zeros(5, 10)}
+        assert net(obs).shape == (5, 3)
+    mlp = CameraNet(spaces.Box(-1, 1, (64,), np.float32), 7, hidden_units=8)  # key_to_door's observation
+    assert not any(isinstance(m, torch.nn.Conv2d) for m in mlp.modules()) and mlp(torch.zeros(2, 64)).shape == (2, 7)
+    with pytest.raises(ValueError, match="too small"):
+        CameraNet(spaces.Dict({"image": spaces.Box(0, 255, (12, 8, 8), np.uint8)}), 3)
+
+
+def test_next_generation_elite_parents_and_sigma():
+    rng = np.random.default_rng(0)
+    population = rng.normal(size=(24, 5000)).astype(np.float32)
+    fitness = rng.normal(size=24)
+    top2 = np.argsort(-fitness)[:2]
+    children = next_generation(population, fitness, np.random.default_rng(1), parents=2, sigma=0.02)
+    np.testing.assert_array_equal(children[0], population[top2[0]])  # the elite, bit for bit
+    used, noise = [], []
+    for child in children[1:]:
+        distances = np.linalg.norm(population - child, axis=1)
+        parent = int(np.argmin(distances))
+        assert parent in top2  # only the T best breed
+        others = np.delete(distances, parent)
+        assert others.min() > 50 * distances[parent]  # far from everyone but its parent
+        used.append(parent)
+        noise.append((child - population[parent]) / 0.02)
+    noise = np.concatenate(noise)
+    assert abs(noise.mean()) < 0.01 and abs(noise.std() - 1.0) < 0.01  # epsilon ~ N(0, 1), sigma = 0.02
+    assert set(used) == set(top2.tolist())  # a uniform choice picks both (chance of not: 2^-22)
+    again = next_generation(population, fitness, np.random.default_rng(1), parents=2, sigma=0.02)
+    np.testing.assert_array_equal(children, again)
+
+
+def test_fitness_is_the_reward_summed_over_robots_and_one_forward_per_step(monkeypatch):
+    env = make_env()
+    net = CameraNet(env.observation_space("robot_0"), 3, hidden_units=16, conv_channels=8)
+    params = torch.nn.utils.parameters_to_vector(net.parameters()).detach().numpy().copy()
+    calls = []
+    forward = CameraNet.forward
+    monkeypatch.setattr(CameraNet, "forward", lambda self, obs: calls.append(1) or forward(self, obs))
+    result = play(env, net, params, [7], sample_actions=False)
+    assert len(calls) == env.t  # one batched pass per env step for all robots
+    assert result["agent_steps"] == env.t * 3
+
+    # the same episode by hand: one robot at a time, rewards summed over robots
+    replay = make_env()
+    obs, _ = replay.reset(seed=7)
+    total = 0.0
+    with torch.no_grad():
+        while replay.agents:
+            actions = {a: int(net(batch_observations(obs, [a], replay.observation_space(a))).argmax())
+                       for a in replay.agents}
+            obs, rewards, *_ = replay.step(actions)
+            total += sum(rewards.values())
+    assert result["fitness"] == pytest.approx(total)
+    assert result["summary"] == replay.episode_summary()
+
+
+def test_generation_reports_checkpoints_and_counts_agent_steps(tmp_path, monkeypatch):
+    calls = []
+    forward = CameraNet.forward
+    monkeypatch.setattr(CameraNet, "forward", lambda self, obs: calls.append(1) or forward(self, obs))
+    algo = DNEAlgorithm(Config(**SMALL, max_generations=2), make_env, seed=0)
+    ctx = FakeContext(tmp_path, total_steps=10 ** 9)
+    algo.learn(ctx)
+    assert algo.generation == 2
+    assert algo.steps_done == 3 * len(calls)  # every robot of every step of every individual
+    assert [m["generation"] for _, m in ctx.reports] == [1, 2]
+    step, m = ctx.reports[-1]
+    assert step == algo.steps_done == ctx.progress_steps[-1]
+    assert m["fitness_best"] == algo.fitness.max() and m["fitness_best_ever"] >= m["fitness_best"]
+    assert {"fitness_mean", "fitness_std", "food_nest_distance", "population_mean_food_nest_distance",
+            "length", "success", "return_mean"} <= set(m)
+    assert any("max_generations" in msg for msg in ctx.messages)
+    latest = tmp_path / "checkpoints" / "latest"
+    state = json.loads((latest / "state.json").read_text())
+    assert state["generation"] == 2 and state["steps_done"] == algo.steps_done
+    with np.load(latest / "population.npz") as data:
+        np.testing.assert_array_equal(data["population"], algo.population)
+
+    # act: the elite, greedy, batched over the live robots
+    env = make_env()
+    obs, _ = env.reset(seed=3)
+    actions = algo.act(env, obs)
+    assert set(actions) == set(env.agents) and all(type(a) is int for a in actions.values())
+    restored = DNEAlgorithm(Config(**SMALL), make_env, seed=0)
+    restored.load(str(latest))
+    assert restored.act(env, obs) == actions
+
+
+def test_resume_continues_with_the_same_rng_stream(tmp_path):
+    straight = DNEAlgorithm(Config(**SMALL, max_generations=4), make_env, seed=3)
+    straight.learn(FakeContext(tmp_path / "a", total_steps=10 ** 9))
+
+    first = DNEAlgorithm(Config(**SMALL, max_generations=2), make_env, seed=3)
+    first.learn(FakeContext(tmp_path / "b", total_steps=10 ** 9))
+    resumed = DNEAlgorithm(Config(**SMALL, max_generations=4), make_env, seed=3)
+    resumed.load(str(tmp_path / "b" / "checkpoints" / "latest"))
+    assert resumed.generation == 2 and resumed.steps_done == first.steps_done
+    ctx = FakeContext(tmp_path / "b", total_steps=10 ** 9)
+    resumed.learn(ctx)
+    assert [m["generation"] for _, m in ctx.reports] == [3, 4]  # went on at the next generation
+    np.testing.assert_array_equal(resumed.population, straight.population)
+    np.testing.assert_array_equal(resumed.fitness, straight.fitness)
+    assert resumed.rng.bit_generator.state == straight.rng.bit_generator.state
+    assert resumed.steps_done == straight.steps_done
+
+
+def test_should_stop_between_and_within_generations(tmp_path):
+    algo = DNEAlgorithm(Config(**SMALL), make_env, seed=0)
+    ctx = FakeContext(tmp_path, total_steps=10 ** 9, stop_after=1)  # true once a generation is reported
+    algo.learn(ctx)
+    assert algo.generation == 1 and len(ctx.reports) == 1
+
+    class StopMidGeneration(FakeContext):
+        polls = 0
+
+        def should_stop(self):
+            self.polls += 1
+            return self.polls > 3  # the first poll is before the generation starts
+
+    latest = tmp_path / "checkpoints" / "latest"
+    before = (latest / "population.npz").read_bytes()
+    ctx = StopMidGeneration(tmp_path, total_steps=10 ** 9)
+    algo.learn(ctx)
+    assert algo.generation == 1 and not ctx.reports  # the half-done generation is dropped
+    assert (latest / "population.npz").read_bytes() == before
+    state = algo.rng.bit_generator.state
+    algo.learn(FakeContext(tmp_path, total_steps=10 ** 9, stop_after=1))  # ... and done again in full
+    assert algo.generation == 2 and algo.rng.bit_generator.state != state
+
+
+def test_budget_patience_and_parallel_workers_agree(tmp_path):
+    inline = DNEAlgorithm(Config(**{**SMALL, "population_size": 4}), make_env, seed=5)
+    inline.learn(FakeContext(tmp_path / "one", total_steps=1))  # budget: one generation, then stop
+    assert inline.generation == 1
+    parallel = DNEAlgorithm(Config(**{**SMALL, "population_size": 4, "workers": 2}), make_env, seed=5)
+    parallel.learn(FakeContext(tmp_path / "two", total_steps=1))
+    np.testing.assert_array_equal(parallel.fitness, inline.fitness)
+    np.testing.assert_array_equal(parallel.population, inline.population)
+    assert parallel.steps_done == inline.steps_done
+
+    patient = DNEAlgorithm(Config(**SMALL, patience=2, max_generations=30), make_env, seed=5)
+    ctx = FakeContext(tmp_path / "p", total_steps=10 ** 9)
+    patient.learn(ctx)
+    best = [m["fitness_best"] for _, m in ctx.reports]
+    assert patient.generation < 30 and any("not improved for 2" in m for m in ctx.messages)
+    assert max(best[-2:]) <= max(best[:-2]) < best[-3] + 1e-12  # the record, then two without one
+
+
+def mean_distance(act, episodes=30, seed=10_000) -> float:
+    """Mean final robot-goal distance of ``act(env, obs)`` over fixed toy episodes."""
+    distances = []
+    for k in range(episodes):
+        env = make_env()
+        obs, _ = env.reset(seed=seed + k)
+        while env.agents:
+            obs, *_ = env.step(act(env, obs))
+        distances.append(env.episode_summary()["food_nest_distance"])
+    return float(np.mean(distances))
+
+
+def test_learns_the_toy_task(tmp_path):
+    config = dict(SMALL, population_size=12, sigma=0.1, episodes_per_individual=2)
+    first = DNEAlgorithm(Config(**config, max_generations=1), make_env, seed=0)
+    first.learn(FakeContext(tmp_path / "1", total_steps=10 ** 9))
+    algo = DNEAlgorithm(Config(**config, max_generations=6), make_env, seed=0)
+    algo.learn(FakeContext(tmp_path / "6", total_steps=10 ** 9))
+    rng = np.random.default_rng(0)
+    random = mean_distance(lambda env, obs: {a: int(rng.integers(3)) for a in obs})
+    before, after = mean_distance(first.act), mean_distance(algo.act)
+    # measured over seeds 0-5: random 3.9; the first elite 2.6-5.4; after 6 generations 0-1.8 (3 s)
+    assert after < min(2.5, before - 1.0, random - 1.0), (random, before, after)
+
+
+def test_runs_on_key_to_door_through_the_runner(tmp_path):
+    from harness import runner
+
+    pm, registry = build_plugins(builtin=("plugins.backends.pymunk_backend", "tasks.key_to_door", "plugins.dne"),
+                                 entry_points=False)
+    spec = runner.RunSpec(task="key_to_door", algo="dne", steps=1, sections={
+        "task": {"max_steps": 10, "n_robots": 4},
+        "dne": {"population_size": 3, "hidden_units": 16, "workers": 1, "progress": False},
+        "run": {"eval_episodes": 1, "progress": False}})
+    resolved = runner.resolve(spec, registry)
+    pickle.loads(pickle.dumps(resolved.make_env))  # what worker processes get
+    result = runner.run(spec, results=tmp_path, pm=pm, registry=registry)
+    assert result.exit_code == 0, (result.record, (result.run_dir / "log.txt").read_text())
+    rows = [json.loads(line) for line in (result.run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert [r["generation"] for r in rows] == [1] and rows[0]["step"] == 3 * 10 * 4
+    assert (result.run_dir / "final" / "population.npz").exists()
+    assert result.evaluation.episodes[0]["length"] == 10

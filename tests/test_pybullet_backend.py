@@ -1,0 +1,161 @@
+"""What the pybullet backend promises beyond the shared physics tests: its rays are
+Bullet's own and agree with the shared numpy geometry, robots and bodies stay on the
+floor and upright, differential robots do not slide sideways, traction is the same in
+every direction, and each world gives its physics client back."""
+
+import gc
+import math
+import os
+
+import numpy as np
+import pytest
+
+pybullet = pytest.importorskip("pybullet")
+
+from harness import geometry  # noqa: E402
+from harness.physics import (HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL, BodySpec,  # noqa: E402
+                             RobotSpec, World, ray_origins)
+from plugins.backends.pybullet_backend import PybulletWorld  # noqa: E402
+
+R, F = 0.15, 10.0
+ROBOT = RobotSpec(radius=R, mass=1.0, max_speed=1.0, max_turn_rate=2.0, max_force=F)
+FOOD = dict(size=0.6, mass=5.0, ground_friction=35.0)
+
+
+def scene(shape, seed=3):
+    """Walls (one oblique), a door, 12 robots and 4 bodies of one shape, as in test_physics."""
+    w = PybulletWorld((0, 0, 10, 5), 0.1)
+    rng = np.random.default_rng(seed)
+    w.add_wall((0, 0), (10, 0), 0.1)
+    w.add_wall((0, 5), (10, 5), 0.1)
+    w.add_wall((0, 0), (0, 5), 0.1)
+    w.add_wall((7, 0.2), (8, 4.0), 0.2)
+    w.add_barrier((5, 2), (5, 3), 0.1)
+    w.add_robots(ROBOT, rng.uniform([0.5, 0.5], [4.5, 4.5], (12, 2)), rng.uniform(-3, 3, 12))
+    for i in range(4):
+        w.add_body(BodySpec(shape, **FOOD), (5.5 + 0.9 * (i % 2), 1 + i), float(rng.uniform(-3, 3)))
+    return w, rng
+
+
+def drive_randomly(w, rng, steps):
+    n = w.n_robots
+    for _ in range(steps):
+        w.set_robot_commands(rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-2, 2, n))
+        w.step()
+
+
+@pytest.mark.parametrize("shape", geometry.SHAPES)
+def test_engine_rays_agree_with_the_shared_geometry(shape):
+    w, rng = scene(shape)
+    seen = set()
+    for _ in range(4):
+        drive_randomly(w, rng, 5)
+        pos, head, _ = w.robot_states()
+        o, ang, owner = ray_origins(pos, head, 36, math.pi / 18, R)
+        d_bt, c_bt, _ = w.ray_cast(o, ang, 6.0, exclude_robot=owner)
+        d_np, c_np, _ = World.ray_cast(w, o, ang, 6.0, exclude_robot=owner)
+        same = c_bt == c_np
+        assert same.mean() > 0.98
+        # Boxes (walls, doors) are exact; Bullet iterates its casts on other convex shapes
+        # (robot spheres, cylinders, hulls) to about a tenth of a millimetre, a centimetre
+        # at grazing incidence.
+        flat = same & np.isin(c_np, [HIT_WALL, HIT_BARRIER, HIT_NONE])
+        np.testing.assert_allclose(d_bt[flat], d_np[flat], atol=1e-9)
+        round_ = same & np.isin(c_np, [HIT_ROBOT, HIT_BODY])
+        err = np.abs(d_bt - d_np)[round_]
+        assert np.median(err) < 1e-3 and np.percentile(err, 95) < 4e-3 and err.max() < 0.02
+        # The bounded segments give what one whole-range query per ray gives.
+        d_full, c_full, _ = w.ray_cast_engine(o, ang, 6.0, exclude_robot=owner, bounded=False)
+        agree = c_full == c_bt
+        assert agree.mean() > 0.99
+        err = np.abs(d_full - d_bt)[agree]
+        assert np.percentile(err, 95) < 2e-3 and err.max() < 0.02
+        seen |= set(np.unique(c_bt).tolist())
+    assert {HIT_WALL, HIT_ROBOT, HIT_BODY}.issubset(seen)
+    w.close()
+
+
+def test_a_ray_passing_through_its_own_robot_ignores_it():
+    w = PybulletWorld((0, 0, 10, 5), 0.1)
+    w.add_wall((6, 0), (6, 5), 0.1)
+    w.add_robots(ROBOT, [[2.0, 2.5], [4.0, 2.5]], [0.0, 0.0])
+    # From behind robot 0, through it: it sees robot 1 (whose near side is at 3.85 m).
+    d, cls, idx = w.ray_cast([[1.0, 2.5]], [0.0], 5.0, exclude_robot=[0])
+    assert cls[0] == HIT_ROBOT and idx[0] == 1 and abs(d[0] - 2.85) < 1e-9
+    d, cls, idx = w.ray_cast([[1.0, 2.5]], [0.0], 5.0, exclude_robot=[1])
+    assert cls[0] == HIT_ROBOT and idx[0] == 0 and abs(d[0] - 0.85) < 1e-9
+    w.close()
+
+
+def test_robots_and_bodies_stay_on_the_floor_and_upright():
+    w, rng = scene("triangle")
+    drive_randomly(w, rng, 100)          # 10 s of pushing each other, the walls and the food
+    assert np.abs(w.robot_elevations() - R).max() < 0.01
+    assert np.abs(w.body_elevations() - 0.15).max() < 0.01
+    assert w.body_tilts().max() < 0.05
+    w.close()
+
+
+def test_pushed_body_stays_flat_while_sliding():
+    w = PybulletWorld((0, 0, 10, 5), 0.1)
+    pos = [[2.53 - 0.31 * (j // 2), 2.5 + (0.16 if j % 2 else -0.16)] for j in range(6)]
+    w.add_robots(ROBOT, pos, np.zeros(6))
+    w.add_body(BodySpec("disc", **FOOD), (3.0, 2.5))
+    lowest = np.inf
+    for _ in range(30):
+        w.set_robot_commands(np.ones(6), np.zeros(6), np.zeros(6))
+        w.step()
+        lowest = min(lowest, w.body_elevations()[0])
+    assert w.body_positions()[0, 0] > 4.5 and lowest > 0.145
+    w.close()
+
+
+def test_differential_drive_ignores_lateral_commands():
+    w = PybulletWorld((0, 0, 10, 5), 0.1)
+    diff = RobotSpec(radius=R, mass=1.0, max_speed=1.0, max_turn_rate=2.0, max_force=F, drive="differential")
+    w.add_robots(diff, [[2.0, 1.0], [2.0, 3.0]], [0.0, math.pi / 4])
+    for _ in range(10):
+        w.set_robot_commands([0.0, 0.6], [1.0, 0.8], [0.0, 0.0])
+        w.step()
+    p = w.robot_positions()
+    assert np.abs(p[0] - [2.0, 1.0]).max() < 1e-6                 # sideways only: no motion
+    along = (p[1] - [2.0, 3.0]) / np.linalg.norm(p[1] - [2.0, 3.0])
+    assert np.allclose(along, [math.cos(math.pi / 4), math.sin(math.pi / 4)], atol=1e-3)
+    assert 0.5 < np.linalg.norm(p[1] - [2.0, 3.0]) < 0.61           # 0.6 m/s for 1 s
+    w.close()
+
+
+@pytest.mark.parametrize("angle", [0.0, math.pi / 4, 2.0])
+def test_traction_thresholds_hold_in_every_direction(angle):
+    """Three robots in a row cannot move 35 N of friction, four can, whatever the direction."""
+    d = np.array([math.cos(angle), math.sin(angle)])
+    moved = []
+    for k in (3, 4):
+        w = PybulletWorld((0, 0, 10, 10), 0.1)
+        food = np.array([5.0, 5.0])
+        w.add_robots(ROBOT, [food - d * (0.3 + R + 0.01 + 2 * R * j) for j in range(k)], np.full(k, angle))
+        w.add_body(BodySpec("disc", **FOOD), food)
+        for _ in range(40):
+            w.set_robot_commands(np.ones(k), np.zeros(k), np.zeros(k))
+            w.step()
+        moved.append(float(np.linalg.norm(w.body_positions()[0] - food)))
+        w.close()
+    assert moved[0] < 0.05 and moved[1] > 1.0
+
+
+def test_worlds_give_their_clients_back():
+    ids, dirs = [], []
+    for i in range(50):
+        w = PybulletWorld((0, 0, 10, 5), 0.1)
+        w.add_robots(ROBOT, [[1.0, 1.0]], [0.0])
+        w.add_body(BodySpec("pentagram", **FOOD), (3.0, 2.5))   # written through a mesh file
+        w.step()
+        ids.append(w._cid)
+        dirs.append(w._tmpdir)
+        if i % 2:
+            w.close()
+            w.close()                    # closing twice is harmless
+        del w                            # the others are given back by __del__
+    gc.collect()
+    assert not any(pybullet.isConnected(physicsClientId=c) for c in ids)
+    assert not any(os.path.exists(d) for d in dirs)
