@@ -20,6 +20,7 @@ from harness.registry import Registry
 
 BUILTIN_PLUGINS = (
     "plugins.backends.pymunk_backend",
+    "plugins.backends.pybullet_backend",
     "plugins.random_policy",
     "plugins.heuristic",
     "plugins.ppo",

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from gymnasium import spaces
 
 from harness.api import Algorithm
 from harness.hookspecs import hookimpl
@@ -32,10 +33,14 @@ class RandomPolicy(Algorithm):
         out = {}
         for agent in observations:
             space = env.action_space(agent)
-            if hasattr(space, "n"):
-                out[agent] = int(self._rng.integers(space.n))
-            else:
+            if isinstance(space, spaces.Discrete):
+                out[agent] = int(space.start + self._rng.integers(space.n))
+            elif isinstance(space, spaces.MultiDiscrete):
+                out[agent] = (space.start + self._rng.integers(space.nvec)).astype(space.dtype)
+            elif isinstance(space, spaces.Box):
                 out[agent] = self._rng.uniform(space.low, space.high).astype(space.dtype)
+            else:
+                raise TypeError(f"random: unsupported action space {space} of agent {agent!r}")
         return out
 
 

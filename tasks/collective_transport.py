@@ -488,7 +488,7 @@ class CollectiveTransport(Task):
     def _waypoints(self, food):
         """Where each food item is pushed to: the nest, or first round the end of an obstacle
         that its straight way to the nest runs into."""
-        goal = np.repeat(NEST_CENTER[None, :], len(food), axis=0)
+        goal = NEST_CENTER + PARK_SPOTS.copy()
         for centre, axis, half, side in self.obstacles:
             normal = (centre - NEST_CENTER) / np.linalg.norm(centre - NEST_CENTER)
             out = (food - NEST_CENTER) @ normal
@@ -521,6 +521,9 @@ class CollectiveTransport(Task):
 # Heuristic: a food item this close to the nest centre is left where it is (four items
 # of 5 m fit in the 5 m nest at about 3.5 m from its centre).
 HEURISTIC_PARK = 4.0
+# Each food item is pushed toward its own spot in the nest, in its own quadrant, so the
+# first one in does not end up in the middle, in the way of the others.
+PARK_SPOTS = 3.6 * np.stack([np.cos(np.radians(FOOD_ANGLES_DEG)), np.sin(np.radians(FOOD_ANGLES_DEG))], axis=1)
 SLOT_SPREAD = 55.0   # degrees either side of straight behind the food
 
 

@@ -93,9 +93,9 @@ flying high over the court is out of the sensors' sight.
 :meth:`Volleyball.entity_layout` says how an observation splits into entities
 (the 11 base values, then one per ray) for an attention features extractor.
 
-The scripted heuristic (:meth:`Volleyball.heuristic_actions`) wins about 94 %
-of points against ``random`` on either side (see its docstring for how and the
-measured numbers); against itself it plays rallies of about five touches.
+The scripted heuristic (:meth:`Volleyball.heuristic_actions`) wins 94 % of
+points against ``random`` (see its docstring for how, and the numbers);
+against itself it plays rallies of several touches.
 """
 
 from __future__ import annotations
@@ -498,9 +498,11 @@ class Volleyball(Task):
         distance at the home point of the other lane; with the ball bound for the other half
         both wait at their home points, facing the net.
 
-        Against ``random`` it wins 47/50 points as blue and 44/50 as purple (pymunk, seeds
-        0-49: ``python -m pytest tests/test_volleyball.py -k heuristic`` runs 20 of them);
-        it returns about 88 % of the balls dropped on its own side."""
+        Against ``random`` it wins 48/50 points as blue and 46/50 as purple (pymunk, seeds
+        0-49; ``tests/test_volleyball.py::test_heuristic_beats_random`` plays 10 a side). Of
+        the balls dropped on its own side it wins 108/120 with the opponents standing still
+        (seeds 0-119, both sides); the rest it could not reach in time or the contact went
+        otherwise than its model said."""
         c, w = self.cfg, self.world
         pos, head, vel = w.robot_states()
         z = w.robot_heights()
@@ -726,8 +728,9 @@ _NUDGE = 0.1                                       # m: one step's move from res
 _NUDGE_DIRS = np.radians(np.arange(0, 360, 45))
 # A backend finds a contact on its own steps, up to a few centimetres deep (pymunk: up to a
 # ball radius per ball step), and pushes the ball out along the normal there. The heuristic
-# also scores each hit as found this deep, in ball radii, and keeps the worse: 0.3 won the
-# most own-serve points on pymunk (0, 0.1, 0.2, 0.3, 0.4, 0.5: 81, 77, 84, 89, 74, 68 %).
+# also scores each hit as found this deep, in ball radii, and keeps the worse. Balls dropped
+# on the heuristic's own side that it won (pymunk, seeds 0-119, both sides, 120 drops):
+# 0: 95, 0.2: 103, 0.3: 108, 0.4: 108.
 CONTACT_DEPTH = 0.3
 
 

@@ -169,6 +169,7 @@ def test_python_dash_m_harness():
 
 def test_conformance_command_checks_a_named_backend(capsys):
     assert main(["conformance", "no_such_backend"]) == 2
-    assert "valid backends: pymunk" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "unknown backend 'no_such_backend'" in err and "pymunk" in err.split("valid backends:")[1]
     # the real suite on a real backend, one check of it
     assert main(["conformance", "pymunk", "-k", "units_and_frames"]) == 0

@@ -52,7 +52,7 @@ def test_engine_rays_agree_with_the_shared_geometry(shape):
         drive_randomly(w, rng, 5)
         pos, head, _ = w.robot_states()
         o, ang, owner = ray_origins(pos, head, 36, math.pi / 18, R)
-        d_bt, c_bt, _ = w.ray_cast(o, ang, 6.0, exclude_robot=owner)
+        d_bt, c_bt, _ = w.ray_cast(o, ang, 6.0, exclude_robot=owner)      # one rayTestBatch
         d_np, c_np, _ = World.ray_cast(w, o, ang, 6.0, exclude_robot=owner)
         same = c_bt == c_np
         assert same.mean() > 0.98
@@ -64,11 +64,12 @@ def test_engine_rays_agree_with_the_shared_geometry(shape):
         round_ = same & np.isin(c_np, [HIT_ROBOT, HIT_BODY])
         err = np.abs(d_bt - d_np)[round_]
         assert np.median(err) < 1e-3 and np.percentile(err, 95) < 4e-3 and err.max() < 0.02
-        # The bounded segments give what one whole-range query per ray gives.
-        d_full, c_full, _ = w.ray_cast_engine(o, ang, 6.0, exclude_robot=owner, bounded=False)
-        agree = c_full == c_bt
+        # Segments bounded by the shared geometry (used in crowded worlds) give what one
+        # whole-range query per ray gives.
+        d_seg, c_seg, _ = w.ray_cast_engine(o, ang, 6.0, exclude_robot=owner, bounded=True)
+        agree = c_seg == c_bt
         assert agree.mean() > 0.99
-        err = np.abs(d_full - d_bt)[agree]
+        err = np.abs(d_seg - d_bt)[agree]
         assert np.percentile(err, 95) < 2e-3 and err.max() < 0.02
         seen |= set(np.unique(c_bt).tolist())
     assert {HIT_WALL, HIT_ROBOT, HIT_BODY}.issubset(seen)

@@ -92,15 +92,16 @@ def test_ball_landing_on_a_side_loses_the_point_for_that_side(backend, ball_x, l
     _, rewards, terms, truncs = steps[-1]
     winner = "purple" if loser == "blue" else "blue"
     assert all(terms.values()) and not any(truncs.values()) and env.agents == []
-    assert {a: r for a, r in rewards.items()} == {a: (-1.0 if a.startswith(loser) else 1.0) for a in AGENTS}
+    assert rewards == {a: (-1.0 if a.startswith(loser) else 1.0) for a in AGENTS}
     assert all(sum(r.values()) == 0 for _, r, _, _ in steps[:-1])   # sparse: nothing before
     s = env.episode_summary()
     assert s["winner"] == (1.0 if winner == "blue" else -1.0)
     assert s["success"] == float(winner == "blue") and s["hits"] == 0
     assert s[f"score_{winner}"] == 1.0 and s[f"score_{loser}"] == 0.0
     assert s["return_mean"] == 0.0
-    assert env.episode_events()[-1] == {"kind": "point", "step": len(steps), "loser": loser,
-                                        "reason": "landed", "x": pytest.approx(ball_x), "y": pytest.approx(5.0)}
+    assert env.episode_events()[-1] == {
+        "kind": "point", "step": len(steps), "loser": loser, "reason": "landed",
+        "x": pytest.approx(ball_x), "y": pytest.approx(5.0)}
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -49,16 +49,18 @@ How the interface's physics maps onto Bullet:
 - Barriers open by moving 10 m below the floor, where nothing collides with them
   and no ray reaches them, and close by moving back (no shape is rebuilt).
 - Rays: ``ray_cast`` is one ``rayTestBatch`` for all rays, at the robot radius
-  above the floor. The shared numpy geometry (``World.ray_cast``) first says
-  where each ray's first hit lies; Bullet is asked about the ray up to 2 cm past
-  it, and about the rest of the ray only where it saw nothing there. Bullet
-  walks its broadphase along the whole segment, so short segments halve the cost
-  in a crowd, and every result is still Bullet's own first hit along the full
-  ray. A ray ignores its own robot by starting inside or on it (Bullet does not
-  report a shape a ray starts in). ``ray_cast_engine`` casts the same segments
-  one ``rayTest`` at a time, so the two agree exactly; tests/test_pybullet_backend
-  compares both with the numpy geometry (boxes and spheres agree to 1e-9,
-  cylinders and hulls, whose casts Bullet iterates, to a few mm).
+  above the floor. A ray ignores its own robot by starting inside or on it
+  (Bullet does not report a shape a ray starts in). Bullet walks its broadphase
+  along the whole ray, so in a crowded world (more than ``ray_bound_above``
+  objects) the shared numpy geometry (``World.ray_cast``) first says where each
+  ray's first hit lies, Bullet is asked about the ray up to 2 cm past it, and
+  about the rest only where it saw nothing there: a third less time with 36
+  robots, and every result is still Bullet's own first hit along the ray.
+  ``ray_cast_engine`` casts the same segments one ``rayTest`` at a time, so the
+  two agree exactly (the shared tests hold them to 1e-6).
+  tests/test_pybullet_backend compares both with the numpy geometry: walls and
+  doors (boxes) agree to 1e-9; robots, cylinders and hulls, whose casts Bullet
+  iterates, to 0.1 mm typically and 1 cm at grazing incidence.
 - Contacts: ``robot_body_contacts`` reads each body's contact points after the
   step (one call per body) and counts those closer than 1 mm.
 """
@@ -113,6 +115,8 @@ class PybulletConfig(BackendConfig):
                            "pushed below its friction creep).")
     solver_iterations: int = option(20, "Constraint-solver iterations per physics step (fewer let static "
                                     "friction creep).")
+    ray_bound_above: int = option(32, "Bound rays by the shared geometry first in worlds of more objects "
+                                  "(robots, bodies, walls, doors) than this; -1: never, 0: always.")
 
 
 class PybulletWorld(World):
@@ -435,7 +439,7 @@ class PybulletWorld(World):
             self._hit_table = (cls, idx)
         return self._hit_table
 
-    def _cast(self, cast, origins, angles, max_range, exclude_robot, bounded=True):
+    def _cast(self, cast, origins, angles, max_range, exclude_robot, bounded=None):
         """Cast rays in segments with ``cast(starts, ends)`` (a Bullet query) and keep each
         ray's first hit (module docstring)."""
         o = np.asarray(origins, float).reshape(-1, 2)
@@ -446,6 +450,9 @@ class PybulletWorld(World):
         dist, cls, idx = np.full(m, max_range), np.full(m, HIT_NONE), np.full(m, -1)
         ex = np.full(m, -1) if exclude_robot is None or not self.n_robots else np.asarray(exclude_robot).reshape(-1)
         t0 = np.zeros(m)
+        if bounded is None:
+            above = int(self.config.ray_bound_above)
+            bounded = above >= 0 and len(self._hit_of_uid) > above
         if bounded:
             t1 = np.minimum(World.ray_cast(self, o, ang, max_range, exclude_robot)[0] + RAY_SLACK, max_range)
         else:
@@ -490,9 +497,9 @@ class PybulletWorld(World):
 
         return self._cast(cast, origins, angles, max_range, exclude_robot)
 
-    def ray_cast_engine(self, origins, angles, max_range, exclude_robot=None, bounded=True):
-        """The same segments, one ``rayTest`` each. ``bounded=False`` asks Bullet about every
-        ray's whole range at once, without the shared geometry."""
+    def ray_cast_engine(self, origins, angles, max_range, exclude_robot=None, bounded=None):
+        """The same segments, one ``rayTest`` each. ``bounded`` True or False overrides
+        ``config.ray_bound_above``: False asks Bullet about every ray's whole range at once."""
         cid = self._cid
 
         def cast(start, end):
