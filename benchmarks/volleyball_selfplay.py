@@ -56,8 +56,8 @@ def main() -> int:
 
     if not args.no_train:
         cmd = harness + ["run", "--task", "volleyball", "--algo", "ppo", "--steps", str(args.steps),
-                         "--seed", str(args.seed), "--set", "task.reward=dense", "--set", "run.progress=false",
-                         "--results", args.out]
+                         "--seed", str(args.seed), "--set", "task.reward=dense",
+                         "--set", "run.progress=false", "--results", args.out]
         for option in TABLE_4_3 + args.sets:
             cmd += ["--set", option]
         print("+", " ".join(cmd), flush=True)

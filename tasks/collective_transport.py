@@ -488,7 +488,9 @@ class CollectiveTransport(Task):
     def _waypoints(self, food):
         """Where each food item is pushed to: the nest, or first round the end of an obstacle
         that its straight way to the nest runs into."""
-        goal = NEST_CENTER + PARK_SPOTS.copy()
+        # Food round an obstacle arrives in a neighbour's quadrant, so there each item is
+        # pushed to the nest centre instead of its own spot (it tried worse: 1 of seeds 0-4).
+        goal = NEST_CENTER + (PARK_SPOTS if not self.obstacles else np.zeros_like(PARK_SPOTS))
         for centre, axis, half, side in self.obstacles:
             normal = (centre - NEST_CENTER) / np.linalg.norm(centre - NEST_CENTER)
             out = (food - NEST_CENTER) @ normal

@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
-import pytest
+import os
 
-import toy_task
-from harness import plugins
+# Tests train tiny networks: one torch/BLAS thread is many times faster than two
+# competing for this machine's two cores (396 s vs 13 s for the PPO learning check).
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import pytest  # noqa: E402
+
+import toy_task  # noqa: E402
+from harness import plugins  # noqa: E402
 
 
 @pytest.fixture

@@ -1,8 +1,4 @@
-"""``harness match`` and the rated leaderboard of competitive tasks, on ToyTugFlat.
-
-ToyTugFlat (Discrete actions) rather than ToyTug (MultiDiscrete, like volleyball):
-plugins/random_policy.py cannot sample MultiDiscrete spaces yet.
-"""
+"""``harness match`` and the rated leaderboard of competitive tasks, on ToyTug."""
 
 from __future__ import annotations
 
@@ -46,12 +42,12 @@ def cli(plugins, results):
 
 
 def test_match_records_every_game_swaps_sides_and_prints_a_wilson_interval(cli, results, capsys):
-    assert cli("match", "heuristic", "random", "--games", "10", "--seed", "7", "--task", "toy_tug_flat") == 0
+    assert cli("match", "heuristic", "random", "--games", "10", "--seed", "7", "--task", "toy_tug") == 0
     out = capsys.readouterr().out
-    assert "toy_tug_flat: heuristic (A) vs random (B), 10 games, seeds 7 to 16" in out
+    assert "toy_tug: heuristic (A) vs random (B), 10 games, seeds 7 to 16" in out
     assert "A played blue in 5, purple in 5" in out and "95% Wilson CI" in out
     with Store(results / "leaderboard.sqlite") as store:
-        games = store.matches("toy_tug_flat")
+        games = store.matches("toy_tug")
     assert len(games) == 10
     assert [g["side_a"] for g in games] == ["blue", "purple"] * 5
     assert [g["seed"] for g in games] == list(range(7, 17))
@@ -66,9 +62,9 @@ def test_match_records_every_game_swaps_sides_and_prints_a_wilson_interval(cli, 
 @pytest.mark.parametrize("argv, message", [
     (["match", "nope-run", "random", "--games", "2"], "no run 'nope-run' in "),
     (["match", "random", "heuristic", "--games", "2"], "name the task with --task"),
-    (["match", "random", "random", "--games", "2", "--task", "toy_tug_flat"], "cannot play itself"),
+    (["match", "random", "random", "--games", "2", "--task", "toy_tug"], "cannot play itself"),
     (["match", "random", "heuristic", "--games", "2", "--task", "toy_walk"], "is not competitive"),
-    (["match", "random", "heuristic", "--games", "0", "--task", "toy_tug_flat"], "at least 1"),
+    (["match", "random", "heuristic", "--games", "0", "--task", "toy_tug"], "at least 1"),
     (["match", "random", "heuristic", "--task", "nope"], "unknown task 'nope'"),
 ])
 def test_match_usage_errors_exit_2(cli, results, capsys, argv, message):
@@ -81,7 +77,7 @@ def test_match_usage_errors_exit_2(cli, results, capsys, argv, message):
 
 
 def test_trained_run_plays_matches_and_the_leaderboard_rates_everyone(cli, results, capsys):
-    assert cli("run", "--task", "toy_tug_flat", "--algo", "ppo", "--steps", "300",
+    assert cli("run", "--task", "toy_tug", "--algo", "ppo", "--steps", "300",
                "--set", "ppo.hidden_units=16", "--set", "ppo.buffer_size=128",
                "--set", "ppo.batch_size=64", "--set", "ppo.n_epochs=1",
                "--set", "ppo.selfplay_save_steps=100", "--set", "ppo.selfplay_swap_steps=50",
@@ -97,17 +93,17 @@ def test_trained_run_plays_matches_and_the_leaderboard_rates_everyone(cli, resul
 
     assert cli("match", run_id, "random", "--games", "6") == 0
     assert cli("match", "heuristic", run_id, "--games", "6", "--seed", "100") == 0
-    assert cli("match", "heuristic", "random", "--games", "6", "--task", "toy_tug_flat") == 0
+    assert cli("match", "heuristic", "random", "--games", "6", "--task", "toy_tug") == 0
     out = capsys.readouterr().out
-    assert f"toy_tug_flat: {run_id} (A) vs random (B), 6 games" in out
+    assert f"toy_tug: {run_id} (A) vs random (B), 6 games" in out
     with Store(results / "leaderboard.sqlite") as store:
-        games = store.matches("toy_tug_flat")
+        games = store.matches("toy_tug")
     assert len(games) == 18 and games[0]["player_a"] == run_id
 
-    assert cli("leaderboard", "--task", "toy_tug_flat") == 0
+    assert cli("leaderboard", "--task", "toy_tug") == 0
     table = capsys.readouterr().out
     assert "95% CI" in table and "random = 1200" in table and run_id in table
-    assert cli("leaderboard", "--task", "toy_tug_flat", "--format", "json") == 0
+    assert cli("leaderboard", "--task", "toy_tug", "--format", "json") == 0
     rows = json.loads(capsys.readouterr().out)
     by_player = {r["player"]: r for r in rows}
     assert set(by_player) == {run_id, "random", "heuristic"}

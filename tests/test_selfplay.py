@@ -111,7 +111,7 @@ class ToyTug(Task):
     def step(self, actions):
         self.steps += 1
         for agent in self.agents:
-            move, effort = self._decode(actions[agent])
+            move, effort = (int(v) for v in actions[agent])
             self.push[agent] = self._sign(agent) * (move - 1) * (1 + effort)
         before = self.x
         self.x += int(np.sign(sum(self.push.values())))
@@ -135,9 +135,6 @@ class ToyTug(Task):
             self.agents = []
         return observations, rewards, terms, truncs, infos
 
-    def _decode(self, action):
-        return int(action[0]), int(action[1])
-
     def heuristic_action(self, agent):
         return np.array([FORWARD, 1])
 
@@ -148,33 +145,13 @@ class ToyTug(Task):
                 "score_purple": float(self.winner < 0)}
 
 
-class ToyTugFlat(ToyTug):
-    """ToyTug with Discrete(6) actions (2 * move + effort).
-
-    For matches against ``random``, whose plugin does not yet sample MultiDiscrete spaces.
-    """
-
-    name = "toy_tug_flat"
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self._act_space = spaces.Discrete(6)
-
-    def _decode(self, action):
-        return int(action) // 2, int(action) % 2
-
-    def heuristic_action(self, agent):
-        return 2 * FORWARD + 1
-
-
 @hookimpl
 def harness_register(registry):
     registry.add_task(ToyTug)
-    registry.add_task(ToyTugFlat)
 
 
 def tug_plugins():
-    """Plugin manager and registry: toy backend and tasks, ToyTug(Flat), random, heuristic, ppo."""
+    """Plugin manager and registry: toy backend and tasks, ToyTug, random, heuristic, ppo."""
     import sys
 
     import toy_task
@@ -405,7 +382,8 @@ def test_ppo_trains_with_self_play_reports_elo_and_resumes_with_snapshots(tmp_pa
     env = ToyTug()
     obs, _ = env.reset(seed=0)
     actions = resumed.act(env, obs)
-    assert set(actions) == set(env.agents) and all(env.action_space(a).contains(u) for a, u in actions.items())
+    assert set(actions) == set(env.agents)
+    assert all(env.action_space(a).contains(u) for a, u in actions.items())
 
 
 def test_self_play_wiring_without_ppo():

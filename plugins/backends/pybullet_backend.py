@@ -111,8 +111,8 @@ _RAY_MASK = _WALL | _BARRIER | _ROBOT | _BODY
 class PybulletConfig(BackendConfig):
     """pybullet options (``--set backend.KEY=VALUE``)."""
 
-    substeps: int = option(8, "Physics steps per world step (8 at dt = 0.1 s: 1/80 s; fewer let a body "
-                           "pushed below its friction creep).")
+    substeps: int = option(6, "Physics steps per world step (6 at dt = 0.1 s: Bullet's usual 1/60 s; "
+                           "robots never rest on the floor, so contacts stay stiff at this step).")
     solver_iterations: int = option(20, "Constraint-solver iterations per physics step (fewer let static "
                                     "friction creep).")
     ray_bound_above: int = option(32, "Bound rays by the shared geometry first in worlds of more objects "
@@ -169,7 +169,10 @@ class PybulletWorld(World):
             self._tmpdir = None
 
     def __del__(self):
-        self.close()
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: pybullet may be gone already
+            pass
 
     # ---- building -------------------------------------------------------
     def _shape(self, key, make):
@@ -183,6 +186,8 @@ class PybulletWorld(World):
         self._hit_table = None
 
     def _add_robots(self, spec: RobotSpec, positions, headings):
+        for body in self.body_specs:
+            self._check_visible(body, spec)
         cid, m, r = self._cid, spec.mass, spec.radius
         shape = p.createCollisionShape(p.GEOM_SPHERE, radius=r, physicsClientId=cid)
         links = dict(linkMasses=[CARRIAGE_MASS * m, m], linkCollisionShapeIndices=[-1, shape],
@@ -289,10 +294,15 @@ class PybulletWorld(World):
             child(p.GEOM_SPHERE, radius=FOOT, at=(x, y, -h / 2 + FOOT))
         return p.createCollisionShapeArray(types, physicsClientId=self._cid, **kw)
 
+    @staticmethod
+    def _check_visible(body: BodySpec, robot: RobotSpec):
+        if body.height <= robot.radius:
+            raise ValueError(f"backend 'pybullet' senses at the robot radius ({robot.radius} m) above "
+                             f"the floor; a body {body.height} m high would be invisible")
+
     def _add_body(self, body_id, spec: BodySpec, position, angle):
-        if self.n_robots and spec.height <= self.robot_spec.radius:
-            raise ValueError(f"backend 'pybullet' senses at the robot radius ({self.robot_spec.radius} m) "
-                             f"above the floor; a body {spec.height} m high would be invisible")
+        if self.n_robots:
+            self._check_visible(spec, self.robot_spec)
         cid = self._cid
         shape = self._shape(("body", spec.shape, spec.size, spec.height), lambda: self._body_shape(spec))
         mu = spec.ground_friction / (spec.mass * G)
@@ -448,7 +458,9 @@ class PybulletWorld(World):
         d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
         z = self.robot_spec.radius if self.n_robots else 0.1
         dist, cls, idx = np.full(m, max_range), np.full(m, HIT_NONE), np.full(m, -1)
-        ex = np.full(m, -1) if exclude_robot is None or not self.n_robots else np.asarray(exclude_robot).reshape(-1)
+        ex = np.full(m, -1)
+        if exclude_robot is not None and self.n_robots:
+            ex = np.asarray(exclude_robot).reshape(-1)
         t0 = np.zeros(m)
         if bounded is None:
             above = int(self.config.ray_bound_above)
