@@ -84,13 +84,14 @@ Heuristic (``heuristic_actions``, privileged state): the swarm splits into four
 groups by where robots stand in the nest, one per food item. Each group keeps
 its robots' order round its food, sends them round it (two lanes, never across
 it) to slots in two rows on its back arc relative to the nest, and pushes; a
-group whose food is in helps at the nearest food item still out. With obstacles,
-food is pushed first round the obstacle's end that has more room. Over seeds
-0-9 of ``standard`` (36 robots) every episode succeeded, in 402-1505 steps
-(median ~520), mean food-nest distance from 14.5-15.7 m to 3.7-4.4 m; with
-``obstacles`` 4 of seeds 0-5 succeeded and the others ended at 3.9 and 4.8 m
-(from ~15). Reproduce: ``python -m harness run --task collective_transport
---algo heuristic --seed 0`` (add ``--variant obstacles``).
+group whose food is in helps at the nearest food item still out. Each item is
+pushed to a spot of its own 3.6 m from the nest centre (with obstacles: to the
+centre, first round the obstacle's end that has more room). Evaluated with
+``python -m harness run --task collective_transport --algo heuristic`` (10
+episodes, seeds 10000-10009, pymunk): success in 10 of 10, mean length 495 steps,
+mean food-nest distance 4.23 m at the end (about 15 m at the start); with
+``--variant obstacles``: success in 5 of 10, mean distance 4.10 m (the misses end
+with one item at 7-8 m or just outside the nest).
 """
 
 from __future__ import annotations
@@ -243,7 +244,8 @@ class CollectiveTransport(Task):
     # ---- scene --------------------------------------------------------------
     def _food_positions(self):
         c, rng = self.cfg, self._rng
-        ang = np.radians(np.array(FOOD_ANGLES_DEG) + rng.uniform(-c.food_jitter_deg, c.food_jitter_deg, N_FOOD))
+        jitter = rng.uniform(-c.food_jitter_deg, c.food_jitter_deg, N_FOOD)
+        ang = np.radians(np.array(FOOD_ANGLES_DEG) + jitter)
         rad = c.food_ring_radius + rng.uniform(-c.food_jitter_m, c.food_jitter_m, N_FOOD)
         return NEST_CENTER + rad[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
 
@@ -296,6 +298,7 @@ class CollectiveTransport(Task):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         c = self.cfg
+        self.close()
         self.world = self._build_world()
         self.agents = list(self.possible_agents)
         self.steps = 0
@@ -306,15 +309,17 @@ class CollectiveTransport(Task):
         self._setup_heuristic()
         frame, self._labels = self._camera()
         self._frames = np.tile(frame, (1, N_FRAMES, 1, 1))
+        self.food_nest_distances()
         return self._observe(), {a: {} for a in self.agents}
 
     def _camera(self):
         """This step's frames (n, 3, H, W) and label images (n, H, W), food tops painted."""
         w = self.world
-        _, labels = w.robot_cameras(self.camera, labels=True)
-        labels = _paint_food_tops(labels, w.robot_positions(), w.robot_headings(), self.camera,
+        rgb, drawn = w.robot_cameras(self.camera, labels=True)
+        labels = _paint_food_tops(drawn, w.robot_positions(), w.robot_headings(), self.camera,
                                   ROBOT_HEIGHT, w.body_positions(), FOOD_SIZE / 2, FOOD_HEIGHT)
-        return PALETTE[labels].transpose(0, 3, 1, 2), labels
+        rgb[labels != drawn] = PALETTE[FOOD]
+        return rgb.transpose(0, 3, 1, 2), labels
 
     def _observe(self):
         w = self.world
@@ -346,7 +351,7 @@ class CollectiveTransport(Task):
         reward = self._reward()
         self.returns += reward
 
-        done = c.end_on_success and bool(self.food_in_nest().all())
+        done = bool(self.food_in_nest().all()) and c.end_on_success
         truncated = not done and self.steps >= c.max_steps
         obs = self._observe()
         agents = self.agents
@@ -384,8 +389,10 @@ class CollectiveTransport(Task):
         return crosses.reshape(len(pos), len(col)).any(axis=1)
 
     def food_nest_distances(self):
-        """(4,) distance of each food centre from the nest centre, m."""
-        return np.linalg.norm(self.world.body_positions() - NEST_CENTER, axis=1)
+        """(4,) distance of each food centre from the nest centre, m (kept after close())."""
+        if self.world is not None:
+            self._food_dist = np.linalg.norm(self.world.body_positions() - NEST_CENTER, axis=1)
+        return self._food_dist
 
     def food_in_nest(self):
         return self.food_nest_distances() <= self.cfg.in_nest_distance
@@ -396,6 +403,10 @@ class CollectiveTransport(Task):
         return self.world.render_top(px_per_m=12.0)
 
     def close(self):
+        # Backends holding an engine connection (pybullet) release it in close().
+        close = getattr(self.world, "close", None)
+        if close is not None:
+            close()
         self.world = None
 
     # ---- metrics ----------------------------------------------------------------
@@ -525,7 +536,8 @@ class CollectiveTransport(Task):
 HEURISTIC_PARK = 4.0
 # Each food item is pushed toward its own spot in the nest, in its own quadrant, so the
 # first one in does not end up in the middle, in the way of the others.
-PARK_SPOTS = 3.6 * np.stack([np.cos(np.radians(FOOD_ANGLES_DEG)), np.sin(np.radians(FOOD_ANGLES_DEG))], axis=1)
+_BASE = np.radians(FOOD_ANGLES_DEG)
+PARK_SPOTS = 3.6 * np.stack([np.cos(_BASE), np.sin(_BASE)], axis=1)
 SLOT_SPREAD = 55.0   # degrees either side of straight behind the food
 
 

@@ -263,6 +263,8 @@ def test_success_terminates(backend):
     s = env.episode_summary()
     assert s["success"] == 0.0 and 13 < s["food_nest_distance"] < 17
     assert s["food_nest_distance"] == pytest.approx(np.mean([s[f"food_nest_distance_{k}"] for k in range(4)]))
+    env.close()
+    assert env.episode_summary() == s                        # the summary outlives the world
 
 
 def test_render_top_view():

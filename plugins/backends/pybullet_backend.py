@@ -6,9 +6,11 @@ How the interface's physics maps onto Bullet:
 - World. Each world owns one ``p.connect(p.DIRECT)`` client; ``close()`` (and
   ``__del__``) disconnects it. Gravity is -9.81 along z. One ``step()`` is
   ``substeps`` calls of ``stepSimulation`` (pybullet's own ``numSubSteps`` would
-  scale every motor's force limit by the count). Floors are static boxes whose
-  top is z = 0; walls and barriers static boxes 2 m high (the wall height of the
-  interface only matters to a ball, which this backend does not offer).
+  scale every motor's force limit by the count); 6 at dt = 0.1 s is Bullet's
+  usual 1/60 s, enough because robots never rest on the floor and bodies stand
+  on feet (below). Floors are static boxes whose top is z = 0; walls and
+  barriers static boxes 2 m high (the wall height of the interface only matters
+  to a ball, which this backend does not offer).
 - Floor friction is Coulomb friction against the floor: a body resting under
   gravity with coefficient mu = ground_friction / (mass g) resists with exactly
   ``ground_friction`` newtons, in any direction. Bullet multiplies the two
@@ -42,8 +44,9 @@ How the interface's physics maps onto Bullet:
   follow the commanded turn rate exactly (pymunk's gear joint turns robots with
   up to 4 F r, more than contacts ever put on them), so there is no yaw joint.
 - Robots are spheres of the robot's radius centred at that height: their section
-  at sensor height is exactly the robot's disc, and sphere contacts and ray tests
-  are analytic. Their friction is horizontal only (anisotropic friction 1, 1, 0):
+  at sensor height is exactly the robot's disc, sphere contacts are analytic, and
+  rays cost a sixth of what Bullet's cylinders cost (its convex casts iterate).
+  Their friction is horizontal only (anisotropic friction 1, 1, 0):
   robots are held at their height, so vertical friction would let them carry
   the food they push and unload it from the floor.
 - Barriers open by moving 10 m below the floor, where nothing collides with them
@@ -63,6 +66,9 @@ How the interface's physics maps onto Bullet:
   iterates, to 0.1 mm typically and 1 cm at grazing incidence.
 - Contacts: ``robot_body_contacts`` reads each body's contact points after the
   step (one call per body) and counts those closer than 1 mm.
+- State is read once per step and cached: one ``getJointStates`` per robot
+  (position, velocity and motor force), a pose per body, a body's velocity only
+  when asked.
 """
 
 from __future__ import annotations
