@@ -49,6 +49,28 @@ class Task(ParallelEnv):
     """Backend features the task needs (see World.features)."""
     Config: ClassVar[type]
 
+    def _setup(self, backend, variant: str, config, render_mode: str | None):
+        """The checks every task constructor starts with: a known variant, a render mode
+        it offers, a typed config (an instance of ``Config`` or a dict of its fields).
+        Sets ``variant``, ``render_mode``, ``cfg`` and ``backend_cls`` (which must offer
+        ``required_features``); returns ``cfg``."""
+        from harness.config import build
+
+        if variant not in self.variants:
+            raise ValueError(f"unknown variant {variant!r} of task {self.name!r}; "
+                             f"valid variants: {', '.join(self.variants)}")
+        modes = self.metadata.get("render_modes", [])
+        if render_mode is not None and render_mode not in modes:
+            raise ValueError(f"render_mode must be None or one of {modes}, not {render_mode!r}")
+        self.variant, self.render_mode = variant, render_mode
+        self.cfg = config if isinstance(config, self.Config) else build(self.Config, config, "task")
+        self.backend_cls = resolve_backend(backend)
+        missing = self.required_features - set(getattr(self.backend_cls, "features", ()))
+        if missing:
+            raise ValueError(f"task {self.name!r} needs backend features {', '.join(sorted(missing))}, "
+                             f"which backend {self.backend_cls.name!r} does not offer")
+        return self.cfg
+
     def teams(self) -> dict[str, list[str]]:
         """Team name -> its agents. Agents of a team share one controller."""
         return {"team": list(self.possible_agents)}

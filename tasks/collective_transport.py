@@ -105,7 +105,7 @@ from gymnasium import spaces
 
 from harness.api import Metric, Task
 from harness.camera import FLOOR, FOOD, NEST, PALETTE, CameraSpec, _pinhole, pixel_fractions
-from harness.config import build, option
+from harness.config import option
 from harness.hookspecs import hookimpl
 from harness.physics import BodySpec, RobotSpec, ray_origins
 
@@ -182,15 +182,7 @@ class CollectiveTransport(Task):
 
     def __init__(self, backend="pymunk", variant: str = "standard", config=None, backend_config=None,
                  render_mode: str | None = None):
-        from harness.api import resolve_backend
-
-        if variant not in self.variants:
-            raise ValueError(f"unknown variant {variant!r} of task {self.name!r}; "
-                             f"valid variants: {', '.join(self.variants)}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
-        c = self.cfg = (config if isinstance(config, CollectiveTransportConfig)
-                        else build(CollectiveTransportConfig, config, "task"))
+        c = self._setup(backend, variant, config, render_mode)
         if not 1 <= c.n_robots <= MAX_ROBOTS:
             raise ValueError(f"task.n_robots must lie in 1..{MAX_ROBOTS} (robots start inside the "
                              f"nest, which holds {MAX_ROBOTS}), not {c.n_robots}")
@@ -210,10 +202,7 @@ class CollectiveTransport(Task):
                              f"against the walls; keep the ring within "
                              f"{NEST_RADIUS + FOOD_SIZE / 2 + c.food_jitter_m:g}.."
                              f"{ARENA_HALF - 1.5 - FOOD_SIZE / 2 - c.food_jitter_m:g} m")
-        self.backend_cls = resolve_backend(backend)
         self.backend_config = backend_config
-        self.variant = variant
-        self.render_mode = render_mode
         self.possible_agents = [f"robot_{i}" for i in range(c.n_robots)]
         self.agents = []
         self.camera = CameraSpec(width=c.camera_width, height=c.camera_height, fov_deg=c.camera_fov,

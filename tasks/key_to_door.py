@@ -54,7 +54,7 @@ import numpy as np
 from gymnasium import spaces
 
 from harness.api import Metric, Task
-from harness.config import build, option
+from harness.config import option
 from harness.hookspecs import hookimpl
 from harness.physics import (HIT_BARRIER, HIT_BODY, HIT_ROBOT, HIT_WALL, BodySpec, RobotSpec,
                              ray_origins)
@@ -122,21 +122,10 @@ class KeyToDoor(Task):
 
     def __init__(self, backend="pymunk", variant: str = "full", config=None, backend_config=None,
                  render_mode: str | None = None):
-        from harness.api import resolve_backend
-
-        if variant not in self.variants:
-            raise ValueError(f"unknown variant {variant!r} of task {self.name!r}; "
-                             f"valid variants: {', '.join(self.variants)}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
-        self.cfg = config if isinstance(config, KeyToDoorConfig) else build(KeyToDoorConfig, config, "task")
-        c = self.cfg
+        c = self._setup(backend, variant, config, render_mode)
         if c.n_robots < 1 or c.n_food < 1 or c.n_sensors < 1:
             raise ValueError("task.n_robots, task.n_food and task.n_sensors must be at least 1")
-        self.backend_cls = resolve_backend(backend)
         self.backend_config = backend_config
-        self.variant = variant
-        self.render_mode = render_mode
         self.possible_agents = [f"robot_{i}" for i in range(c.n_robots)]
         self.agents = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}

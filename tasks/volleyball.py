@@ -109,7 +109,7 @@ from gymnasium import spaces
 
 from harness import geometry
 from harness.api import Task
-from harness.config import build, option
+from harness.config import option
 from harness.hookspecs import hookimpl
 from harness.physics import HIT_ROBOT, HIT_WALL, RobotSpec
 
@@ -167,15 +167,7 @@ class Volleyball(Task):
 
     def __init__(self, backend="pymunk", variant: str = "point", config=None, backend_config=None,
                  render_mode: str | None = None):
-        from harness.api import resolve_backend
-
-        if variant not in self.variants:
-            raise ValueError(f"unknown variant {variant!r} of task {self.name!r}; "
-                             f"valid variants: {', '.join(self.variants)}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
-        self.cfg = c = (config if isinstance(config, VolleyballConfig)
-                        else build(VolleyballConfig, config, "task"))
+        c = self._setup(backend, variant, config, render_mode)
         if c.n_rays < 0:
             raise ValueError("task.n_rays must be 0 or more")
         if not 0.0 < c.jump_height < NET_HEIGHT:
@@ -183,14 +175,7 @@ class Volleyball(Task):
                              f"jump over the net")
         if not c.drop_height[0] <= c.drop_height[1] or c.drop_height[0] <= c.ball_radius:
             raise ValueError("task.drop_height is (low, high) with ball_radius < low <= high")
-        self.backend_cls = resolve_backend(backend)
-        missing = self.required_features - set(getattr(self.backend_cls, "features", ()))
-        if missing:
-            raise ValueError(f"task {self.name!r} needs backend features {', '.join(sorted(missing))}, "
-                             f"which backend {self.backend_cls.name!r} does not offer")
         self.backend_config = backend_config
-        self.variant = variant
-        self.render_mode = render_mode
         self.possible_agents = ["blue_0", "blue_1", "purple_0", "purple_1"]
         self.agents = []
         self.team_of = np.array([0, 0, 1, 1])            # 0 blue, 1 purple
@@ -630,7 +615,7 @@ class Volleyball(Task):
         (a cylinder agent, the ball reflected with restitution relative to the agent); a
         backend resolves contacts on its own steps, so this is an estimate."""
         c = self.cfg
-        g, e, r, J = c.gravity, c.ball_restitution, c.ball_radius, self.jump_speed
+        g, r, J = c.gravity, c.ball_radius, self.jump_speed
         R, H = AGENT_RADIUS, AGENT_HEIGHT
         C = len(stands)
         # Times at which the ball may touch an agent: its centre below the highest top + r.

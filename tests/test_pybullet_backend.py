@@ -15,7 +15,7 @@ pybullet = pytest.importorskip("pybullet")
 from harness import geometry  # noqa: E402
 from harness.physics import (HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL, BodySpec,  # noqa: E402
                              RobotSpec, World, ray_origins)
-from plugins.backends.pybullet_backend import PybulletWorld  # noqa: E402
+from plugins.backends.pybullet_backend import PybulletWorld, _mesh_file as mesh_file  # noqa: E402
 
 R, F = 0.15, 10.0
 ROBOT = RobotSpec(radius=R, mass=1.0, max_speed=1.0, max_turn_rate=2.0, max_force=F)
@@ -145,18 +145,20 @@ def test_traction_thresholds_hold_in_every_direction(angle):
 
 
 def test_worlds_give_their_clients_back():
-    ids, dirs = [], []
+    folder = os.path.dirname(mesh_file("v 0 0 0\n"))
+    ids, files = [], None
     for i in range(50):
         w = PybulletWorld((0, 0, 10, 5), 0.1)
         w.add_robots(ROBOT, [[1.0, 1.0]], [0.0])
-        w.add_body(BodySpec("pentagram", **FOOD), (3.0, 2.5))   # written through a mesh file
+        w.add_body(BodySpec("pentagram", **FOOD), (3.0, 2.5))   # hulls through a mesh file
         w.step()
         ids.append(w._cid)
-        dirs.append(w._tmpdir)
+        files = files or set(os.listdir(folder))
         if i % 2:
             w.close()
             w.close()                    # closing twice is harmless
         del w                            # the others are given back by __del__
     gc.collect()
     assert not any(pybullet.isConnected(physicsClientId=c) for c in ids)
-    assert not any(os.path.exists(d) for d in dirs)
+    # All worlds share one folder of mesh files, one file per distinct piece.
+    assert set(os.listdir(folder)) == files

@@ -29,7 +29,9 @@ How the interface's physics maps onto Bullet:
   contacts with the floor are then points that Bullet keeps every step; a
   cylinder or hull standing on the floor itself keeps one or two, and a pushed
   body tips into the floor. Hulls get Bullet's 1 mm margin outside, so their
-  outlines are inset by it. Its yaw inertia is the planar one pymunk uses.
+  outlines are inset by it; pybullet takes the hulls of a compound only from mesh
+  files, written once per distinct piece to a folder of the process's own that is
+  removed at exit. A body's yaw inertia is the planar one pymunk uses.
 - Robots never touch the floor (collision groups) and live in the plane by
   construction: each is a multibody whose fixed base carries a light carriage
   on a prismatic x joint and the robot on a prismatic y joint. Velocity motors
@@ -73,7 +75,9 @@ How the interface's physics maps onto Bullet:
 
 from __future__ import annotations
 
+import atexit
 import functools
+import hashlib
 import math
 import os
 import shutil
@@ -133,7 +137,6 @@ class PybulletWorld(World):
 
     def __init__(self, bounds, dt: float, config: PybulletConfig | None = None):
         super().__init__(bounds, dt, config)
-        self._tmpdir = tempfile.mkdtemp(prefix="harness_pybullet_")   # mesh files of hull pieces
         self._cid = cid = p.connect(p.DIRECT)
         p.setGravity(0, 0, -G, physicsClientId=cid)
         self._substeps = int(self.config.substeps)
@@ -170,9 +173,6 @@ class PybulletWorld(World):
             except p.error:  # already gone (interpreter shutdown)
                 pass
             self._cid = None
-        if getattr(self, "_tmpdir", None) is not None:
-            shutil.rmtree(self._tmpdir, ignore_errors=True)
-            self._tmpdir = None
 
     def __del__(self):
         try:
@@ -291,11 +291,8 @@ class PybulletWorld(World):
             for piece in geometry.convex_pieces(spec.shape, spec.size):
                 # pybullet builds a hull from vertices only as a lone shape; in a compound
                 # each hull comes from a mesh file.
-                path = os.path.join(self._tmpdir, f"piece{len(os.listdir(self._tmpdir))}.obj")
-                with open(path, "w") as f:
-                    f.write(_obj_prism(_inset(piece, HULL_MARGIN), -h / 2 + FOOT_LIFT + HULL_MARGIN,
-                                       h / 2 - HULL_MARGIN))
-                child(p.GEOM_MESH, file=path)
+                child(p.GEOM_MESH, file=_mesh_file(_obj_prism(
+                    _inset(piece, HULL_MARGIN), -h / 2 + FOOT_LIFT + HULL_MARGIN, h / 2 - HULL_MARGIN)))
         for x, y in (FOOT_AT * corners).tolist():
             child(p.GEOM_SPHERE, radius=FOOT, at=(x, y, -h / 2 + FOOT))
         return p.createCollisionShapeArray(types, physicsClientId=self._cid, **kw)
@@ -544,6 +541,22 @@ def _inset(v: np.ndarray, d: float) -> np.ndarray:
     n = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)  # inward
     n_prev = np.roll(n, 1, axis=0)
     return v + d * (n + n_prev) / (1.0 + np.einsum("ik,ik->i", n, n_prev))[:, None]
+
+
+_MESH_DIR: list[str] = []
+
+
+def _mesh_file(text: str) -> str:
+    """A mesh file with this content in the process's own temporary folder (removed at
+    exit). pybullet reads it again for every body built from the shape, so it stays."""
+    if not _MESH_DIR:
+        _MESH_DIR.append(tempfile.mkdtemp(prefix="harness_pybullet_"))
+        atexit.register(shutil.rmtree, _MESH_DIR[0], True)
+    path = os.path.join(_MESH_DIR[0], hashlib.sha1(text.encode()).hexdigest() + ".obj")
+    if not os.path.exists(path):
+        with open(path, "w") as f:
+            f.write(text)
+    return path
 
 
 def _obj_prism(v: np.ndarray, z0: float, z1: float) -> str:
