@@ -36,6 +36,8 @@ class UnsupportedFeature(NotImplementedError):
 # Features a backend may offer (``World.features``); tasks list what they need in
 # ``Task.required_features`` and the runner refuses a pair that does not fit.
 FEATURES = {
+    "planar": "2D rigid-body dynamics in the floor plane (top-down)",
+    "3d": "full 3D rigid-body dynamics",
     "vertical": "gravity along z, robot heights and jumps (set_gravity, robot_jump, robot_heights)",
     "ball": "a ballistic 3D ball with floor bounces and robot/wall contacts (add_ball, ball_state, ...)",
     "camera_native": "the engine's own image renderer for robot cameras (besides the ray-cast fast path)",
