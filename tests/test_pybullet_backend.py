@@ -162,3 +162,59 @@ def test_worlds_give_their_clients_back():
     assert not any(pybullet.isConnected(physicsClientId=c) for c in ids)
     # All worlds share one folder of mesh files, one file per distinct piece.
     assert set(os.listdir(folder)) == files
+
+
+# ---- the vertical axis (features "vertical" and "ball") -------------------------------
+AGENT = RobotSpec(radius=0.5, mass=20.0, max_speed=1.5, max_turn_rate=3.0, max_force=200.0, height=1.0)
+
+
+def _n_joints(w):
+    return [pybullet.getNumJoints(uid, physicsClientId=w._cid) for uid in w._robot_ids]
+
+
+def test_robots_get_their_z_joint_only_with_gravity_and_keep_their_place():
+    w = PybulletWorld((0, 0, 20, 10), 0.05)
+    w.add_wall((10, 0), (10, 10), 0.1, height=0.3)
+    w.add_robots(AGENT, [[3.0, 5.0], [6.0, 5.0]], [0.0, 0.0])
+    assert _n_joints(w) == [2, 2]                  # the planar robot of the tasks without gravity
+    w.set_robot_commands([1.0, 0.0], [0.0, 0.0], [0.0, 0.0])
+    for _ in range(5):
+        w.step()
+    pos, vel = w.robot_positions().copy(), w.robot_velocities().copy()
+    w.set_gravity(9.81)
+    assert _n_joints(w) == [3, 3]
+    assert np.allclose(w.robot_positions(), pos) and np.allclose(w.robot_velocities(), vel)
+    # Rays still see the rebuilt robots, at their index.
+    _, cls, idx = w.ray_cast([[1.0, 5.0]], [0.0], 10.0)
+    assert cls[0] == HIT_ROBOT and idx[0] == 0
+    assert np.all(w.robot_heights() == 0) and np.allclose(w.robot_elevations(), AGENT.radius)
+
+
+def test_a_jumping_robot_does_not_pass_a_low_wall():
+    w = PybulletWorld((0, 0, 20, 10), 0.05)
+    w.add_wall((10, 0), (10, 10), 0.1, height=0.3)    # lower than the robot: the ball would pass
+    w.add_robots(AGENT, [[9.0, 5.0]], [0.0])
+    w.set_gravity(9.81)
+    w.robot_jump(np.array([True]), math.sqrt(2 * 9.81 * 2.0))
+    xs = []
+    for _ in range(40):
+        w.set_robot_commands([1.5], [0.0], [0.0])
+        w.step()
+        xs.append(w.robot_positions()[0, 0])
+    assert max(xs) < 10.0 - 0.05 - AGENT.radius + 0.02
+    assert w.robot_heights()[0] == 0.0
+
+
+def test_ball_contacts_are_seen_in_any_substep_and_robots_are_cylinders_for_the_ball():
+    w = PybulletWorld((0, 0, 20, 10), 0.1)
+    w.add_robots(AGENT, [[5.0, 5.0]], [0.0])
+    w.set_gravity(9.81)
+    # The ball sees the robot as its 1 m cylinder (not its planar sphere): dropped 0.45 m off
+    # the axis it lands on the flat top, where a sphere of radius 0.5 would be only 0.72 m high.
+    w.add_ball(0.2, 0.3, 0.8, (5.45, 5.0, 2.0), (0.0, 0.0, 0.0))
+    hits = []
+    for _ in range(8):
+        w.step()
+        hits.append(w.ball_robot_contacts()[0])
+    assert any(hits)
+    assert w.ball_state()[0][2] >= AGENT.height + 0.2 - 0.02

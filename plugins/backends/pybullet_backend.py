@@ -10,7 +10,7 @@ How the interface's physics maps onto Bullet:
   usual 1/60 s, enough because robots never rest on the floor and bodies stand
   on feet (below). Floors are static boxes whose top is z = 0; walls and
   barriers static boxes 2 m high (the wall height of the interface only matters
-  to a ball, which this backend does not offer).
+  to the ball, which has boxes of its own: below).
 - Floor friction is Coulomb friction against the floor: a body resting under
   gravity with coefficient mu = ground_friction / (mass g) resists with exactly
   ``ground_friction`` newtons, in any direction. Bullet multiplies the two
@@ -68,6 +68,37 @@ How the interface's physics maps onto Bullet:
   iterates, to 0.1 mm typically and 1 cm at grazing incidence.
 - Contacts: ``robot_body_contacts`` reads each body's contact points after the
   step (one call per body) and counts those closer than 1 mm.
+- The vertical axis (features "vertical" and "ball"), in 3D. Bullet's gravity stays
+  -9.81 for the bodies' friction; ``set_gravity(g)`` sets the g of robots and ball.
+  Robots are built planar (the two joints above: tasks that never set gravity run
+  exactly as before); ``set_gravity`` rebuilds them in place, at their position and
+  velocity, with a third prismatic z joint whose link carries the robot's mass and
+  a cylinder of RobotSpec's radius and height from its base up, which collides with
+  the ball only (collision groups). The planar sphere stays on the y carriage at
+  floor level, so robots meet robots, walls, bodies and rays in the plane whatever
+  their height, as on pymunk (a jumping robot passes over nothing and nothing low
+  stops it either). The z joint is a velocity motor (force 1e6 N) whose target is,
+  each substep, the exact constant-gravity flight z += vz h - g h²/2, vz -= g h, so
+  a jump at speed v peaks at v²/2g whatever dt is; on reaching z <= 0 the joint is
+  reset to 0 and held. ``robot_jump`` gives standing robots vz = speed;
+  ``robot_heights`` is that z (0 standing).
+- The ball is a rigid sphere (mass, radius, restitution e, no friction of any kind,
+  no damping) that collides with the robots' cylinders, a floor of its own and a box
+  of its own per wall (from the floor to ``wall_heights[i]``, None: 50 m) and per
+  door (50 m, moved away with the door); bodies too (they bounce it dead). Walls for
+  robots stay 2 m and the robots' spheres never leave the floor, so robots never
+  pass a wall however low it is for the ball. Bullet multiplies the two objects'
+  restitutions, so the ball's floor, boxes and cylinders have restitution 1 and e
+  is the bounce. The ball's gravity is g (none before ``set_gravity``): an upward
+  force m (9.81 - g) each substep. A world with a ball turns off Bullet's Baumgarte
+  position correction (contactERP 0, global): it would turn the ball's penetration
+  in a substep into bounce (e 0.8 would bounce as 0.88 at dt 0.05 s); contacts are
+  then kept apart by velocity only. ``ball_robot_contacts``/``ball_floor_contact``
+  read the ball's contact points after every substep (touching, or pushed with a
+  positive normal force: Bullet's speculative contacts bounce a ball that is still
+  a little above the surface) and OR them over the step.
+- No "camera_native": Bullet's TinyRenderer draws visual shapes, and this
+  backend builds collision shapes only.
 - State is read once per step and cached: one ``getJointStates`` per robot
   (position, velocity and motor force), a pose per body, a body's velocity only
   when asked.
@@ -109,11 +140,16 @@ HORIZONTAL = [1.0, 1.0, 0.0]   # robots' anisotropic friction: none along z
 RAY_SLACK = 0.02           # m past the shared geometry's first hit that Bullet is asked about
 _JOINTS = [0, 1]           # a robot's x and y joints
 _ROBOT_LINK = 1
+_Z_JOINT = 2               # a vertical robot's z joint: its link carries the ball-only cylinder
+Z_FORCE = 1e6              # N: the z motor's force limit (robots move vertically as commanded)
+BALL_WALL_TOP = 50.0       # m: the ball's box of a wall of unbounded height (or a present door)
 # Collision groups. A ray hits an object when the object's group is in the ray's
 # mask and the object's mask has bit 1 (the ray's own group), so _RAY is in the
 # mask of everything rays see and in no object's group.
 _RAY, _WALL, _BARRIER, _ROBOT, _BODY, _FLOOR0 = 1, 2, 4, 8, 16, 32
-_MAX_FLOORS = 26
+_MAX_FLOORS = 23
+# The ball's own world (module docstring): it collides with these and bodies only.
+_BALL, _ROBOT_TOP, _BALL_STATIC = 1 << 28, 1 << 29, 1 << 30
 _RAY_MASK = _WALL | _BARRIER | _ROBOT | _BODY
 
 
@@ -133,7 +169,7 @@ class PybulletWorld(World):
     name = "pybullet"
     description = "3D rigid bodies (Bullet via pybullet, headless); Coulomb floor friction, motor-driven robots"
     Config = PybulletConfig
-    features = frozenset({"3d"})
+    features = frozenset({"3d", "vertical", "ball"})
 
     def __init__(self, bounds, dt: float, config: PybulletConfig | None = None):
         super().__init__(bounds, dt, config)
@@ -163,6 +199,15 @@ class PybulletWorld(World):
         self._heading = np.zeros(0)
         self._v_cmd = np.zeros((0, 2))
         self._w_cmd = np.zeros(0)
+        # The vertical axis: off (None) until set_gravity; robots are rebuilt with a z joint then.
+        self._gravity: float | None = None
+        self._vertical = False
+        self._z = np.zeros(0)
+        self._vz = np.zeros(0)
+        self._robot_of_uid: dict[int, int] = {}
+        self._ball: dict | None = None
+        self._ball_walls: list[int] = []
+        self._ball_barriers: list[int] = []
 
     # ---- lifetime ---------------------------------------------------------
     def close(self) -> None:
@@ -194,31 +239,62 @@ class PybulletWorld(World):
     def _add_robots(self, spec: RobotSpec, positions, headings):
         for body in self.body_specs:
             self._check_visible(body, spec)
-        cid, m, r = self._cid, spec.mass, spec.radius
-        shape = p.createCollisionShape(p.GEOM_SPHERE, radius=r, physicsClientId=cid)
-        links = dict(linkMasses=[CARRIAGE_MASS * m, m], linkCollisionShapeIndices=[-1, shape],
-                     linkVisualShapeIndices=[-1, -1], linkPositions=[[0, 0, 0]] * 2,
-                     linkOrientations=[[0, 0, 0, 1]] * 2, linkInertialFramePositions=[[0, 0, 0]] * 2,
-                     linkInertialFrameOrientations=[[0, 0, 0, 1]] * 2, linkParentIndices=[0, 1],
-                     linkJointTypes=[p.JOINT_PRISMATIC, p.JOINT_PRISMATIC], linkJointAxis=[[1, 0, 0], [0, 1, 0]])
+        self._vertical = self._gravity is not None
         for i, q in enumerate(positions.tolist()):
-            uid = p.createMultiBody(0, -1, -1, [0.0, 0.0, r], [0, 0, 0, 1], physicsClientId=cid, **links)
-            p.changeDynamics(uid, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=cid)
-            for link in _JOINTS:
-                p.changeDynamics(uid, link, jointDamping=0.0, lateralFriction=ROBOT_FRICTION, restitution=0.0,
-                                 rollingFriction=0.0, spinningFriction=0.0, anisotropicFriction=HORIZONTAL,
-                                 physicsClientId=cid)
-            p.setCollisionFilterGroupMask(uid, _ROBOT_LINK, _ROBOT, _RAY | _WALL | _BARRIER | _ROBOT | _BODY,
-                                          physicsClientId=cid)
-            p.resetJointStatesMultiDof(uid, _JOINTS, [[q[0]], [q[1]]], physicsClientId=cid)
-            self._robot_ids.append(uid)
-            self._register(uid, HIT_ROBOT, i)
+            self._robot_ids.append(self._build_robot(i, q))
+        self._z = np.zeros(self.n_robots)
+        self._vz = np.zeros(self.n_robots)
         self._heading = headings.copy()
         self._v_cmd = np.zeros((self.n_robots, 2))
         self._w_cmd = np.zeros(self.n_robots)
         self._robot_state = None
         self._contacts = None
         self._apply_motors()
+
+    def _build_robot(self, i, q, velocity=(0.0, 0.0)):
+        """Robot i's multibody at planar position q (module docstring): x and y carriages, and,
+        once the vertical axis is on, a z link carrying the cylinder only the ball sees."""
+        spec, cid = self.robot_spec, self._cid
+        m, r = spec.mass, spec.radius
+        shape = self._shape(("robot", r), lambda: p.createCollisionShape(
+            p.GEOM_SPHERE, radius=r, physicsClientId=cid))
+        n = 3 if self._vertical else 2
+        masses, shapes = [CARRIAGE_MASS * m, m], [-1, shape]
+        types, axes = [p.JOINT_PRISMATIC] * 2, [[1, 0, 0], [0, 1, 0]]
+        if self._vertical:
+            h = spec.height
+            top = self._shape(("robot_top", r, h), lambda: p.createCollisionShape(
+                p.GEOM_CYLINDER, radius=r, height=h, collisionFramePosition=[0, 0, h / 2 - r],
+                physicsClientId=cid))
+            masses[1] = CARRIAGE_MASS * m        # the robot's mass rides on its z link
+            masses.append(m)
+            shapes.append(top)
+            types.append(p.JOINT_PRISMATIC)
+            axes.append([0, 0, 1])
+        links = dict(linkMasses=masses, linkCollisionShapeIndices=shapes,
+                     linkVisualShapeIndices=[-1] * n, linkPositions=[[0, 0, 0]] * n,
+                     linkOrientations=[[0, 0, 0, 1]] * n, linkInertialFramePositions=[[0, 0, 0]] * n,
+                     linkInertialFrameOrientations=[[0, 0, 0, 1]] * n, linkParentIndices=list(range(n)),
+                     linkJointTypes=types, linkJointAxis=axes)
+        uid = p.createMultiBody(0, -1, -1, [0.0, 0.0, r], [0, 0, 0, 1], physicsClientId=cid, **links)
+        p.changeDynamics(uid, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=cid)
+        for link in _JOINTS:
+            p.changeDynamics(uid, link, jointDamping=0.0, lateralFriction=ROBOT_FRICTION, restitution=0.0,
+                             rollingFriction=0.0, spinningFriction=0.0, anisotropicFriction=HORIZONTAL,
+                             physicsClientId=cid)
+        p.setCollisionFilterGroupMask(uid, _ROBOT_LINK, _ROBOT, _RAY | _WALL | _BARRIER | _ROBOT | _BODY,
+                                      physicsClientId=cid)
+        p.resetJointStatesMultiDof(uid, _JOINTS, [[q[0]], [q[1]]], targetVelocities=[[velocity[0]], [velocity[1]]],
+                                   physicsClientId=cid)
+        if self._vertical:
+            p.changeDynamics(uid, _Z_JOINT, jointDamping=0.0, lateralFriction=0.0, restitution=1.0,
+                             rollingFriction=0.0, spinningFriction=0.0, physicsClientId=cid)
+            p.setCollisionFilterGroupMask(uid, _Z_JOINT, _ROBOT_TOP, _BALL, physicsClientId=cid)
+            p.setJointMotorControl2(uid, _Z_JOINT, p.VELOCITY_CONTROL, targetVelocity=0.0, force=Z_FORCE,
+                                    physicsClientId=cid)
+        self._register(uid, HIT_ROBOT, i)
+        self._robot_of_uid[uid] = i
+        return uid
 
     def _static_box(self, start, end, thickness, group):
         (cx, cy), axis, half = geometry.box_frame(start, end, thickness)
@@ -231,20 +307,55 @@ class PybulletWorld(World):
         p.setCollisionFilterGroupMask(uid, -1, group, _RAY | _ROBOT | _BODY, physicsClientId=self._cid)
         return uid, pose
 
+    def _ball_box(self, frame, top):
+        """The ball's box of a wall or door: from the floor to ``top``, restitution 1 (the
+        ball's own restitution is then the bounce, module docstring)."""
+        (cx, cy), axis, half = frame
+        cid = self._cid
+        shape = self._shape(("ballbox", float(half[0]), float(half[1]), float(top)), lambda: p.createCollisionShape(
+            p.GEOM_BOX, halfExtents=[half[0], half[1], top / 2], physicsClientId=cid))
+        uid = p.createMultiBody(0, shape, -1, [float(cx), float(cy), top / 2],
+                                p.getQuaternionFromEuler([0, 0, math.atan2(axis[1], axis[0])]), physicsClientId=cid)
+        p.changeDynamics(uid, -1, lateralFriction=0.0, restitution=1.0, rollingFriction=0.0,
+                         spinningFriction=0.0, physicsClientId=cid)
+        p.setCollisionFilterGroupMask(uid, -1, _BALL_STATIC, _BALL, physicsClientId=cid)
+        return uid
+
+    def _add_ball_wall(self, i):
+        top = self.wall_heights[i]
+        self._ball_walls.append(self._ball_box(self._wall_frames[i], BALL_WALL_TOP if top is None else float(top)))
+
+    def _add_ball_barrier(self, i):
+        self._ball_barriers.append(self._ball_box(self._barrier_frames[i], BALL_WALL_TOP))
+        if not self._barrier_present[i]:
+            self._move_ball_barrier(i, False)
+
+    def _move_ball_barrier(self, i, present):
+        uid = self._ball_barriers[i]
+        (x, y, _), orn = self._get_pose(uid)
+        z = BALL_WALL_TOP / 2 if present else BARRIER_AWAY - BALL_WALL_TOP
+        p.resetBasePositionAndOrientation(uid, [x, y, z], orn, physicsClientId=self._cid)
+
     def _add_wall(self, start, end, thickness):
         uid, _ = self._static_box(start, end, thickness, _WALL)
         self._register(uid, HIT_WALL, len(self._walls) - 1)
+        if self._ball is not None:
+            self._add_ball_wall(len(self._walls) - 1)
 
     def _add_barrier(self, barrier_id, start, end, thickness):
         uid, pose = self._static_box(start, end, thickness, _BARRIER)
         self._barrier_ids.append(uid)
         self._barrier_poses.append(pose)
         self._register(uid, HIT_BARRIER, barrier_id)
+        if self._ball is not None:
+            self._add_ball_barrier(barrier_id)
 
     def _set_barrier(self, barrier_id, present):
         (x, y, z), orn = self._barrier_poses[barrier_id]
         p.resetBasePositionAndOrientation(self._barrier_ids[barrier_id], [x, y, z if present else BARRIER_AWAY],
                                           orn, physicsClientId=self._cid)
+        if self._ball is not None:
+            self._move_ball_barrier(barrier_id, present)
         self._contacts = None
 
     def _floor_group(self, coefficient: float) -> int:
@@ -321,8 +432,8 @@ class PybulletWorld(World):
                          spinningFriction=mu * spec.size / 3.0, frictionAnchor=1, linearDamping=0.0,
                          angularDamping=0.0, localInertiaDiagonal=[ixx, iyy, _yaw_inertia(spec)],
                          activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=cid)
-        p.setCollisionFilterGroupMask(uid, -1, _BODY | floor, _RAY | _WALL | _BARRIER | _ROBOT | _BODY | floor,
-                                      physicsClientId=cid)
+        p.setCollisionFilterGroupMask(uid, -1, _BODY | floor,
+                                      _RAY | _WALL | _BARRIER | _ROBOT | _BODY | _BALL | floor, physicsClientId=cid)
         self._body_ids.append(uid)
         self._register(uid, HIT_BODY, body_id)
         self._body_pose = self._body_vel = None
@@ -357,13 +468,162 @@ class PybulletWorld(World):
     def step(self):
         if self.n_robots:
             self._apply_motors()
-        for _ in range(self._substeps):
-            self._step_sim()
+        if self._ball is None and not self._airborne().any():
+            for _ in range(self._substeps):
+                self._step_sim()
+        else:
+            self._step_vertical()
         self._heading = self._heading + self._w_cmd * self.dt
         self.time += self.dt
         self._robot_state = None
         self._body_pose = self._body_vel = None
         self._contacts = None
+
+    def _airborne(self):
+        return (self._z > 0.0) | (self._vz != 0.0)
+
+    def _step_vertical(self):
+        """The substeps with robots in the air or a ball (module docstring): z motors follow
+        the exact free flight, the ball's gravity is set to g, contacts are ORed."""
+        h, cid = self.dt / self._substeps, self._cid
+        g = self._gravity or 0.0
+        ball = self._ball
+        floor_hit, robot_hit = False, np.zeros(self.n_robots, bool)
+        for _ in range(self._substeps):
+            air = np.flatnonzero(self._airborne())
+            for i in air.tolist():
+                z, vz = self._z[i], self._vz[i]
+                z1, vz1 = z + vz * h - 0.5 * g * h * h, vz - g * h
+                if z1 <= 0.0:            # lands within this substep
+                    z1, vz1 = 0.0, 0.0
+                p.setJointMotorControl2(self._robot_ids[i], _Z_JOINT, p.VELOCITY_CONTROL,
+                                        targetVelocity=(z1 - z) / h, force=Z_FORCE, physicsClientId=cid)
+                self._z[i], self._vz[i] = z1, vz1
+            if ball is not None and ball["lift"]:
+                pos = self._get_pose(ball["uid"])[0]
+                p.applyExternalForce(ball["uid"], -1, [0.0, 0.0, ball["lift"]], pos, p.WORLD_FRAME,
+                                     physicsClientId=cid)
+            self._step_sim()
+            landed = [i for i in air.tolist() if self._z[i] == 0.0]
+            for i in landed:             # on the floor again: held there
+                p.resetJointState(self._robot_ids[i], _Z_JOINT, 0.0, 0.0, physicsClientId=cid)
+                p.setJointMotorControl2(self._robot_ids[i], _Z_JOINT, p.VELOCITY_CONTROL, targetVelocity=0.0,
+                                        force=Z_FORCE, physicsClientId=cid)
+            if ball is not None:
+                for c in p.getContactPoints(bodyA=ball["uid"], physicsClientId=cid):
+                    if c[8] >= CONTACT_GAP and c[9] <= 0.0:   # neither touching nor pushed
+                        continue
+                    if c[2] == ball["floor"]:
+                        floor_hit = True
+                    else:
+                        i = self._robot_of_uid.get(c[2])
+                        if i is not None and c[4] == _Z_JOINT:
+                            robot_hit[i] = True
+        if ball is not None:
+            ball["floor_contact"], ball["robot_contacts"] = floor_hit, robot_hit
+
+    # ---- the vertical axis ---------------------------------------------------
+    def set_gravity(self, g: float = 9.81) -> None:
+        self.require("vertical")
+        if not g > 0:
+            raise ValueError(f"gravity is a positive acceleration toward -z (m/s²), not {g!r}")
+        self._gravity = float(g)
+        if self._ball is not None:
+            self._ball["lift"] = self._ball["mass"] * (G - self._gravity)
+        if not self._vertical and self.n_robots:
+            # Rebuild the robots with their z joints where they are, moving as they move.
+            st = self._robot_states_full()
+            self._vertical = True
+            for i, uid in enumerate(self._robot_ids):
+                p.removeBody(uid, physicsClientId=self._cid)
+                del self._hit_of_uid[uid], self._robot_of_uid[uid]
+                self._hit_table = None
+                self._robot_ids[i] = self._build_robot(i, st["pos"][i].tolist(), st["vel"][i].tolist())
+            self._robot_state = None
+            self._contacts = None
+            self._apply_motors()
+        self._vertical = True
+
+    def robot_heights(self):
+        if "vertical" not in self.features or self._gravity is None:
+            return np.zeros(self.n_robots)
+        return self._z.copy()
+
+    def robot_jump(self, mask, speed: float) -> None:
+        self.require("vertical")
+        if self._gravity is None:
+            raise RuntimeError(f"backend {self.name!r}: robots cannot jump while gravity is off; "
+                               "call set_gravity(g) first")
+        mask = np.asarray(mask, bool).reshape(-1)
+        if mask.shape != (self.n_robots,):
+            raise ValueError(f"robot_jump needs a mask of {self.n_robots} robots, not {mask.shape[0]}")
+        if not speed >= 0:
+            raise ValueError(f"jump speed must be >= 0 m/s, not {speed!r}")
+        standing = mask & ~self._airborne()
+        self._vz[standing] = float(speed)
+
+    def add_ball(self, radius, mass, restitution, position, velocity) -> None:
+        self.require("ball")
+        if self._ball is not None:
+            raise RuntimeError("a world holds one ball; move it with set_ball_state")
+        if not (radius > 0 and mass > 0):
+            raise ValueError(f"ball radius and mass must be positive, not {radius!r} and {mass!r}")
+        if not 0.0 <= restitution <= 1.0:
+            raise ValueError(f"ball restitution must lie in [0, 1], not {restitution!r}")
+        cid = self._cid
+        shape = p.createCollisionShape(p.GEOM_SPHERE, radius=float(radius), physicsClientId=cid)
+        uid = p.createMultiBody(float(mass), shape, -1, _vec3(position, "position").tolist(),
+                                useMaximalCoordinates=True, physicsClientId=cid)
+        p.changeDynamics(uid, -1, restitution=float(restitution), lateralFriction=0.0, rollingFriction=0.0,
+                         spinningFriction=0.0, linearDamping=0.0, angularDamping=0.0,
+                         activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=cid)
+        p.setCollisionFilterGroupMask(uid, -1, _BALL, _ROBOT_TOP | _BALL_STATIC | _BODY, physicsClientId=cid)
+        p.resetBaseVelocity(uid, _vec3(velocity, "velocity").tolist(), [0, 0, 0], physicsClientId=cid)
+        # The ball's floor: restitution 1, so the ball's own restitution is the bounce.
+        x0, y0, x1, y1 = self.bounds
+        half = [(x1 - x0) / 2 + 50.0, (y1 - y0) / 2 + 50.0, 0.5]
+        fshape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+        floor = p.createMultiBody(0, fshape, -1, [(x0 + x1) / 2, (y0 + y1) / 2, -0.5], physicsClientId=cid)
+        p.changeDynamics(floor, -1, lateralFriction=0.0, restitution=1.0, rollingFriction=0.0,
+                         spinningFriction=0.0, physicsClientId=cid)
+        p.setCollisionFilterGroupMask(floor, -1, _BALL_STATIC, _BALL, physicsClientId=cid)
+        # No Baumgarte position correction: it would turn the ball's penetration into bounce.
+        p.setPhysicsEngineParameter(contactERP=0.0, physicsClientId=cid)
+        g = 0.0 if self._gravity is None else self._gravity
+        self._ball = dict(uid=uid, floor=floor, mass=float(mass), radius=float(radius),
+                          lift=float(mass) * (G - g), floor_contact=False,
+                          robot_contacts=np.zeros(self.n_robots, bool))
+        for i in range(len(self._walls)):
+            self._add_ball_wall(i)
+        for i in range(len(self._barriers)):
+            self._add_ball_barrier(i)
+
+    def _the_ball(self):
+        self.require("ball")
+        if self._ball is None:
+            raise RuntimeError(f"backend {self.name!r}: this world has no ball; call add_ball first")
+        return self._ball
+
+    def ball_state(self):
+        uid = self._the_ball()["uid"]
+        pos = np.array(self._get_pose(uid)[0], float)
+        vel = np.array(self._get_vel(uid)[0], float)
+        return pos, vel
+
+    def set_ball_state(self, position, velocity) -> None:
+        uid = self._the_ball()["uid"]
+        p.resetBasePositionAndOrientation(uid, _vec3(position, "position").tolist(), [0, 0, 0, 1],
+                                          physicsClientId=self._cid)
+        p.resetBaseVelocity(uid, _vec3(velocity, "velocity").tolist(), [0, 0, 0], physicsClientId=self._cid)
+
+    def ball_robot_contacts(self):
+        contacts = self._the_ball()["robot_contacts"]
+        if len(contacts) != self.n_robots:
+            return np.zeros(self.n_robots, bool)
+        return contacts.copy()
+
+    def ball_floor_contact(self) -> bool:
+        return bool(self._the_ball()["floor_contact"])
 
     # ---- state --------------------------------------------------------------
     def _robot_states_full(self):
@@ -388,7 +648,7 @@ class PybulletWorld(World):
     def robot_elevations(self):
         """(n_robots,) height of each robot's centre above the floor (the robot radius, always)."""
         return np.array([p.getLinkState(uid, _ROBOT_LINK, physicsClientId=self._cid)[0][2]
-                         for uid in self._robot_ids], float)
+                         for uid in self._robot_ids], float) + self.robot_heights()
 
     def _body_poses(self):
         if self._body_pose is None:
@@ -426,6 +686,12 @@ class PybulletWorld(World):
         for uid, q in zip(self._robot_ids, positions.tolist()):
             p.resetJointStatesMultiDof(uid, _JOINTS, [[q[0]], [q[1]]], targetVelocities=[[0.0], [0.0]],
                                        physicsClientId=self._cid)
+            if self._vertical:       # placing a robot puts it on the floor
+                p.resetJointState(uid, _Z_JOINT, 0.0, 0.0, physicsClientId=self._cid)
+                p.setJointMotorControl2(uid, _Z_JOINT, p.VELOCITY_CONTROL, targetVelocity=0.0, force=Z_FORCE,
+                                        physicsClientId=self._cid)
+        self._z[:] = 0.0
+        self._vz[:] = 0.0
         self._robot_state = None
         self._contacts = None
 
@@ -527,6 +793,13 @@ class PybulletWorld(World):
         out = super().describe()
         out["engine"] = f"pybullet (Bullet API {p.getAPIVersion(physicsClientId=self._cid)})"
         return out
+
+
+def _vec3(v, what: str) -> np.ndarray:
+    a = np.asarray(v, float).reshape(-1)
+    if a.shape != (3,):
+        raise ValueError(f"ball {what} must have 3 components (x, y, z), not {a.shape[0]}")
+    return a
 
 
 def _yaw(quat: np.ndarray) -> np.ndarray:
