@@ -23,7 +23,7 @@ FOOD = dict(size=0.6, mass=5.0, ground_friction=35.0)
 
 
 def scene(shape, seed=3):
-    """Walls (one oblique), a door, 12 robots and 4 bodies of one shape, as in test_physics."""
+    """Walls (one oblique), a door, 12 robots and 4 bodies of one shape, as in the conformance suite."""
     w = PybulletWorld((0, 0, 10, 5), 0.1)
     rng = np.random.default_rng(seed)
     w.add_wall((0, 0), (10, 0), 0.1)
