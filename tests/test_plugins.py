@@ -254,3 +254,15 @@ def test_readme_plugin_example_registers_and_runs(tmp_path, monkeypatch):
                                                      "run.eval_episodes=2"]),
         results=tmp_path, pm=pm, registry=registry)
     assert out.status == "finished"
+
+
+def test_every_builtin_plugin_loads():
+    # A built-in plugin that fails to import is only reported at run time, and its
+    # backend's or task's parametrised tests would silently vanish: fail here instead.
+    from harness import plugins as plugin_manager
+
+    _, registry = plugin_manager.build(entry_points=False)
+    assert {k: v for k, v in registry.errors.items() if not k.endswith(".traceback")} == {}
+    assert {"pymunk", "pybullet"} <= set(registry.backends)
+    assert {"key_to_door", "collective_transport", "volleyball"} <= set(registry.tasks)
+    assert {"random", "heuristic", "ppo", "dne", "dqn"} <= set(registry.algorithms)
