@@ -477,7 +477,10 @@ class World(abc.ABC):
         """
         from harness.camera import CameraSpec, render_raycast
 
-        return render_raycast(self, camera or CameraSpec(), labels)
+        camera = camera or CameraSpec()
+        if camera.renderer == "native":
+            self.require("camera_native")  # a backend that offers it overrides this method
+        return render_raycast(self, camera, labels)
 
     # ---- drawing ----------------------------------------------------------
     def render_top(self, px_per_m: float = 40.0, colours: dict | None = None) -> np.ndarray:

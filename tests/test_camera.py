@@ -82,3 +82,14 @@ def test_camera_resolution_is_configurable_and_fast_path_batches(backend):
     w = world(backend, [[i, 0] for i in range(-10, 10, 2)], np.zeros(10))
     assert w.robot_cameras(CameraSpec(width=16, height=8)).shape == (10, 8, 16, 3)
     assert w.robot_cameras().shape == (10, 128, 128, 3)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_native_renderer_is_refused_clearly_where_not_offered(backend):
+    from harness.physics import UnsupportedFeature
+
+    w = world(backend, [[0, 0]], [0.0])
+    if "camera_native" in w.features:
+        pytest.skip(f"backend {backend!r} offers a native renderer")
+    with pytest.raises(UnsupportedFeature, match="camera_native"):
+        w.robot_cameras(CameraSpec(renderer="native"))
