@@ -292,21 +292,52 @@ class World(abc.ABC):
         self.require("vertical")
         raise NotImplementedError
 
+    _gravity: float | None = None
+    """Set by a backend's ``set_gravity``; None while the vertical axis is off."""
+    _ball = None
+    """A backend's ball once ``add_ball`` ran."""
+
     def robot_heights(self) -> np.ndarray:
         """(n_robots,) height of each robot's base above the floor (0 when standing)."""
-        if "vertical" not in self.features:
+        if "vertical" not in self.features or self._gravity is None:
             return np.zeros(self.n_robots)
-        raise NotImplementedError
+        return self._robot_heights()
 
     def robot_jump(self, mask, speed: float) -> None:
         """Robots in boolean ``mask`` that stand on the floor leave it at ``speed`` m/s upward
         (a jump of height speed² / 2g). Airborne robots ignore it."""
         self.require("vertical")
-        raise NotImplementedError
+        if self._gravity is None:
+            raise RuntimeError(f"backend {self.name!r}: robots cannot jump while gravity is off; "
+                               "call set_gravity(g) first")
+        mask = np.asarray(mask, bool).reshape(-1)
+        if mask.shape != (self.n_robots,):
+            raise ValueError(f"robot_jump needs a mask of {self.n_robots} robots, not {mask.shape[0]}")
+        if not speed >= 0:
+            raise ValueError(f"jump speed must be >= 0 m/s, not {speed!r}")
+        self._robot_jump(mask, float(speed))
 
     def add_ball(self, radius: float, mass: float, restitution: float, position, velocity) -> None:
         """One ball (3D position and velocity); it bounces on the floor, walls and robots."""
         self.require("ball")
+        if self._ball is not None:
+            raise RuntimeError("a world holds one ball; move it with set_ball_state")
+        if not (radius > 0 and mass > 0):
+            raise ValueError(f"ball radius and mass must be positive, not {radius!r} and {mass!r}")
+        if not 0.0 <= restitution <= 1.0:
+            raise ValueError(f"ball restitution must lie in [0, 1], not {restitution!r}")
+        self._add_ball(float(radius), float(mass), float(restitution),
+                       vec3(position, "position"), vec3(velocity, "velocity"))
+
+    # The engine steps behind the three methods above; arguments already checked.
+    def _robot_heights(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _robot_jump(self, mask: np.ndarray, speed: float) -> None:
+        raise NotImplementedError
+
+    def _add_ball(self, radius: float, mass: float, restitution: float,
+                  position: np.ndarray, velocity: np.ndarray) -> None:
         raise NotImplementedError
 
     def ball_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -490,6 +521,14 @@ class World(abc.ABC):
 
     def describe(self) -> dict:
         return {"backend": self.name, "dt": self.dt, "config": dataclasses.asdict(self.config)}
+
+
+def vec3(value, what: str) -> np.ndarray:
+    """A 3-vector (a ball's position or velocity), or a ValueError naming ``what``."""
+    a = np.asarray(value, float).reshape(-1)
+    if a.shape != (3,):
+        raise ValueError(f"ball {what} must have 3 components (x, y, z), not {a.shape[0]}")
+    return a
 
 
 def ray_origins(positions: np.ndarray, headings: np.ndarray, n_rays: int, spread: float, radius: float):

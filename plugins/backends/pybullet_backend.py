@@ -122,7 +122,7 @@ from harness import geometry
 from harness.config import option
 from harness.hookspecs import hookimpl
 from harness.physics import (HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL,
-                             BackendConfig, BodySpec, RobotSpec, World)
+                             BackendConfig, BodySpec, RobotSpec, World, vec3)
 
 G = 9.81
 ROBOT_FRICTION = 1.0
@@ -544,41 +544,23 @@ class PybulletWorld(World):
             self._apply_motors()
         self._vertical = True
 
-    def robot_heights(self):
-        if "vertical" not in self.features or self._gravity is None:
-            return np.zeros(self.n_robots)
+    def _robot_heights(self):
         return self._z.copy()
 
-    def robot_jump(self, mask, speed: float) -> None:
-        self.require("vertical")
-        if self._gravity is None:
-            raise RuntimeError(f"backend {self.name!r}: robots cannot jump while gravity is off; "
-                               "call set_gravity(g) first")
-        mask = np.asarray(mask, bool).reshape(-1)
-        if mask.shape != (self.n_robots,):
-            raise ValueError(f"robot_jump needs a mask of {self.n_robots} robots, not {mask.shape[0]}")
-        if not speed >= 0:
-            raise ValueError(f"jump speed must be >= 0 m/s, not {speed!r}")
+    def _robot_jump(self, mask, speed):
         standing = mask & ~self._airborne()
-        self._vz[standing] = float(speed)
+        self._vz[standing] = speed
 
-    def add_ball(self, radius, mass, restitution, position, velocity) -> None:
-        self.require("ball")
-        if self._ball is not None:
-            raise RuntimeError("a world holds one ball; move it with set_ball_state")
-        if not (radius > 0 and mass > 0):
-            raise ValueError(f"ball radius and mass must be positive, not {radius!r} and {mass!r}")
-        if not 0.0 <= restitution <= 1.0:
-            raise ValueError(f"ball restitution must lie in [0, 1], not {restitution!r}")
+    def _add_ball(self, radius, mass, restitution, position, velocity):
         cid = self._cid
         shape = p.createCollisionShape(p.GEOM_SPHERE, radius=float(radius), physicsClientId=cid)
-        uid = p.createMultiBody(float(mass), shape, -1, _vec3(position, "position").tolist(),
+        uid = p.createMultiBody(mass, shape, -1, position.tolist(),
                                 useMaximalCoordinates=True, physicsClientId=cid)
         p.changeDynamics(uid, -1, restitution=float(restitution), lateralFriction=0.0, rollingFriction=0.0,
                          spinningFriction=0.0, linearDamping=0.0, angularDamping=0.0,
                          activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=cid)
         p.setCollisionFilterGroupMask(uid, -1, _BALL, _ROBOT_TOP | _BALL_STATIC | _BODY, physicsClientId=cid)
-        p.resetBaseVelocity(uid, _vec3(velocity, "velocity").tolist(), [0, 0, 0], physicsClientId=cid)
+        p.resetBaseVelocity(uid, velocity.tolist(), [0, 0, 0], physicsClientId=cid)
         # The ball's floor: restitution 1, so the ball's own restitution is the bounce.
         x0, y0, x1, y1 = self.bounds
         half = [(x1 - x0) / 2 + 50.0, (y1 - y0) / 2 + 50.0, 0.5]
@@ -612,9 +594,9 @@ class PybulletWorld(World):
 
     def set_ball_state(self, position, velocity) -> None:
         uid = self._the_ball()["uid"]
-        p.resetBasePositionAndOrientation(uid, _vec3(position, "position").tolist(), [0, 0, 0, 1],
+        p.resetBasePositionAndOrientation(uid, vec3(position, "position").tolist(), [0, 0, 0, 1],
                                           physicsClientId=self._cid)
-        p.resetBaseVelocity(uid, _vec3(velocity, "velocity").tolist(), [0, 0, 0], physicsClientId=self._cid)
+        p.resetBaseVelocity(uid, vec3(velocity, "velocity").tolist(), [0, 0, 0], physicsClientId=self._cid)
 
     def ball_robot_contacts(self):
         contacts = self._the_ball()["robot_contacts"]
@@ -793,13 +775,6 @@ class PybulletWorld(World):
         out = super().describe()
         out["engine"] = f"pybullet (Bullet API {p.getAPIVersion(physicsClientId=self._cid)})"
         return out
-
-
-def _vec3(v, what: str) -> np.ndarray:
-    a = np.asarray(v, float).reshape(-1)
-    if a.shape != (3,):
-        raise ValueError(f"ball {what} must have 3 components (x, y, z), not {a.shape[0]}")
-    return a
 
 
 def _yaw(quat: np.ndarray) -> np.ndarray:

@@ -78,7 +78,7 @@ except ImportError:  # pragma: no cover - a pymunk without the cffi module
 from harness import geometry
 from harness.hookspecs import hookimpl
 from harness.physics import (HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL,
-                             BackendConfig, BodySpec, RobotSpec, World)
+                             BackendConfig, BodySpec, RobotSpec, World, vec3)
 
 _CAT_WALL, _CAT_BARRIER, _CAT_ROBOT, _CAT_BODY = 1, 2, 4, 8
 _CT_ROBOT, _CT_BODY = 1, 2
@@ -327,36 +327,17 @@ class PymunkWorld(World):
             raise ValueError(f"gravity is a positive acceleration toward -z (m/s²), not {g!r}")
         self._gravity = float(g)
 
-    def robot_heights(self):
-        if "vertical" not in self.features or self._gravity is None:
-            return np.zeros(self.n_robots)
+    def _robot_heights(self):
         return self._z.copy()
 
-    def robot_jump(self, mask, speed: float) -> None:
-        self.require("vertical")
-        if self._gravity is None:
-            raise RuntimeError(f"backend {self.name!r}: robots cannot jump while gravity is off; "
-                               "call set_gravity(g) first")
-        mask = np.asarray(mask, bool).reshape(-1)
-        if mask.shape != (self.n_robots,):
-            raise ValueError(f"robot_jump needs a mask of {self.n_robots} robots, not {mask.shape[0]}")
-        if not speed >= 0:
-            raise ValueError(f"jump speed must be >= 0 m/s, not {speed!r}")
+    def _robot_jump(self, mask, speed):
         standing = mask & (self._z <= 0.0) & (self._vz <= 0.0)
         if speed > 0 and standing.any():
-            self._vz[standing] = float(speed)
+            self._vz[standing] = speed
             self._airborne = True
 
-    def add_ball(self, radius, mass, restitution, position, velocity) -> None:
-        self.require("ball")
-        if self._ball is not None:
-            raise RuntimeError("a world holds one ball; move it with set_ball_state")
-        if not radius > 0 or not mass > 0:
-            raise ValueError(f"ball radius and mass must be positive, not {radius!r} and {mass!r}")
-        if not 0.0 <= restitution <= 1.0:
-            raise ValueError(f"ball restitution must lie in [0, 1], not {restitution!r}")
-        self._ball = _Ball(float(radius), float(mass), float(restitution),
-                           _vec3(position, "position"), _vec3(velocity, "velocity"))
+    def _add_ball(self, radius, mass, restitution, position, velocity):
+        self._ball = _Ball(radius, mass, restitution, position, velocity)
 
     def _the_ball(self) -> _Ball:
         self.require("ball")
@@ -370,8 +351,8 @@ class PymunkWorld(World):
 
     def set_ball_state(self, position, velocity) -> None:
         ball = self._the_ball()
-        ball.position = _vec3(position, "position")
-        ball.velocity = _vec3(velocity, "velocity")
+        ball.position = vec3(position, "position")
+        ball.velocity = vec3(velocity, "velocity")
 
     def ball_robot_contacts(self):
         contacts = self._the_ball().robot_contacts
@@ -500,13 +481,6 @@ class _Ball:
     robot_contacts: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     """Which robots touched the ball during the last step."""
     floor_contact: bool = False
-
-
-def _vec3(x, what: str) -> np.ndarray:
-    a = np.array(x, dtype=float).reshape(-1)
-    if a.shape != (3,):
-        raise ValueError(f"ball {what} is (x, y, z), not {x!r}")
-    return a
 
 
 def _fly_ball(p: np.ndarray, v: np.ndarray, tau: float, g: float, r: float, e: float) -> bool:
