@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,6 +40,10 @@ from harness.config import option
 from harness.hookspecs import hookimpl
 from harness.selfplay import SelfPlay, SelfPlayConfig, option_of
 from harness.vec import SharedPolicyVecEnv
+
+# SB3 warns when batch_size does not divide the rollout (2048 agent-steps over 36 sub-envs
+# is 2016): it only means one smaller mini-batch per epoch, so keep the logs readable.
+warnings.filterwarnings("ignore", message="You have specified a mini-batch size", category=UserWarning)
 
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "swish": torch.nn.SiLU}
 
