@@ -152,6 +152,12 @@ class PPOAlgorithm(Algorithm):
     def _policy_kwargs(self, env: Task) -> dict[str, Any]:
         layers = [self.config.hidden_units] * self.config.num_layers
         kwargs = dict(net_arch=dict(pi=layers, vf=list(layers)), activation_fn=ACTIVATIONS[self.config.activation])
+        if isinstance(env.observation_space(env.possible_agents[0]), spaces.Dict):
+            # Camera tasks: the thesis's convolutional front end (SPEC 3.3.4), which scales
+            # images itself; actor and critic heads as configured above.
+            from plugins.nets import CameraFeatures
+
+            kwargs.update(features_extractor_class=CameraFeatures, normalize_images=False)
         if self.config.attention:
             from plugins.attention import EntityAttention, layout_of
 
@@ -193,7 +199,8 @@ class PPOAlgorithm(Algorithm):
         elif self.model is not None:  # learn() again on the same object
             self.model.set_env(venv)
         else:
-            self.model = PPO("MlpPolicy", venv, policy_kwargs=self._policy_kwargs(probe),
+            policy = "MultiInputPolicy" if isinstance(venv.observation_space, spaces.Dict) else "MlpPolicy"
+            self.model = PPO(policy, venv, policy_kwargs=self._policy_kwargs(probe),
                              tensorboard_log=tensorboard_log, device=self.config.device, verbose=0, **hyper)
         probe.close()
         if self.selfplay is not None:
@@ -222,7 +229,11 @@ class PPOAlgorithm(Algorithm):
         agents = list(observations)
         if not agents:
             return {}
-        stacked = np.stack([np.asarray(observations[a], dtype=np.float32) for a in agents])
+        if isinstance(self.model.observation_space, spaces.Dict):
+            stacked = {k: np.stack([np.asarray(observations[a][k]) for a in agents])
+                       for k in self.model.observation_space.spaces}
+        else:
+            stacked = np.stack([np.asarray(observations[a], dtype=np.float32) for a in agents])
         actions, _ = self.model.predict(stacked, deterministic=True)
         if isinstance(self.model.action_space, spaces.Discrete):
             return {a: int(u) for a, u in zip(agents, actions)}
