@@ -47,14 +47,13 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3 import DQN
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
 from stable_baselines3.common.utils import set_random_seed
 
 from harness.api import Algorithm, RunContext, Task
 from harness.config import option
 from harness.hookspecs import hookimpl
-from harness.vec import SharedPolicyVecEnv
+from harness.vec import RunCallback, SharedPolicyVecEnv
 from plugins.nets import CameraFeatures
 
 
@@ -109,29 +108,11 @@ class EpsilonStepDQN(DQN):
         return actions, state
 
 
-class _RunCallback(BaseCallback):
-    """Connects SB3's loop to the runner: progress, episode reports, checkpoints, stop."""
+class _RunCallback(RunCallback):
+    """The runner's callback; each episode's report also carries the epsilon it ended with."""
 
-    def __init__(self, algo: "DQNAlgorithm", ctx: RunContext):
-        super().__init__()
-        self.algo = algo
-        self.ctx = ctx
-        self.stopped = False
-
-    def _on_step(self) -> bool:
-        step = self.num_timesteps
-        self.algo.steps_done = step
-        for info in self.locals["infos"]:
-            summary = info.get("episode_summary")
-            if summary is not None:  # epsilon: the one this episode ended with
-                self.ctx.report(step, {**summary, "exploration_rate": self.model.exploration_rate})
-        self.ctx.progress(step)
-        if self.ctx.checkpoint_due(step):
-            self.algo.save(os.path.join(self.ctx.run_dir, "checkpoints", "latest"))
-        if self.ctx.should_stop():
-            self.stopped = True
-            return False
-        return True
+    def episode_metrics(self, summary: dict) -> dict:
+        return {**summary, "exploration_rate": self.model.exploration_rate}
 
 
 class DQNAlgorithm(Algorithm):

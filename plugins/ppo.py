@@ -32,14 +32,13 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import set_random_seed
 
 from harness.api import Algorithm, RunContext, Task
 from harness.config import option
 from harness.hookspecs import hookimpl
 from harness.selfplay import SelfPlay, SelfPlayConfig, option_of
-from harness.vec import SharedPolicyVecEnv
+from harness.vec import RunCallback, SharedPolicyVecEnv
 
 # SB3 warns when batch_size does not divide the rollout (2048 agent-steps over 36 sub-envs
 # is 2016): it only means one smaller mini-batch per epoch, so keep the logs readable.
@@ -83,31 +82,12 @@ class Config:
         SelfPlayConfig.from_prefixed(self)  # a bad selfplay_* value is a ConfigError before training
 
 
-class _RunCallback(BaseCallback):
-    """Connects SB3's loop to the runner: progress, episode reports, checkpoints, stop."""
+class _RunCallback(RunCallback):
+    """The runner's callback, plus self-play's clock and a per-rollout reward report."""
 
-    def __init__(self, algo: "PPOAlgorithm", ctx: RunContext):
-        super().__init__()
-        self.algo = algo
-        self.ctx = ctx
-        self.stopped = False
-
-    def _on_step(self) -> bool:
-        step = self.num_timesteps
-        self.algo.steps_done = step
+    def on_agent_step(self, step: int) -> None:
         if self.algo.selfplay is not None:
             self.algo.selfplay.on_step(step)
-        for info in self.locals["infos"]:
-            summary = info.get("episode_summary")
-            if summary is not None:
-                self.ctx.report(step, summary)
-        self.ctx.progress(step)
-        if self.ctx.checkpoint_due(step):
-            self.algo.save(os.path.join(self.ctx.run_dir, "checkpoints", "latest"))
-        if self.ctx.should_stop():
-            self.stopped = True
-            return False
-        return True
 
     def _on_rollout_end(self) -> None:
         # A learning signal even before the first (possibly 4000-step) episode ends.
