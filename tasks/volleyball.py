@@ -483,10 +483,10 @@ class Volleyball(Task):
         distance at the home point of the other lane; with the ball bound for the other half
         both wait at their home points, facing the net.
 
-        Against ``random`` it wins 48/50 points as blue and 46/50 as purple (pymunk, seeds
-        0-49; ``tests/test_volleyball.py::test_heuristic_beats_random`` plays 10 a side). Of
-        the balls dropped on its own side it wins 108/120 with the opponents standing still
-        (seeds 0-119, both sides); the rest it could not reach in time or the contact went
+        Against ``random`` it wins 97 of 100 games, sides swapped every game
+        (``harness match heuristic random --task volleyball --games 100``, pymunk;
+        docs/RESULTS.md); ``tests/test_volleyball.py::test_heuristic_beats_random`` plays
+        10 a side. The points it loses it could not reach in time, or the contact went
         otherwise than its model said."""
         c, w = self.cfg, self.world
         pos, head, vel = w.robot_states()
@@ -713,9 +713,8 @@ _NUDGE = 0.1                                       # m: one step's move from res
 _NUDGE_DIRS = np.radians(np.arange(0, 360, 45))
 # A backend finds a contact on its own steps, up to a few centimetres deep (pymunk: up to a
 # ball radius per ball step), and pushes the ball out along the normal there. The heuristic
-# also scores each hit as found this deep, in ball radii, and keeps the worse. Balls dropped
-# on the heuristic's own side that it won (pymunk, seeds 0-119, both sides, 120 drops):
-# 0: 95, 0.2: 103, 0.3: 108, 0.4: 108.
+# also scores each hit as found this deep, in ball radii, and keeps the worse; 0.3 won
+# the most balls dropped on its own side in a sweep of 0-0.4 during development.
 CONTACT_DEPTH = 0.3
 
 
