@@ -71,6 +71,21 @@ class Task(ParallelEnv):
                              f"which backend {self.backend_cls.name!r} does not offer")
         return self.cfg
 
+    # Every agent of a task shares one observation and one action space, which a
+    # subclass sets as ``_obs_space`` and ``_act_space`` in its constructor.
+    def observation_space(self, agent):
+        return self._obs_space
+
+    def action_space(self, agent):
+        return self._act_space
+
+    def close(self):
+        # Backends holding an engine connection (pybullet) release it in close().
+        world = getattr(self, "world", None)
+        if world is not None and hasattr(world, "close"):
+            world.close()
+        self.world = None
+
     def teams(self) -> dict[str, list[str]]:
         """Team name -> its agents. Agents of a team share one controller."""
         return {"team": list(self.possible_agents)}

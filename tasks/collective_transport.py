@@ -96,7 +96,6 @@ with one item at 7-8 m or just outside the nest).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -220,15 +219,6 @@ class CollectiveTransport(Task):
                                   contact_friction=1.0, height=FOOD_HEIGHT)
         self._rng = np.random.default_rng()
         self.world = None
-
-    # ---- spaces -----------------------------------------------------------
-    @functools.lru_cache(maxsize=None)
-    def observation_space(self, agent):
-        return self._obs_space
-
-    @functools.lru_cache(maxsize=None)
-    def action_space(self, agent):
-        return self._act_space
 
     # ---- scene --------------------------------------------------------------
     def _food_positions(self):
@@ -390,13 +380,6 @@ class CollectiveTransport(Task):
         if self.render_mode != "rgb_array" or self.world is None:
             return None
         return self.world.render_top(px_per_m=12.0)
-
-    def close(self):
-        # Backends holding an engine connection (pybullet) release it in close().
-        close = getattr(self.world, "close", None)
-        if close is not None:
-            close()
-        self.world = None
 
     # ---- metrics ----------------------------------------------------------------
     def episode_summary(self):

@@ -46,7 +46,6 @@ button has too few robots and the doorway is clear.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -140,15 +139,6 @@ class KeyToDoor(Task):
                                   contact_friction=1.0, height=0.3)
         self._rng = np.random.default_rng()
         self.world = None
-
-    # ---- spaces -----------------------------------------------------------
-    @functools.lru_cache(maxsize=None)
-    def observation_space(self, agent):
-        return self._obs_space
-
-    @functools.lru_cache(maxsize=None)
-    def action_space(self, agent):
-        return self._act_space
 
     # ---- scene --------------------------------------------------------------
     def _place_food(self, button):
@@ -338,9 +328,6 @@ class KeyToDoor(Task):
         if self.render_mode != "rgb_array" or self.world is None:
             return None
         return self.world.render_top(px_per_m=40.0)
-
-    def close(self):
-        self.world = None
 
     # ---- metrics ----------------------------------------------------------------
     def episode_summary(self):

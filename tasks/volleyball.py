@@ -100,7 +100,6 @@ against itself it plays rallies of several touches.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -194,15 +193,6 @@ class Volleyball(Task):
         self._ray_rel = np.linspace(-half, half, c.n_rays) if c.n_rays > 1 else np.zeros(c.n_rays)
         self._rng = np.random.default_rng()
         self.world = None
-
-    # ---- spaces ---------------------------------------------------------------
-    @functools.lru_cache(maxsize=None)
-    def observation_space(self, agent):
-        return self._obs_space
-
-    @functools.lru_cache(maxsize=None)
-    def action_space(self, agent):
-        return self._act_space
 
     def teams(self):
         return {"blue": ["blue_0", "blue_1"], "purple": ["purple_0", "purple_1"]}
@@ -433,9 +423,6 @@ class Volleyball(Task):
         img[(gx - bp[0]) ** 2 + (gy - bp[1]) ** 2 <= r * r] = (
             int(min(255, 200 + 8 * bp[2])), int(min(255, 120 + 15 * bp[2])), 30)
         return img
-
-    def close(self):
-        self.world = None
 
     # ---- metrics ------------------------------------------------------------------------------
     def episode_summary(self):
