@@ -1,0 +1,97 @@
+"""Byte-identity check for refactors: the same seed gives the same ``metrics.jsonl`` and ``eval.json``.
+
+Runs every built-in algorithm on every task it supports (on every backend
+that can run the task), at a tiny budget on a shortened task, and prints one
+sha256 per (task, algorithm, backend) of the two files, with run ids and
+paths stripped (they differ per run by design). Save the output before a
+refactor and compare after::
+
+    .venv/bin/python benchmarks/check_identical.py > before.txt
+    # ... change the code ...
+    .venv/bin/python benchmarks/check_identical.py > after.txt
+    diff before.txt after.txt && echo identical
+
+Takes about two minutes on one core.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import tempfile
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import torch  # noqa: E402
+
+torch.set_num_threads(1)
+
+from harness import plugins  # noqa: E402
+
+try:  # the runner's module layout changed in the restructure; either works
+    from harness.run import RunSpec, run
+except ImportError:  # pragma: no cover - before the restructure
+    from harness.runner import RunSpec, run
+
+SMALL_TASK = {
+    "key_to_door": ["task.n_robots=4", "task.max_steps=25"],
+    "collective_transport": ["task.n_robots=6", "task.max_steps=25"],
+    "volleyball": ["task.max_steps=40"],
+}
+SMALL_ALGO = {
+    "ppo": ["ppo.buffer_size=64", "ppo.batch_size=32", "ppo.hidden_units=16"],
+    "dne": ["dne.population_size=3", "dne.workers=1", "dne.hidden_units=16"],
+    "dqn": ["dqn.buffer_size=500", "dqn.learning_starts=50", "dqn.hidden_units=16",
+            "dqn.target_update_interval=100"],
+}
+
+
+def _digest(run_dir: str) -> str:
+    h = hashlib.sha256()
+    with open(os.path.join(run_dir, "metrics.jsonl"), "rb") as f:
+        h.update(f.read())
+    with open(os.path.join(run_dir, "eval.json")) as f:
+        data = json.load(f)
+    data.pop("run_id", None)
+    h.update(json.dumps(data, sort_keys=True).encode())
+    return h.hexdigest()[:16]
+
+
+def main() -> int:
+    _, registry = plugins.build(entry_points=False)
+    only = set(sys.argv[1:])
+    failures = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for task in sorted(registry.tasks):
+            task_cls = registry.tasks[task]
+            for algo in sorted(registry.algorithms):
+                algo_cls = registry.algorithms[algo]
+                try:
+                    why = algo_cls.supports(task_cls)
+                except TypeError:  # after the restructure supports() takes the resolved configs
+                    why = None
+                if why is not None or (only and algo not in only):
+                    continue
+                for backend in sorted(registry.backends):
+                    feats = set(getattr(registry.backends[backend], "features", ()))
+                    if not set(task_cls.required_features) <= feats:
+                        continue
+                    sets = SMALL_TASK[task] + SMALL_ALGO.get(algo, []) + [
+                        "run.n_envs=2", "run.eval_episodes=2", "run.progress=false",
+                        "run.checkpoint_every=100"]
+                    spec = RunSpec.from_sources(sets=sets, task=task, algo=algo,
+                                                backend=backend, seed=3, steps=200)
+                    result = run(spec, results=tmp)
+                    if result.status != "finished":
+                        failures += 1
+                        print(f"{task} {algo} {backend}: {result.status}", flush=True)
+                        continue
+                    print(f"{task} {algo} {backend}: {_digest(str(result.run_dir))}", flush=True)
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
