@@ -11,7 +11,7 @@ refactor and compare after::
     .venv/bin/python benchmarks/check_identical.py > after.txt
     diff before.txt after.txt && echo identical
 
-Takes about two minutes on one core.
+Takes under a minute on one core.
 """
 
 from __future__ import annotations
@@ -40,6 +40,11 @@ SMALL_TASK = {
     "key_to_door": ["task.n_robots=4", "task.max_steps=25"],
     "collective_transport": ["task.n_robots=6", "task.max_steps=25"],
     "volleyball": ["task.max_steps=40"],
+}
+LONG_TASK = {  # fixed policies are cheap: long enough for the heuristic to make progress
+    "key_to_door": ["task.max_steps=300"],
+    "collective_transport": ["task.n_robots=6", "task.max_steps=150"],
+    "volleyball": ["task.max_steps=400"],
 }
 SMALL_ALGO = {
     "ppo": ["ppo.buffer_size=64", "ppo.batch_size=32", "ppo.hidden_units=16"],
@@ -79,7 +84,8 @@ def main() -> int:
                     feats = set(getattr(registry.backends[backend], "features", ()))
                     if not set(task_cls.required_features) <= feats:
                         continue
-                    sets = SMALL_TASK[task] + SMALL_ALGO.get(algo, []) + [
+                    task_sets = SMALL_TASK[task] if algo_cls.trains else LONG_TASK[task]
+                    sets = task_sets + SMALL_ALGO.get(algo, []) + [
                         "run.n_envs=2", "run.eval_episodes=2", "run.progress=false",
                         "run.checkpoint_every=100"]
                     spec = RunSpec.from_sources(sets=sets, task=task, algo=algo,
