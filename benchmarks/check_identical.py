@@ -43,7 +43,7 @@ SMALL_TASK = {
 }
 LONG_TASK = {  # fixed policies are cheap: long enough for the heuristic to make progress
     "key_to_door": ["task.max_steps=300"],
-    "collective_transport": ["task.n_robots=6", "task.max_steps=150"],
+    "collective_transport": ["task.n_robots=6", "task.max_steps=400"],
     "volleyball": ["task.max_steps=400"],
 }
 SMALL_ALGO = {
