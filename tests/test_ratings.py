@@ -25,6 +25,20 @@ def test_elo_expected_and_update_known_values():
         update(1200, 1200, 2.0)
 
 
+
+def test_self_play_restates_the_same_elo_rule():
+    """harness.selfplay keeps its own copy (the core does not import the leaderboard)."""
+    from harness import selfplay
+
+    assert (selfplay.INITIAL_RATING, selfplay.DEFAULT_K) == (ratings.INITIAL_RATING, ratings.DEFAULT_K)
+    assert type(selfplay.INITIAL_RATING) is type(ratings.INITIAL_RATING)  # 1200.0 in metrics, not 1200
+    for ra, rb in [(1200, 1200), (1400, 1200), (1187.3, 1312.9), (900, 2100)]:
+        for score in (0.0, 0.5, 1.0):
+            for k in (1.0, 16.0, 32.0):
+                assert selfplay.elo_update(ra, rb, score, k) == update(ra, rb, score, k)
+    with pytest.raises(ValueError, match="score_a"):
+        selfplay.elo_update(1200, 1200, -1.0)
+
 def test_bradley_terry_75_percent_is_191_elo():
     games = [("a", "b", 1.0)] * 75 + [("a", "b", 0.0)] * 25
     r = bradley_terry(games, prior_draws=0)
