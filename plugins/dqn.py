@@ -1,7 +1,7 @@
 """Algorithm plugin ``dqn``: Stable-Baselines3 DQN with the camera network, one Q-network for all robots.
 
 Every robot of every environment copy is one sub-env of a
-:class:`harness.vec.SharedPolicyVecEnv` (Dict observations: a dict of arrays
+:class:`plugins.sb3.vec.SharedPolicyVecEnv` (Dict observations: a dict of arrays
 stacked per key, images kept ``uint8``), so every vec step adds
 ``n_envs * robots`` transitions to one replay buffer and one Q-network learns
 from all of them. The Q-network is :class:`plugins.nets.CameraFeatures` (4 conv
@@ -53,8 +53,8 @@ from stable_baselines3.common.utils import set_random_seed
 from harness.api import Algorithm, RunContext, Task
 from harness.config import option
 from harness.hookspecs import hookimpl
-from harness.vec import RunCallback, SharedPolicyVecEnv
 from plugins.nets import CameraFeatures
+from plugins.sb3.vec import RunCallback, SharedPolicyVecEnv
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """Algorithm plugin ``ppo``: Stable-Baselines3 PPO with one policy shared by all robots.
 
 Every robot of every environment copy is one sub-env of a
-:class:`harness.vec.SharedPolicyVecEnv`, so a step of the vec env is
+:class:`plugins.sb3.vec.SharedPolicyVecEnv`, so a step of the vec env is
 ``n_envs * n_agents`` agent-steps, which is what SB3 counts in
 ``num_timesteps`` and what ML-Agents (and so the thesis) counts as steps.
 
@@ -12,9 +12,9 @@ ppo.gamma=0.96 ppo.clip_range=0.15``. As in ML-Agents the actor and the critic
 are separate networks.
 
 On a competitive task (``Task.competitive``) PPO trains by self-play
-(:mod:`harness.selfplay`, ML-Agents' semantics): the policy controls the
-learning team only, a frozen snapshot plays the other, and the ``ppo.selfplay_*``
-options are Table 4.1's. Each game's summary gains the learner's ``elo``.
+(:mod:`harness.selfplay` and :mod:`plugins.sb3.selfplay`, ML-Agents'
+semantics): the policy controls the learning team only, a frozen snapshot plays
+the other, and the ``ppo.selfplay_*`` options are Table 4.1's. Each game's summary gains the learner's ``elo``.
 ``ppo.attention=true`` puts an entity self-attention layer
 (:mod:`plugins.attention`, SPEC 4.2.3) in front of the actor and of the critic,
 splitting observations by the task's ``entity_layout()``.
@@ -37,8 +37,9 @@ from stable_baselines3.common.utils import set_random_seed
 from harness.api import Algorithm, RunContext, Task
 from harness.config import option
 from harness.hookspecs import hookimpl
-from harness.selfplay import SelfPlay, SelfPlayConfig, option_of
-from harness.vec import RunCallback, SharedPolicyVecEnv
+from harness.selfplay import SelfPlayConfig, option_of
+from plugins.sb3.selfplay import SelfPlay
+from plugins.sb3.vec import RunCallback, SharedPolicyVecEnv
 
 # SB3 warns when batch_size does not divide the rollout (2048 agent-steps over 36 sub-envs
 # is 2016): it only means one smaller mini-batch per epoch, so keep the logs readable.

@@ -12,7 +12,7 @@ from gymnasium import spaces
 
 from harness.config import build
 from harness.plugins import build as build_plugins
-from harness.vec import SharedPolicyVecEnv
+from plugins.sb3.vec import SharedPolicyVecEnv
 from plugins.dqn import Config, DQNAlgorithm, EpsilonStepDQN
 from plugins.nets import CameraFeatures
 

@@ -1,4 +1,5 @@
-"""Self-play (harness/selfplay.py): the schedule on a fake clock, the team view, PPO self-play.
+"""Self-play: the schedule on a fake clock and the team view (harness/selfplay.py), the SB3
+side (plugins/sb3/selfplay.py) and PPO self-play.
 
 ``ToyTug`` — a tiny two-team tug of war with volleyball's shape of contract —
 is also used by tests/test_match.py and tests/test_attention.py.
@@ -17,8 +18,8 @@ from gymnasium import spaces
 from harness import hookimpl
 from harness.api import Metric, Task
 from harness.config import build, option
-from harness.selfplay import (Opponent, SelfPlay, SelfPlayConfig, SelfPlayEnv, SelfPlaySchedule,
-                              learner_score)
+from harness.selfplay import Opponent, SelfPlayConfig, SelfPlayEnv, SelfPlaySchedule, learner_score
+from plugins.sb3.selfplay import SelfPlay
 
 pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
 

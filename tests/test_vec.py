@@ -1,4 +1,4 @@
-"""SharedPolicyVecEnv on a tiny self-contained task (no physics, no registry).
+"""SharedPolicyVecEnv (plugins/sb3/vec.py) on a tiny self-contained task (no physics, no registry).
 
 ``GoToGoal`` is also imported by tests/test_ppo.py.
 """
@@ -13,7 +13,7 @@ from gymnasium import spaces
 
 from harness.api import Metric, Task
 from harness.config import option
-from harness.vec import SharedPolicyVecEnv
+from plugins.sb3.vec import SharedPolicyVecEnv
 
 LEFT, STAY, RIGHT = 0, 1, 2
 

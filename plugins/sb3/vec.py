@@ -20,7 +20,8 @@ Boxes (e.g. a camera ``"image"`` and ``"sensors"``), handed over as a dict of
 arrays stacked per key: ``uint8`` entries (images) stay ``uint8`` so a replay
 buffer stores them at one byte a value, the others become ``float32``.
 
-Nothing here knows about a particular task or algorithm.
+Nothing here knows about a particular task or algorithm; :class:`RunCallback`
+connects the SB3 plugins (``ppo``, ``dqn``) to the runner.
 """
 
 from __future__ import annotations

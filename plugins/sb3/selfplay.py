@@ -1,0 +1,143 @@
+"""Self-play for Stable-Baselines3: snapshots and frozen copies of an SB3 policy.
+
+The schedule (when to snapshot, swap opponents and change the learning team,
+the Elo bookkeeping) and the two-team view of a task are framework-free and
+live in :mod:`harness.selfplay`; this module holds what needs a model:
+:class:`SB3Policies`, which takes snapshots of an SB3 actor-critic's policy and
+acts with frozen copies of them, and :class:`SelfPlay`, which ties the
+schedule, the views and the policies together for
+:class:`plugins.sb3.base.SB3Algorithm` (and writes their checkpoints).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from harness.selfplay import LEARNER, Opponent, SelfPlayConfig, SelfPlayEnv, SelfPlaySchedule
+
+STATE_FILE = "selfplay.json"
+WEIGHTS_FILE = "selfplay_snapshots.pt"
+
+_CRITIC_KEYS = ("value_net.", "mlp_extractor.value_net.", "vf_features_extractor.")
+"""State-dict prefixes of an SB3 actor-critic's critic: an opponent never needs them."""
+
+
+class SB3Policies:
+    """Weights of an SB3 model's policy, and frozen copies of it that act for opponents."""
+
+    def __init__(self, model):
+        self.model = model
+        self._frozen: dict[str, Any] = {}
+
+    def weights(self) -> dict:
+        """A CPU copy of the actor's parameters (what a snapshot holds; the critic is left
+        out, which halves the snapshots that checkpoints carry)."""
+        return {k: v.detach().to("cpu", copy=True) for k, v in self.model.policy.state_dict().items()
+                if not k.startswith(_CRITIC_KEYS)}
+
+    def act(self, opponent: Opponent, observations: np.ndarray) -> np.ndarray:
+        """Sampled actions of the frozen ``opponent`` (stochastic, as ML-Agents' ghosts)."""
+        policy = self._frozen.get(opponent.key)
+        if policy is None:
+            policy = copy.deepcopy(self.model.policy)
+            missing, unexpected = policy.load_state_dict(opponent.weights, strict=False)
+            if unexpected or not all(k.startswith(_CRITIC_KEYS) for k in missing):
+                raise ValueError(f"snapshot {opponent.key} does not fit the policy: missing "
+                                 f"{missing}, unexpected {unexpected}")
+            policy.set_training_mode(False)
+            self._frozen[opponent.key] = policy
+        actions, _ = policy.predict(observations, deterministic=False)
+        return actions
+
+    def keep_only(self, keys: set[str]) -> None:
+        for key in [k for k in self._frozen if k not in keys]:
+            del self._frozen[key]
+
+
+class SelfPlay:
+    """Self-play for an algorithm that trains one SB3 policy over a SharedPolicyVecEnv.
+
+    Use: ``wrap(make_env)`` builds the environment copies; pass
+    ``agents=learner_agents`` and ``other_actions=opponent_actions`` to the vec
+    env; ``attach(model, step)`` once the model exists; ``on_step(step)`` from
+    the training callback; ``save``/``load`` with the checkpoints.
+    """
+
+    def __init__(self, config: SelfPlayConfig, teams: dict[str, list[str]], seed: int = 0):
+        self.schedule = SelfPlaySchedule(config, list(teams), seed)
+        n = len(next(iter(teams.values())))
+        self.learner_agents = [f"{LEARNER}_{i}" for i in range(n)]
+        self.policies: SB3Policies | None = None
+        self._views: list[SelfPlayEnv] = []
+        self.log: Callable[[str], None] = lambda message: None
+
+    def wrap(self, make_env: Callable[[int], Any]) -> Callable[[int], SelfPlayEnv]:
+        def make(seed: int) -> SelfPlayEnv:
+            view = SelfPlayEnv(make_env(seed), self.schedule)
+            self._views.append(view)
+            return view
+
+        self._views = []
+        return make
+
+    def attach(self, model, step: int) -> None:
+        self.policies = SB3Policies(model)
+        if not self.schedule.started:
+            self._log_events(self.schedule.start(step, self.policies.weights))
+
+    def on_step(self, step: int) -> None:
+        events = self.schedule.advance(step, self.policies.weights)
+        if events:
+            self._log_events(events)
+            in_use = {v.opponent.key for v in self._views if v.opponent is not None}
+            self.policies.keep_only(in_use | {self.schedule.opponent.key})
+
+    def _log_events(self, events: list[tuple]) -> None:
+        # Team changes only: saves and swaps come every 10-20 k steps, too many for a log.
+        for kind, step, detail in events:
+            if kind == "team_change":
+                s = self.schedule
+                self.log(f"self-play at {step:,} agent-steps: team {detail} learns now; learner "
+                         f"Elo {s.elo:.1f} after {s.games:,} games, {len(s.snapshots)} snapshots")
+
+    def opponent_actions(self, view: SelfPlayEnv, observations: dict) -> dict:
+        agents = [a for a in view.agents if a in view.opponent_agents]
+        if not agents:
+            return {}
+        stacked = np.stack([np.asarray(observations[a], dtype=np.float32) for a in agents])
+        actions = self.policies.act(view.opponent, stacked)
+        if actions.ndim == 1:  # Discrete: plain ints, as the learner's actions are
+            return {a: int(u) for a, u in zip(agents, actions)}
+        return dict(zip(agents, actions))
+
+    @property
+    def elo(self) -> float:
+        return self.schedule.elo
+
+    def save(self, path: str) -> None:
+        """Write the schedule (``selfplay.json``) and its snapshots' weights into ``path``."""
+        os.makedirs(path, exist_ok=True)
+        # Each file through a temporary, so a Ctrl-C mid-write keeps the previous one.
+        target = os.path.join(path, WEIGHTS_FILE)
+        torch.save(self.schedule.weights(), target + ".tmp")
+        os.replace(target + ".tmp", target)
+        target = os.path.join(path, STATE_FILE)
+        with open(target + ".tmp", "w") as f:
+            json.dump(self.schedule.state(), f)
+        os.replace(target + ".tmp", target)
+
+    @staticmethod
+    def saved_in(path: str) -> bool:
+        return os.path.exists(os.path.join(path, STATE_FILE))
+
+    def load(self, path: str) -> None:
+        with open(os.path.join(path, STATE_FILE)) as f:
+            state = json.load(f)
+        weights = torch.load(os.path.join(path, WEIGHTS_FILE), map_location="cpu")
+        self.schedule.load_state(state, weights)
