@@ -38,7 +38,6 @@ truncation is not a terminal state.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -48,13 +47,13 @@ import torch
 from gymnasium import spaces
 from stable_baselines3 import DQN
 from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
-from stable_baselines3.common.utils import set_random_seed
 
-from harness.api import Algorithm, RunContext, Task
+from harness.api import RunContext, Task
 from harness.config import option
 from harness.hookspecs import hookimpl
 from plugins.nets import CameraFeatures
-from plugins.sb3.vec import RunCallback, SharedPolicyVecEnv
+from plugins.sb3.base import RunCallback, SB3Algorithm
+from plugins.sb3.vec import SharedPolicyVecEnv
 
 
 @dataclass
@@ -108,32 +107,31 @@ class EpsilonStepDQN(DQN):
         return actions, state
 
 
-class _RunCallback(RunCallback):
+def _check_images(space: spaces.Space) -> None:
+    entries = space.spaces.items() if isinstance(space, spaces.Dict) else [("observation", space)]
+    for key, s in entries:
+        if is_image_space(s) and not is_image_space_channels_first(s):
+            raise ValueError(f"dqn: image {key!r} of shape {s.shape} must be channel-first with fewer "
+                             "channels than pixels a side (SB3 would transpose it)")
+
+
+class DQNCallback(RunCallback):
     """The runner's callback; each episode's report also carries the epsilon it ended with."""
 
     def episode_metrics(self, summary: dict) -> dict:
         return {**summary, "exploration_rate": self.model.exploration_rate}
 
 
-class DQNAlgorithm(Algorithm):
+class DQNAlgorithm(SB3Algorithm):
     name = "dqn"
     description = "DQN (Stable-Baselines3) with the camera network, one Q-network shared by all robots."
     Config = Config
     action_kinds = ("discrete",)
     competitive_ok = False
+    sb3_class = EpsilonStepDQN
+    Callback = DQNCallback
 
-    def __init__(self, config: Config, make_env, seed: int):
-        super().__init__(config, make_env, seed)
-        self.model: EpsilonStepDQN | None = None
-        self.venv: SharedPolicyVecEnv | None = None
-        self._checkpoint: str | None = None
-        """Directory of a loaded checkpoint, read when training or acting needs it."""
-        self._episode_counts: list[int] | None = None
-        self._saved_buffer = False
-
-    # -- training -------------------------------------------------------------------
-
-    def _hyperparameters(self) -> dict[str, Any]:
+    def _hyperparameters(self, num_envs: int) -> dict[str, Any]:
         c = self.config
         return dict(learning_rate=c.learning_rate, buffer_size=c.buffer_size, learning_starts=c.learning_starts,
                     batch_size=c.batch_size, gamma=c.gamma, train_freq=c.train_freq,
@@ -142,7 +140,7 @@ class DQNAlgorithm(Algorithm):
                     exploration_final_eps=c.exploration_final_eps, exploration_episodes=c.exploration_episodes,
                     max_grad_norm=c.max_grad_norm)
 
-    def _policy_kwargs(self) -> dict[str, Any]:
+    def _policy_kwargs(self, task: Task) -> dict[str, Any]:
         c = self.config
         return dict(features_extractor_class=CameraFeatures,
                     features_extractor_kwargs=dict(conv_channels=c.conv_channels),
@@ -150,54 +148,36 @@ class DQNAlgorithm(Algorithm):
                     optimizer_class=torch.optim.RMSprop,
                     optimizer_kwargs=dict(alpha=c.rmsprop_alpha, eps=c.rmsprop_eps, momentum=0.0, centered=True))
 
-    @staticmethod
-    def _check_images(space: spaces.Space) -> None:
-        entries = space.spaces.items() if isinstance(space, spaces.Dict) else [("observation", space)]
-        for key, s in entries:
-            if is_image_space(s) and not is_image_space_channels_first(s):
-                raise ValueError(f"dqn: image {key!r} of shape {s.shape} must be channel-first with fewer "
-                                 "channels than pixels a side (SB3 would transpose it)")
+    def _model_kwargs(self) -> dict[str, Any]:
+        # Timeouts are bootstrapped; Dict spaces cannot share observation and next observation.
+        return dict(replay_buffer_kwargs=dict(handle_timeout_termination=True), optimize_memory_usage=False)
 
-    def _learn(self, ctx: RunContext) -> None:
-        set_random_seed(self.seed)
-        venv = SharedPolicyVecEnv(self.make_env, n_envs=getattr(ctx, "n_envs", 4), seed=self.seed)
+    def _make_venv(self, task: Task, ctx: RunContext) -> SharedPolicyVecEnv:
+        venv = super()._make_venv(task, ctx)
         venv.action_space.seed(self.seed)  # SB3's random warm-up actions
-        self._check_images(venv.observation_space)
-        if self._episode_counts is not None and len(self._episode_counts) == venv.n_copies:
-            venv.episode_counts = list(self._episode_counts)  # resume: no episode seed twice, epsilon phase kept
-        tensorboard_log = os.path.join(ctx.run_dir, "tensorboard")
-        if self._checkpoint is not None:
-            self.model = EpsilonStepDQN.load(os.path.join(self._checkpoint, "model.zip"), env=venv,
-                                             device=self.config.device, tensorboard_log=tensorboard_log,
-                                             **self._hyperparameters())
-            self.model.num_timesteps = self.steps_done
-            self._load_replay_buffer(ctx)
-            self._checkpoint = None
-        elif self.model is not None:  # learn() again on the same object
-            self.model.set_env(venv)
-        else:
-            policy = "MultiInputPolicy" if isinstance(venv.observation_space, spaces.Dict) else "MlpPolicy"
-            self.model = EpsilonStepDQN(policy, venv, policy_kwargs=self._policy_kwargs(),
-                                        replay_buffer_kwargs=dict(handle_timeout_termination=True),
-                                        optimize_memory_usage=False, tensorboard_log=tensorboard_log,
-                                        device=self.config.device, verbose=0, **self._hyperparameters())
-        if self.venv is not None:
-            self.venv.close()
-        self.venv = venv
-        callback = _RunCallback(self, ctx)
-        remaining = ctx.total_steps - self.steps_done
-        if remaining > 0:
-            # log_interval counts finished sub-env episodes: one log line per round of copies
-            self.model.learn(total_timesteps=remaining, callback=callback, log_interval=venv.num_envs,
-                             reset_num_timesteps=False, tb_log_name="dqn", progress_bar=False)
-        self.steps_done = self.model.num_timesteps
-        if callback.stopped:
-            ctx.log(f"dqn: stopped at {self.steps_done} agent-steps; saving a checkpoint")
-            self.save(os.path.join(ctx.run_dir, "checkpoints", "latest"))
+        _check_images(venv.observation_space)
+        return venv
 
-    def _load_replay_buffer(self, ctx: RunContext) -> None:
-        path = os.path.join(self._checkpoint, "replay_buffer.pkl")
-        if not (self._saved_buffer and os.path.exists(path)):
+    def _learn_kwargs(self, venv: SharedPolicyVecEnv) -> dict[str, Any]:
+        # log_interval counts finished sub-env episodes: one log line per round of copies
+        return dict(log_interval=venv.num_envs)
+
+    # -- the replay buffer in checkpoints ---------------------------------------------
+
+    def _save_extra(self, path: str) -> dict[str, Any]:
+        target = os.path.join(path, "replay_buffer.pkl")
+        with_buffer = self.config.save_replay_buffer and self.model.replay_buffer is not None
+        if with_buffer:
+            tmp = os.path.join(path, "replay_buffer.tmp.pkl")
+            self.model.save_replay_buffer(tmp)
+            os.replace(tmp, target)
+        elif os.path.exists(target):
+            os.remove(target)  # stale: from an older step
+        return {"replay_buffer": bool(with_buffer)}
+
+    def _on_resume(self, ctx: RunContext, path: str, state: dict) -> None:
+        path = os.path.join(path, "replay_buffer.pkl")
+        if not (state.get("replay_buffer") and os.path.exists(path)):
             ctx.log("dqn: the checkpoint has no replay buffer; it fills again from here")
             return
         buffer = self.model.replay_buffer
@@ -205,60 +185,6 @@ class DQNAlgorithm(Algorithm):
         if self.model.replay_buffer.n_envs != buffer.n_envs:  # run.n_envs changed: shapes differ
             ctx.log("dqn: the saved replay buffer has another number of sub-envs; starting an empty one")
             self.model.replay_buffer = buffer
-
-    # -- acting ------------------------------------------------------------------------
-
-    def act(self, env: Task, observations: dict[str, Any]) -> dict[str, Any]:
-        if self.model is None:
-            if self._checkpoint is None:
-                raise RuntimeError("dqn: act() before learn() or load()")
-            self.model = EpsilonStepDQN.load(os.path.join(self._checkpoint, "model.zip"), device=self.config.device)
-        agents = [a for a in env.agents if a in observations]
-        if not agents:
-            return {}
-        space = self.model.observation_space
-        if isinstance(space, spaces.Dict):
-            batch = {k: np.stack([np.asarray(observations[a][k], dtype=s.dtype) for a in agents])
-                     for k, s in space.spaces.items()}
-        else:
-            batch = np.stack([np.asarray(observations[a], dtype=np.float32) for a in agents])
-        actions, _ = self.model.predict(batch, deterministic=True)
-        return {a: int(u) for a, u in zip(agents, actions)}
-
-    # -- checkpoints -------------------------------------------------------------------
-
-    def save(self, path: str) -> None:
-        if self.model is None:
-            raise RuntimeError("dqn: nothing to save before learn() or load()")
-        os.makedirs(path, exist_ok=True)
-        tmp = os.path.join(path, "model.tmp.zip")  # a Ctrl-C mid-write keeps the old model
-        self.model.save(tmp)
-        os.replace(tmp, os.path.join(path, "model.zip"))
-        with_buffer = self.config.save_replay_buffer and self.model.replay_buffer is not None
-        if with_buffer:
-            tmp = os.path.join(path, "replay_buffer.tmp.pkl")
-            self.model.save_replay_buffer(tmp)
-            os.replace(tmp, os.path.join(path, "replay_buffer.pkl"))
-        elif os.path.exists(os.path.join(path, "replay_buffer.pkl")):
-            os.remove(os.path.join(path, "replay_buffer.pkl"))  # stale: from an older step
-        counts = self.venv.episode_counts if self.venv is not None else self._episode_counts
-        state = {"algorithm": self.name, "steps_done": int(self.steps_done), "episode_counts": counts,
-                 "replay_buffer": bool(with_buffer)}
-        tmp = os.path.join(path, "state.tmp.json")
-        with open(tmp, "w") as f:
-            json.dump(state, f)
-        os.replace(tmp, os.path.join(path, "state.json"))
-
-    def load(self, path: str) -> None:
-        with open(os.path.join(path, "state.json")) as f:
-            state = json.load(f)
-        if not os.path.exists(os.path.join(path, "model.zip")):
-            raise FileNotFoundError(f"dqn checkpoint {path!r} has state.json but no model.zip")
-        self.steps_done = int(state["steps_done"])
-        self._episode_counts = state.get("episode_counts")
-        self._saved_buffer = bool(state.get("replay_buffer"))
-        self._checkpoint = path
-        self.model = None  # read lazily: learn() needs the env to build the replay buffer
 
 
 @hookimpl

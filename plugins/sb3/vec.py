@@ -20,18 +20,16 @@ Boxes (e.g. a camera ``"image"`` and ``"sensors"``), handed over as a dict of
 arrays stacked per key: ``uint8`` entries (images) stay ``uint8`` so a replay
 buffer stores them at one byte a value, the others become ``float32``.
 
-Nothing here knows about a particular task or algorithm; :class:`RunCallback`
-connects the SB3 plugins (``ppo``, ``dqn``) to the runner.
+Nothing here knows about a particular task or algorithm; the algorithms that
+train over it share :class:`plugins.sb3.base.SB3Algorithm`.
 """
 
 from __future__ import annotations
 
-import os
 from typing import Any, Callable, Sequence
 
 import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
@@ -251,41 +249,4 @@ class SharedPolicyVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         # Gymnasium wrappers cannot wrap a ParallelEnv, so no copy is ever wrapped.
         return [False for _ in self._get_indices(indices)]
-
-
-class RunCallback(BaseCallback):
-    """Connects an SB3 training loop to the runner: progress, one report per finished
-    episode (the vec env's ``episode_summary``), checkpoints, and stopping on Ctrl-C.
-
-    Template: subclasses add to a report with :meth:`episode_metrics` and act on every
-    vec step with :meth:`on_agent_step`. ``algo`` has ``steps_done`` and ``save(dir)``.
-    """
-
-    def __init__(self, algo, ctx):
-        super().__init__()
-        self.algo = algo
-        self.ctx = ctx
-        self.stopped = False
-
-    def episode_metrics(self, summary: dict) -> dict:
-        return summary
-
-    def on_agent_step(self, step: int) -> None:
-        pass
-
-    def _on_step(self) -> bool:
-        step = self.num_timesteps
-        self.algo.steps_done = step
-        self.on_agent_step(step)
-        for info in self.locals["infos"]:
-            summary = info.get("episode_summary")
-            if summary is not None:
-                self.ctx.report(step, self.episode_metrics(summary))
-        self.ctx.progress(step)
-        if self.ctx.checkpoint_due(step):
-            self.algo.save(os.path.join(self.ctx.run_dir, "checkpoints", "latest"))
-        if self.ctx.should_stop():
-            self.stopped = True
-            return False
-        return True
 
