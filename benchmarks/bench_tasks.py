@@ -52,7 +52,7 @@ def test_volleyball_step(benchmark, backend):
 def test_dne_generation(benchmark, tmp_path):
     """One DNE generation, population 24, in-process, on a shortened collective_transport
     (6 robots, 100-step episodes, 32×32 cameras): 24 × 100 × 6 = 14,400 agent-steps."""
-    from harness.runner import RunSpec, run
+    from harness.run import RunSpec, run
 
     spec = RunSpec.from_sources(
         sets=["task.n_robots=6", "task.max_steps=100", "dne.workers=1", "run.eval_episodes=1",

@@ -34,7 +34,7 @@ from harness import plugins  # noqa: E402
 try:  # the runner's module layout changed in the restructure; either works
     from harness.run import RunSpec, run
 except ImportError:  # pragma: no cover - before the restructure
-    from harness.runner import RunSpec, run
+    from harness.run import RunSpec, run
 
 SMALL_TASK = {
     "key_to_door": ["task.n_robots=4", "task.max_steps=25"],

@@ -50,25 +50,26 @@ class Task(ParallelEnv):
     Config: ClassVar[type]
 
     def _setup(self, backend, variant: str, config, render_mode: str | None):
-        """The checks every task constructor starts with: a known variant, a render mode
-        it offers, a typed config (an instance of ``Config`` or a dict of its fields).
-        Sets ``variant``, ``render_mode``, ``cfg`` and ``backend_cls`` (which must offer
-        ``required_features``); returns ``cfg``."""
+        """What every task constructor starts with. Sets ``variant``, ``render_mode``,
+        ``cfg`` (``config`` as given, or built from a mapping of its fields) and
+        ``backend_cls``; returns ``cfg``.
+
+        The variant, the backend's features and the options are checked once, by
+        :func:`harness.run.resolve` (or :func:`harness.run.make_task`, which the
+        PettingZoo entry points ``parallel_env``/``env`` use), not here.
+        """
         from harness.config import build
 
-        if variant not in self.variants:
-            raise ValueError(f"unknown variant {variant!r} of task {self.name!r}; "
-                             f"valid variants: {', '.join(self.variants)}")
+        if not isinstance(backend, type):
+            raise TypeError(f"task {self.name!r} takes a backend class, not {backend!r}; to "
+                            "build a task from names use its module's parallel_env(backend=NAME, "
+                            "...) or harness.run.make_task")
         modes = self.metadata.get("render_modes", [])
         if render_mode is not None and render_mode not in modes:
             raise ValueError(f"render_mode must be None or one of {modes}, not {render_mode!r}")
         self.variant, self.render_mode = variant, render_mode
         self.cfg = config if isinstance(config, self.Config) else build(self.Config, config, "task")
-        self.backend_cls = resolve_backend(backend)
-        missing = self.required_features - set(getattr(self.backend_cls, "features", ()))
-        if missing:
-            raise ValueError(f"task {self.name!r} needs backend features {', '.join(sorted(missing))}, "
-                             f"which backend {self.backend_cls.name!r} does not offer")
+        self.backend_cls = backend
         return self.cfg
 
     # Every agent of a task shares one observation and one action space, which a
@@ -116,10 +117,19 @@ class RunConfig:
 class RunContext(abc.ABC):
     """What the runner gives an algorithm while it trains."""
 
+    run_id: str
     run_dir: str
+    """The run's directory; an algorithm may write its own artefacts (TensorBoard logs) here."""
+    checkpoint_dir: str
+    """Where ``save`` writes the checkpoint the run resumes from (``run_dir/checkpoints/latest``)."""
     seed: int
     total_steps: int
     """Budget in agent-steps summed over the learning agents (ML-Agents' count)."""
+    n_envs: int
+    """Environment copies to step together (``run.n_envs``)."""
+    steps_done: int
+    """Agent-steps done so far: the algorithm's own ``steps_done`` (restored by ``load``
+    on resume), advanced by :meth:`progress` and :meth:`report`."""
 
     @abc.abstractmethod
     def report(self, step: int, metrics: dict[str, float]) -> None:
@@ -155,10 +165,19 @@ class Algorithm(abc.ABC):
     competitive_ok: ClassVar[bool] = False
     trains: ClassVar[bool] = True
     """False for fixed policies: the runner skips training and checkpoints."""
+    default_steps: ClassVar[int | None] = None
+    """Training budget in agent-steps when ``--steps`` is not given (None: the runner's
+    ``DEFAULT_STEPS``)."""
 
     @classmethod
-    def supports(cls, task_cls: type[Task]) -> str | None:
-        """None when this algorithm can serve the task, else a sentence saying why not."""
+    def supports(cls, task_cls: type[Task], task_config=None, config=None) -> str | None:
+        """None when this algorithm can serve the task, else a sentence saying why not.
+
+        :func:`harness.run.resolve` calls it once with the run's typed ``task_config``
+        and algorithm ``config``, so a refusal can depend on the options (an attention
+        layer needs an entity layout); listings call it with the class alone, and an
+        override must then answer for the defaults. Overrides call ``super()`` first.
+        """
         if task_cls.action_kind not in cls.action_kinds:
             return (f"algorithm {cls.name!r} handles {' and '.join(cls.action_kinds)} actions, "
                     f"but task {task_cls.name!r} has {task_cls.action_kind} actions")
@@ -168,11 +187,14 @@ class Algorithm(abc.ABC):
         return None
 
     def __init__(self, config, make_env: Callable[[int], Task], seed: int):
-        """``make_env(seed)`` builds a fresh task instance with the run's options."""
+        """``make_env(seed)`` builds a fresh task instance with the run's options and
+        resets it once with ``seed`` (so its RNG is seeded; reset it again with a seed of
+        your own before each episode). ``config`` is an instance of ``Config``."""
         self.config = config
         self.make_env = make_env
         self.seed = seed
         self.steps_done = 0
+        """Agent-steps trained; the one count of a run's progress (save it, restore it in load)."""
 
     def learn(self, ctx: RunContext) -> None:
         """Train until ``ctx.total_steps`` agent-steps or ``ctx.should_stop()``."""
@@ -188,16 +210,13 @@ class Algorithm(abc.ABC):
         """Actions for every live agent (deterministic where the policy allows)."""
 
     def save(self, path: str) -> None:
-        """Write everything needed to resume training or act later into directory ``path``."""
+        """Write everything needed to resume training or act later into directory ``path``,
+        creating it when missing (the runner does not). The runner calls it with
+        ``run_dir/final`` after training and with ``ctx.checkpoint_dir`` when the run
+        is stopped; ``learn`` calls it with ``ctx.checkpoint_dir`` whenever
+        ``ctx.checkpoint_due(step)`` says so. Write atomically (a temporary file, then
+        ``os.replace``): a signal may come mid-write."""
 
     def load(self, path: str) -> None:
-        """Restore what ``save`` wrote."""
-
-
-def resolve_backend(backend) -> type:
-    """A backend class from a class or a registered name (UsageError lists the valid names)."""
-    if isinstance(backend, str):
-        from harness import plugins
-
-        return plugins.get()[1].backend(backend)
-    return backend
+        """Restore what ``save`` wrote (``steps_done`` included); called before ``learn``
+        when resuming and before ``act`` when a recorded policy plays."""

@@ -1,7 +1,7 @@
 """The ``harness`` command: list, options, run, match, leaderboard.
 
 Only argument parsing and printing live here; the work is done by
-:mod:`harness.runner` and :mod:`leaderboard`. Exit codes: 0 ok, 1 a run
+:mod:`harness.run` and :mod:`leaderboard`. Exit codes: 0 ok, 1 a run
 failed, 2 a usage or configuration error (message on stderr as
 ``harness: error: ...``), 130 a run was interrupted (resumable).
 """
@@ -113,15 +113,11 @@ def _err(message: str) -> None:
 
 
 def _report_plugin_errors(registry) -> None:
-    from harness.runner import plugin_errors
-
-    for name, error in plugin_errors(registry).items():
+    for name, error in registry.plugin_errors().items():
         _err(f"harness: plugin {name!r} failed to load: {error}")
 
 
 def _cmd_list(args, pm, registry) -> int:
-    from harness.runner import backend_supports, fitting_algorithms, fitting_backends
-
     what = LIST_KINDS.get(args.what) if args.what else None
     names = [*registry.tasks, *registry.algorithms, *registry.backends]
     w = max(map(len, names), default=0) + 2
@@ -134,8 +130,8 @@ def _cmd_list(args, pm, registry) -> int:
             if variants:
                 lines.append(f"  {'':<{w}} variants: {variants[0]} (default), "
                              f"{', '.join(variants[1:])}".rstrip(", "))
-            backends = ", ".join(fitting_backends(registry, cls)) or "(none)"
-            algorithms = ", ".join(fitting_algorithms(registry, cls)) or "(none)"
+            backends = ", ".join(registry.fitting_backends(cls)) or "(none)"
+            algorithms = ", ".join(registry.fitting_algorithms(cls)) or "(none)"
             lines.append(f"  {'':<{w}} backends: {backends}")
             lines.append(f"  {'':<{w}} algorithms: {algorithms}")
         blocks.append(lines)
@@ -151,7 +147,7 @@ def _cmd_list(args, pm, registry) -> int:
         lines = ["backends:"]
         for name, cls in registry.backends.items():
             lines.append(f"  {name:<{w}} {cls.description}")
-            fits = [t for t, tc in registry.tasks.items() if backend_supports(cls, tc) is None]
+            fits = [t for t, tc in registry.tasks.items() if registry.backend_supports(cls, tc) is None]
             lines.append(f"  {'':<{w}} tasks: {', '.join(fits) or '(none registered)'}")
         blocks.append(lines)
     print("\n\n".join("\n".join(b) for b in blocks))
@@ -161,7 +157,7 @@ def _cmd_list(args, pm, registry) -> int:
 
 def _cmd_options(args, pm, registry) -> int:
     from harness.api import RunConfig
-    from harness.runner import config_class
+    from harness.registry import config_class
 
     found = []
     if args.name == "run":
@@ -190,7 +186,7 @@ def _cmd_options(args, pm, registry) -> int:
 
 
 def _cmd_run(args, pm, registry) -> int:
-    from harness import runner
+    from harness import run as runner
 
     if args.resume:
         given = [f"--{k}" for k in ("task", "algo", "backend", "variant", "seed", "steps",
@@ -209,7 +205,7 @@ def _cmd_run(args, pm, registry) -> int:
 
 
 def _cmd_match(args, pm, registry) -> int:
-    from harness import runner
+    from harness import run as runner
     from leaderboard.ratings import wilson_interval
 
     result = runner.match(args.player_a, args.player_b, games=args.games, seed=args.seed,
@@ -235,7 +231,7 @@ def _cmd_match(args, pm, registry) -> int:
 
 
 def _cmd_leaderboard(args, pm, registry) -> int:
-    from harness import runner
+    from harness import run as runner
     from leaderboard import report
 
     path = runner.store_path(args.results)

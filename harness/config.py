@@ -33,13 +33,6 @@ def option(default: Any, help: str, *, choices: tuple | None = None):
     return dataclasses.field(default=default, metadata=meta)
 
 
-def field_help(cls, name: str) -> str:
-    for f in dataclasses.fields(cls):
-        if f.name == name:
-            return f.metadata.get("help", "")
-    raise KeyError(name)
-
-
 def describe(cls) -> list[tuple[str, str, Any, str]]:
     """(name, type name, default, help) for each field of a config dataclass."""
     hints = typing.get_type_hints(cls)
@@ -160,7 +153,3 @@ def merge(base: dict[str, dict], override: dict[str, dict]) -> dict[str, dict]:
     for section, kv in override.items():
         out.setdefault(section, {}).update(kv)
     return out
-
-
-def to_dict(obj) -> dict:
-    return dataclasses.asdict(obj)

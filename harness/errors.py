@@ -4,6 +4,3 @@
 class UsageError(Exception):
     """The user asked for something that cannot be done as asked (exit code 2)."""
 
-
-class PluginError(Exception):
-    """A plugin failed to load or register; carries the plugin's name."""

@@ -1,4 +1,11 @@
-"""The registry handed to ``harness_register``: names to task, algorithm and backend classes."""
+"""The registry handed to ``harness_register``: names to task, algorithm and backend classes.
+
+It also answers the questions asked of what is registered: which backends can
+run a task, which algorithms fit it, the options class of a plugin class, and
+which plugins failed to load. Lookups by name fail with a :class:`UsageError`
+listing the valid names (and any plugin that failed to load, since it may be
+the one that would have provided the name).
+"""
 
 from __future__ import annotations
 
@@ -7,6 +14,26 @@ from dataclasses import dataclass, field
 from harness.errors import UsageError
 
 KINDS = ("task", "algorithm", "backend")
+
+
+@dataclass
+class NoOptions:
+    """Stands in for a plugin class that declares no ``Config``."""
+
+
+def config_class(cls: type) -> type:
+    """The options dataclass of a task, algorithm or backend class (``NoOptions`` if none)."""
+    return getattr(cls, "Config", None) or NoOptions
+
+
+def backend_supports(backend_cls: type, task_cls: type) -> str | None:
+    """None when the backend offers every feature the task needs, else why not."""
+    missing = set(getattr(task_cls, "required_features", ())) - set(
+        getattr(backend_cls, "features", ()))
+    if missing:
+        return (f"backend {backend_cls.name!r} lacks the feature(s) "
+                f"{', '.join(sorted(missing))} that task {task_cls.name!r} needs")
+    return None
 
 
 @dataclass
@@ -44,7 +71,10 @@ class Registry:
     def _get(self, kind: str, table: dict, name: str) -> type:
         if name not in table:
             valid = ", ".join(sorted(table)) or "(none registered)"
-            raise UsageError(f"unknown {kind} {name!r}; valid {kind}s: {valid}")
+            failed = self.plugin_errors()
+            note = ("; plugins that failed to load: " + "; ".join(
+                f"{n} ({e})" for n, e in failed.items())) if failed else ""
+            raise UsageError(f"unknown {kind} {name!r}; valid {kind}s: {valid}{note}")
         return table[name]
 
     def task(self, name: str) -> type:
@@ -58,3 +88,20 @@ class Registry:
 
     def provider(self, kind: str, name: str) -> str:
         return self.providers[(kind, name)]
+
+    # -- questions about what is registered --------------------------------------------
+
+    def plugin_errors(self) -> dict[str, str]:
+        """Plugins that failed to load or register: name -> one-line error."""
+        return {k: v for k, v in self.errors.items() if not k.endswith(".traceback")}
+
+    def fitting_backends(self, task_cls: type) -> list[str]:
+        """Names of the backends that offer every feature ``task_cls`` needs, in order."""
+        return [n for n, b in self.backends.items() if backend_supports(b, task_cls) is None]
+
+    def fitting_algorithms(self, task_cls: type) -> list[str]:
+        """Names of the algorithms whose ``supports`` accepts ``task_cls`` with its defaults."""
+        return [n for n, a in self.algorithms.items() if a.supports(task_cls) is None]
+
+    backend_supports = staticmethod(backend_supports)
+    config_class = staticmethod(config_class)

@@ -20,11 +20,20 @@ import math
 import os
 import re
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
-from harness.api import Metric
 from leaderboard.store import Store
+
+
+class Metric(Protocol):
+    """A ranking criterion as tasks declare it (``harness.api.Metric`` is one): the
+    leaderboard reads these three attributes and imports nothing of the harness."""
+
+    key: str
+    higher_is_better: bool
+    label: str
 
 FORMATS = ("table", "csv", "json")
 

@@ -26,8 +26,8 @@ class Heuristic(Algorithm):
     trains = False
 
     @classmethod
-    def supports(cls, task_cls):
-        reason = super().supports(task_cls)
+    def supports(cls, task_cls, task_config=None, config=None):
+        reason = super().supports(task_cls, task_config, config)
         if reason:
             return reason
         if (task_cls.heuristic_actions is Task.heuristic_actions

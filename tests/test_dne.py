@@ -332,7 +332,7 @@ def test_learns_the_toy_task(tmp_path):
 
 
 def test_runs_on_key_to_door_through_the_runner(tmp_path):
-    from harness import runner
+    from harness import run as runner
 
     pm, registry = build_plugins(builtin=("plugins.backends.pymunk_backend", "tasks.key_to_door", "plugins.dne"),
                                  entry_points=False)

@@ -148,7 +148,7 @@ def test_tiny_training_run_reports_saves_loads_resumes_and_acts(tmp_path):
 
 
 def test_runs_on_key_to_door_through_the_runner(tmp_path):
-    from harness import runner
+    from harness import run as runner
 
     pm, registry = build_plugins(builtin=("plugins.backends.pymunk_backend", "tasks.key_to_door", "plugins.dqn"),
                                  entry_points=False)

@@ -8,7 +8,7 @@ spaces it cannot actually take (Dict camera observations, MultiDiscrete actions,
 import pytest
 
 from harness import plugins
-from harness.runner import RunSpec, run
+from harness.run import RunSpec, run
 
 _, REGISTRY = plugins.build(entry_points=False)
 

@@ -81,7 +81,7 @@ def test_block_plugins_env_skips_named_plugins(monkeypatch):
 
 
 def test_unknown_name_mentions_plugins_that_failed(tmp_path, monkeypatch):
-    from harness.runner import RunSpec, resolve
+    from harness.run import RunSpec, resolve
 
     (tmp_path / "broken_task.py").write_text("import no_such_dependency\n")
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -236,7 +236,7 @@ def test_sigint_interrupts_a_subprocess_run(ext_site, tmp_path):
 
 def test_readme_plugin_example_registers_and_runs(tmp_path, monkeypatch):
     """The README's plugin module, taken verbatim, registers its algorithm and runs a task."""
-    from harness import runner
+    from harness import run as runner
 
     readme = (REPO / "README.md").read_text()
     section = readme.split("## Write a plugin in a separate package", 1)[1]

@@ -15,7 +15,7 @@ from harness import hookimpl, plugins, runner
 from harness.api import RunConfig
 from harness.config import ConfigError
 from harness.errors import UsageError
-from harness.runner import RunSpec, resolve
+from harness.run import RunSpec, resolve
 from leaderboard.store import Store
 
 
@@ -249,8 +249,12 @@ def test_checkpoint_due_every_n_agent_steps(toy_plugins, tmp_path):
 
     resolved = resolve(spec(task="toy_walk", algo="toy_learner",
                             sets=["run.checkpoint_every=50"]), toy_plugins[1])
-    ctx = runner._Context(run_id="x", run_dir=tmp_path, resolved=resolved, store=None,
-                          logger=logging.getLogger("test"), stop=threading.Event(), steps_done=60)
+    from harness.run.lifecycle import _Context
+
+    learner = toy_task.ToyLearner(toy_task.ToyLearnerConfig(), resolved.make_env, seed=0)
+    learner.steps_done = 60
+    ctx = _Context(run_id="x", run_dir=tmp_path, resolved=resolved, store=None,
+                   logger=logging.getLogger("test"), stop=threading.Event(), algorithm=learner)
     try:
         due = [s for s in range(60, 260, 2) if ctx.checkpoint_due(s)]
     finally:
@@ -282,7 +286,7 @@ def _real_registry(*needed):
     missing = [n for n in needed if n not in registry.algorithms]
     if missing:
         pytest.skip(f"algorithm(s) {', '.join(missing)} not registered yet: "
-                    f"{runner.plugin_errors(registry)}")
+                    f"{registry.plugin_errors()}")
     return pm, registry
 
 

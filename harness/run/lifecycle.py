@@ -1,0 +1,316 @@
+"""The run life cycle: start or resume a run, train, checkpoint, evaluate, record.
+
+:func:`run` and :func:`resume` are the entry points; both go through
+:func:`_execute`, which owns the signals (SIGINT/SIGTERM save a checkpoint and
+mark the run ``interrupted``), the run's log, and the :class:`RunContext` an
+algorithm trains with. ``steps_done`` has one owner, the algorithm (it is part
+of its checkpoint); the context reads it, and the store gets it when the run
+is recorded.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import sys
+import threading
+import traceback
+import signal
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+from harness.api import Algorithm, RunContext
+from harness.errors import UsageError
+from harness.run.evaluation import Evaluation, evaluate
+from harness.run.results import (checkpoint_dir, final_dir, load_run, new_run_id, open_store, plain,
+                                 results_dir, run_dir_of, store_path, write_json)
+from harness.run.spec import Resolved, RunSpec, resolve
+
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+
+
+class _StderrHandler(logging.Handler):
+    """Concise log lines on stderr that do not tear the progress bar."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        from tqdm import tqdm
+
+        try:
+            tqdm.write(self.format(record), file=sys.stderr)
+        except Exception:  # logging must never take a run down
+            self.handleError(record)
+
+
+def _open_log(run_dir: Path, run_id: str) -> logging.Logger:
+    logger = logging.getLogger(f"harness.run.{run_id}")
+    logger.setLevel(logging.DEBUG)
+    logger.propagate = False
+    to_file = logging.FileHandler(run_dir / "log.txt", encoding="utf-8")
+    to_file.setLevel(logging.DEBUG)
+    to_file.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+    to_err = _StderrHandler(logging.INFO)
+    to_err.setFormatter(logging.Formatter("harness: %(message)s"))
+    logger.addHandler(to_file)
+    logger.addHandler(to_err)
+    return logger
+
+
+def _close_log(logger: logging.Logger) -> None:
+    for handler in list(logger.handlers):
+        logger.removeHandler(handler)
+        handler.close()
+
+
+@contextmanager
+def _stop_on_signals(stop: threading.Event, logger: logging.Logger) -> Iterator[None]:
+    """SIGINT/SIGTERM set ``stop`` (the run saves and exits); a second one aborts at once."""
+    def handler(signum, frame):
+        if stop.is_set():
+            raise KeyboardInterrupt
+        stop.set()
+        logger.warning(f"{signal.Signals(signum).name}: stopping soon and saving a checkpoint "
+                       "(send it again to abort without saving)")
+
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            previous[signum] = signal.signal(signum, handler)
+    try:
+        yield
+    finally:
+        for signum, old in previous.items():
+            signal.signal(signum, old)
+
+
+
+class _Context(RunContext):
+    """The :class:`RunContext` an algorithm trains with."""
+
+    def __init__(self, *, run_id: str, run_dir: Path, resolved: Resolved, store,
+                 logger: logging.Logger, stop: threading.Event, algorithm: Algorithm):
+        self.run_id = run_id
+        self.run_dir = str(run_dir)
+        self.checkpoint_dir = str(checkpoint_dir(run_dir))
+        self.seed = resolved.seed
+        self.total_steps = resolved.steps
+        self.n_envs = resolved.run_config.n_envs
+        self._algorithm = algorithm
+        self._store = store
+        self._logger = logger
+        self._stop = stop
+        self._every = max(1, resolved.run_config.checkpoint_every)
+        self._next_checkpoint = (self.steps_done // self._every + 1) * self._every
+        self._metrics = open(run_dir / "metrics.jsonl", "a", encoding="utf-8")
+        self._bar = None
+        if resolved.run_config.progress and resolved.steps > 0 and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=resolved.steps, initial=self.steps_done, unit="step",
+                             unit_scale=True, dynamic_ncols=True, leave=False,
+                             desc=f"{resolved.algo} on {resolved.task}")
+
+    @property
+    def steps_done(self) -> int:
+        return self._algorithm.steps_done
+
+    def report(self, step: int, metrics: dict[str, float]) -> None:
+        row = plain({"step": int(step), **metrics})
+        self._metrics.write(json.dumps(row) + "\n")
+        self._metrics.flush()
+        self._store.add_metrics(self.run_id, int(step), metrics)
+        self.progress(step)
+
+    def progress(self, step: int) -> None:
+        self._algorithm.steps_done = max(self._algorithm.steps_done, int(step))
+        if self._bar is not None and self.steps_done > self._bar.n:
+            self._bar.update(min(self.steps_done, self._bar.total) - self._bar.n)
+
+    def should_stop(self) -> bool:
+        return self._stop.is_set()
+
+    def checkpoint_due(self, step: int) -> bool:
+        if step < self._next_checkpoint:
+            return False
+        self._next_checkpoint = (int(step) // self._every + 1) * self._every
+        return True
+
+    def log(self, message: str) -> None:
+        self._logger.info(message)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+        self._metrics.close()
+
+
+@dataclass
+class RunResult:
+    run_id: str
+    run_dir: Path
+    status: str
+    exit_code: int
+    record: dict
+    evaluation: Evaluation | None = None
+
+
+def _plugins(pm, registry):
+    if pm is None or registry is None:
+        from harness import plugins
+
+        pm, registry = plugins.get()
+    return pm, registry
+
+
+def run(spec: RunSpec, *, results: str | os.PathLike | None = None, pm=None,
+        registry=None) -> RunResult:
+    """Start a new run: train (unless the algorithm is a fixed policy), evaluate, record.
+
+    UsageError/ConfigError come before anything is written. Failures after
+    that do not raise: they are recorded, and ``exit_code`` says 1 (failed) or
+    130 (interrupted, resumable with :func:`resume`).
+    """
+    pm, registry = _plugins(pm, registry)
+    resolved = resolve(spec, registry)
+    root = results_dir(results)
+    run_id = new_run_id(resolved.task, resolved.algo, resolved.backend, resolved.seed)
+    run_dir = run_dir_of(root, run_id)
+    run_dir.mkdir(parents=True)
+    config = resolved.to_config()
+    write_json(run_dir / "config.json", config)
+    with open_store(root) as store:
+        store.create_run(run_id, task=resolved.task, algo=resolved.algo,
+                         backend=resolved.backend, variant=resolved.variant,
+                         seed=resolved.seed, config=config, run_dir=str(run_dir),
+                         steps_budget=resolved.steps)
+        return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
+                        run_dir=run_dir, resume_from=None)
+
+
+def resume(run_id: str, *, results: str | os.PathLike | None = None, pm=None,
+           registry=None) -> RunResult:
+    """Continue an interrupted (or failed) run from its latest checkpoint to its budget.
+
+    Everything already stored stays; new metric rows and the evaluation are added.
+    """
+    pm, registry = _plugins(pm, registry)
+    root = results_dir(results)
+    if not store_path(root).exists():
+        raise UsageError(f"no results store at {store_path(root)}; nothing to resume "
+                         "(pass --results DIR where the run was recorded)")
+    with open_store(root) as store:
+        stored = load_run(store, run_id, root)
+        if stored.record["status"] == "finished":
+            raise UsageError(f"run {run_id!r} is already finished; start a new run instead")
+        resolved = resolve(RunSpec.from_config(stored.config), registry)
+        return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
+                        run_dir=stored.run_dir, resume_from=stored.record)
+
+
+def _resume_hint(run_id: str, root: Path) -> str:
+    flag = "" if root == results_dir(None) else f" --results {root}"
+    return f"harness run --resume {run_id}{flag}"
+
+
+
+
+def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir: Path,
+             resume_from: dict | None) -> RunResult:
+    logger = _open_log(run_dir, run_id)
+    stop = threading.Event()
+    checkpoint = checkpoint_dir(run_dir)
+    ctx = None
+    algorithm = None
+    evaluation = None
+    status, error = "running", None
+    try:
+        if resume_from is not None:
+            logger.info(f"resuming {run_id} (was {resume_from['status']} at "
+                        f"{resume_from['steps_done']:,} of {resolved.steps:,} agent-steps)")
+            store.set_status(run_id, "running", steps_done=resume_from["steps_done"])
+        else:
+            budget = (f"{resolved.steps:,} agent-steps" if resolved.algo_cls.trains
+                      else "a fixed policy, no training")
+            logger.info(f"run {run_id}: {resolved.algo} on {resolved.task} "
+                        f"(variant {resolved.variant}, backend {resolved.backend}, "
+                        f"seed {resolved.seed}, {budget}); results in {run_dir}")
+        with _stop_on_signals(stop, logger):
+            algorithm = resolved.algo_cls(resolved.algo_config, resolved.make_env,
+                                          resolved.seed)
+            if resume_from is not None and resolved.algo_cls.trains:
+                if checkpoint.exists():
+                    algorithm.load(str(checkpoint))
+                    # Algorithm.load restores steps_done; the stored count covers
+                    # algorithms that do not keep one.
+                    algorithm.steps_done = algorithm.steps_done or resume_from["steps_done"]
+                    logger.info(f"loaded checkpoint {checkpoint} "
+                                f"({algorithm.steps_done:,} agent-steps)")
+                else:
+                    logger.info("no checkpoint was saved; training starts from scratch")
+            ctx = _Context(run_id=run_id, run_dir=run_dir, resolved=resolved, store=store,
+                           logger=logger, stop=stop, algorithm=algorithm)
+            if resolved.algo_cls.trains and algorithm.steps_done < resolved.steps:
+                algorithm.learn(ctx)
+            if not stop.is_set():
+                algorithm.save(str(final_dir(run_dir)))
+                logger.info(f"evaluating over {resolved.run_config.eval_episodes} episodes")
+                evaluation = evaluate(algorithm, resolved.make_env,
+                                      episodes=resolved.run_config.eval_episodes,
+                                      seed=resolved.run_config.eval_seed,
+                                      should_stop=stop.is_set)
+            if stop.is_set():
+                if resolved.algo_cls.trains:
+                    algorithm.save(str(checkpoint))
+                status = "interrupted"
+            else:
+                status = "finished"
+    except KeyboardInterrupt:
+        status, error = "interrupted", "aborted by a second signal; resumes from the last checkpoint"
+    except Exception as exc:
+        status, error = "failed", f"{type(exc).__name__}: {exc}"
+        logger.debug(traceback.format_exc())
+    finally:
+        if ctx is not None:
+            ctx.close()
+    steps_done = algorithm.steps_done if algorithm is not None else 0
+
+    try:
+        if status == "finished":
+            write_json(run_dir / "eval.json", {
+                "run_id": run_id, "episodes": evaluation.episodes, "seeds": evaluation.seeds,
+                "mean": evaluation.mean(), "std": evaluation.std()})
+            store.add_evaluation(run_id, evaluation.episodes, seeds=evaluation.seeds)
+        store.set_status(run_id, status, error=error, steps_done=steps_done)
+        record = store.get_run(run_id)
+    except Exception as exc:  # e.g. the disk filled up: say so, keep the exit code honest
+        logger.error(f"could not record the run: {type(exc).__name__}: {exc}")
+        logger.debug(traceback.format_exc())
+        _close_log(logger)
+        return RunResult(run_id, run_dir, "failed", EXIT_FAILED, {}, evaluation)
+
+    if status == "finished":
+        exit_code = EXIT_OK
+        means = evaluation.mean()
+        shown = [m.key for m in resolved.task_cls.ranking]
+        shown += [k for k in ("success", "length", "return_mean") if k not in shown]
+        parts = [f"{k} {means[k]:.4g}" for k in shown if k in means]
+        logger.debug(f"evaluation means: {means}")
+        print(f"{run_id}: finished; {', '.join(parts)} (mean of {len(evaluation.episodes)} "
+              f"evaluation episodes); results in {run_dir}", flush=True)
+    elif status == "interrupted":
+        exit_code = EXIT_INTERRUPTED
+        logger.warning(f"interrupted at {steps_done:,} of {resolved.steps:,} agent-steps; "
+                       f"resume with: {_resume_hint(run_id, root)}")
+    else:
+        exit_code = EXIT_FAILED
+        logger.error(f"run {run_id} failed: {error} (traceback in {run_dir / 'log.txt'})")
+
+    try:
+        pm.hook.harness_run_finished(run_dir=str(run_dir), record=record)
+    except Exception as exc:  # a reporting plugin must not change the run's outcome
+        logger.warning(f"a harness_run_finished hook failed: {type(exc).__name__}: {exc}")
+        logger.debug(traceback.format_exc())
+    _close_log(logger)
+    return RunResult(run_id, run_dir, status, exit_code, record, evaluation)

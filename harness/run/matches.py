@@ -1,0 +1,144 @@
+"""Head-to-head matches: games of two policies on a competitive task, each recorded."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from harness import config as hconfig
+from harness.api import Algorithm
+from harness.errors import UsageError
+from harness.registry import config_class
+from harness.run.results import checkpoint_dir, final_dir, load_run, open_store, results_dir
+from harness.run.spec import Resolved, RunSpec, resolve
+from harness.selfplay import learner_score
+
+FIXED_PLAYERS = ("random", "heuristic")
+"""Players named by algorithm instead of by run id; they anchor competitive ratings."""
+
+
+@dataclass
+class MatchResult:
+    """The games of one :func:`match`; ``complete`` is False if it was interrupted."""
+
+    task: str
+    player_a: str
+    player_b: str
+    games: list[dict]
+    """Per game: ``side_a``, ``winner`` ('a', 'b' or 'draw'), ``score_a``, ``score_b``,
+    ``length``, ``seed``, as recorded in the store's matches table."""
+    complete: bool = True
+
+    def count(self, winner: str) -> int:
+        return sum(1 for g in self.games if g["winner"] == winner)
+
+
+def _run_player(name: str, store, registry, root: Path) -> tuple[Algorithm, Resolved]:
+    """The trained policy of a recorded run (its final policy, else its latest checkpoint)."""
+    stored = load_run(store, name, root, note=f": a player is a run id or one of "
+                                              f"{', '.join(FIXED_PLAYERS)}")
+    resolved = resolve(RunSpec.from_config(stored.config), registry)
+    algorithm = resolved.algo_cls(resolved.algo_config, resolved.make_env, resolved.seed)
+    if resolved.algo_cls.trains:
+        saved = [d for d in (final_dir(stored.run_dir), checkpoint_dir(stored.run_dir))
+                 if d.is_dir()]
+        if not saved:
+            raise UsageError(f"run {name!r} saved no policy (neither final/ nor "
+                             f"checkpoints/latest/ in {stored.run_dir})")
+        algorithm.load(str(saved[0]))
+    return algorithm, resolved
+
+
+def match(player_a: str, player_b: str, *, games: int, seed: int = 0, task: str | None = None,
+          results: str | os.PathLike | None = None, registry=None) -> MatchResult:
+    """Play ``games`` games of ``player_a`` against ``player_b`` and record each one.
+
+    A player is a run id (its trained policy, on its run's task options) or
+    ``random`` / ``heuristic``. The environment is that of the first run
+    among the players (``task`` names it when both are fixed players). Player
+    A takes the first team of ``teams()`` in even games and the second in odd
+    ones; game ``g`` is reset with seed ``seed + g``. Each game goes into the
+    store's matches table as it ends, so an interrupted match (Ctrl-C) keeps
+    its games and comes back with ``complete=False``.
+    """
+    if games < 1:
+        raise UsageError(f"--games must be at least 1, got {games}")
+    if player_a == player_b:
+        raise UsageError(f"a player cannot play itself ({player_a!r}); pick two players")
+    if registry is None:
+        from harness import plugins
+
+        registry = plugins.get()[1]
+    root = results_dir(results)
+
+    with open_store(root) as store:
+        loaded = {}
+        for name in (player_a, player_b):
+            if name not in FIXED_PLAYERS:
+                loaded[name] = _run_player(name, store, registry, root)
+        tasks = {r.task for _, r in loaded.values()}
+        if len(tasks) > 1:
+            raise UsageError(f"the runs are of different tasks ({', '.join(sorted(tasks))}); "
+                             "a match needs one task")
+        if task is not None and tasks and task not in tasks:
+            raise UsageError(f"--task {task} differs from the runs' task {tasks.pop()}")
+        if loaded:
+            resolved = next(iter(loaded.values()))[1]
+        elif task is None:
+            raise UsageError("neither player is a run: name the task with --task")
+        else:
+            resolved = resolve(RunSpec(task=task, algo=FIXED_PLAYERS[0]), registry)
+        if not resolved.task_cls.competitive:
+            raise UsageError(f"task {resolved.task!r} is not competitive: a match puts two "
+                             "teams against each other")
+        env = resolved.make_env(seed)
+        try:
+            if len(loaded) == 2:  # the second run must see what the first's task shows
+                other = list(loaded.values())[1][1].make_env(seed)
+                agent = env.possible_agents[0]
+                if (other.observation_space(agent) != env.observation_space(agent)
+                        or other.action_space(agent) != env.action_space(agent)):
+                    raise UsageError(f"runs {player_a!r} and {player_b!r} were trained with task "
+                                     "options that give different observation or action spaces")
+                other.close()
+            players = {}
+            for k, name in enumerate((player_a, player_b)):
+                if name in loaded:
+                    players[name] = loaded[name][0]
+                    continue
+                cls = registry.algorithm(name)
+                config = hconfig.build(config_class(cls), {}, name)
+                why = cls.supports(resolved.task_cls, resolved.task_config, config)
+                if why:
+                    raise UsageError(why)
+                players[name] = cls(config, resolved.make_env, seed + k)
+            out = MatchResult(resolved.task, player_a, player_b, [])
+            teams = env.teams()
+            sides = list(teams)
+            try:
+                for g in range(games):
+                    side_a, side_b = (sides[0], sides[1]) if g % 2 == 0 else (sides[1], sides[0])
+                    observations, _ = env.reset(seed=seed + g)
+                    while env.agents:
+                        actions = {}
+                        for name, side in ((player_a, side_a), (player_b, side_b)):
+                            own = {a: observations[a] for a in teams[side] if a in env.agents}
+                            if own:
+                                actions.update(players[name].act(env, own))
+                        observations, *_ = env.step(actions)
+                    summary = env.episode_summary()
+                    score = learner_score(summary, sides, side_a)
+                    game = {"side_a": side_a,
+                            "winner": {1.0: "a", 0.0: "b"}.get(score, "draw"),
+                            "score_a": float(summary.get(f"score_{side_a}", score)),
+                            "score_b": float(summary.get(f"score_{side_b}", 1.0 - score)),
+                            "length": int(summary.get("length", 0)), "seed": seed + g}
+                    store.add_match(task=resolved.task, player_a=player_a, player_b=player_b,
+                                    **game)
+                    out.games.append(game)
+            except KeyboardInterrupt:
+                out.complete = False
+            return out
+        finally:
+            env.close()

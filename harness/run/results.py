@@ -1,0 +1,118 @@
+"""Where results go, and reading back what a run recorded.
+
+Results layout, under the results directory (``--results`` > ``$HARNESS_RESULTS``
+> ``./results``)::
+
+    leaderboard.sqlite            every run, metric row and evaluation
+    runs/<run_id>/config.json     everything resolved, defaults included
+    runs/<run_id>/log.txt         the run's log, tracebacks included
+    runs/<run_id>/metrics.jsonl   one JSON object per report: step + metrics
+    runs/<run_id>/checkpoints/latest/   what Algorithm.save wrote last while training
+    runs/<run_id>/final/          the trained policy
+    runs/<run_id>/eval.json       the final evaluation, one summary per episode
+
+Every path of that layout is built here and nowhere else.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import math
+import os
+import secrets
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from harness.errors import UsageError
+
+RESULTS_ENV = "HARNESS_RESULTS"
+STORE_NAME = "leaderboard.sqlite"
+
+
+def results_dir(path: str | os.PathLike | None = None) -> Path:
+    """The results directory: ``path`` if given, else ``$HARNESS_RESULTS``, else ``./results``."""
+    chosen = path if path else (os.environ.get(RESULTS_ENV) or "results")
+    return Path(chosen).expanduser().resolve()
+
+
+def store_path(results: str | os.PathLike | None = None) -> Path:
+    return results_dir(results) / STORE_NAME
+
+
+def open_store(results: str | os.PathLike | None = None):
+    """The results store of a results directory (created when missing)."""
+    from leaderboard.store import Store  # imported here: `harness list` needs no SQLite
+
+    return Store(store_path(results))
+
+
+def new_run_id(task: str, algo: str, backend: str, seed: int) -> str:
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return f"{task}-{algo}-{backend}-s{seed}-{stamp}-{secrets.token_hex(2)}"
+
+
+
+def run_dir_of(root: Path, run_id: str) -> Path:
+    return root / "runs" / run_id
+
+
+def checkpoint_dir(run_dir: str | os.PathLike) -> Path:
+    """Where ``Algorithm.save`` writes the checkpoint a run resumes from."""
+    return Path(run_dir) / "checkpoints" / "latest"
+
+
+def final_dir(run_dir: str | os.PathLike) -> Path:
+    """Where the trained policy of a finished run is saved."""
+    return Path(run_dir) / "final"
+
+
+def plain(value: Any) -> Any:
+    """A JSON-safe copy: numpy scalars and arrays to Python, non-finite floats to None."""
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return plain(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json(path: Path, data: Any) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(plain(data), indent=2, sort_keys=False) + "\n")
+    tmp.replace(path)
+
+
+
+@dataclass
+class StoredRun:
+    """A run as recorded: its store row, its directory and its ``config.json``."""
+
+    record: dict
+    run_dir: Path
+    config: dict
+
+
+def load_run(store, run_id: str, root: Path, *, note: str = "") -> StoredRun:
+    """The recorded run ``run_id``; a UsageError naming the latest runs when there is none
+    (``note`` is added to that sentence, e.g. what else the caller would accept)."""
+    try:
+        record = store.get_run(run_id)
+    except KeyError:
+        known = [r["run_id"] for r in store.runs()][-5:]
+        hint = f"; latest runs: {', '.join(known)}" if known else ""
+        raise UsageError(f"no run {run_id!r} in {store_path(root)}{note}{hint}") from None
+    run_dir = Path(record["run_dir"] or "")
+    if not run_dir.is_dir():
+        run_dir = run_dir_of(root, run_id)
+    config_file = run_dir / "config.json"
+    config = json.loads(config_file.read_text()) if config_file.exists() else record["config"]
+    return StoredRun(record, run_dir, config)

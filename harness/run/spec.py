@@ -1,0 +1,245 @@
+"""What a run is of: :class:`RunSpec` (as asked) and :func:`resolve` (checked and typed).
+
+:func:`resolve` is the only gate. Names are looked up, every option is typed
+and defaulted, and a combination that cannot work — an unknown variant, a
+backend without a feature the task needs, an algorithm that cannot serve the
+task *with these options* — is refused with a sentence saying why, before
+anything is written or trained. Nothing downstream checks these again: a
+:class:`Task` constructor trusts what it is given. The PettingZoo entry points
+of the built-in tasks (``tasks.key_to_door.parallel_env(...)``) go through
+:func:`make_task`, which applies the same checks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import harness
+from harness import config as hconfig
+from harness.api import Algorithm, RunConfig, Task
+from harness.config import ConfigError
+from harness.errors import UsageError
+from harness.registry import backend_supports, config_class
+
+DEFAULT_STEPS = 100_000
+"""Training budget in agent-steps when neither ``--steps`` nor ``Algorithm.default_steps`` says."""
+
+RUN_KEYS = ("task", "algo", "backend", "variant", "seed", "steps")
+"""What a run is of: flags, top-level TOML keys, or keys of the ``[run]`` section."""
+
+
+@dataclass
+class RunSpec:
+    """A run as asked for: names may be missing (defaults come in :func:`resolve`);
+    ``sections`` maps a config section to raw values (strings from ``--set`` are fine)."""
+
+    task: str | None = None
+    algo: str | None = None
+    backend: str | None = None
+    variant: str | None = None
+    seed: int | str | None = None
+    steps: int | str | None = None
+    sections: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @classmethod
+    def from_sources(cls, *, config_file: str | os.PathLike | None = None,
+                     sets: list[str] | None = None, **names: Any) -> RunSpec:
+        """Combine a TOML file, ``--set`` pairs and flags; later ones win in that order.
+
+        ``names`` are the flags (``task=``, ``algo=``, ...); None means "not given".
+        """
+        unknown = set(names) - set(RUN_KEYS)
+        if unknown:
+            raise TypeError(f"unknown run keys {sorted(unknown)}")
+        spec = cls()
+        if config_file is not None:
+            top, sections = load_config_file(config_file)
+            spec._take(top)
+            spec.sections = sections
+        spec.sections = hconfig.merge(spec.sections, hconfig.parse_sets(sets))
+        # [run] may also name the run (TOML cannot hold both `task = "x"` and a [task] table).
+        run_section = spec.sections.get("run", {})
+        spec._take({k: run_section.pop(k) for k in RUN_KEYS if k in run_section})
+        spec._take({k: v for k, v in names.items() if v is not None})
+        return spec
+
+    def _take(self, values: dict[str, Any]) -> None:
+        for key, value in values.items():
+            setattr(self, key, value)
+
+    @classmethod
+    def from_config(cls, config: dict) -> RunSpec:
+        """The spec that a run's ``config.json`` (see :meth:`Resolved.to_config`) describes."""
+        return cls(**{k: config[k] for k in RUN_KEYS},
+                   sections={k: dict(v) for k, v in config["sections"].items()})
+
+
+def load_config_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, dict]]:
+    """Read a TOML run file into (top-level run keys, sections)."""
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise UsageError(f"config file {str(path)!r} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
+    top, sections = {}, {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            sections[key] = value
+        elif key in RUN_KEYS:
+            top[key] = value
+        else:
+            raise ConfigError(
+                f"config file {str(path)!r}: unknown top-level key {key!r}; top-level keys "
+                f"are {', '.join(RUN_KEYS)}, options go in sections such as [task] or [run]")
+    return top, sections
+
+
+
+@dataclass
+class Resolved:
+    """A run with every name looked up and every option typed and defaulted."""
+
+    task_cls: type[Task]
+    algo_cls: type[Algorithm]
+    backend_cls: type
+    variant: str
+    seed: int
+    steps: int
+    task_config: Any
+    backend_config: Any
+    run_config: RunConfig
+    algo_config: Any
+
+    @property
+    def task(self) -> str:
+        return self.task_cls.name
+
+    @property
+    def algo(self) -> str:
+        return self.algo_cls.name
+
+    @property
+    def backend(self) -> str:
+        return self.backend_cls.name
+
+    def make_env(self, seed: int | None = None, render_mode: str | None = None) -> Task:
+        """A fresh task instance with this run's options, its RNG seeded with ``seed``."""
+        env = self.task_cls(backend=self.backend_cls, variant=self.variant,
+                            config=self.task_config, backend_config=self.backend_config,
+                            render_mode=render_mode)
+        if seed is not None:
+            env.reset(seed=seed)
+        return env
+
+    def to_config(self) -> dict:
+        """What ``config.json`` holds: enough to rebuild this exact run."""
+        return {
+            "harness_version": harness.__version__,
+            "task": self.task, "algo": self.algo, "backend": self.backend,
+            "variant": self.variant, "seed": self.seed, "steps": self.steps,
+            "sections": {
+                "task": dataclasses.asdict(self.task_config),
+                "backend": dataclasses.asdict(self.backend_config),
+                "run": dataclasses.asdict(self.run_config),
+                self.algo: dataclasses.asdict(self.algo_config),
+            },
+        }
+
+
+
+def check_task(task_cls: type[Task], backend_cls: type, variant: str | None) -> str:
+    """The variant to use (the task's first when None); UsageError for an unknown
+    variant or a backend lacking a feature the task needs."""
+    why = backend_supports(backend_cls, task_cls)
+    if why:
+        raise UsageError(why)
+    variants = list(getattr(task_cls, "variants", {}) or {})
+    chosen = variant or (variants[0] if variants else "default")
+    if chosen not in (variants or ["default"]):
+        raise UsageError(f"unknown variant {chosen!r} of task {task_cls.name!r}; valid "
+                         f"variants: {', '.join(variants) or '(none)'}")
+    return chosen
+
+
+def make_task(task_cls: type[Task], *, backend: str | type = "pymunk", variant: str | None = None,
+              config=None, backend_config=None, render_mode: str | None = None,
+              registry=None) -> Task:
+    """A task instance built through the same checks as :func:`resolve`, for code that
+    makes an environment without a run (PettingZoo's ``parallel_env(...)`` convention).
+
+    ``backend`` is a registered name or a backend class; ``config`` and ``backend_config``
+    are instances of the classes' ``Config`` or mappings of their fields.
+    """
+    if isinstance(backend, str):
+        if registry is None:
+            from harness import plugins
+
+            registry = plugins.get()[1]
+        backend = registry.backend(backend)
+    variant = check_task(task_cls, backend, variant)
+    if not isinstance(config, config_class(task_cls)):
+        config = hconfig.build(config_class(task_cls), config, "task")
+    if not isinstance(backend_config, config_class(backend)):
+        backend_config = hconfig.build(config_class(backend), backend_config, "backend")
+    return task_cls(backend=backend, variant=variant, config=config,
+                    backend_config=backend_config, render_mode=render_mode)
+
+
+def resolve(spec: RunSpec, registry) -> Resolved:
+    """Look up names, apply defaults, type-check every option, refuse unworkable pairs.
+
+    Raises UsageError (unknown name, a pair that cannot work) or ConfigError
+    (bad option) before anything is built or trained.
+    """
+    if not spec.task:
+        raise UsageError("no task given: use --task NAME (see `harness list tasks`)")
+    if not spec.algo:
+        raise UsageError("no algorithm given: use --algo NAME (see `harness list algos`)")
+    task_cls = registry.task(spec.task)
+    algo_cls = registry.algorithm(spec.algo)
+
+    if spec.backend:
+        backend_cls = registry.backend(spec.backend)
+    else:
+        fitting = registry.fitting_backends(task_cls)
+        if not fitting:
+            raise UsageError(f"no registered backend can run task {task_cls.name!r} "
+                             f"(registered: {', '.join(registry.backends) or 'none'})")
+        backend_cls = registry.backends[fitting[0]]
+    variant = check_task(task_cls, backend_cls, spec.variant)
+
+    seed = hconfig.coerce(0 if spec.seed is None else spec.seed, int, "seed")
+    if spec.steps is None:
+        steps = algo_cls.default_steps or DEFAULT_STEPS if algo_cls.trains else 0
+    else:
+        steps = hconfig.coerce(spec.steps, int, "steps")
+        if steps < 0:
+            raise ConfigError(f"bad value for 'steps': {steps}; expected a number >= 0")
+
+    sections = dict(spec.sections)
+    if "algo" in sections:  # `--set algo.x=1` means the chosen algorithm's section
+        sections.setdefault(algo_cls.name, {}).update(sections.pop("algo"))
+    classes = {"task": config_class(task_cls), "backend": config_class(backend_cls),
+               "run": RunConfig, algo_cls.name: config_class(algo_cls)}
+    unknown = [s for s in sections if s not in classes]
+    if unknown:
+        raise ConfigError(f"unknown config section {unknown[0]!r}; valid sections for this "
+                          f"run: {', '.join(classes)} (and 'algo' for {algo_cls.name!r})")
+    built = {s: hconfig.build(cls, sections.get(s), s) for s, cls in classes.items()}
+    # With the options in view: an attention layer needs the task's entity layout,
+    # a camera network an image large enough for its convolutions, and so on.
+    why = algo_cls.supports(task_cls, built["task"], built[algo_cls.name])
+    if why:
+        raise UsageError(why)
+    return Resolved(task_cls=task_cls, algo_cls=algo_cls, backend_cls=backend_cls,
+                    variant=variant, seed=seed, steps=steps, task_config=built["task"],
+                    backend_config=built["backend"], run_config=built["run"],
+                    algo_config=built[algo_cls.name])
