@@ -61,7 +61,7 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 from harness.api import Algorithm, RunContext, Task
 from harness.config import option
 from harness.hookspecs import hookimpl
-from plugins.nets import CameraNet, batch_observations
+from plugins.nets import CameraNet, batch_observations, camera_refusal
 
 
 @dataclass
@@ -166,6 +166,11 @@ class DNEAlgorithm(Algorithm):
     Config = Config
     action_kinds = ("discrete",)
     competitive_ok = False
+
+    @classmethod
+    def supports(cls, task_cls, task_config=None, config=None):
+        return (super().supports(task_cls, task_config, config)
+                or camera_refusal(cls.name, task_cls, task_config))
 
     def __init__(self, config: Config, make_env, seed: int):
         super().__init__(config, make_env, seed)

@@ -58,6 +58,22 @@ def _parts(observation_space: spaces.Space) -> list[tuple[str | None, spaces.Box
     raise ValueError(f"the camera network takes a Box or a Dict of Boxes, not {observation_space}")
 
 
+def camera_refusal(algorithm: str, task_cls, task_config) -> str | None:
+    """Why the conv stack cannot take the camera that ``task_config`` asks for, or None.
+
+    For ``Algorithm.supports``: a task with a camera declares ``camera_width`` and
+    ``camera_height`` options; each conv layer halves a side, so a side needs
+    ``2 ** CONV_LAYERS`` pixels at least.
+    """
+    sides = [getattr(task_config, k, None) for k in ("camera_width", "camera_height")]
+    if None in sides or min(sides) >= 2 ** CONV_LAYERS:
+        return None
+    return (f"algorithm {algorithm!r} puts {CONV_LAYERS} stride-2 conv layers on the camera, "
+            f"which needs at least {2 ** CONV_LAYERS} pixels a side, but task "
+            f"{task_cls.name!r} is set to a {sides[0]}x{sides[1]} camera "
+            f"(task.camera_width, task.camera_height)")
+
+
 def conv_stack(in_channels: int, channels: int = 64) -> nn.Sequential:
     """The thesis's 4 conv layers: kernel 4, stride 2, ``channels`` each, tanh."""
     layers: list[nn.Module] = []
