@@ -326,7 +326,7 @@ class DNEAlgorithm(Algorithm):
         ctx.log(f"dne: generation {self.generation}: fitness best {best:.4g}, mean "
                 f"{self.fitness.mean():.4g}; {self.steps_done:,} agent-steps")
         ctx.progress(self.steps_done)
-        self.save(os.path.join(ctx.run_dir, "checkpoints", "latest"))
+        self.save(ctx.checkpoint_dir)
 
     # -- acting --------------------------------------------------------------------
 

@@ -100,6 +100,16 @@ class PPOAlgorithm(SB3Algorithm):
     sb3_class = PPO
     Callback = PPOCallback
 
+    @classmethod
+    def supports(cls, task_cls, task_config=None, config=None):
+        why = super().supports(task_cls, task_config, config)
+        if why is None and config is not None and config.attention and not hasattr(
+                task_cls, "entity_layout"):
+            why = (f"ppo.attention=true needs a task that splits its observation into entities "
+                   f"(entity_layout()), and task {task_cls.name!r} does not; drop the option "
+                   f"or pick a task that has one (volleyball)")
+        return why
+
     def _hyperparameters(self, num_envs: int) -> dict[str, Any]:
         c = self.config
         return dict(

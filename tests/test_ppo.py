@@ -24,7 +24,10 @@ class FakeContext(RunContext):
     """Collects what the algorithm tells the runner; stops after ``stop_after`` agent-steps."""
 
     def __init__(self, run_dir, total_steps, seed=0, n_envs=2, stop_after=None, checkpoint_every=None):
+        self.run_id = "fake"
         self.run_dir = str(run_dir)
+        self.checkpoint_dir = os.path.join(self.run_dir, "checkpoints", "latest")
+        self.steps_done = 0
         self.total_steps = total_steps
         self.seed = seed
         self.n_envs = n_envs

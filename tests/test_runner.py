@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 import toy_task
-from harness import hookimpl, plugins, runner
+from harness import hookimpl, plugins
+from harness import run as runner
 from harness.api import RunConfig
 from harness.config import ConfigError
 from harness.errors import UsageError

@@ -29,3 +29,10 @@ def test_a_camera_too_small_for_the_conv_stack_is_refused_with_its_options(tmp_p
 def test_an_unknown_variant_is_refused_naming_the_valid_ones(tmp_path):
     why = _refused(tmp_path, task="key_to_door", algo="random", variant="nope")
     assert "door_opening" in why and "'nope'" in why
+
+
+def test_attention_without_an_entity_layout_is_refused_before_training(tmp_path):
+    why = _refused(tmp_path, task="key_to_door", algo="ppo", sets=["ppo.attention=true"])
+    assert "entity_layout" in why and "key_to_door" in why
+    resolve(RunSpec.from_sources(task="volleyball", algo="ppo", sets=["ppo.attention=true"]),
+            REGISTRY)  # a task with a layout is fine

@@ -188,7 +188,7 @@ class ToyLearner(Algorithm):
                     os.kill(os.getpid(), signal.SIGINT)
                 ctx.progress(self.steps_done)
                 if ctx.checkpoint_due(self.steps_done):
-                    self.save(os.path.join(ctx.run_dir, "checkpoints", "latest"))
+                    self.save(ctx.checkpoint_dir)
                 if ctx.should_stop():
                     return
             ctx.report(self.steps_done, {**env.episode_summary(), "p_forward": self.p_forward})

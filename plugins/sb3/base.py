@@ -87,7 +87,7 @@ class RunCallback(BaseCallback):
                 self.ctx.report(step, self.episode_metrics(summary))
         self.ctx.progress(step)
         if self.ctx.checkpoint_due(step):
-            self.algo.save(os.path.join(self.ctx.run_dir, "checkpoints", "latest"))
+            self.algo.save(self.ctx.checkpoint_dir)
         if self.ctx.should_stop():
             self.stopped = True
             return False
@@ -100,6 +100,14 @@ class SB3Algorithm(Algorithm):
     sb3_class: ClassVar[type]
     """The SB3 model class: its constructor builds a new model, its ``load`` a saved one."""
     Callback: ClassVar[type[RunCallback]] = RunCallback
+
+    @classmethod
+    def supports(cls, task_cls, task_config=None, config=None):
+        # Camera observations go through the thesis's conv stack (plugins.nets).
+        from plugins.nets import camera_refusal
+
+        return (super().supports(task_cls, task_config, config)
+                or camera_refusal(cls.name, task_cls, task_config))
 
     def __init__(self, config, make_env, seed: int):
         super().__init__(config, make_env, seed)
@@ -201,7 +209,7 @@ class SB3Algorithm(Algorithm):
         self.steps_done = self.model.num_timesteps
         if callback.stopped:
             ctx.log(f"{self.name}: stopped at {self.steps_done} agent-steps; saving a checkpoint")
-            self.save(os.path.join(ctx.run_dir, "checkpoints", "latest"))
+            self.save(ctx.checkpoint_dir)
 
     # -- acting ------------------------------------------------------------------------
 
