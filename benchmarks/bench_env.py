@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from harness import plugins
-from harness.physics import ray_origins
+from harness.sim.physics import ray_origins
 from tasks.key_to_door import KeyToDoor
 
 _, REGISTRY = plugins.build(entry_points=False)
@@ -76,7 +76,7 @@ def test_ray_cast_all_robots(benchmark, backend, method, n_robots):
 @pytest.mark.parametrize("n_robots,size", [(9, 128), (36, 32), (36, 128)])
 def test_robot_cameras_fast_path(benchmark, backend, n_robots, size):
     """Every robot's egocentric RGB image in one call (the ray-cast renderer)."""
-    from harness.camera import CameraSpec
+    from harness.sim.camera import CameraSpec
 
     env = _env(backend, n_robots)
     spec = CameraSpec(width=size, height=size)

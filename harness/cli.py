@@ -297,7 +297,7 @@ def _cmd_conformance(args, pm, registry) -> int:
         registry.backend(name)  # UsageError listing the valid names
     if importlib.util.find_spec("pytest") is None:
         raise UsageError("the conformance suite needs pytest: pip install pytest")
-    import harness.conformance as suite  # noqa: F401  (only its path is needed)
+    import harness.sim.conformance as suite  # noqa: F401  (only its path is needed)
 
     env = dict(os.environ, HARNESS_BACKENDS=",".join(args.backends))
     extra = ["-k", args.select] if args.select else []

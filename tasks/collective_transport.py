@@ -103,10 +103,10 @@ import numpy as np
 from gymnasium import spaces
 
 from harness.api import Metric, Task
-from harness.camera import FLOOR, FOOD, NEST, PALETTE, CameraSpec, _pinhole, pixel_fractions
 from harness.config import option
 from harness.hookspecs import hookimpl
-from harness.physics import BodySpec, RobotSpec, ray_origins
+from harness.sim.camera import FLOOR, FOOD, NEST, PALETTE, CameraSpec, _pinhole, pixel_fractions
+from harness.sim.physics import BodySpec, RobotSpec, ray_origins
 
 FORWARD, ROTATE_LEFT, ROTATE_RIGHT, STAY = range(4)
 # (forward, turn) unit commands of the actions; STAY is also what a missing action does
@@ -531,7 +531,7 @@ def _paint_food_tops(labels, pos, head, spec, cam_z, food_pos, food_radius, food
     column a disc's top covers one run of rows, found by a sorted search; the
     runs are painted through a cumulative sum, so the cost is per column and
     disc, not per pixel and disc. The geometry is the renderer's
-    (harness.camera._pinhole: columns at arctan(x), rows at slope y, depth =
+    (harness.sim.camera._pinhole: columns at arctan(x), rows at slope y, depth =
     distance · cos of the column's angle). The camera sees the whole arena
     (CAMERA_RANGE), so its range never cuts a top short.
     """

@@ -55,8 +55,8 @@ from gymnasium import spaces
 from harness.api import Metric, Task
 from harness.config import option
 from harness.hookspecs import hookimpl
-from harness.physics import (HIT_BARRIER, HIT_BODY, HIT_ROBOT, HIT_WALL, BodySpec, RobotSpec,
-                             ray_origins)
+from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_ROBOT, HIT_WALL
+from harness.sim.physics import BodySpec, RobotSpec, ray_origins
 
 FORWARD, BACKWARD, LEFT, RIGHT, TURN_CW, TURN_CCW, STAY = range(7)
 # (forward, lateral, turn) unit commands of the seven actions

@@ -106,11 +106,12 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium import spaces
 
-from harness import geometry
 from harness.api import Task
 from harness.config import option
 from harness.hookspecs import hookimpl
-from harness.physics import HIT_ROBOT, HIT_WALL, RobotSpec
+from harness.sim import geometry
+from harness.sim.hits import HIT_ROBOT, HIT_WALL
+from harness.sim.physics import RobotSpec
 
 COURT = (0.0, 0.0, 20.0, 10.0)
 NET_X, NET_HEIGHT, NET_T = 10.0, 3.0, 0.1

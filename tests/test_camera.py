@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from harness import plugins
-from harness.camera import FLOOR, FOOD, NEST, PALETTE, ROBOT, SKY, WALL, CameraSpec, pixel_fractions
-from harness.physics import BodySpec, RobotSpec
+from harness.sim.camera import FLOOR, FOOD, NEST, PALETTE, ROBOT, SKY, WALL, CameraSpec, pixel_fractions
+from harness.sim.physics import BodySpec, RobotSpec
 
 _, REGISTRY = plugins.build(entry_points=False)
 BACKENDS = sorted(REGISTRY.backends)
@@ -86,7 +86,7 @@ def test_camera_resolution_is_configurable_and_fast_path_batches(backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_native_renderer_is_refused_clearly_where_not_offered(backend):
-    from harness.physics import UnsupportedFeature
+    from harness.sim.physics import UnsupportedFeature
 
     w = world(backend, [[0, 0]], [0.0])
     if "camera_native" in w.features:

@@ -8,9 +8,9 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 from harness import plugins
-from harness.camera import FOOD, NEST, pixel_fractions
+from harness.sim.camera import FOOD, NEST, pixel_fractions
 from harness.config import ConfigError
-from harness.physics import HIT_WALL
+from harness.sim.hits import HIT_WALL
 from tasks.collective_transport import (FORWARD, NEST_CENTER, ROTATE_LEFT, STAY,
                                         CollectiveTransport)
 

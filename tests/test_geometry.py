@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from harness import geometry
+from harness.sim import geometry
 
 
 def test_geometry_shapes():

@@ -12,9 +12,9 @@ import pytest
 
 pybullet = pytest.importorskip("pybullet")
 
-from harness import geometry  # noqa: E402
-from harness.physics import (HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL, BodySpec,  # noqa: E402
-                             RobotSpec, World, ray_origins)
+from harness.sim import geometry  # noqa: E402
+from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL  # noqa: E402
+from harness.sim.physics import BodySpec, RobotSpec, World, ray_origins  # noqa: E402
 from plugins.backends.pybullet_backend import PybulletWorld, _mesh_file as mesh_file  # noqa: E402
 
 R, F = 0.15, 10.0

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from harness import plugins
-from harness.physics import RobotSpec, UnsupportedFeature
+from harness.sim.physics import RobotSpec, UnsupportedFeature
 
 _, REGISTRY = plugins.build(entry_points=False)
 BACKENDS = sorted(REGISTRY.backends)

@@ -24,7 +24,7 @@ from gymnasium import spaces
 from harness import hookimpl
 from harness.api import Algorithm, Metric, Task
 from harness.config import option
-from harness.physics import BackendConfig, World
+from harness.sim.physics import BackendConfig, World
 
 BACK, STAY, FORWARD = 0, 1, 2
 

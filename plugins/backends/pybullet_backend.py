@@ -118,11 +118,11 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
-from harness import geometry
 from harness.config import option
 from harness.hookspecs import hookimpl
-from harness.physics import (HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL,
-                             BackendConfig, BodySpec, RobotSpec, World, vec3)
+from harness.sim import geometry
+from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
+from harness.sim.physics import BackendConfig, BodySpec, RobotSpec, World, vec3
 
 G = 9.81
 ROBOT_FRICTION = 1.0

@@ -75,10 +75,10 @@ try:  # pymunk's property layer costs ~4x a direct Chipmunk call; state reads ar
 except ImportError:  # pragma: no cover - a pymunk without the cffi module
     _cp = None
 
-from harness import geometry
 from harness.hookspecs import hookimpl
-from harness.physics import (HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL,
-                             BackendConfig, BodySpec, RobotSpec, World, vec3)
+from harness.sim import geometry
+from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
+from harness.sim.physics import BackendConfig, BodySpec, RobotSpec, World, vec3
 
 _CAT_WALL, _CAT_BARRIER, _CAT_ROBOT, _CAT_BODY = 1, 2, 4, 8
 _CT_ROBOT, _CT_BODY = 1, 2

@@ -8,6 +8,11 @@ and implements the abstract methods; the geometry that does not depend on the
 engine (zones, the vectorised ray cast, the top-view drawing) lives here so
 every backend shares one definition of it.
 
+Imports run one way (see :mod:`harness.sim`): the hit classes come from
+:mod:`harness.sim.hits`, which the camera shares; the camera renderer and the
+top-view drawing take a world as an argument and import nothing of this module,
+so World calls them directly.
+
 Units: metres, seconds, kilograms, newtons, radians; headings counter-clockwise
 from +x. The world lies in the plane; ``bounds`` is (xmin, ymin, xmax, ymax).
 
@@ -26,8 +31,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness import geometry
 from harness.config import option
+from harness.sim import geometry
+from harness.sim.camera import CameraSpec, render_raycast
+from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
+from harness.sim.render import draw_top
+
 
 class UnsupportedFeature(NotImplementedError):
     """A backend was asked for a feature it does not offer (see ``World.features``)."""
@@ -42,11 +51,6 @@ FEATURES = {
     "ball": "a ballistic 3D ball with floor bounces and robot/wall contacts (add_ball, ball_state, ...)",
     "camera_native": "the engine's own image renderer for robot cameras (besides the ray-cast fast path)",
 }
-
-# What a ray hit: the classes every backend reports.
-HIT_NONE, HIT_WALL, HIT_BARRIER, HIT_ROBOT, HIT_BODY = range(5)
-HIT_NAMES = ("none", "wall", "barrier", "robot", "body")
-
 
 @dataclass(frozen=True)
 class RobotSpec:
@@ -500,14 +504,12 @@ class World(abc.ABC):
     def robot_cameras(self, camera=None, labels: bool = False):
         """Egocentric images of every robot in one call: (n, H, W, 3) uint8.
 
-        ``camera`` is a :class:`harness.camera.CameraSpec` (default 128×128, 90°).
+        ``camera`` is a :class:`harness.sim.camera.CameraSpec` (default 128×128, 90°).
         With ``labels=True`` also returns the (n, H, W) int8 label image (see
-        harness.camera.LABELS), from which rewards count food or nest pixels.
+        harness.sim.camera.LABELS), from which rewards count food or nest pixels.
         The default is the backend-free ray-cast renderer; backends with the
         feature ``camera_native`` may offer their engine's renderer as an option.
         """
-        from harness.camera import CameraSpec, render_raycast
-
         camera = camera or CameraSpec()
         if camera.renderer == "native":
             self.require("camera_native")  # a backend that offers it overrides this method
@@ -516,7 +518,6 @@ class World(abc.ABC):
     # ---- drawing ----------------------------------------------------------
     def render_top(self, px_per_m: float = 40.0, colours: dict | None = None) -> np.ndarray:
         """A top view as an (H, W, 3) uint8 image, y up. Zones, walls, bodies, robots."""
-        from harness.render import draw_top
         return draw_top(self, px_per_m, colours or {})
 
     def describe(self) -> dict:

@@ -2,7 +2,7 @@
 
 A backend plugin — built in or a third party's — proves itself with one command::
 
-    HARNESS_BACKENDS=mybackend python -m pytest -q "$(python -c 'import harness.conformance as c; print(c.__file__)')"
+    HARNESS_BACKENDS=mybackend python -m pytest -q "$(python -c 'import harness.sim.conformance as c; print(c.__file__)')"
 
 or, equivalently, ``harness conformance mybackend``. Without HARNESS_BACKENDS
 every registered backend (entry points included) is checked; this repository's
@@ -26,9 +26,11 @@ import os
 import numpy as np
 import pytest
 
-from harness import geometry, plugins
-from harness.camera import FOOD, CameraSpec
-from harness.physics import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL, BodySpec, RobotSpec, ray_origins
+from harness import plugins
+from harness.sim import geometry
+from harness.sim.camera import FOOD, CameraSpec
+from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
+from harness.sim.physics import BodySpec, RobotSpec, ray_origins
 
 _, REGISTRY = plugins.build()
 _SELECTED = [n.strip() for n in os.environ.get("HARNESS_BACKENDS", "").split(",") if n.strip()]

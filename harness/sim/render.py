@@ -1,14 +1,16 @@
-"""Top-view drawing of any :class:`harness.physics.World` into a numpy image.
+"""Top-view drawing of any :class:`harness.sim.physics.World` into a numpy image.
 
 Pure numpy rasterisation (no engine, no window), so every backend draws the
 same picture and ``render_mode="rgb_array"`` works headless. Not a hot path.
+The world comes as an argument (``World.render_top`` calls :func:`draw_top`);
+this module imports only the geometry, never the world interface.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from harness import geometry
+from harness.sim import geometry
 
 DEFAULT_COLOURS = {
     "floor": (235, 232, 222),

@@ -13,6 +13,11 @@ nest pixels exactly; colours come from the labels.
 
 Units: images are (n_robots, height, width, 3) uint8, row 0 at the top, column
 0 at the left of the robot's view.
+
+The renderer takes the world as an argument and uses only its public queries
+(``ray_hits``, poses, zones); it imports the hit classes from
+:mod:`harness.sim.hits`, not the world interface, which calls it from
+``World.robot_cameras`` (see :mod:`harness.sim` for the import order).
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from harness.config import option
-from harness.physics import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
+from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
 
 # Pixel labels. Zones get labels from ZONE_LABELS by name; other zones are "zone".
 SKY, FLOOR, WALL, DOOR, ROBOT, FOOD, NEST, GOAL, BUTTON, ZONE = range(10)

@@ -1,0 +1,22 @@
+"""The simulation layer: what a physics backend implements and what every backend shares.
+
+A backend author reads this package; tasks build worlds through it and never
+import an engine.
+
+- :mod:`~harness.sim.physics` — the interface: :class:`~harness.sim.physics.World`
+  (the methods a backend implements and the checks it inherits), robot and body
+  specs, zones, features, the vectorised ray cast.
+- :mod:`~harness.sim.geometry` — backend-free 2D geometry: outlines, convex
+  pieces, batched ray-shape intersections.
+- :mod:`~harness.sim.hits` — the hit classes a ray reports.
+- :mod:`~harness.sim.camera` — robot cameras: the ray-cast renderer and labels.
+- :mod:`~harness.sim.render` — the top-view drawing of any world.
+- :mod:`~harness.sim.conformance` — the suite every backend must pass
+  (``harness conformance NAME``).
+
+Imports run one way, so none of these modules imports another lazily:
+``hits`` and ``geometry`` import nothing of the package; ``camera`` imports
+``hits``; ``render`` imports ``geometry``; ``physics`` imports all four; the
+conformance suite imports ``physics`` and what it checks. Nothing is
+re-exported here: import from the module that defines a name.
+"""
