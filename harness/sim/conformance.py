@@ -12,10 +12,17 @@ Checks: units and frames; a robot driven forward for 1 s moves the expected
 distance; differential drive; distance sensors read a wall's distance; the
 vectorised ray cast agrees with the engine's own queries; a heavy body needs k
 robots; a door blocks until removed; contacts are reported; seeded worlds are
-deterministic; cameras see a coloured object where it is; and, for backends
-with the features, jumps reach their height and a dropped ball bounces and
-lands where ballistics says. A backend lacking a feature is skipped for that
-check, by name.
+deterministic; cameras see objects where they are, in their colour, low
+objects do not hide taller ones behind them, the floor shows the zones in view,
+and the native renderer is refused where not offered; for backends with the
+features "vertical" and "ball", jumps reach their height once gravity is set, a
+dropped or thrown ball lands and bounces where ballistics says, off robots'
+tops and sides, over a low net and against walls of unbounded height and
+doors. A backend lacking a feature is skipped for that check, by name; one check
+makes sure a featureless copy of the backend refuses those calls by name.
+
+Every check here is about a backend. Backend-free geometry and camera maths is
+tested in the repository's ``tests/`` (``test_geometry.py``, ``test_camera.py``).
 """
 
 from __future__ import annotations
@@ -28,9 +35,10 @@ import pytest
 
 from harness import plugins
 from harness.sim import geometry
-from harness.sim.camera import FOOD, CameraSpec
+from harness.sim.camera import FLOOR, FOOD, NEST, PALETTE, SKY, WALL, CameraSpec, pixel_fractions
+from harness.sim.camera import ROBOT as ROBOT_LABEL
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
-from harness.sim.physics import BodySpec, RobotSpec, ray_origins
+from harness.sim.physics import BodySpec, RobotSpec, UnsupportedFeature, ray_origins
 
 _, REGISTRY = plugins.build()
 _SELECTED = [n.strip() for n in os.environ.get("HARNESS_BACKENDS", "").split(",") if n.strip()]
@@ -229,11 +237,23 @@ def test_fast_ray_cast_agrees_with_engine_queries(backend, shape):
     assert {HIT_WALL, HIT_ROBOT, HIT_BODY}.issubset(classes)
 
 
+# ---- cameras (the ray-cast fast path) -------------------------------------------------
+CAMERA_ROBOT = RobotSpec(radius=0.5, mass=5.0, max_speed=1.0, max_turn_rate=1.0, max_force=50.0, height=1.0)
+
+
+def camera_world(cls, robots, headings, food=(), zones=()):
+    """A 40 × 40 m floor: robots 1 m high, food discs 2 m across and 0.7 m high, disc zones."""
+    w = cls((-20, -20, 20, 20), 0.1)
+    for name, c, r in zones:
+        w.add_zone(name, c, radius=r)
+    w.add_robots(CAMERA_ROBOT, robots, headings)
+    for p in food:
+        w.add_body(BodySpec("disc", 2.0, 50.0, 500.0, height=0.7), p)
+    return w
+
+
 def test_cameras_see_a_coloured_object_where_it_is(backend):
-    spec = RobotSpec(radius=0.5, mass=5.0, max_speed=1.0, max_turn_rate=1.0, max_force=50.0, height=1.0)
-    w = backend((-20, -20, 20, 20), 0.1)
-    w.add_robots(spec, [[0, 0], [0, 5]], [0.0, math.pi / 2])
-    w.add_body(BodySpec("disc", 2.0, 50.0, 500.0, height=0.7), (6, 3))   # ahead-left of robot 0
+    w = camera_world(backend, [[0, 0], [0, 5]], [0.0, math.pi / 2], food=[[6, 3]])   # ahead-left of robot 0
     rgb, lab = w.robot_cameras(CameraSpec(width=64, height=32), labels=True)
     assert rgb.shape == (2, 32, 64, 3) and rgb.dtype == np.uint8
     cols = np.flatnonzero((lab[0] == FOOD).any(axis=0))
@@ -241,20 +261,118 @@ def test_cameras_see_a_coloured_object_where_it_is(backend):
     assert not (lab[1] == FOOD).any()                        # robot 1 looks away from it
 
 
-# ---- the vertical axis --------------------------------------------------------------
-def test_jump_reaches_its_height_and_lands(backend):
+def test_food_seen_where_it_is(backend):
+    # robot 0 looks along +x at food 5 m ahead; robot 1, also facing +x, has it 90° to its left
+    w = camera_world(backend, [[0, 0], [5, -5]], [0.0, 0.0], food=[[5, 0]])
+    spec = CameraSpec(width=64, height=48, fov_deg=90)
+    rgb, lab = w.robot_cameras(spec, labels=True)
+    assert rgb.shape == (2, 48, 64, 3) and rgb.dtype == np.uint8 and lab.shape == (2, 48, 64)
+    # robot 0: food in the middle columns, below the horizon (food 0.7 m < camera 1 m)
+    mid = lab[0, :, 28:36]
+    assert (mid == FOOD).any() and not (lab[0, :, :8] == FOOD).any() and not (lab[0, :, -8:] == FOOD).any()
+    rows = np.flatnonzero((lab[0] == FOOD).any(axis=1))
+    assert rows.min() > 24                           # all of it below the horizon row
+    assert tuple(rgb[0, rows[0] + 1, 32]) == tuple(PALETTE[FOOD])
+    assert not (lab[1] == FOOD).any()                # outside its 90° field of view
+    # turned to face +y, robot 1 has the food dead ahead
+    w.set_robot_poses([[0, 0], [5, -5]], [0.0, math.pi / 2])
+    lab = w.robot_cameras(spec, labels=True)[1]
+    assert (lab[1][:, 28:36] == FOOD).any()
+
+
+def test_nest_pixels_only_when_nest_in_view(backend):
+    zones = [("nest", (6.0, 0.0), 3.0)]
+    w = camera_world(backend, [[0, 0], [0, 5]], [0.0, math.pi / 2], zones=zones)
+    lab = w.robot_cameras(CameraSpec(width=32, height=32), labels=True)[1]
+    nest = pixel_fractions(lab, NEST)
+    assert nest[0] > 0.02 and nest[1] == 0.0          # robot 1 looks away from the nest
+    assert (lab[0][:16] == SKY).all()                # no walls: the top half is sky
+    assert set(np.unique(lab[0][16:])) <= {FLOOR, NEST}
+
+
+def test_low_food_does_not_hide_the_robot_behind_it(backend):
+    w = camera_world(backend, [[0, 0], [9, 0]], [0.0, math.pi], food=[[4, 0]])
+    w.add_wall((14, -10), (14, 10), 0.2, height=2.0)
+    lab = w.robot_cameras(CameraSpec(width=32, height=64), labels=True)[1][0]
+    col = lab[:, 16]
+    assert FOOD in col and ROBOT_LABEL in col and WALL in col
+    # nearest at the bottom of the column: food lowest, then the robot above it, wall above that
+    first = {k: np.flatnonzero(col == k).max() for k in (FOOD, ROBOT_LABEL, WALL)}
+    assert first[FOOD] > first[ROBOT_LABEL] > first[WALL]
+
+
+def test_camera_resolution_is_configurable_and_fast_path_batches(backend):
+    w = camera_world(backend, [[i, 0] for i in range(-10, 10, 2)], np.zeros(10))
+    assert w.robot_cameras(CameraSpec(width=16, height=8)).shape == (10, 8, 16, 3)
+    assert w.robot_cameras().shape == (10, 128, 128, 3)
+
+
+def test_native_renderer_is_refused_clearly_where_not_offered(backend):
+    if "camera_native" in backend.features:
+        pytest.skip(f"backend {backend.name!r} offers a native renderer")
+    w = camera_world(backend, [[0, 0]], [0.0])
+    with pytest.raises(UnsupportedFeature, match="camera_native"):
+        w.robot_cameras(CameraSpec(renderer="native"))
+
+
+# ---- the vertical axis (features "vertical" and "ball") ---------------------------------
+# The numbers are the thesis's volleyball scene (SPEC.md, task 2): agents 1 m high and
+# 20 kg that jump at most 2 m, a ball hit over a 3 m net.
+G = 9.81
+BALL_R, BALL_MASS, E = 0.2, 0.3, 0.8
+AGENT = RobotSpec(radius=0.5, mass=20.0, max_speed=1.5, max_turn_rate=3.0, max_force=200.0, height=1.0)
+JUMP_2M = math.sqrt(2 * G * 2.0)
+NET = ((10.0, -50.0), (10.0, 60.0))   # wider than the court: nothing flies round it
+
+
+def vertical_world(cls, *features, dt=0.05, robots=((18.0, 8.0),), walls=()):
+    """A 20 × 10 m floor with gravity on, robots at ``robots`` and walls (start, end, height)."""
+    _need(cls, *features)
+    w = cls((0, 0, 20, 10), dt)
+    for start, end, height in walls:
+        w.add_wall(start, end, 0.1, height=height)
+    w.add_robots(AGENT, np.array(robots, float), np.zeros(len(robots)))
+    w.set_gravity(G)
+    return w
+
+
+def fly(w, seconds):
+    """Step for ``seconds``; ball positions, velocities, robot-contact and floor-contact flags."""
+    ps, vs, robot_hits, floor_hits = [], [], [], []
+    for _ in range(int(round(seconds / w.dt))):
+        w.step()
+        p, v = w.ball_state()
+        ps.append(p), vs.append(v)
+        robot_hits.append(w.ball_robot_contacts()), floor_hits.append(w.ball_floor_contact())
+    return np.array(ps), np.array(vs), np.array(robot_hits), np.array(floor_hits)
+
+
+def test_robot_jump_peaks_at_two_metres_and_lands(backend):
+    w = vertical_world(backend, "vertical", robots=[(3.0, 5.0), (6.0, 5.0), (9.0, 5.0)])
+    assert np.all(w.robot_heights() == 0)
+    w.robot_jump(np.array([True, False, True]), JUMP_2M)
+    heights = []
+    for k in range(int(2.0 / w.dt)):
+        w.step()
+        heights.append(w.robot_heights())
+        if k == 3:   # in the air: a second jump is ignored
+            w.robot_jump(np.array([True, False, False]), 2 * JUMP_2M)
+    heights = np.array(heights)
+    assert np.all(np.abs(heights[:, [0, 2]].max(axis=0) - 2.0) < 0.03)
+    assert np.all(heights[:, 1] == 0)
+    assert np.all(heights[-1] == 0)   # back on the floor after 2 v / g = 1.28 s
+    w.robot_jump(np.array([False, True, False]), JUMP_2M)   # standing again: may jump
+    w.step()
+    assert w.robot_heights()[1] > 0
+
+
+def test_jump_without_gravity_says_to_set_it(backend):
     _need(backend, "vertical")
     w = backend((0, 0, 20, 10), 0.05)
-    w.add_robots(RobotSpec(0.5, 20.0, 1.5, 3.0, 200.0, height=1.0), [[5, 5], [8, 5]], [0.0, 0.0])
-    w.set_gravity(9.81)
-    w.robot_jump(np.array([True, False]), math.sqrt(2 * 9.81 * 2.0))
-    peak = 0.0
-    for _ in range(60):
-        w.set_robot_commands([0, 0], [0, 0], [0, 0])
-        w.step()
-        peak = max(peak, w.robot_heights()[0])
-        assert w.robot_heights()[1] == 0.0
-    assert abs(peak - 2.0) < 0.05 and w.robot_heights()[0] == 0.0
+    w.add_robots(AGENT, [[3.0, 5.0]], [0.0])
+    assert np.all(w.robot_heights() == 0)
+    with pytest.raises(Exception, match="set_gravity"):
+        w.robot_jump(np.array([True]), JUMP_2M)
 
 
 def test_dropped_ball_bounces_and_lands_where_ballistics_says(backend):
@@ -279,3 +397,120 @@ def test_dropped_ball_bounces_and_lands_where_ballistics_says(backend):
     assert abs(t - t_land) <= 0.011
     assert abs(p[0] - (2.0 + vx * t_land)) < 0.05           # lands where ballistics says
     assert abs(peak_after - (r + e * e * (h - r))) < 0.05    # bounces to e² of its fall
+
+
+def test_dropped_ball_lands_on_time_and_bounces_to_e_squared(backend):
+    w = vertical_world(backend, "vertical", "ball")
+    h0 = 4.0
+    w.add_ball(BALL_R, BALL_MASS, E, (5.0, 5.0, h0), (0.0, 0.0, 0.0))
+    ps, vs, _, floor = fly(w, 3.0)
+    first = int(np.argmax(floor))
+    assert floor[first]
+    assert abs((first + 1) * w.dt - math.sqrt(2 * (h0 - BALL_R) / G)) <= w.dt
+    second = first + 1 + int(np.argmax(floor[first + 1:]))
+    peak = ps[first:second, 2].max()
+    # The centre falls h0 - r before touching, so it climbs e² (h0 - r) back above r.
+    assert abs(peak - (BALL_R + E ** 2 * (h0 - BALL_R))) < 0.05
+    assert np.allclose(ps[:, :2], [5.0, 5.0])
+
+
+def test_thrown_ball_lands_where_ballistics_say(backend):
+    w = vertical_world(backend, "vertical", "ball", dt=0.01)
+    x0, z0, vx = 2.0, 3.0, 4.0
+    w.add_ball(BALL_R, BALL_MASS, E, (x0, 5.0, z0), (vx, 0.0, 0.0))
+    ps, vs, _, floor = fly(w, 1.5)
+    first = int(np.argmax(floor))
+    assert floor[first]
+    t = math.sqrt(2 * (z0 - BALL_R) / G)
+    assert abs(ps[first, 0] - (x0 + vx * t)) < 0.05
+    assert np.allclose(vs[:, 0], vx)   # no drag, no floor friction
+
+
+def test_ball_bounces_off_a_standing_robots_top(backend):
+    w = vertical_world(backend, "vertical", "ball", robots=[(3.0, 5.0), (6.0, 5.0)])
+    w.add_ball(BALL_R, BALL_MASS, E, (3.0, 5.0, 3.0), (0.0, 0.0, 0.0))
+    ps, vs, hits, floor = fly(w, 1.0)
+    first = int(np.argmax(hits.any(axis=1)))
+    assert hits[first].tolist() == [True, False]
+    assert not floor[: first + 1].any()
+    assert vs[first, 2] > 0   # going up again
+    assert ps[first:, 2].min() >= AGENT.height + BALL_R - 0.02
+    assert ps[first:, 2].max() > AGENT.height + BALL_R + 0.5 * E ** 2 * (3.0 - AGENT.height - BALL_R)
+
+
+def test_ball_moving_sideways_into_a_robot_comes_back(backend):
+    w = vertical_world(backend, "vertical", "ball", robots=[(3.0, 5.0), (6.0, 5.0)])
+    w.add_ball(BALL_R, BALL_MASS, E, (1.5, 5.0, 0.7), (5.0, 0.0, 0.0))
+    ps, vs, hits, _ = fly(w, 0.5)
+    first = int(np.argmax(hits.any(axis=1)))
+    assert hits[first].tolist() == [True, False]
+    assert vs[first, 0] == pytest.approx(-E * 5.0, abs=0.2)
+    assert ps[:, 0].max() < 3.0 - AGENT.radius
+
+
+def _throw_at_net(cls, z0, height, vx=6.0):
+    w = vertical_world(cls, "vertical", "ball", walls=[(*NET, height)])
+    w.add_ball(BALL_R, BALL_MASS, E, (8.0, 5.0, z0), (vx, 0.0, 0.0))
+    ps, vs, _, _ = fly(w, 0.8)
+    return ps, vs
+
+
+def test_net_stops_a_low_ball_and_lets_a_high_one_over(backend):
+    ps, vs = _throw_at_net(backend, 2.0, 3.0)   # ~1.6 m high at the net
+    assert ps[:, 0].max() < 10.0 - 0.05 - BALL_R + 0.02
+    assert vs[-1, 0] == pytest.approx(-E * 6.0, abs=0.2)
+    ps, vs = _throw_at_net(backend, 5.0, 3.0)   # ~4.6 m high: its bottom clears 3 m
+    assert ps[-1, 0] > 10.5
+    assert vs[-1, 0] == pytest.approx(6.0)
+
+
+def test_walls_of_unbounded_height_always_stop_the_ball(backend):
+    for z0 in (2.0, 5.0, 20.0):
+        ps, vs = _throw_at_net(backend, z0, None)
+        assert ps[:, 0].max() < 10.0 - 0.05 - BALL_R + 0.02
+        assert vs[-1, 0] < 0
+
+
+def test_ball_bounces_up_off_the_top_of_the_net_and_passes_an_open_door(backend):
+    w = vertical_world(backend, "vertical", "ball", walls=[(*NET, 3.0)])
+    w.add_ball(BALL_R, BALL_MASS, E, (10.0, 5.0, 5.0), (0.0, 0.0, 0.0))
+    ps, vs, _, floor = fly(w, 0.8)
+    assert ps[:, 2].min() > 3.0 + BALL_R - 0.02 and vs[-1, 2] > 0 and not floor.any()
+    # A door is a wall of unbounded height while it is there, and nothing once opened.
+    w = vertical_world(backend, "vertical", "ball")
+    door = w.add_barrier(*NET)
+    w.add_ball(BALL_R, BALL_MASS, E, (8.0, 5.0, 6.0), (6.0, 0.0, 0.0))
+    ps, _, _, _ = fly(w, 0.8)
+    assert ps[:, 0].max() < 10.0 - BALL_R
+    w.set_barrier(door, False)
+    w.set_ball_state((8.0, 5.0, 6.0), (6.0, 0.0, 0.0))
+    ps, _, _, _ = fly(w, 0.8)
+    assert ps[-1, 0] > 10.5
+
+
+def test_ball_state_is_a_copy_and_set_ball_state_teleports(backend):
+    w = vertical_world(backend, "vertical", "ball")
+    w.add_ball(BALL_R, BALL_MASS, E, (5.0, 5.0, 2.0), (1.0, 0.0, 0.0))
+    p, v = w.ball_state()
+    p[:] = 0.0
+    v[:] = 0.0
+    assert w.ball_state()[0].tolist() == [5.0, 5.0, 2.0]
+    assert w.ball_state()[1].tolist() == [1.0, 0.0, 0.0]
+    w.set_ball_state((7.0, 3.0, 1.5), (0.0, 2.0, 0.0))
+    p, v = w.ball_state()
+    assert p.tolist() == [7.0, 3.0, 1.5] and v.tolist() == [0.0, 2.0, 0.0]
+
+
+def test_backend_without_the_features_refuses_by_name(backend):
+    """The refusals a backend inherits from World: a featureless copy of it names itself
+    and the missing feature."""
+    flat = type("FlatWorld", (backend,), {"name": f"flat-{backend.name}", "features": frozenset()})
+    w = flat((0, 0, 20, 10), 0.05)
+    w.add_robots(AGENT, [[3.0, 5.0]], [0.0])
+    assert np.all(w.robot_heights() == 0)
+    for call, feature in ((lambda: w.set_gravity(G), "vertical"),
+                          (lambda: w.robot_jump(np.array([True]), 1.0), "vertical"),
+                          (lambda: w.add_ball(BALL_R, BALL_MASS, E, (1, 1, 1), (0, 0, 0)), "ball"),
+                          (w.ball_state, "ball"), (w.ball_robot_contacts, "ball")):
+        with pytest.raises(UnsupportedFeature, match=rf"flat-{backend.name}.*{feature}"):
+            call()
