@@ -6,7 +6,10 @@ shapes with mass and ground friction, removable barriers (doors), sensing zones
 — and read it back as numpy arrays. A backend plugin subclasses :class:`World`
 and implements the abstract methods; the geometry that does not depend on the
 engine (zones, the vectorised ray cast, the top-view drawing) lives here so
-every backend shares one definition of it.
+every backend shares one definition of it, and so do the checks of what a task
+asks (template methods): commands clipped to the robot's limits, gravity
+validated, the ball looked up. A backend implements the engine step behind
+each (``_set_robot_commands``, ``_set_gravity``, ...), arguments already checked.
 
 Imports run one way (see :mod:`harness.sim`): the hit classes come from
 :mod:`harness.sim.hits`, which the camera shares; the camera renderer and the
@@ -230,13 +233,25 @@ class World(abc.ABC):
     @abc.abstractmethod
     def _add_body(self, body_id: int, spec: BodySpec, position: np.ndarray, angle: float) -> None: ...
 
-    @abc.abstractmethod
     def set_robot_commands(self, forward, lateral, turn) -> None:
         """Desired velocities in each robot's frame: forward and lateral (m/s), turn (rad/s).
 
-        Arrays of length n_robots; values are clipped to the robot's limits.
-        A differential-drive robot ignores ``lateral``.
+        Arrays of length n_robots; values are clipped to the robot's limits (the
+        planar speed to ``max_speed``, keeping its direction; the turn rate to
+        ``max_turn_rate``). A differential-drive robot ignores ``lateral``.
         """
+        spec = self.robot_spec
+        f = np.asarray(forward, float).reshape(-1)
+        lat = np.zeros_like(f) if spec.drive == "differential" else np.asarray(lateral, float).reshape(-1)
+        speed = np.hypot(f, lat)
+        scale = np.where(speed > spec.max_speed, spec.max_speed / np.maximum(speed, 1e-12), 1.0)
+        turn = np.clip(np.asarray(turn, float).reshape(-1), -spec.max_turn_rate, spec.max_turn_rate)
+        self._set_robot_commands(f * scale, lat * scale, turn)
+
+    @abc.abstractmethod
+    def _set_robot_commands(self, forward: np.ndarray, lateral: np.ndarray, turn: np.ndarray) -> None:
+        """The engine step behind :meth:`set_robot_commands`: the same commands, already
+        clipped, as float arrays of length n_robots (``lateral`` zero for differential drive)."""
 
     @abc.abstractmethod
     def step(self) -> None:
@@ -294,12 +309,15 @@ class World(abc.ABC):
     def set_gravity(self, g: float = 9.81) -> None:
         """Switch on the vertical axis with gravity ``g`` (m/s², pulling toward -z)."""
         self.require("vertical")
-        raise NotImplementedError
+        if not g > 0:
+            raise ValueError(f"gravity is a positive acceleration toward -z (m/s²), not {g!r}")
+        self._gravity = float(g)
+        self._set_gravity(self._gravity)
 
     _gravity: float | None = None
-    """Set by a backend's ``set_gravity``; None while the vertical axis is off."""
+    """Set by ``set_gravity``; None while the vertical axis is off."""
     _ball = None
-    """A backend's ball once ``add_ball`` ran."""
+    """A backend's ball (whatever its ``_add_ball`` stores here); see :meth:`_the_ball`."""
 
     def robot_heights(self) -> np.ndarray:
         """(n_robots,) height of each robot's base above the floor (0 when standing)."""
@@ -333,7 +351,10 @@ class World(abc.ABC):
         self._add_ball(float(radius), float(mass), float(restitution),
                        vec3(position, "position"), vec3(velocity, "velocity"))
 
-    # The engine steps behind the three methods above; arguments already checked.
+    # The engine steps behind the methods above; arguments already checked.
+    def _set_gravity(self, g: float) -> None:
+        """``self._gravity`` is already ``g``; a backend that reads it as it steps needs no more."""
+
     def _robot_heights(self) -> np.ndarray:
         raise NotImplementedError
 
@@ -344,13 +365,24 @@ class World(abc.ABC):
                   position: np.ndarray, velocity: np.ndarray) -> None:
         raise NotImplementedError
 
+    def _the_ball(self):
+        """The backend's ball (``_ball``), or an error saying why there is none."""
+        self.require("ball")
+        if self._ball is None:
+            raise RuntimeError(f"backend {self.name!r}: this world has no ball; call add_ball first")
+        return self._ball
+
     def ball_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The ball's position (3,) and velocity (3,)."""
         self.require("ball")
         raise NotImplementedError
 
     def set_ball_state(self, position, velocity) -> None:
-        self.require("ball")
+        """Move the ball (teleport): a 3D position and velocity."""
+        ball = self._the_ball()
+        self._set_ball_state(ball, vec3(position, "position"), vec3(velocity, "velocity"))
+
+    def _set_ball_state(self, ball, position: np.ndarray, velocity: np.ndarray) -> None:
         raise NotImplementedError
 
     def ball_robot_contacts(self) -> np.ndarray:

@@ -122,7 +122,7 @@ from harness.config import option
 from harness.hookspecs import hookimpl
 from harness.sim import geometry
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
-from harness.sim.physics import BackendConfig, BodySpec, RobotSpec, World, vec3
+from harness.sim.physics import BackendConfig, BodySpec, RobotSpec, World
 
 G = 9.81
 ROBOT_FRICTION = 1.0
@@ -440,17 +440,11 @@ class PybulletWorld(World):
         self._contacts = None
 
     # ---- control and stepping ---------------------------------------------
-    def set_robot_commands(self, forward, lateral, turn):
-        spec = self.robot_spec
-        f = np.asarray(forward, float).reshape(-1)
-        lat = np.zeros_like(f) if spec.drive == "differential" else np.asarray(lateral, float).reshape(-1)
-        speed = np.hypot(f, lat)
-        scale = np.where(speed > spec.max_speed, spec.max_speed / np.maximum(speed, 1e-12), 1.0)
-        f, lat = f * scale, lat * scale
+    def _set_robot_commands(self, f, lat, w):
         c, s = np.cos(self._heading), np.sin(self._heading)
         # Held in the world frame until the next command, as pymunk's control bodies.
         self._v_cmd = np.stack([c * f - s * lat, s * f + c * lat], axis=1)
-        self._w_cmd = np.clip(np.asarray(turn, float).reshape(-1), -spec.max_turn_rate, spec.max_turn_rate)
+        self._w_cmd = w
 
     def _apply_motors(self):
         """Set each robot's two velocity motors: targets and force limits (module docstring)."""
@@ -523,11 +517,7 @@ class PybulletWorld(World):
             ball["floor_contact"], ball["robot_contacts"] = floor_hit, robot_hit
 
     # ---- the vertical axis ---------------------------------------------------
-    def set_gravity(self, g: float = 9.81) -> None:
-        self.require("vertical")
-        if not g > 0:
-            raise ValueError(f"gravity is a positive acceleration toward -z (m/s²), not {g!r}")
-        self._gravity = float(g)
+    def _set_gravity(self, g: float) -> None:
         if self._ball is not None:
             self._ball["lift"] = self._ball["mass"] * (G - self._gravity)
         if not self._vertical and self.n_robots:
@@ -580,23 +570,16 @@ class PybulletWorld(World):
         for i in range(len(self._barriers)):
             self._add_ball_barrier(i)
 
-    def _the_ball(self):
-        self.require("ball")
-        if self._ball is None:
-            raise RuntimeError(f"backend {self.name!r}: this world has no ball; call add_ball first")
-        return self._ball
-
     def ball_state(self):
         uid = self._the_ball()["uid"]
         pos = np.array(self._get_pose(uid)[0], float)
         vel = np.array(self._get_vel(uid)[0], float)
         return pos, vel
 
-    def set_ball_state(self, position, velocity) -> None:
-        uid = self._the_ball()["uid"]
-        p.resetBasePositionAndOrientation(uid, vec3(position, "position").tolist(), [0, 0, 0, 1],
-                                          physicsClientId=self._cid)
-        p.resetBaseVelocity(uid, vec3(velocity, "velocity").tolist(), [0, 0, 0], physicsClientId=self._cid)
+    def _set_ball_state(self, ball, position, velocity) -> None:
+        uid = ball["uid"]
+        p.resetBasePositionAndOrientation(uid, position.tolist(), [0, 0, 0, 1], physicsClientId=self._cid)
+        p.resetBaseVelocity(uid, velocity.tolist(), [0, 0, 0], physicsClientId=self._cid)
 
     def ball_robot_contacts(self):
         contacts = self._the_ball()["robot_contacts"]

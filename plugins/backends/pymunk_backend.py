@@ -78,7 +78,7 @@ except ImportError:  # pragma: no cover - a pymunk without the cffi module
 from harness.hookspecs import hookimpl
 from harness.sim import geometry
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
-from harness.sim.physics import BackendConfig, BodySpec, RobotSpec, World, vec3
+from harness.sim.physics import BackendConfig, BodySpec, RobotSpec, World
 
 _CAT_WALL, _CAT_BARRIER, _CAT_ROBOT, _CAT_BODY = 1, 2, 4, 8
 _CT_ROBOT, _CT_BODY = 1, 2
@@ -237,14 +237,7 @@ class PymunkWorld(World):
         return self._contacts > 0
 
     # ---- control and stepping ---------------------------------------------
-    def set_robot_commands(self, forward, lateral, turn):
-        spec = self.robot_spec
-        f = np.asarray(forward, float).reshape(-1)
-        lat = np.zeros_like(f) if spec.drive == "differential" else np.asarray(lateral, float).reshape(-1)
-        speed = np.hypot(f, lat)
-        scale = np.where(speed > spec.max_speed, spec.max_speed / np.maximum(speed, 1e-12), 1.0)
-        f, lat = f * scale, lat * scale
-        w = np.clip(np.asarray(turn, float).reshape(-1), -spec.max_turn_rate, spec.max_turn_rate)
+    def _set_robot_commands(self, f, lat, w):
         h = self.robot_headings()
         c, s = np.cos(h), np.sin(h)
         vx = (c * f - s * lat).tolist()
@@ -321,12 +314,6 @@ class PymunkWorld(World):
         self._cache.clear()
 
     # ---- the vertical axis (the 2.5D model of the module docstring) -----------
-    def set_gravity(self, g: float = 9.81) -> None:
-        self.require("vertical")
-        if not g > 0:
-            raise ValueError(f"gravity is a positive acceleration toward -z (m/s²), not {g!r}")
-        self._gravity = float(g)
-
     def _robot_heights(self):
         return self._z.copy()
 
@@ -339,20 +326,13 @@ class PymunkWorld(World):
     def _add_ball(self, radius, mass, restitution, position, velocity):
         self._ball = _Ball(radius, mass, restitution, position, velocity)
 
-    def _the_ball(self) -> _Ball:
-        self.require("ball")
-        if self._ball is None:
-            raise RuntimeError(f"backend {self.name!r}: this world has no ball; call add_ball first")
-        return self._ball
-
     def ball_state(self):
         ball = self._the_ball()
         return ball.position.copy(), ball.velocity.copy()
 
-    def set_ball_state(self, position, velocity) -> None:
-        ball = self._the_ball()
-        ball.position = vec3(position, "position")
-        ball.velocity = vec3(velocity, "velocity")
+    def _set_ball_state(self, ball, position, velocity) -> None:
+        ball.position = position
+        ball.velocity = velocity
 
     def ball_robot_contacts(self):
         contacts = self._the_ball().robot_contacts
