@@ -34,6 +34,11 @@ class Task(ParallelEnv):
     Constructor convention: ``Task(backend="pymunk", variant=..., config=...,
     backend_config=..., render_mode=None)`` where ``config`` is an instance of
     ``Task.Config`` (or a dict of its fields).
+
+    Template methods: :meth:`reset` reseeds ``_rng``, releases the last episode's
+    world and calls :meth:`_reset`, which builds the new episode; a task's
+    ``step`` ends with :meth:`_finish_step`, which observes (:meth:`_observe`)
+    and builds the five PettingZoo dicts.
     """
 
     name: ClassVar[str] = ""
@@ -48,6 +53,8 @@ class Task(ParallelEnv):
     required_features: ClassVar[frozenset[str]] = frozenset()
     """Backend features the task needs (see World.features)."""
     Config: ClassVar[type]
+    steps: int = 0
+    """Env steps of the current episode: :meth:`reset` sets 0, a task's ``step`` adds 1."""
 
     def _setup(self, backend, variant: str, config, render_mode: str | None):
         """The checks every task constructor starts with: a known variant, a render mode
@@ -78,6 +85,40 @@ class Task(ParallelEnv):
 
     def action_space(self, agent):
         return self._act_space
+
+    # ---- the episode's bookkeeping (template methods) ---------------------------
+    def reset(self, seed=None, options=None):
+        """Start an episode: reseed the task's generator ``_rng`` when ``seed`` is given,
+        close the last episode's world (a pybullet world holds an engine connection until
+        closed), reset ``agents`` and ``steps``, then build the episode (:meth:`_reset`)."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.close()
+        self.agents = list(self.possible_agents)
+        self.steps = 0
+        return self._reset(options)
+
+    def _reset(self, options) -> tuple[dict, dict]:
+        """Build the new episode's world and state from ``_rng``; return (observations, infos)."""
+        raise NotImplementedError
+
+    def _observe(self) -> dict:
+        """Observations of the live agents in the current state."""
+        raise NotImplementedError
+
+    def _finish_step(self, reward, terminated: bool, truncated: bool):
+        """The end of every ``step``: observations (:meth:`_observe`) and the reward,
+        termination, truncation and info dicts of the live agents, ``reward`` holding one
+        value per agent in ``agents`` order; every agent leaves once the episode ends."""
+        obs = self._observe()
+        agents = self.agents
+        rewards = {a: float(reward[i]) for i, a in enumerate(agents)}
+        terms = dict.fromkeys(agents, terminated)
+        truncs = dict.fromkeys(agents, truncated)
+        infos = {a: {} for a in agents}
+        if terminated or truncated:
+            self.agents = []
+        return obs, rewards, terms, truncs, infos
 
     def close(self):
         # Backends holding an engine connection (pybullet) release it in close().

@@ -273,14 +273,9 @@ class CollectiveTransport(Task):
         return w
 
     # ---- PettingZoo API -------------------------------------------------------
-    def reset(self, seed=None, options=None):
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
+    def _reset(self, options):
         c = self.cfg
-        self.close()
         self.world = self._build_world()
-        self.agents = list(self.possible_agents)
-        self.steps = 0
         self.returns = np.zeros(c.n_robots)
         self.failed = np.zeros(c.n_robots, bool)   # robots stopped so far
         self._will_fail = np.zeros(c.n_robots, bool)
@@ -332,15 +327,7 @@ class CollectiveTransport(Task):
 
         done = bool(self.food_in_nest().all()) and c.end_on_success
         truncated = not done and self.steps >= c.max_steps
-        obs = self._observe()
-        agents = self.agents
-        rewards = {a: float(reward[i]) for i, a in enumerate(agents)}
-        terms = dict.fromkeys(agents, done)
-        truncs = dict.fromkeys(agents, truncated)
-        infos = {a: {} for a in agents}
-        if done or truncated:
-            self.agents = []
-        return obs, rewards, terms, truncs, infos
+        return self._finish_step(reward, done, truncated)
 
     def _reward(self):
         w = self.world

@@ -218,12 +218,8 @@ class KeyToDoor(Task):
         return w
 
     # ---- PettingZoo API -------------------------------------------------------
-    def reset(self, seed=None, options=None):
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
+    def _reset(self, options):
         self.world = self._build_world()
-        self.agents = list(self.possible_agents)
-        self.steps = 0
         self.door_open = self.variant == "transport"
         self.door_open_step = 0 if self.door_open else -1
         self.delivered = np.zeros(self.cfg.n_food, bool)
@@ -291,15 +287,7 @@ class KeyToDoor(Task):
         else:
             done = bool(self.delivered.all())
         truncated = not done and self.steps >= c.max_steps
-        obs = self._observe()
-        agents = self.agents
-        rewards = {a: float(reward[i]) for i, a in enumerate(agents)}
-        terms = dict.fromkeys(agents, done)
-        truncs = dict.fromkeys(agents, truncated)
-        infos = {a: {} for a in agents}
-        if done or truncated:
-            self.agents = []
-        return obs, rewards, terms, truncs, infos
+        return self._finish_step(reward, done, truncated)
 
     def _reward(self, sparse, on_button, touching, food_pos, food_vel):
         mode = self.cfg.reward

@@ -232,12 +232,8 @@ class Volleyball(Task):
         return w
 
     # ---- PettingZoo API -------------------------------------------------------------
-    def reset(self, seed=None, options=None):
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
+    def _reset(self, options):
         self.world = self._build_world()
-        self.agents = list(self.possible_agents)
-        self.steps = 0
         self.returns = np.zeros(4)
         self.touched = np.zeros(4, np.float32)
         self._contact = np.zeros(4, bool)      # in contact at the end of the last step
@@ -288,15 +284,7 @@ class Volleyball(Task):
         if truncated:
             self.end_reason = "time"
         self.returns += reward
-        obs = self._observe()
-        agents = self.agents
-        rewards = {a: float(reward[i]) for i, a in enumerate(agents)}
-        terms = dict.fromkeys(agents, done)
-        truncs = dict.fromkeys(agents, truncated)
-        infos = {a: {} for a in agents}
-        if done or truncated:
-            self.agents = []
-        return obs, rewards, terms, truncs, infos
+        return self._finish_step(reward, done, truncated)
 
     def _referee(self, reward) -> int:
         """Apply the rules to the step just taken: touches, the double hit, crossings of the

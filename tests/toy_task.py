@@ -72,13 +72,9 @@ class ToyWalk(Task):
     def _obs(self, agent):
         return np.array([self.position[agent] / self.goal], np.float32)
 
-    def reset(self, seed=None, options=None):
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        self.agents = list(self.possible_agents)
+    def _reset(self, options):
         self.position = {a: 0 for a in self.agents}
         self.returns = {a: 0.0 for a in self.agents}
-        self.steps = 0
         return {a: self._obs(a) for a in self.agents}, {a: {} for a in self.agents}
 
     def step(self, actions):
