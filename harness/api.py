@@ -17,6 +17,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from harness.config import option
+from harness.heuristic import HeuristicPolicy
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,9 @@ class Task(ParallelEnv):
     """Leaderboard order: first metric first, ties broken by the next."""
     required_features: ClassVar[frozenset[str]] = frozenset()
     """Backend features the task needs (see World.features)."""
+    heuristic: ClassVar[type[HeuristicPolicy] | None] = None
+    """The task's scripted policy class (harness.heuristic), None when it has none; a
+    :func:`~harness.heuristic.lazy_policy` names one in a module that imports the task's."""
     Config: ClassVar[type]
     steps: int = 0
     """Env steps of the current episode: :meth:`reset` sets 0, a task's ``step`` adds 1."""
@@ -130,13 +134,6 @@ class Task(ParallelEnv):
     def teams(self) -> dict[str, list[str]]:
         """Team name -> its agents. Agents of a team share one controller."""
         return {"team": list(self.possible_agents)}
-
-    def heuristic_action(self, agent: str) -> Any:
-        """The scripted heuristic's action for ``agent`` in the current state."""
-        raise NotImplementedError(f"task {self.name!r} has no scripted heuristic")
-
-    def heuristic_actions(self) -> dict[str, Any]:
-        return {a: self.heuristic_action(a) for a in self.agents}
 
     @abc.abstractmethod
     def episode_summary(self) -> dict[str, float]:

@@ -1,14 +1,18 @@
-"""Algorithm ``heuristic``: each task's scripted policy (``Task.heuristic_actions``).
+"""Algorithm ``heuristic``: each task's scripted policy (``Task.heuristic``, harness/heuristic.py).
 
 It proves the physics allow the task and anchors the leaderboard between
 ``random`` and the learners. A task without a heuristic is refused before the run.
+The policy keeps its own memory, so this plugin keeps one policy per environment
+it is asked to act in (an evaluation's, a match's); the policy notices each new
+episode itself.
 """
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
-from harness.api import Algorithm, Task
+from harness.api import Algorithm
 from harness.hookspecs import hookimpl
 
 
@@ -25,19 +29,25 @@ class Heuristic(Algorithm):
     competitive_ok = True
     trains = False
 
+    def __init__(self, config, make_env, seed):
+        super().__init__(config, make_env, seed)
+        # env -> its policy; an env that is gone takes its policy with it.
+        self._policies: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
     @classmethod
     def supports(cls, task_cls):
         reason = super().supports(task_cls)
         if reason:
             return reason
-        if (task_cls.heuristic_actions is Task.heuristic_actions
-                and task_cls.heuristic_action is Task.heuristic_action):
+        if task_cls.heuristic is None:
             return f"task {task_cls.name!r} ships no scripted heuristic"
         return None
 
     def act(self, env, observations):
-        actions = env.heuristic_actions()
-        return {a: actions[a] for a in observations}
+        policy = self._policies.get(env)
+        if policy is None:
+            policy = self._policies[env] = env.heuristic(env)
+        return policy.act(env, observations)
 
 
 @hookimpl

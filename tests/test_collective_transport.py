@@ -221,10 +221,11 @@ def test_heuristic_brings_food_toward_the_nest(backend):
     # A shortened episode: the swarm needs ~220 steps to get behind the food, then pushes
     # it ~10 m in ~200 (whole episodes: see the task's docstring).
     env = make(backend, max_steps=450, camera_width=8, camera_height=8)
-    env.reset(seed=1)
+    heuristic = env.heuristic(env)
+    obs, _ = env.reset(seed=1)
     start = env.episode_summary()["food_nest_distance"]
     while env.agents:
-        env.step(env.heuristic_actions())
+        obs, *_ = env.step(heuristic.act(env, obs))
     s = env.episode_summary()
     assert start > 13 and s["food_nest_distance"] < 0.4 * start, (start, s)
     assert s["food_in_nest"] >= 3

@@ -136,9 +136,10 @@ def test_heuristic_completes_full_task(backend):
     wins = 0
     for seed in (3, 7, 11):
         env = make(backend)
-        env.reset(seed=seed)
+        heuristic = env.heuristic(env)
+        obs, _ = env.reset(seed=seed)
         while env.agents:
-            env.step(env.heuristic_actions())
+            obs, *_ = env.step(heuristic.act(env, obs))
         s = env.episode_summary()
         assert s["door_open"] == 1.0 and s["door_open_step"] < 200
         wins += s["success"] == 1.0 and s["length"] < 4000

@@ -17,6 +17,7 @@ from gymnasium import spaces
 from harness import hookimpl
 from harness.api import Metric, Task
 from harness.config import build, option
+from harness.heuristic import HeuristicPolicy
 from harness.selfplay import (Opponent, SelfPlay, SelfPlayConfig, SelfPlayEnv, SelfPlaySchedule,
                               learner_score)
 
@@ -45,6 +46,13 @@ class ToyTugConfig:
                          choices=("sparse", "dense"))
 
 
+class PushForward(HeuristicPolicy):
+    """ToyTug's scripted heuristic: every agent pushes forward with full effort."""
+
+    def actions(self, env):
+        return {a: np.array([FORWARD, 1]) for a in env.agents}
+
+
 class ToyTug(Task):
     """Two teams push a ball along a line; a team wins when it reaches the other's ground.
 
@@ -63,6 +71,7 @@ class ToyTug(Task):
     competitive = True
     ranking = (Metric("length", False),)
     Config = ToyTugConfig
+    heuristic = PushForward
     metadata = {"name": "toy_tug_v0", "render_modes": []}
     TEAMS = {"blue": ["blue_0", "blue_1"], "purple": ["purple_0", "purple_1"]}
 
@@ -134,9 +143,6 @@ class ToyTug(Task):
         if over or timeout:
             self.agents = []
         return observations, rewards, terms, truncs, infos
-
-    def heuristic_action(self, agent):
-        return np.array([FORWARD, 1])
 
     def episode_summary(self):
         return {"length": float(self.steps), "success": float(self.winner != 0),

@@ -279,16 +279,17 @@ def test_time_limit_is_a_draw():
 def test_heuristic_beats_random(backend):
     # 10 points a side; over 50 a side it wins 47 as blue and 44 as purple (see the docstring).
     env = make(backend)
+    heuristic = env.heuristic(env)
     rng = np.random.default_rng(0)
     wins = {}
     for team, sign in (("blue", 1), ("purple", -1)):
         wins[team] = 0
         for seed in range(10):
-            env.reset(seed=seed)
+            obs, _ = env.reset(seed=seed)
             while env.agents:
-                h = env.heuristic_actions()
-                env.step({a: h[a] if a.startswith(team) else rng.integers([3, 3, 3, 2])
-                          for a in env.agents})
+                h = heuristic.act(env, obs)
+                obs, *_ = env.step({a: h[a] if a.startswith(team) else rng.integers([3, 3, 3, 2])
+                                    for a in env.agents})
             wins[team] += env.winner == sign
     assert wins["blue"] + wins["purple"] >= 16, wins
     assert min(wins.values()) >= 7, wins
@@ -296,11 +297,12 @@ def test_heuristic_beats_random(backend):
 
 def test_heuristic_plays_rallies_against_itself():
     env = Volleyball(backend=REGISTRY.backends["pymunk"], config={"max_steps": 150})
+    heuristic = env.heuristic(env)
     hits, attacks, apart = 0, 0, []
     for seed in range(4):
-        env.reset(seed=seed)
+        obs, _ = env.reset(seed=seed)
         while env.agents:
-            env.step(env.heuristic_actions())
+            obs, *_ = env.step(heuristic.act(env, obs))
         s = env.episode_summary()
         hits += s["hits"]
         attacks += sum(s[f"attacks_{a}"] for a in AGENTS)

@@ -24,6 +24,7 @@ from gymnasium import spaces
 from harness import hookimpl
 from harness.api import Algorithm, Metric, Task
 from harness.config import option
+from harness.heuristic import HeuristicPolicy
 from harness.sim.physics import BackendConfig, World
 
 BACK, STAY, FORWARD = 0, 1, 2
@@ -34,6 +35,13 @@ class ToyWalkConfig:
     length: int = option(4, "Cells from the start to the goal (the 'far' variant doubles it).")
     max_steps: int = option(12, "Steps before the episode is truncated.")
     n_walkers: int = option(2, "Walkers (agents).")
+
+
+class WalkForward(HeuristicPolicy):
+    """ToyWalk's scripted heuristic: every walker walks forward."""
+
+    def actions(self, env):
+        return dict.fromkeys(env.agents, FORWARD)
 
 
 class ToyWalk(Task):
@@ -50,6 +58,7 @@ class ToyWalk(Task):
     variants = {"near": "goal `length` cells away", "far": "goal 2 x `length` cells away"}
     ranking = (Metric("success", True, "success"), Metric("length", False, "episode length"))
     Config = ToyWalkConfig
+    heuristic = WalkForward
     metadata = {"name": "toy_walk_v0", "render_modes": []}
 
     def __init__(self, backend="toy_flat", variant="near", config=None, backend_config=None,
@@ -92,9 +101,6 @@ class ToyWalk(Task):
         infos = {a: {} for a in self.agents}
         self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
         return observations, rewards, terminations, truncations, infos
-
-    def heuristic_action(self, agent):
-        return FORWARD
 
     def episode_summary(self):
         arrived = [self.position[a] == self.goal for a in self.possible_agents]
