@@ -17,6 +17,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from harness.config import option
+from harness.heuristic import HeuristicPolicy
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,11 @@ class Task(ParallelEnv):
     Constructor convention: ``Task(backend="pymunk", variant=..., config=...,
     backend_config=..., render_mode=None)`` where ``config`` is an instance of
     ``Task.Config`` (or a dict of its fields).
+
+    Template methods: :meth:`reset` reseeds ``_rng``, releases the last episode's
+    world and calls :meth:`_reset`, which builds the new episode; a task's
+    ``step`` ends with :meth:`_finish_step`, which observes (:meth:`_observe`)
+    and builds the five PettingZoo dicts.
     """
 
     name: ClassVar[str] = ""
@@ -47,7 +53,12 @@ class Task(ParallelEnv):
     """Leaderboard order: first metric first, ties broken by the next."""
     required_features: ClassVar[frozenset[str]] = frozenset()
     """Backend features the task needs (see World.features)."""
+    heuristic: ClassVar[type[HeuristicPolicy] | None] = None
+    """The task's scripted policy class (harness.heuristic), None when it has none; a
+    :func:`~harness.heuristic.lazy_policy` names one in a module that imports the task's."""
     Config: ClassVar[type]
+    steps: int = 0
+    """Env steps of the current episode: :meth:`reset` sets 0, a task's ``step`` adds 1."""
 
     def _setup(self, backend, variant: str, config, render_mode: str | None):
         """What every task constructor starts with. Sets ``variant``, ``render_mode``,
@@ -80,6 +91,40 @@ class Task(ParallelEnv):
     def action_space(self, agent):
         return self._act_space
 
+    # ---- the episode's bookkeeping (template methods) ---------------------------
+    def reset(self, seed=None, options=None):
+        """Start an episode: reseed the task's generator ``_rng`` when ``seed`` is given,
+        close the last episode's world (a pybullet world holds an engine connection until
+        closed), reset ``agents`` and ``steps``, then build the episode (:meth:`_reset`)."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.close()
+        self.agents = list(self.possible_agents)
+        self.steps = 0
+        return self._reset(options)
+
+    def _reset(self, options) -> tuple[dict, dict]:
+        """Build the new episode's world and state from ``_rng``; return (observations, infos)."""
+        raise NotImplementedError
+
+    def _observe(self) -> dict:
+        """Observations of the live agents in the current state."""
+        raise NotImplementedError
+
+    def _finish_step(self, reward, terminated: bool, truncated: bool):
+        """The end of every ``step``: observations (:meth:`_observe`) and the reward,
+        termination, truncation and info dicts of the live agents, ``reward`` holding one
+        value per agent in ``agents`` order; every agent leaves once the episode ends."""
+        obs = self._observe()
+        agents = self.agents
+        rewards = {a: float(reward[i]) for i, a in enumerate(agents)}
+        terms = dict.fromkeys(agents, terminated)
+        truncs = dict.fromkeys(agents, truncated)
+        infos = {a: {} for a in agents}
+        if terminated or truncated:
+            self.agents = []
+        return obs, rewards, terms, truncs, infos
+
     def close(self):
         # Backends holding an engine connection (pybullet) release it in close().
         world = getattr(self, "world", None)
@@ -90,13 +135,6 @@ class Task(ParallelEnv):
     def teams(self) -> dict[str, list[str]]:
         """Team name -> its agents. Agents of a team share one controller."""
         return {"team": list(self.possible_agents)}
-
-    def heuristic_action(self, agent: str) -> Any:
-        """The scripted heuristic's action for ``agent`` in the current state."""
-        raise NotImplementedError(f"task {self.name!r} has no scripted heuristic")
-
-    def heuristic_actions(self) -> dict[str, Any]:
-        return {a: self.heuristic_action(a) for a in self.agents}
 
     @abc.abstractmethod
     def episode_summary(self) -> dict[str, float]:

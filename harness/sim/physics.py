@@ -6,7 +6,15 @@ shapes with mass and ground friction, removable barriers (doors), sensing zones
 — and read it back as numpy arrays. A backend plugin subclasses :class:`World`
 and implements the abstract methods; the geometry that does not depend on the
 engine (zones, the vectorised ray cast, the top-view drawing) lives here so
-every backend shares one definition of it.
+every backend shares one definition of it, and so do the checks of what a task
+asks (template methods): commands clipped to the robot's limits, gravity
+validated, the ball looked up. A backend implements the engine step behind
+each (``_set_robot_commands``, ``_set_gravity``, ...), arguments already checked.
+
+Imports run one way (see :mod:`harness.sim`): the hit classes come from
+:mod:`harness.sim.hits`, which the camera shares; the camera renderer and the
+top-view drawing take a world as an argument and import nothing of this module,
+so World calls them directly.
 
 Units: metres, seconds, kilograms, newtons, radians; headings counter-clockwise
 from +x. The world lies in the plane; ``bounds`` is (xmin, ymin, xmax, ymax).
@@ -26,8 +34,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness import geometry
 from harness.config import option
+from harness.sim import geometry
+from harness.sim.camera import CameraSpec, render_raycast
+from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
+from harness.sim.render import draw_top
+
 
 class UnsupportedFeature(NotImplementedError):
     """A backend was asked for a feature it does not offer (see ``World.features``)."""
@@ -42,11 +54,6 @@ FEATURES = {
     "ball": "a ballistic 3D ball with floor bounces and robot/wall contacts (add_ball, ball_state, ...)",
     "camera_native": "the engine's own image renderer for robot cameras (besides the ray-cast fast path)",
 }
-
-# What a ray hit: the classes every backend reports.
-HIT_NONE, HIT_WALL, HIT_BARRIER, HIT_ROBOT, HIT_BODY = range(5)
-HIT_NAMES = ("none", "wall", "barrier", "robot", "body")
-
 
 @dataclass(frozen=True)
 class RobotSpec:
@@ -226,13 +233,25 @@ class World(abc.ABC):
     @abc.abstractmethod
     def _add_body(self, body_id: int, spec: BodySpec, position: np.ndarray, angle: float) -> None: ...
 
-    @abc.abstractmethod
     def set_robot_commands(self, forward, lateral, turn) -> None:
         """Desired velocities in each robot's frame: forward and lateral (m/s), turn (rad/s).
 
-        Arrays of length n_robots; values are clipped to the robot's limits.
-        A differential-drive robot ignores ``lateral``.
+        Arrays of length n_robots; values are clipped to the robot's limits (the
+        planar speed to ``max_speed``, keeping its direction; the turn rate to
+        ``max_turn_rate``). A differential-drive robot ignores ``lateral``.
         """
+        spec = self.robot_spec
+        f = np.asarray(forward, float).reshape(-1)
+        lat = np.zeros_like(f) if spec.drive == "differential" else np.asarray(lateral, float).reshape(-1)
+        speed = np.hypot(f, lat)
+        scale = np.where(speed > spec.max_speed, spec.max_speed / np.maximum(speed, 1e-12), 1.0)
+        turn = np.clip(np.asarray(turn, float).reshape(-1), -spec.max_turn_rate, spec.max_turn_rate)
+        self._set_robot_commands(f * scale, lat * scale, turn)
+
+    @abc.abstractmethod
+    def _set_robot_commands(self, forward: np.ndarray, lateral: np.ndarray, turn: np.ndarray) -> None:
+        """The engine step behind :meth:`set_robot_commands`: the same commands, already
+        clipped, as float arrays of length n_robots (``lateral`` zero for differential drive)."""
 
     @abc.abstractmethod
     def step(self) -> None:
@@ -290,12 +309,15 @@ class World(abc.ABC):
     def set_gravity(self, g: float = 9.81) -> None:
         """Switch on the vertical axis with gravity ``g`` (m/s², pulling toward -z)."""
         self.require("vertical")
-        raise NotImplementedError
+        if not g > 0:
+            raise ValueError(f"gravity is a positive acceleration toward -z (m/s²), not {g!r}")
+        self._gravity = float(g)
+        self._set_gravity(self._gravity)
 
     _gravity: float | None = None
-    """Set by a backend's ``set_gravity``; None while the vertical axis is off."""
+    """Set by ``set_gravity``; None while the vertical axis is off."""
     _ball = None
-    """A backend's ball once ``add_ball`` ran."""
+    """A backend's ball (whatever its ``_add_ball`` stores here); see :meth:`_the_ball`."""
 
     def robot_heights(self) -> np.ndarray:
         """(n_robots,) height of each robot's base above the floor (0 when standing)."""
@@ -329,7 +351,10 @@ class World(abc.ABC):
         self._add_ball(float(radius), float(mass), float(restitution),
                        vec3(position, "position"), vec3(velocity, "velocity"))
 
-    # The engine steps behind the three methods above; arguments already checked.
+    # The engine steps behind the methods above; arguments already checked.
+    def _set_gravity(self, g: float) -> None:
+        """``self._gravity`` is already ``g``; a backend that reads it as it steps needs no more."""
+
     def _robot_heights(self) -> np.ndarray:
         raise NotImplementedError
 
@@ -340,13 +365,24 @@ class World(abc.ABC):
                   position: np.ndarray, velocity: np.ndarray) -> None:
         raise NotImplementedError
 
+    def _the_ball(self):
+        """The backend's ball (``_ball``), or an error saying why there is none."""
+        self.require("ball")
+        if self._ball is None:
+            raise RuntimeError(f"backend {self.name!r}: this world has no ball; call add_ball first")
+        return self._ball
+
     def ball_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The ball's position (3,) and velocity (3,)."""
         self.require("ball")
         raise NotImplementedError
 
     def set_ball_state(self, position, velocity) -> None:
-        self.require("ball")
+        """Move the ball (teleport): a 3D position and velocity."""
+        ball = self._the_ball()
+        self._set_ball_state(ball, vec3(position, "position"), vec3(velocity, "velocity"))
+
+    def _set_ball_state(self, ball, position: np.ndarray, velocity: np.ndarray) -> None:
         raise NotImplementedError
 
     def ball_robot_contacts(self) -> np.ndarray:
@@ -500,14 +536,12 @@ class World(abc.ABC):
     def robot_cameras(self, camera=None, labels: bool = False):
         """Egocentric images of every robot in one call: (n, H, W, 3) uint8.
 
-        ``camera`` is a :class:`harness.camera.CameraSpec` (default 128×128, 90°).
+        ``camera`` is a :class:`harness.sim.camera.CameraSpec` (default 128×128, 90°).
         With ``labels=True`` also returns the (n, H, W) int8 label image (see
-        harness.camera.LABELS), from which rewards count food or nest pixels.
+        harness.sim.camera.LABELS), from which rewards count food or nest pixels.
         The default is the backend-free ray-cast renderer; backends with the
         feature ``camera_native`` may offer their engine's renderer as an option.
         """
-        from harness.camera import CameraSpec, render_raycast
-
         camera = camera or CameraSpec()
         if camera.renderer == "native":
             self.require("camera_native")  # a backend that offers it overrides this method
@@ -516,7 +550,6 @@ class World(abc.ABC):
     # ---- drawing ----------------------------------------------------------
     def render_top(self, px_per_m: float = 40.0, colours: dict | None = None) -> np.ndarray:
         """A top view as an (H, W, 3) uint8 image, y up. Zones, walls, bodies, robots."""
-        from harness.render import draw_top
         return draw_top(self, px_per_m, colours or {})
 
     def describe(self) -> dict:
