@@ -104,7 +104,7 @@ import numpy as np
 from gymnasium import spaces
 
 from harness.api import Metric, Task
-from harness.config import option
+from harness.config import ConfigError, option
 from harness.heuristic import lazy_policy
 from harness.hookspecs import hookimpl
 from harness.sim.camera import FLOOR, FOOD, NEST, PALETTE, CameraSpec, _pinhole, pixel_fractions
@@ -165,6 +165,29 @@ class CollectiveTransportConfig:
     fail_at: int = option(1000, "Step from which the failed robots stop.")
     dt: float = option(0.1, "Seconds per env step.")
 
+    def __post_init__(self):
+        # Checked when the options are built (at resolve, before a run starts).
+        c = self
+        if not 1 <= c.n_robots <= MAX_ROBOTS:
+            raise ConfigError(f"task.n_robots must lie in 1..{MAX_ROBOTS} (robots start inside the "
+                              f"nest, which holds {MAX_ROBOTS}), not {c.n_robots}")
+        if c.food_robots_needed < 1:
+            raise ConfigError(f"task.food_robots_needed must be at least 1, not {c.food_robots_needed}")
+        if not 0 <= c.failed_robots <= c.n_robots:
+            raise ConfigError(f"task.failed_robots must lie in 0..task.n_robots ({c.n_robots}), "
+                              f"not {c.failed_robots}")
+        if c.fail_at < 0 or c.max_steps < 1:
+            raise ConfigError("task.fail_at must be at least 0 and task.max_steps at least 1")
+        if c.camera_width < 1 or c.camera_height < 1 or not 0 < c.camera_fov < 180:
+            raise ConfigError(f"the camera needs at least 1×1 pixels and a field of view in (0, 180)°, "
+                              f"not {c.camera_width}×{c.camera_height} at {c.camera_fov}°")
+        reach = c.food_ring_radius + c.food_jitter_m + FOOD_SIZE / 2
+        if c.food_ring_radius - c.food_jitter_m - FOOD_SIZE / 2 < NEST_RADIUS or reach > ARENA_HALF - 1.5:
+            raise ConfigError(f"task.food_ring_radius ± task.food_jitter_m puts food in the nest or "
+                              f"against the walls; keep the ring within "
+                              f"{NEST_RADIUS + FOOD_SIZE / 2 + c.food_jitter_m:g}.."
+                              f"{ARENA_HALF - 1.5 - FOOD_SIZE / 2 - c.food_jitter_m:g} m")
+
 
 class CollectiveTransport(Task):
     name = "collective_transport"
@@ -182,28 +205,9 @@ class CollectiveTransport(Task):
     metadata = {"name": "collective_transport_v0", "render_modes": ["rgb_array"], "render_fps": 10,
                 "is_parallelizable": True}
 
-    def __init__(self, backend="pymunk", variant: str = "standard", config=None, backend_config=None,
+    def __init__(self, backend, variant: str = "standard", config=None, backend_config=None,
                  render_mode: str | None = None):
         c = self._setup(backend, variant, config, render_mode)
-        if not 1 <= c.n_robots <= MAX_ROBOTS:
-            raise ValueError(f"task.n_robots must lie in 1..{MAX_ROBOTS} (robots start inside the "
-                             f"nest, which holds {MAX_ROBOTS}), not {c.n_robots}")
-        if c.food_robots_needed < 1:
-            raise ValueError(f"task.food_robots_needed must be at least 1, not {c.food_robots_needed}")
-        if not 0 <= c.failed_robots <= c.n_robots:
-            raise ValueError(f"task.failed_robots must lie in 0..task.n_robots ({c.n_robots}), "
-                             f"not {c.failed_robots}")
-        if c.fail_at < 0 or c.max_steps < 1:
-            raise ValueError("task.fail_at must be at least 0 and task.max_steps at least 1")
-        if c.camera_width < 1 or c.camera_height < 1 or not 0 < c.camera_fov < 180:
-            raise ValueError(f"the camera needs at least 1×1 pixels and a field of view in (0, 180)°, "
-                             f"not {c.camera_width}×{c.camera_height} at {c.camera_fov}°")
-        reach = c.food_ring_radius + c.food_jitter_m + FOOD_SIZE / 2
-        if c.food_ring_radius - c.food_jitter_m - FOOD_SIZE / 2 < NEST_RADIUS or reach > ARENA_HALF - 1.5:
-            raise ValueError(f"task.food_ring_radius ± task.food_jitter_m puts food in the nest or "
-                             f"against the walls; keep the ring within "
-                             f"{NEST_RADIUS + FOOD_SIZE / 2 + c.food_jitter_m:g}.."
-                             f"{ARENA_HALF - 1.5 - FOOD_SIZE / 2 - c.food_jitter_m:g} m")
         self.backend_config = backend_config
         self.possible_agents = [f"robot_{i}" for i in range(c.n_robots)]
         self.agents = []
@@ -435,12 +439,16 @@ def _paint_food_tops(labels, pos, head, spec, cam_z, food_pos, food_radius, food
 
 
 def parallel_env(**kwargs):
-    return CollectiveTransport(**kwargs)
+    """PettingZoo's entry point: ``parallel_env(backend="pymunk", variant=..., config={...})``,
+    checked as a run's options are (:func:`harness.run.make_task`)."""
+    from harness.run import make_task
+
+    return make_task(CollectiveTransport, **kwargs)
 
 
 def env(**kwargs):
     from pettingzoo.utils.conversions import parallel_to_aec
-    return parallel_to_aec(CollectiveTransport(**kwargs))
+    return parallel_to_aec(parallel_env(**kwargs))
 
 
 @hookimpl

@@ -53,7 +53,7 @@ import numpy as np
 from gymnasium import spaces
 
 from harness.api import Metric, Task
-from harness.config import option
+from harness.config import ConfigError, option
 from harness.heuristic import lazy_policy
 from harness.hookspecs import hookimpl
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_ROBOT, HIT_WALL
@@ -104,6 +104,12 @@ class KeyToDoorConfig:
     ray_tags: bool = option(True, "Each sensor also reports what it hit (wall, door, robot, food).")
     dt: float = option(0.1, "Seconds per env step.")
 
+    def __post_init__(self):
+        # Checked when the options are built (at resolve, before a run starts).
+        c = self
+        if c.n_robots < 1 or c.n_food < 1 or c.n_sensors < 1:
+            raise ConfigError("task.n_robots, task.n_food and task.n_sensors must be at least 1")
+
 
 class KeyToDoor(Task):
     name = "key_to_door"
@@ -121,11 +127,9 @@ class KeyToDoor(Task):
     metadata = {"name": "key_to_door_v0", "render_modes": ["rgb_array"], "render_fps": 10,
                 "is_parallelizable": True}
 
-    def __init__(self, backend="pymunk", variant: str = "full", config=None, backend_config=None,
+    def __init__(self, backend, variant: str = "full", config=None, backend_config=None,
                  render_mode: str | None = None):
         c = self._setup(backend, variant, config, render_mode)
-        if c.n_robots < 1 or c.n_food < 1 or c.n_sensors < 1:
-            raise ValueError("task.n_robots, task.n_food and task.n_sensors must be at least 1")
         self.backend_config = backend_config
         self.possible_agents = [f"robot_{i}" for i in range(c.n_robots)]
         self.agents = []
@@ -335,12 +339,16 @@ for _hit, _col in _TAG_OF_HIT.items():
 
 
 def parallel_env(**kwargs):
-    return KeyToDoor(**kwargs)
+    """PettingZoo's entry point: ``parallel_env(backend="pymunk", variant=..., config={...})``,
+    checked as a run's options are (:func:`harness.run.make_task`)."""
+    from harness.run import make_task
+
+    return make_task(KeyToDoor, **kwargs)
 
 
 def env(**kwargs):
     from pettingzoo.utils.conversions import parallel_to_aec
-    return parallel_to_aec(KeyToDoor(**kwargs))
+    return parallel_to_aec(parallel_env(**kwargs))
 
 
 @hookimpl

@@ -108,7 +108,7 @@ import numpy as np
 from gymnasium import spaces
 
 from harness.api import Task
-from harness.config import option
+from harness.config import ConfigError, option
 from harness.heuristic import lazy_policy
 from harness.hookspecs import hookimpl
 from harness.sim import geometry
@@ -154,6 +154,17 @@ class VolleyballConfig:
     border_height: float | None = option(None, "Height of the court's border walls, m "
                                          "(none: unbounded, the ball never leaves the court).")
 
+    def __post_init__(self):
+        # Checked when the options are built (at resolve, before a run starts).
+        c = self
+        if c.n_rays < 0:
+            raise ConfigError("task.n_rays must be 0 or more")
+        if not 0.0 < c.jump_height < NET_HEIGHT:
+            raise ConfigError(f"task.jump_height must lie in (0, {NET_HEIGHT}) m: an agent must not "
+                              f"jump over the net")
+        if not c.drop_height[0] <= c.drop_height[1] or c.drop_height[0] <= c.ball_radius:
+            raise ConfigError("task.drop_height is (low, high) with ball_radius < low <= high")
+
 
 class Volleyball(Task):
     name = "volleyball"
@@ -168,16 +179,9 @@ class Volleyball(Task):
     metadata = {"name": "volleyball_v0", "render_modes": ["rgb_array"], "render_fps": 10,
                 "is_parallelizable": True}
 
-    def __init__(self, backend="pymunk", variant: str = "point", config=None, backend_config=None,
+    def __init__(self, backend, variant: str = "point", config=None, backend_config=None,
                  render_mode: str | None = None):
         c = self._setup(backend, variant, config, render_mode)
-        if c.n_rays < 0:
-            raise ValueError("task.n_rays must be 0 or more")
-        if not 0.0 < c.jump_height < NET_HEIGHT:
-            raise ValueError(f"task.jump_height must lie in (0, {NET_HEIGHT}) m: an agent must not "
-                             f"jump over the net")
-        if not c.drop_height[0] <= c.drop_height[1] or c.drop_height[0] <= c.ball_radius:
-            raise ValueError("task.drop_height is (low, high) with ball_radius < low <= high")
         self.backend_config = backend_config
         self.possible_agents = ["blue_0", "blue_1", "purple_0", "purple_1"]
         self.agents = []
@@ -456,12 +460,16 @@ def _mirror(p):
 
 
 def parallel_env(**kwargs):
-    return Volleyball(**kwargs)
+    """PettingZoo's entry point: ``parallel_env(backend="pymunk", variant=..., config={...})``,
+    checked as a run's options are (:func:`harness.run.make_task`)."""
+    from harness.run import make_task
+
+    return make_task(Volleyball, **kwargs)
 
 
 def env(**kwargs):
     from pettingzoo.utils.conversions import parallel_to_aec
-    return parallel_to_aec(Volleyball(**kwargs))
+    return parallel_to_aec(parallel_env(**kwargs))
 
 
 @hookimpl

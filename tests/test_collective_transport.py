@@ -11,8 +11,9 @@ from harness import plugins
 from harness.sim.camera import FOOD, NEST, pixel_fractions
 from harness.config import ConfigError
 from harness.sim.hits import HIT_WALL
+from harness.errors import UsageError
 from tasks.collective_transport import (FORWARD, NEST_CENTER, ROTATE_LEFT, STAY,
-                                        CollectiveTransport)
+                                        CollectiveTransport, parallel_env)
 
 _, REGISTRY = plugins.build(entry_points=False)
 BACKENDS = sorted(REGISTRY.backends)
@@ -276,20 +277,20 @@ def test_render_top_view():
 
 
 def test_bad_options_are_clear():
-    with pytest.raises(ValueError, match="valid variants: standard, obstacles"):
-        CollectiveTransport(variant="nope")
+    with pytest.raises(UsageError, match="valid variants: standard, obstacles"):
+        parallel_env(variant="nope")
     with pytest.raises(ConfigError, match="task.reward"):
-        CollectiveTransport(config={"reward": "shiny"})
+        parallel_env(config={"reward": "shiny"})
     with pytest.raises(ConfigError, match="n_robotz"):
-        CollectiveTransport(config={"n_robotz": 3})
+        parallel_env(config={"n_robotz": 3})
     with pytest.raises(ValueError, match="n_robots must lie in 1..50"):
-        CollectiveTransport(config={"n_robots": 60})
+        parallel_env(config={"n_robots": 60})
     with pytest.raises(ValueError, match="failed_robots"):
-        CollectiveTransport(config={"n_robots": 6, "failed_robots": 7})
+        parallel_env(config={"n_robots": 6, "failed_robots": 7})
     with pytest.raises(ValueError, match="food_ring_radius"):
-        CollectiveTransport(config={"food_ring_radius": 6.0})
+        parallel_env(config={"food_ring_radius": 6.0})
     with pytest.raises(ConfigError, match="task.nest_view"):
-        CollectiveTransport(config={"nest_view": "psychic"})
+        parallel_env(config={"nest_view": "psychic"})
 
 
 @pytest.mark.parametrize("n_robots", [6, 12, 24, 48])

@@ -7,6 +7,8 @@ from pettingzoo.test import parallel_api_test
 from harness import plugins
 from harness.config import ConfigError
 from tasks.key_to_door import BUTTON_FIXED, STAY, KeyToDoor
+from tasks.key_to_door import parallel_env
+from harness.errors import UsageError
 
 _, REGISTRY = plugins.build(entry_points=False)
 BACKENDS = sorted(REGISTRY.backends)
@@ -156,12 +158,12 @@ def test_render_top_view():
 
 
 def test_bad_options_are_clear():
-    with pytest.raises(ValueError, match="valid variants: full, door_opening, transport"):
-        KeyToDoor(variant="nope")
+    with pytest.raises(UsageError, match="valid variants: full, door_opening, transport"):
+        parallel_env(variant="nope")
     with pytest.raises(ConfigError, match="task.reward"):
-        KeyToDoor(config={"reward": "shiny"})
+        parallel_env(config={"reward": "shiny"})
     with pytest.raises(ConfigError, match="n_robotz"):
-        KeyToDoor(config={"n_robotz": 3})
+        parallel_env(config={"n_robotz": 3})
 
 
 @pytest.mark.parametrize("n_robots,n_food,shape", [(4, 2, "box"), (18, 4, "triangle"), (36, 6, "pentagram")])

@@ -12,6 +12,8 @@ from pettingzoo.test import parallel_api_test
 from harness import plugins
 from harness.config import ConfigError
 from tasks.volleyball import AGENT_RADIUS, N_BASE, NET_X, Volleyball, _mirror
+from tasks.volleyball import parallel_env
+from harness.errors import UsageError
 
 _, REGISTRY = plugins.build(entry_points=False)
 BACKENDS = sorted(REGISTRY.backends)
@@ -319,15 +321,15 @@ def test_render_draws_the_court():
 
 
 def test_bad_options_and_backends_are_clear():
-    with pytest.raises(ValueError, match="valid variants: point"):
-        Volleyball(variant="nope")
+    with pytest.raises(UsageError, match="valid variants: point"):
+        parallel_env(variant="nope")
     with pytest.raises(ConfigError, match="task.reward"):
-        Volleyball(config={"reward": "shiny"})
+        parallel_env(config={"reward": "shiny"})
     with pytest.raises(ConfigError, match="n_rayz"):
-        Volleyball(config={"n_rayz": 6})
+        parallel_env(config={"n_rayz": 6})
     base = REGISTRY.backends["pymunk"]
     flat = type("FlatWorld", (base,), {"name": "flat", "features": frozenset({"planar"})})
-    with pytest.raises(ValueError, match="flat.*(ball|vertical)|(ball|vertical).*flat"):
-        Volleyball(backend=flat)
+    with pytest.raises(UsageError, match="flat.*(ball|vertical)|(ball|vertical).*flat"):
+        parallel_env(backend=flat)
     assert Volleyball.competitive and Volleyball(backend=base).teams() == {
         "blue": ["blue_0", "blue_1"], "purple": ["purple_0", "purple_1"]}
