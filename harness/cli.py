@@ -100,7 +100,7 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("conformance", help="run the backend conformance suite (needs pytest)",
                        description="Check physics backends against the conformance suite "
-                                   "(harness/conformance.py): the same checks every built-in "
+                                   "(harness/sim/conformance.py): the same checks every built-in "
                                    "backend passes.")
     p.add_argument("backends", nargs="*", metavar="BACKEND",
                    help="backends to check (default: every registered backend)")

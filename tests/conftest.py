@@ -15,6 +15,18 @@ import toy_task  # noqa: E402
 from harness import plugins  # noqa: E402
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Tests train tiny networks: torch's intra-op threads cost more than they give on a busy
+    2-core machine (LayerNorm and softmax on a 4 x 8 tensor took milliseconds). Restored after."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 @pytest.fixture
 def toy_plugins():
     """(plugin manager, registry) holding only the toy task, backend and algorithms."""

@@ -12,16 +12,6 @@ from plugins.attention import EntityAttention, layout_of, normalise_layout
 pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Tiny networks: on a busy 2-core machine torch's intra-op threads cost more than they
-    give (LayerNorm and softmax on a 4 x 8 tensor took milliseconds); restored afterwards."""
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 N_RAYS, BASE, RAY = 5, 11, 6
 VOLLEYBALL_LIKE = [(0, BASE)] + [(BASE + RAY * i, RAY) for i in range(N_RAYS)]
@@ -96,12 +86,7 @@ def test_ppo_with_attention_trains_saves_and_loads(tmp_path):
     from harness.config import build
     from plugins.ppo import PPOAlgorithm
 
-    try:
-        from test_ppo import FakeContext
-        from test_selfplay import ToyTug
-    except ImportError:
-        from tests.test_ppo import FakeContext
-        from tests.test_selfplay import ToyTug
+    from toy_task import FakeContext, ToyTug
 
     config = build(PPOAlgorithm.Config, {"attention": "true", "attention_units": "8",
                                          "hidden_units": "16", "buffer_size": "128",

@@ -1,140 +1,26 @@
 """The ``dne`` plugin on a toy task with collective_transport's observation layout.
 
-``CameraGoal`` is also imported by tests/test_dqn.py.
+The toy task lives in tests/toy_task.py with the others.
 """
 
 from __future__ import annotations
 
 import json
 import pickle
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 import torch
 from gymnasium import spaces
 
-from harness.api import Metric, Task
-from harness.config import build, option
+from harness.config import build
 from harness.plugins import build as build_plugins
-from plugins import dne as dne_module
 from plugins.dne import Config, DNEAlgorithm, next_generation, play
 from plugins.nets import CameraNet, batch_observations
+from toy_task import CameraGoal, make_env
 
-try:  # tests/ is not a package: pytest puts it on sys.path
-    from test_ppo import FakeContext
-except ImportError:
-    from tests.test_ppo import FakeContext
+from toy_task import FakeContext
 
-LEFT, STAY, RIGHT = 0, 1, 2
-
-
-class CameraGoal(Task):
-    """1-D toy with camera-style observations: robots walk to one shared goal cell.
-
-    | agents       | robot_0 .. robot_{n-1} (default 3)                                   |
-    | actions      | Discrete(3): left, stay, right                                       |
-    | observations | Dict: "image" Box(0, 255, (12, 16, 16), uint8), 4 stacked RGB frames |
-    |              | lit on the goal's side; "sensors" Box(0, 1, (10,), float32): own     |
-    |              | position, goal to the right, goal to the left, on the goal, zeros    |
-    | rewards      | -0.05 * distance / size per step; +1 each when all are on the goal   |
-    | summary      | length, success, return_mean, food_nest_distance (mean distance)     |
-    """
-
-    name = "camera_goal"
-    description = "Toy 1-D task with image + sensor observations."
-    variants = {"default": "goal and starts at random"}
-    action_kind = "discrete"
-    ranking = (Metric("food_nest_distance", False), Metric("length", False))
-    metadata = {"name": "camera_goal_v0", "render_modes": []}
-
-    @dataclass
-    class Config:
-        size: int = option(5, "Cells either side of the centre.")
-        max_steps: int = option(20, "Steps before the episode is truncated.")
-        n_robots: int = option(3, "Number of robots.")
-        side: int = option(16, "Image height and width.")
-
-    def __init__(self, backend=None, variant="default", config=None, backend_config=None, render_mode=None):
-        self.config = config if isinstance(config, CameraGoal.Config) else CameraGoal.Config(**(config or {}))
-        self.render_mode = render_mode
-        c = self.config
-        self.possible_agents = [f"robot_{i}" for i in range(c.n_robots)]
-        self.agents = []
-        self._obs_space = spaces.Dict({"image": spaces.Box(0, 255, (12, c.side, c.side), np.uint8),
-                                       "sensors": spaces.Box(0.0, 1.0, (10,), np.float32)})
-        self._act_space = spaces.Discrete(3)
-        self._rng = np.random.default_rng()
-
-    def observation_space(self, agent):
-        return self._obs_space
-
-    def action_space(self, agent):
-        return self._act_space
-
-    def _obs(self, agent):
-        c = self.config
-        p = self.pos[agent]
-        image = np.zeros((12, c.side, c.side), np.uint8)
-        if self.goal > p:
-            image[:, :, c.side // 2:] = 255
-        elif self.goal < p:
-            image[:, :, :c.side // 2] = 255
-        sensors = np.zeros(10, np.float32)
-        sensors[:4] = [(p + c.size) / (2 * c.size), self.goal > p, self.goal < p, self.goal == p]
-        return {"image": image, "sensors": sensors}
-
-    def reset(self, seed=None, options=None):
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        s = self.config.size
-        self.agents = list(self.possible_agents)
-        self.goal = int(self._rng.integers(-s, s + 1))
-        self.pos = {}
-        for a in self.agents:
-            p = self.goal
-            while p == self.goal:
-                p = int(self._rng.integers(-s, s + 1))
-            self.pos[a] = p
-        self.t = 0
-        self.returns = {a: 0.0 for a in self.agents}
-        self.succeeded = False
-        return {a: self._obs(a) for a in self.agents}, {a: {} for a in self.agents}
-
-    def step(self, actions):
-        s = self.config.size
-        self.t += 1
-        for a in self.agents:
-            self.pos[a] = int(np.clip(self.pos[a] + int(actions[a]) - 1, -s, s))
-        success = all(self.pos[a] == self.goal for a in self.agents)
-        rewards = {a: -0.05 * abs(self.goal - self.pos[a]) / s + (1.0 if success else 0.0) for a in self.agents}
-        terminations = {a: success for a in self.agents}
-        truncations = {a: self.t >= self.config.max_steps and not success for a in self.agents}
-        obs = {a: self._obs(a) for a in self.agents}
-        for a, r in rewards.items():
-            self.returns[a] += r
-        self.succeeded = self.succeeded or success
-        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
-        return obs, rewards, terminations, truncations, {a: {} for a in obs}
-
-    def episode_summary(self):
-        return {"length": float(self.t), "success": float(self.succeeded),
-                "return_mean": float(np.mean(list(self.returns.values()))),
-                "food_nest_distance": float(np.mean([abs(self.goal - p) for p in self.pos.values()]))}
-
-
-def make_env(seed=None):
-    """Module-level, so it pickles for worker processes."""
-    return CameraGoal()
-
-
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Tiny networks run fastest on one thread, the more so on a loaded machine."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 SMALL = dict(hidden_units=16, conv_channels=8, population_size=6, workers=1, progress=False)

@@ -16,25 +16,13 @@ from plugins.sb3.vec import SharedPolicyVecEnv
 from plugins.dqn import Config, DQNAlgorithm, EpsilonStepDQN
 from plugins.nets import CameraFeatures
 
-try:  # tests/ is not a package: pytest puts it on sys.path
-    from test_dne import CameraGoal, make_env
-    from test_ppo import FakeContext
-except ImportError:
-    from tests.test_dne import CameraGoal, make_env
-    from tests.test_ppo import FakeContext
+from toy_task import CameraGoal, make_env, FakeContext
 
 pytestmark = pytest.mark.filterwarnings("ignore:The number of environments used is greater")
 
 TINY = dict(hidden_units=16, conv_channels=8, buffer_size=2000, learning_starts=0, target_update_interval=100)
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Tiny networks run fastest on one thread, the more so on a loaded machine."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 class OneLeavesEarly(CameraGoal):
@@ -84,7 +72,7 @@ def test_vec_env_stacks_dict_observations_per_key():
 
 
 def test_box_observations_still_float32_arrays():
-    from test_vec import make_factory
+    from toy_task import make_factory
 
     venv = SharedPolicyVecEnv(make_factory(), n_envs=2, seed=0)
     obs = venv.reset()

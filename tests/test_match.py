@@ -9,23 +9,11 @@ import pytest
 from harness.cli import main
 from leaderboard.store import Store
 
-try:
-    from test_selfplay import tug_plugins
-except ImportError:
-    from tests.test_selfplay import tug_plugins
+from toy_task import tug_plugins
 
 pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """See tests/test_selfplay.py: tiny networks run faster on one torch thread."""
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="module")

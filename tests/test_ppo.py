@@ -7,56 +7,14 @@ import os
 import numpy as np
 import pytest
 
-from harness.api import RunContext
 from harness.config import ConfigError, build
 from harness.plugins import build as build_plugins
 from plugins.ppo import Config, PPOAlgorithm
+from toy_task import FakeContext
 
-try:  # tests/ is not a package: pytest puts it on sys.path
-    from test_vec import GoToGoal
-except ImportError:
-    from tests.test_vec import GoToGoal
+from toy_task import GoToGoal
 
 pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
-
-
-class FakeContext(RunContext):
-    """Collects what the algorithm tells the runner; stops after ``stop_after`` agent-steps."""
-
-    def __init__(self, run_dir, total_steps, seed=0, n_envs=2, stop_after=None, checkpoint_every=None):
-        self.run_id = "fake"
-        self.run_dir = str(run_dir)
-        self.checkpoint_dir = os.path.join(self.run_dir, "checkpoints", "latest")
-        self.steps_done = 0
-        self.total_steps = total_steps
-        self.seed = seed
-        self.n_envs = n_envs
-        self.stop_after = stop_after
-        self.checkpoint_every = checkpoint_every
-        self._next_checkpoint = checkpoint_every
-        self.reports: list[tuple[int, dict]] = []
-        self.progress_steps: list[int] = []
-        self.checkpoints: list[int] = []
-        self.messages: list[str] = []
-
-    def report(self, step, metrics):
-        self.reports.append((step, dict(metrics)))
-
-    def progress(self, step):
-        self.progress_steps.append(step)
-
-    def should_stop(self):
-        return self.stop_after is not None and bool(self.progress_steps) and self.progress_steps[-1] >= self.stop_after
-
-    def checkpoint_due(self, step):
-        if self.checkpoint_every is None or step < self._next_checkpoint:
-            return False
-        self.checkpoints.append(step)
-        self._next_checkpoint += self.checkpoint_every
-        return True
-
-    def log(self, message):
-        self.messages.append(message)
 
 
 def make_env(seed):

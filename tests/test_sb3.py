@@ -14,12 +14,7 @@ from stable_baselines3 import A2C
 from harness.config import option
 from plugins.sb3.base import SB3Algorithm
 
-try:  # tests/ is not a package: pytest puts it on sys.path
-    from test_ppo import FakeContext
-    from test_vec import GoToGoal
-except ImportError:
-    from tests.test_ppo import FakeContext
-    from tests.test_vec import GoToGoal
+from toy_task import FakeContext, GoToGoal
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -9,164 +9,18 @@ from __future__ import annotations
 
 import json
 from collections import Counter
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from gymnasium import spaces
 
-from harness import hookimpl
-from harness.api import Metric, Task
-from harness.config import build, option
-from harness.heuristic import HeuristicPolicy
+from harness.config import build
 from harness.selfplay import Opponent, SelfPlayConfig, SelfPlayEnv, SelfPlaySchedule, learner_score
 from plugins.sb3.selfplay import SelfPlay
+from toy_task import FORWARD, STAY, ToyTug
 
 pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Tiny networks: on a busy 2-core machine torch's intra-op threads cost more than they
-    give (LayerNorm and softmax on a 4 x 8 tensor took milliseconds); restored afterwards."""
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-BACK, STAY, FORWARD = 0, 1, 2
-
-
-@dataclass
-class ToyTugConfig:
-    half: int = option(3, "Cells from the centre to either team's ground.")
-    max_steps: int = option(30, "Steps before the game is a draw.")
-    reward: str = option("sparse", "sparse: +1/-1 at the end; dense: +0.1 per cell gained.",
-                         choices=("sparse", "dense"))
-
-
-class PushForward(HeuristicPolicy):
-    """ToyTug's scripted heuristic: every agent pushes forward with full effort."""
-
-    def actions(self, env):
-        return {a: np.array([FORWARD, 1]) for a in env.agents}
-
-
-class ToyTug(Task):
-    """Two teams push a ball along a line; a team wins when it reaches the other's ground.
-
-    | agents       | blue_0, blue_1, purple_0, purple_1                                 |
-    | actions      | MultiDiscrete([3, 2]): back/stay/forward in the own frame, effort  |
-    | observations | Box(8), own mirrored frame: ball position, time, then per other     |
-    |              | agent (teammate first) its last push and a teammate flag           |
-    | winner       | +1 blue, -1 purple, 0 draw (time out)                              |
-
-    The ball moves one cell per step toward where the summed pushes point.
-    """
-
-    name = "toy_tug"
-    description = "two-team tug of war on a line (test task)"
-    variants = {"default": "ball starts at the centre"}
-    competitive = True
-    ranking = (Metric("length", False),)
-    Config = ToyTugConfig
-    heuristic = PushForward
-    metadata = {"name": "toy_tug_v0", "render_modes": []}
-    TEAMS = {"blue": ["blue_0", "blue_1"], "purple": ["purple_0", "purple_1"]}
-
-    def __init__(self, backend="toy_flat", variant="default", config=None, backend_config=None,
-                 render_mode=None):
-        self.config = config if config is not None else ToyTugConfig()
-        self.possible_agents = [a for team in self.TEAMS.values() for a in team]
-        self.agents = []
-        self.render_mode = render_mode
-        self._obs_space = spaces.Box(-1.0, 1.0, (8,), np.float32)
-        self._act_space = spaces.MultiDiscrete([3, 2])
-
-    def teams(self):
-        return {k: list(v) for k, v in self.TEAMS.items()}
-
-    def entity_layout(self):
-        return [(0, 2, "self"), (2, 2, "agent"), (4, 2, "agent"), (6, 2, "agent")]
-
-    def observation_space(self, agent):
-        return self._obs_space
-
-    def action_space(self, agent):
-        return self._act_space
-
-    @staticmethod
-    def _sign(agent):
-        return 1 if agent.startswith("blue") else -1
-
-    def _obs(self, agent):
-        s = self._sign(agent)
-        team = "blue" if s > 0 else "purple"
-        others = [a for a in self.TEAMS[team] if a != agent]
-        others += [a for t, members in self.TEAMS.items() if t != team for a in members]
-        values = [s * self.x / self.config.half, self.steps / self.config.max_steps]
-        for other in others:
-            values += [s * self.push[other] / 2.0, float(other in self.TEAMS[team])]
-        return np.array(values, np.float32)
-
-    def reset(self, seed=None, options=None):
-        self.agents = list(self.possible_agents)
-        self.x, self.steps, self.winner = 0, 0, 0
-        self.push = dict.fromkeys(self.agents, 0)
-        self.returns = dict.fromkeys(self.agents, 0.0)
-        return {a: self._obs(a) for a in self.agents}, {a: {} for a in self.agents}
-
-    def step(self, actions):
-        self.steps += 1
-        for agent in self.agents:
-            move, effort = (int(v) for v in actions[agent])
-            self.push[agent] = self._sign(agent) * (move - 1) * (1 + effort)
-        before = self.x
-        self.x += int(np.sign(sum(self.push.values())))
-        over = abs(self.x) >= self.config.half
-        if over:
-            self.winner = int(np.sign(self.x))
-        timeout = self.steps >= self.config.max_steps
-        rewards = {}
-        for agent in self.agents:
-            s = self._sign(agent)
-            if self.config.reward == "dense":
-                rewards[agent] = 0.1 * s * (self.x - before)
-            else:
-                rewards[agent] = float(s * self.winner) if over else 0.0
-            self.returns[agent] += rewards[agent]
-        observations = {a: self._obs(a) for a in self.agents}
-        terms = dict.fromkeys(self.agents, over)
-        truncs = dict.fromkeys(self.agents, timeout and not over)
-        infos = {a: {} for a in self.agents}
-        if over or timeout:
-            self.agents = []
-        return observations, rewards, terms, truncs, infos
-
-    def episode_summary(self):
-        return {"length": float(self.steps), "success": float(self.winner != 0),
-                "return_mean": float(np.mean(list(self.returns.values()))),
-                "winner": float(self.winner), "score_blue": float(self.winner > 0),
-                "score_purple": float(self.winner < 0)}
-
-
-@hookimpl
-def harness_register(registry):
-    registry.add_task(ToyTug)
-
-
-def tug_plugins():
-    """Plugin manager and registry: toy backend and tasks, ToyTug, random, heuristic, ppo."""
-    import sys
-
-    import toy_task
-    from harness import plugins
-
-    return plugins.build(builtin=("plugins.random_policy", "plugins.heuristic", "plugins.ppo"),
-                         entry_points=False,
-                         extra=[("toy", toy_task), ("toy_tug", sys.modules[__name__])])
 
 
 # --- the schedule, on a fake clock with a fake policy store --------------------------
@@ -326,10 +180,7 @@ def test_view_maps_learner_slots_to_the_learning_team_and_scores_games():
 # --- PPO with self-play ---------------------------------------------------------------
 
 def _fake_context():
-    try:
-        from test_ppo import FakeContext
-    except ImportError:
-        from tests.test_ppo import FakeContext
+    from toy_task import FakeContext
     return FakeContext
 
 

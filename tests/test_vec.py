@@ -1,123 +1,17 @@
 """SharedPolicyVecEnv (plugins/sb3/vec.py) on a tiny self-contained task (no physics, no registry).
 
-``GoToGoal`` is also imported by tests/test_ppo.py.
+The toy task lives in tests/toy_task.py with the others.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 from gymnasium import spaces
 
-from harness.api import Metric, Task
-from harness.config import option
 from plugins.sb3.vec import SharedPolicyVecEnv
-
-LEFT, STAY, RIGHT = 0, 1, 2
-
-
-class GoToGoal(Task):
-    """1-D toy: robots on cells ``-size..size`` walk to one shared goal cell.
-
-    | agents       | robot_0, robot_1, robot_2                                   |
-    | actions      | Discrete(3): left, stay, right                              |
-    | observations | Box(2): own position / size, (goal - position) / (2 size)   |
-    | rewards      | -0.05 * distance / size per step; +1 each when all are on the goal |
-    | success      | all robots on the goal at once (episode terminates)         |
-
-    With ``individual_done`` a robot that reaches the goal leaves the episode,
-    and success is that every robot got there.
-    """
-
-    name = "go_to_goal"
-    description = "Toy 1-D task: all robots meet on the goal cell."
-    variants = {"default": "goal and starts at random"}
-    action_kind = "discrete"
-    ranking = (Metric("success", True), Metric("length", False))
-    metadata = {"name": "go_to_goal_v0", "render_modes": []}
-
-    @dataclass
-    class Config:
-        size: int = option(5, "Cells either side of the centre.")
-        max_steps: int = option(20, "Steps before the episode is truncated.")
-        n_robots: int = option(3, "Number of robots.")
-        individual_done: bool = option(False, "A robot that reaches the goal leaves the episode.")
-
-    def __init__(self, backend=None, variant="default", config=None, backend_config=None, render_mode=None):
-        self.config = config if isinstance(config, GoToGoal.Config) else GoToGoal.Config(**(config or {}))
-        self.variant = variant
-        self.render_mode = render_mode
-        self.possible_agents = [f"robot_{i}" for i in range(self.config.n_robots)]
-        self.agents = []
-        self._obs_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        self._act_space = spaces.Discrete(3)
-        self._rng = np.random.default_rng()
-
-    def observation_space(self, agent):
-        return self._obs_space
-
-    def action_space(self, agent):
-        return self._act_space
-
-    def _obs(self, agent):
-        s = self.config.size
-        p = self.pos[agent]
-        return np.array([p / s, (self.goal - p) / (2 * s)], dtype=np.float32)
-
-    def reset(self, seed=None, options=None):
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        s = self.config.size
-        self.agents = list(self.possible_agents)
-        self.goal = int(self._rng.integers(-s, s + 1))
-        self.pos = {}
-        for a in self.agents:  # nobody starts on the goal
-            p = self.goal
-            while p == self.goal:
-                p = int(self._rng.integers(-s, s + 1))
-            self.pos[a] = p
-        self.reached = set()
-        self.t = 0
-        self.returns = {a: 0.0 for a in self.agents}
-        self.succeeded = False
-        return {a: self._obs(a) for a in self.agents}, {a: {} for a in self.agents}
-
-    def step(self, actions):
-        s = self.config.size
-        self.t += 1
-        for a in self.agents:
-            self.pos[a] = int(np.clip(self.pos[a] + int(actions[a]) - 1, -s, s))
-        on_goal = {a for a in self.agents if self.pos[a] == self.goal}
-        if self.config.individual_done:
-            self.reached |= on_goal
-            success = len(self.reached) == len(self.possible_agents)
-        else:
-            success = len(on_goal) == len(self.agents)
-        rewards = {a: -0.05 * abs(self.goal - self.pos[a]) / s + (1.0 if success else 0.0) for a in self.agents}
-        terminations = {a: success or (self.config.individual_done and a in on_goal) for a in self.agents}
-        truncations = {a: self.t >= self.config.max_steps and not terminations[a] for a in self.agents}
-        obs = {a: self._obs(a) for a in self.agents}
-        for a, r in rewards.items():
-            self.returns[a] += r
-        self.succeeded = self.succeeded or success
-        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
-        return obs, rewards, terminations, truncations, {a: {} for a in obs}
-
-    def episode_summary(self):
-        return {"length": float(self.t), "success": float(self.succeeded),
-                "return_mean": float(np.mean(list(self.returns.values())))}
-
-
-def toward_goal(obs: np.ndarray) -> np.ndarray:
-    """The scripted policy on stacked observations: step toward the goal, stay on it."""
-    return np.where(obs[:, 1] > 0, RIGHT, np.where(obs[:, 1] < 0, LEFT, STAY))
-
-
-def make_factory(**config):
-    return lambda seed: GoToGoal(config=GoToGoal.Config(**config))
-
+from toy_task import RIGHT, STAY, GoToGoal, make_factory, toward_goal
 
 def test_shapes_and_dtypes():
     venv = SharedPolicyVecEnv(make_factory(), n_envs=2, seed=0)

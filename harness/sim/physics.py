@@ -29,7 +29,6 @@ says "food needs more than three robots".
 from __future__ import annotations
 
 import abc
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -149,7 +148,6 @@ class World(abc.ABC):
         self._walls: list[np.ndarray] = []       # (4, 2, 2) edges per wall
         self._barriers: list[np.ndarray] = []    # (4, 2, 2) edges per barrier
         self._barrier_present: list[bool] = []
-        self._static_edges: np.ndarray | None = None
         self._body_cache: dict | None = None
         self._seg_cache: dict = {}
         self._wall_frames: list = []
@@ -173,7 +171,6 @@ class World(abc.ABC):
         self.wall_heights.append(height)
         self._walls.append(geometry.rect_edges(start, end, thickness))
         self._wall_frames.append(geometry.box_frame(start, end, thickness))
-        self._static_edges = None
         self._seg_cache = {}
         self._add_wall(np.asarray(start, float), np.asarray(end, float), thickness)
         return len(self._walls) - 1
@@ -400,12 +397,6 @@ class World(abc.ABC):
         """Positions, headings and velocities in one call (backends may batch it)."""
         return self.robot_positions(), self.robot_headings(), self.robot_velocities()
 
-    def _static_segments(self):
-        if self._static_edges is None:
-            walls = np.concatenate(self._walls) if self._walls else np.zeros((0, 2, 2))
-            self._static_edges = walls
-        return self._static_edges
-
     def _bodies_geometry(self):
         """Cached local geometry of the movable bodies: discs and polygon edges."""
         if self._body_cache is None:
@@ -551,9 +542,6 @@ class World(abc.ABC):
     def render_top(self, px_per_m: float = 40.0, colours: dict | None = None) -> np.ndarray:
         """A top view as an (H, W, 3) uint8 image, y up. Zones, walls, bodies, robots."""
         return draw_top(self, px_per_m, colours or {})
-
-    def describe(self) -> dict:
-        return {"backend": self.name, "dt": self.dt, "config": dataclasses.asdict(self.config)}
 
 
 def vec3(value, what: str) -> np.ndarray:

@@ -754,11 +754,6 @@ class PybulletWorld(World):
 
         return self._cast(cast, origins, angles, max_range, exclude_robot, bounded)
 
-    def describe(self) -> dict:
-        out = super().describe()
-        out["engine"] = f"pybullet (Bullet API {p.getAPIVersion(physicsClientId=self._cid)})"
-        return out
-
 
 def _yaw(quat: np.ndarray) -> np.ndarray:
     """Heading (rotation about z) of (n, 4) quaternions x, y, z, w."""
