@@ -32,7 +32,7 @@ class Metric:
 class Task(ParallelEnv):
     """A multi-agent task. Subclasses set the class attributes and implement the env.
 
-    Constructor convention: ``Task(backend="pymunk", variant=..., config=...,
+    Constructor convention: ``Task(backend=BackendClass, variant=..., config=...,
     backend_config=..., render_mode=None)`` where ``config`` is an instance of
     ``Task.Config`` (or a dict of its fields).
 

@@ -97,3 +97,14 @@ def test_act_before_learn_or_load_and_a_checkpoint_without_model(tmp_path):
     (tmp_path / "state.json").write_text(json.dumps({"steps_done": 5}))
     with pytest.raises(FileNotFoundError, match="no model.zip"):
         algo.load(str(tmp_path))
+
+
+def test_leaderboard_imports_neither_torch_nor_harness():
+    import subprocess
+    import sys
+
+    code = ("import sys, leaderboard, leaderboard.store, leaderboard.ratings, leaderboard.report; "
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'torch', 'harness', "
+            "'stable_baselines3'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
