@@ -150,6 +150,18 @@ class RunConfig:
     checkpoint_every: int = option(50_000, "Agent-steps between checkpoints.")
     n_envs: int = option(4, "Environment copies stepped together while training.")
     progress: bool = option(True, "Show a progress bar.")
+    threads: int = option(
+        0, "Torch/BLAS threads of the training process (and of worker processes it starts). "
+           "0: automatic, usable cores // (2 x the algorithm's worker processes), at least 1, "
+           "so a neighbouring job on the machine does not make the threads fight "
+           "(see README, Threads).")
+
+    def __post_init__(self):
+        from harness.config import ConfigError
+
+        if self.threads < 0:
+            raise ConfigError(f"bad value for run.threads: {self.threads}; expected 0 (automatic) "
+                              "or a number of threads >= 1")
 
 
 class RunContext(abc.ABC):
@@ -203,6 +215,7 @@ class Algorithm(abc.ABC):
     competitive_ok: ClassVar[bool] = False
     trains: ClassVar[bool] = True
     """False for fixed policies: the runner skips training and checkpoints."""
+
     default_steps: ClassVar[int | None] = None
     """Training budget in agent-steps when ``--steps`` is not given (None: the runner's
     ``DEFAULT_STEPS``)."""
@@ -233,6 +246,11 @@ class Algorithm(abc.ABC):
         self.seed = seed
         self.steps_done = 0
         """Agent-steps trained; the one count of a run's progress (save it, restore it in load)."""
+
+    def worker_processes(self) -> int:
+        """CPU-bound processes this algorithm runs at once, itself included (the runner's
+        automatic thread count divides the cores among them)."""
+        return 1
 
     def learn(self, ctx: RunContext) -> None:
         """Train until ``ctx.total_steps`` agent-steps or ``ctx.should_stop()``."""

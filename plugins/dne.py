@@ -267,6 +267,11 @@ class DNEAlgorithm(Algorithm):
             self._env.close()
             self._env = None
 
+    def worker_processes(self) -> int:
+        if self.config.workers == 1:
+            return 1
+        return min(self.config.workers or len(os.sched_getaffinity(0)), self.config.population_size)
+
     def _start_workers(self, ctx: RunContext):
         workers = self.config.workers or len(os.sched_getaffinity(0))
         workers = min(workers, self.config.population_size)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import signal
 import types
@@ -311,3 +312,22 @@ def test_key_to_door_ppo_end_to_end(results):
     assert out.status == "finished", out.record.get("error")
     assert out.record["steps_done"] >= 600
     assert (Path(out.run_dir) / "final").is_dir()
+
+
+def test_thread_policy_sets_torch_and_child_processes_threads(toy_plugins, results, monkeypatch):
+    import torch
+
+    from harness.run.lifecycle import apply_threads, usable_cores
+
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        monkeypatch.setenv(name, "1")  # restored after the test
+    assert apply_threads(0, 1) == max(1, usable_cores() // 2)
+    assert apply_threads(0, 64) == 1 and torch.get_num_threads() == 1
+    pm, registry = toy_plugins
+    out = runner.run(spec(task="toy_walk", algo="toy_learner", steps=20,
+                          sets=["run.threads=3", "run.eval_episodes=1"]),
+                     results=results, pm=pm, registry=registry)
+    assert out.exit_code == 0
+    assert torch.get_num_threads() == 3 and os.environ["OMP_NUM_THREADS"] == "3"
+    with pytest.raises(ConfigError, match="run.threads"):
+        resolve(spec(task="toy_walk", algo="toy_learner", sets=["run.threads=-1"]), registry)

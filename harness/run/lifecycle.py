@@ -30,6 +30,34 @@ from harness.run.results import (checkpoint_dir, final_dir, load_run, new_run_id
 from harness.run.spec import Resolved, RunSpec, resolve
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+def usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def apply_threads(requested: int, workers: int) -> int:
+    """Set this process's torch/BLAS thread count; returns it.
+
+    ``requested`` 0 means automatic: the usable cores shared among twice the
+    algorithm's worker processes, at least one. Half, because a training process
+    also steps its environments in Python, and because torch's threads spin while
+    they wait: two jobs whose threads add up to more than the cores slow each other
+    down by up to 10x (a 21 s PPO run took 213-417 s beside another job; 28 s with
+    one thread). The environment variables carry the count to child processes; a
+    torch that is already imported (the algorithm plugins import it) is set directly.
+    """
+    threads = requested or max(1, usable_cores() // (2 * max(1, workers)))
+    for name in THREAD_VARIABLES:
+        os.environ[name] = str(threads)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(threads)
+    return threads
 
 
 class _StderrHandler(logging.Handler):
@@ -239,6 +267,10 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
         with _stop_on_signals(stop, logger):
             algorithm = resolved.algo_cls(resolved.algo_config, resolved.make_env,
                                           resolved.seed)
+            threads = apply_threads(resolved.run_config.threads, algorithm.worker_processes())
+            logger.debug(f"torch/BLAS threads per process: {threads} "
+                         f"({algorithm.worker_processes()} worker process(es), "
+                         f"{usable_cores()} usable cores)")
             if resume_from is not None and resolved.algo_cls.trains:
                 if checkpoint.exists():
                     algorithm.load(str(checkpoint))
