@@ -13,8 +13,8 @@ distance; differential drive; distance sensors read a wall's distance; the
 vectorised ray cast agrees with the engine's own queries; a heavy body needs k
 robots; a door blocks until removed; contacts are reported; seeded worlds are
 deterministic; cameras see a coloured object where it is; and, for backends
-with the features, jumps reach their height and a dropped ball bounces and
-lands where ballistics says. A backend lacking a feature is skipped for that
+with the features, jumps reach their height (also with the robots' own
+gravity) and a dropped ball bounces and lands where ballistics says. A backend lacking a feature is skipped for that
 check, by name.
 """
 
@@ -253,6 +253,29 @@ def test_jump_reaches_its_height_and_lands(backend):
         peak = max(peak, w.robot_heights()[0])
         assert w.robot_heights()[1] == 0.0
     assert abs(peak - 2.0) < 0.05 and w.robot_heights()[0] == 0.0
+
+
+def test_robots_jump_with_their_own_gravity(backend):
+    # set_gravity(g, robots=...): the ball falls with g, a jumping robot with its own (volleyball).
+    _need(backend, "vertical", "ball")
+    g, g_robots, h = 2.45, 9.81, 4.0
+    w = backend((0, 0, 20, 10), 0.05)
+    w.add_robots(RobotSpec(0.5, 20.0, 1.5, 3.0, 200.0, height=1.0), [[5, 5]], [0.0])
+    w.set_gravity(g, robots=g_robots)
+    w.add_ball(0.2, 0.3, 0.8, (15.0, 5.0, h), (0.0, 0.0, 0.0))
+    w.robot_jump(np.array([True]), math.sqrt(2 * g_robots * 2.0))
+    peak, landed, ball_landed = 0.0, None, None
+    for k in range(60):
+        w.set_robot_commands([0], [0], [0])
+        w.step()
+        peak = max(peak, w.robot_heights()[0])
+        if landed is None and peak > 0 and w.robot_heights()[0] == 0.0:
+            landed = (k + 1) * w.dt
+        if ball_landed is None and w.ball_floor_contact():
+            ball_landed = (k + 1) * w.dt
+    assert abs(peak - 2.0) < 0.05
+    assert abs(landed - 2 * math.sqrt(2 * 2.0 / g_robots)) <= w.dt + 1e-9
+    assert abs(ball_landed - math.sqrt(2 * (h - 0.2) / g)) <= w.dt + 1e-9
 
 
 def test_dropped_ball_bounces_and_lands_where_ballistics_says(backend):

@@ -287,13 +287,17 @@ class World(abc.ABC):
                 f"backend {self.name!r} does not offer {', '.join(missing)} "
                 f"({'; '.join(FEATURES.get(f, f) for f in missing)}); it offers: {have}")
 
-    def set_gravity(self, g: float = 9.81) -> None:
-        """Switch on the vertical axis with gravity ``g`` (m/s², pulling toward -z)."""
+    def set_gravity(self, g: float = 9.81, robots: float | None = None) -> None:
+        """Switch on the vertical axis with gravity ``g`` (m/s², pulling toward -z) on the
+        ball, and ``robots`` on jumping robots (None: ``g`` too). Two values let a scene float
+        its ball while robots jump as on Earth, as game engines do (volleyball's docstring)."""
         self.require("vertical")
         raise NotImplementedError
 
     _gravity: float | None = None
     """Set by a backend's ``set_gravity``; None while the vertical axis is off."""
+    _robot_gravity: float | None = None
+    """The g of jumping robots, set with ``_gravity``."""
     _ball = None
     """A backend's ball once ``add_ball`` ran."""
 
@@ -305,7 +309,7 @@ class World(abc.ABC):
 
     def robot_jump(self, mask, speed: float) -> None:
         """Robots in boolean ``mask`` that stand on the floor leave it at ``speed`` m/s upward
-        (a jump of height speed² / 2g). Airborne robots ignore it."""
+        (a jump of height speed² / 2g, g the robots' gravity). Airborne robots ignore it."""
         self.require("vertical")
         if self._gravity is None:
             raise RuntimeError(f"backend {self.name!r}: robots cannot jump while gravity is off; "

@@ -43,8 +43,10 @@ Episode end        the ball lands, or a double hit → terminated (a winner);
 Success            blue won the point. The task is competitive: learners are
                    ranked by ratings from matches, not by this.
 Numbers            court 20 × 10 m, net 3 m; agents 1 m high, radius 0.5 m,
-                   20 kg, 1.5 m/s, jump 2 m; ball radius 0.25 m, restitution
-                   0.8; g = 2.45 m/s²; dt = 0.1 s; unhit ball lands in ≈ 22 steps.
+                   20 kg, 1.5 m/s, jump 2 m (6.3 m/s take-off, 1.3 s in the
+                   air); ball radius 0.25 m, restitution 0.8; g = 2.45 m/s² on
+                   the ball, 9.81 m/s² on jumping agents; dt = 0.1 s; unhit
+                   ball lands in ≈ 22 steps.
 =================  ==========================================================
 
 Scene (metres, z up): the court is 0 ≤ x ≤ 20, 0 ≤ y ≤ 10, with border walls
@@ -58,10 +60,11 @@ height), the ball flies over it or bounces off it.
 
 Agents are vertical cylinders 1 m high and 1 m across, 20 kg, holonomic, with
 200 N of traction (they reach 1.5 m/s in 0.15 s). A jump leaves the floor at
-sqrt(2 g · 2 m) and peaks at 2 m: an agent's top then reaches 3 m, the net's
-height, so it never gets over. Agents start within ±0.5 m of their half's home
-points (4.5, 3.5) and (4.5, 6.5) (purple's turned half a turn about the court's
-centre), facing the net within ±30°.
+sqrt(2 g_a · 2 m) = 6.3 m/s (g_a = ``agent_gravity``) and peaks at 2 m: an
+agent's top then reaches 3 m, the net's height, so it never gets over. Agents
+start within ±0.5 m of their half's home points (4.5, 3.5) and (4.5, 6.5)
+(purple's turned half a turn about the court's centre), facing the net within
+±30°.
 
 The ball (0.27 kg) bounces with restitution 0.8 off the floor, the walls, the
 net and the agents. At each reset it is dropped at rest from a height drawn in
@@ -69,14 +72,32 @@ net and the agents. At each reset it is dropped at rest from a height drawn in
 uniformly 3.5–6.5 m from the net and 3–7 m across: the middle of the half,
 where a defender can reach it.
 
-Gravity is a quarter of Earth's (``gravity`` = 2.45 m/s²); the thesis gives
-none. At Earth's gravity a ball dropped from 6 m lands in 1.1 s, in which an
-agent running 1.5 m/s (the thesis's speed) covers 1.6 m, so a defender could
-reach only drops that fall on it. A quarter g doubles every time scale while
-every height stays (the 2 m jump, the 3 m net) — the floaty ball of game-engine
-volleyball scenes. With dt = 0.1 s (ML-Agents' decision period of 5 physics
-steps of 0.02 s) an unhit ball lands after about 22 steps, as the thesis's
-sparse-reward PPO agents' ≈ 20-step episodes (they never hit the ball).
+The ball's gravity is a quarter of Earth's (``gravity`` = 2.45 m/s²); the
+thesis gives none. At Earth's gravity a ball dropped from 6 m lands in 1.1 s,
+in which an agent running 1.5 m/s (the thesis's speed) covers 1.6 m, so a
+defender could reach only drops that fall on it. A quarter g doubles the
+ball's time scales while its heights stay (the drop, the 3 m net) — the floaty
+ball of game-engine volleyball scenes. With dt = 0.1 s (ML-Agents' decision
+period of 5 physics steps of 0.02 s) an unhit ball lands after about 22 steps,
+as the thesis's sparse-reward PPO agents' ≈ 20-step episodes (they never hit
+the ball).
+
+Agents jump at Earth's gravity (``agent_gravity`` = 9.81 m/s²), not the
+ball's: a 2 m jump takes off at 6.3 m/s and is over in 1.3 s (13 steps), within
+the ball's 2.0–2.4 s fall from the drop height to an agent's top. Game-engine
+volleyball scenes do the same: Ultimate Volleyball (the ML-Agents scene with
+the thesis's action branches and run speed) pulls falling agents down with an
+extra force "to make jumps look less floaty" while its ball falls with the
+scene's gravity. Under the ball's quarter g a jump would take off at 3.1 m/s
+and last 2.6 s, longer than a whole unhit point; uniform random actions press
+jump on half the steps, so a random agent was airborne from the first step or
+two and sinking when the ball arrived, and none of its touches sent the ball
+over the net: not one dense reward in 1500 random points (issue #16). With the
+agents' own g, 13 % of such touches go over and about 3 % of random points
+earn a dense reward, a signal PPO can learn from, while the heuristic still
+wins nearly every point against random (``benchmarks/volleyball_probe.py``,
+``benchmarks/learning_signal.py``; docs/RESULTS.md). Every height and speed
+the thesis gives stays as it is; ``agent_gravity=2.45`` is the old jump.
 
 Mirroring: purple's observations are those of blue in the court turned half a
 turn about its centre (10, 5). Every vector is in the agent's own frame, the
@@ -93,7 +114,7 @@ flying high over the court is out of the sensors' sight.
 :meth:`Volleyball.entity_layout` says how an observation splits into entities
 (the 11 base values, then one per ray) for an attention features extractor.
 
-The scripted heuristic (:meth:`Volleyball.heuristic_actions`) wins 94 % of
+The scripted heuristic (:meth:`Volleyball.heuristic_actions`) wins 98 % of
 points against ``random`` (see its docstring for how, and the numbers);
 against itself it plays rallies of several touches.
 """
@@ -141,7 +162,10 @@ class VolleyballConfig:
     ray_range: float = option(20.0, "IR sensor range, m.")
     max_steps: int = option(3000, "Episode step limit (a draw when reached).")
     dt: float = option(0.1, "Seconds per env step.")
-    gravity: float = option(2.45, "Gravity, m/s² (a quarter of Earth's: see the module docstring).")
+    gravity: float = option(2.45, "Gravity on the ball, m/s² (a quarter of Earth's: see the module "
+                            "docstring).")
+    agent_gravity: float = option(9.81, "Gravity on the agents' jumps, m/s² (Earth's: a 2 m jump is "
+                                  "over in 1.3 s; see the module docstring).")
     agent_speed: float = option(1.5, "Agents' top running speed, m/s (thesis: 1.5).")
     jump_height: float = option(2.0, "Agents' highest jump, m (thesis: 2, below the 3 m net).")
     ball_radius: float = option(0.25, "Ball radius, m.")
@@ -172,6 +196,8 @@ class Volleyball(Task):
         if not 0.0 < c.jump_height < NET_HEIGHT:
             raise ValueError(f"task.jump_height must lie in (0, {NET_HEIGHT}) m: an agent must not "
                              f"jump over the net")
+        if not (c.gravity > 0 and c.agent_gravity > 0):
+            raise ValueError("task.gravity and task.agent_gravity are positive accelerations, m/s²")
         if not c.drop_height[0] <= c.drop_height[1] or c.drop_height[0] <= c.ball_radius:
             raise ValueError("task.drop_height is (low, high) with ball_radius < low <= high")
         self.backend_config = backend_config
@@ -179,10 +205,10 @@ class Volleyball(Task):
         self.agents = []
         self.team_of = np.array([0, 0, 1, 1])            # 0 blue, 1 purple
         self.side = np.array([1.0, 1.0, -1.0, -1.0])     # attack direction along x
-        self.jump_speed = math.sqrt(2.0 * c.gravity * c.jump_height)
+        self.jump_speed = math.sqrt(2.0 * c.agent_gravity * c.jump_height)
         # The heuristic's contact model: jump moments over one jump's air time, and a time
         # step that keeps the ball's travel per step near 4 cm at Earth's g or any other.
-        self._jump_delays = int(math.ceil(2 * self.jump_speed / c.gravity / c.dt)) + 1
+        self._jump_delays = int(math.ceil(2 * self.jump_speed / c.agent_gravity / c.dt)) + 1
         self._tau = 0.004 * math.sqrt(9.81 / c.gravity)
         self.robot_spec = RobotSpec(radius=AGENT_RADIUS, mass=AGENT_MASS, max_speed=c.agent_speed,
                                     max_turn_rate=TURN_RATE, max_force=AGENT_FORCE,
@@ -220,7 +246,7 @@ class Volleyball(Task):
         pos = homes + rng.uniform(-0.5, 0.5, (4, 2))
         heads = np.where(self.side > 0, 0.0, math.pi) + rng.uniform(-math.pi / 6, math.pi / 6, 4)
         w.add_robots(self.robot_spec, pos, heads)
-        w.set_gravity(c.gravity)
+        w.set_gravity(c.gravity, robots=c.agent_gravity)
         serve = int(rng.integers(2))                  # 0: above blue's half, 1: purple's
         p = np.array([NET_X - rng.uniform(*DROP_DEPTH), rng.uniform(*DROP_ACROSS)])
         if serve:
@@ -470,7 +496,7 @@ class Volleyball(Task):
         distance at the home point of the other lane; with the ball bound for the other half
         both wait at their home points, facing the net.
 
-        Against ``random`` it wins 97 of 100 games, sides swapped every game
+        Against ``random`` it wins 98 of 100 games, sides swapped every game
         (``harness match heuristic random --task volleyball --games 100``, pymunk;
         docs/RESULTS.md); ``tests/test_volleyball.py::test_heuristic_beats_random`` plays
         10 a side. The points it loses it could not reach in time, or the contact went
@@ -602,7 +628,7 @@ class Volleyball(Task):
         (a cylinder agent, the ball reflected with restitution relative to the agent); a
         backend resolves contacts on its own steps, so this is an estimate."""
         c = self.cfg
-        g, r, J = c.gravity, c.ball_radius, self.jump_speed
+        g, ga, r, J = c.gravity, c.agent_gravity, c.ball_radius, self.jump_speed
         R, H = AGENT_RADIUS, AGENT_HEIGHT
         C = len(stands)
         # Times at which the ball may touch an agent: its centre below the highest top + r.
@@ -620,9 +646,9 @@ class Volleyball(Task):
         bxy = bp[:2] + bv[:2] * ts[:, None]                               # (S, 2)
         # Agent heights over time (C, S).
         tt = ts[None, :] - t_jump[:, None]
-        flying = (tt > 0) & (tt < 2 * J / g)
-        zt = np.where(flying, J * tt - 0.5 * g * tt * tt, 0.0)
-        vzt = np.where(flying, J - g * tt, 0.0)
+        flying = (tt > 0) & (tt < 2 * J / ga)
+        zt = np.where(flying, J * tt - 0.5 * ga * tt * tt, 0.0)
+        vzt = np.where(flying, J - ga * tt, 0.0)
         d = bxy[None, :, :] - stands[:, None, :]                           # (C, S, 2)
         rho = np.sqrt((d * d).sum(-1))
         out = np.maximum(rho - R, 0.0)
@@ -645,7 +671,7 @@ class Volleyball(Task):
                    s, opponents):
         """The ball's flight after contact at sample j of each candidate, scored."""
         c = self.cfg
-        g, e, r, J = c.gravity, c.ball_restitution, c.ball_radius, self.jump_speed
+        g, ga, e, r, J = c.gravity, c.agent_gravity, c.ball_restitution, c.ball_radius, self.jump_speed
         R, H = AGENT_RADIUS, AGENT_HEIGHT
         C = len(stands)
         rows = np.arange(C)
@@ -680,8 +706,8 @@ class Volleyball(Task):
         pz = po[:, 2, None] + vo[:, 2, None] * us - 0.5 * g * us * us
         pxy = po[:, None, :2] + vo[:, None, :2] * us[None, :, None]
         tt = later - t_jump[:, None]
-        fl = (tt > 0) & (tt < 2 * J / g)
-        zl = np.where(fl, J * tt - 0.5 * g * tt * tt, 0.0)
+        fl = (tt > 0) & (tt < 2 * J / ga)
+        zl = np.where(fl, J * tt - 0.5 * ga * tt * tt, 0.0)
         dd = pxy - stands[:, None, :]
         o2 = np.maximum(np.sqrt((dd * dd).sum(-1)) - R, 0.0)
         dz2 = pz - np.clip(pz, zl, zl + H)

@@ -277,7 +277,7 @@ def test_time_limit_is_a_draw():
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_heuristic_beats_random(backend):
-    # 10 points a side; over 50 a side it wins 47 as blue and 44 as purple (see the docstring).
+    # 10 points a side; over 50 a side it wins 47 as blue and 47 as purple (pymunk; see the docstring).
     env = make(backend)
     rng = np.random.default_rng(0)
     wins = {}

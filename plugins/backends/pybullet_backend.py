@@ -69,7 +69,8 @@ How the interface's physics maps onto Bullet:
 - Contacts: ``robot_body_contacts`` reads each body's contact points after the
   step (one call per body) and counts those closer than 1 mm.
 - The vertical axis (features "vertical" and "ball"), in 3D. Bullet's gravity stays
-  -9.81 for the bodies' friction; ``set_gravity(g)`` sets the g of robots and ball.
+  -9.81 for the bodies' friction; ``set_gravity(g, robots)`` sets the g of the ball
+  and of jumping robots (``robots``, default g).
   Robots are built planar (the two joints above: tasks that never set gravity run
   exactly as before); ``set_gravity`` rebuilds them in place, at their position and
   velocity, with a third prismatic z joint whose link carries the robot's mass and
@@ -201,6 +202,7 @@ class PybulletWorld(World):
         self._w_cmd = np.zeros(0)
         # The vertical axis: off (None) until set_gravity; robots are rebuilt with a z joint then.
         self._gravity: float | None = None
+        self._robot_gravity: float | None = None   # jumping robots' g (set_gravity)
         self._vertical = False
         self._z = np.zeros(0)
         self._vz = np.zeros(0)
@@ -486,7 +488,7 @@ class PybulletWorld(World):
         """The substeps with robots in the air or a ball (module docstring): z motors follow
         the exact free flight, the ball's gravity is set to g, contacts are ORed."""
         h, cid = self.dt / self._substeps, self._cid
-        g = self._gravity or 0.0
+        g = self._robot_gravity or 0.0      # the z motors' free flight; the ball's g is its lift
         ball = self._ball
         floor_hit, robot_hit = False, np.zeros(self.n_robots, bool)
         for _ in range(self._substeps):
@@ -523,11 +525,13 @@ class PybulletWorld(World):
             ball["floor_contact"], ball["robot_contacts"] = floor_hit, robot_hit
 
     # ---- the vertical axis ---------------------------------------------------
-    def set_gravity(self, g: float = 9.81) -> None:
+    def set_gravity(self, g: float = 9.81, robots: float | None = None) -> None:
         self.require("vertical")
-        if not g > 0:
-            raise ValueError(f"gravity is a positive acceleration toward -z (m/s²), not {g!r}")
+        for value in (g, g if robots is None else robots):
+            if not value > 0:
+                raise ValueError(f"gravity is a positive acceleration toward -z (m/s²), not {value!r}")
         self._gravity = float(g)
+        self._robot_gravity = float(g if robots is None else robots)
         if self._ball is not None:
             self._ball["lift"] = self._ball["mass"] * (G - self._gravity)
         if not self._vertical and self.n_robots:

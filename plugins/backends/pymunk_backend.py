@@ -19,7 +19,8 @@ The vertical axis (features "vertical" and "ball") is a 2.5D model layered on
 the planar engine, integrated in numpy after each pymunk substep of length h:
 
 - Robots. The plane stays pymunk's; each robot also has a base height z
-  (0 standing) and a vertical speed vz. ``set_gravity(g)`` switches it on;
+  (0 standing) and a vertical speed vz. ``set_gravity(g, robots)`` switches it
+  on (robots fall with their own g where ``robots`` gives one, else with g);
   ``robot_jump`` gives standing robots vz = speed (airborne ones ignore it).
   Airborne robots follow free flight with the exact constant-gravity update
   z += vz·h - g·h²/2, vz -= g·h (exact, so a jump at speed v peaks at v²/2g
@@ -111,6 +112,7 @@ class PymunkWorld(World):
         self._contacts = np.zeros((0, 0), dtype=np.int32)
         self._cache: dict[str, np.ndarray] = {}
         self._gravity: float | None = None       # None: the vertical axis is off
+        self._robot_gravity: float | None = None  # jumping robots' g (set_gravity)
         self._z = np.zeros(0)                    # robot base heights
         self._vz = np.zeros(0)
         self._airborne = False                   # any robot in the air
@@ -321,11 +323,13 @@ class PymunkWorld(World):
         self._cache.clear()
 
     # ---- the vertical axis (the 2.5D model of the module docstring) -----------
-    def set_gravity(self, g: float = 9.81) -> None:
+    def set_gravity(self, g: float = 9.81, robots: float | None = None) -> None:
         self.require("vertical")
-        if not g > 0:
-            raise ValueError(f"gravity is a positive acceleration toward -z (m/s²), not {g!r}")
+        for value in (g, g if robots is None else robots):
+            if not value > 0:
+                raise ValueError(f"gravity is a positive acceleration toward -z (m/s²), not {value!r}")
         self._gravity = float(g)
+        self._robot_gravity = float(g if robots is None else robots)
 
     def _robot_heights(self):
         return self._z.copy()
@@ -364,15 +368,16 @@ class PymunkWorld(World):
     def _step_vertical(self, h: float) -> None:
         """``step`` when a ball exists or a robot is in the air: planar substeps, heights, ball."""
         g = self._gravity or 0.0
+        g_robots = self._robot_gravity or 0.0
         ball = self._ball
         if ball is None:
             for _ in range(self.config.substeps):
                 self.space.step(h)
-                self._fly_robots(h, g)
+                self._fly_robots(h, g_robots)
             return
         ball.robot_contacts = np.zeros(self.n_robots, bool)
         ball.floor_contact = False
-        walls, robot_speed = self._ball_neighbours(g)
+        walls, robot_speed = self._ball_neighbours(g, g_robots)
         near_robots = robot_speed is not None
         if near_robots:
             pos0 = self.robot_positions()
@@ -380,7 +385,7 @@ class PymunkWorld(World):
             self.space.step(h)
             z0 = self._z
             if self._airborne:
-                self._fly_robots(h, g)
+                self._fly_robots(h, g_robots)
             robots = None
             if near_robots:
                 # Robot poses over this substep, interpolated between its ends in _move_ball.
@@ -409,7 +414,7 @@ class PymunkWorld(World):
             self._seg_cache[key] = (table, top) if len(top) else None
         return self._seg_cache[key]
 
-    def _ball_neighbours(self, g: float):
+    def _ball_neighbours(self, g: float, g_robots: float):
         """What the ball may reach during this step: (walls or None, robot speed bound or None).
 
         One vectorised distance test per step, so a ball in open air costs one
@@ -426,7 +431,7 @@ class PymunkWorld(World):
         spec = self.robot_spec
         vel = self.robot_velocities()
         robot_speed = (float(np.sqrt(np.einsum("nk,nk->n", vel, vel).max())) + spec.max_speed
-                       + float(np.abs(self._vz).max()) + g * dt)
+                       + float(np.abs(self._vz).max()) + g_robots * dt)
         gaps = _cylinder_gaps(self.robot_positions(), self._z, spec, ball.position)[-1]
         if gaps.min() > (ball.radius + travel + robot_speed * dt) ** 2:
             robot_speed = None
