@@ -43,8 +43,10 @@ Episode end        the ball lands, or a double hit → terminated (a winner);
 Success            blue won the point. The task is competitive: learners are
                    ranked by ratings from matches, not by this.
 Numbers            court 20 × 10 m, net 3 m; agents 1 m high, radius 0.5 m,
-                   20 kg, 1.5 m/s, jump 2 m; ball radius 0.25 m, restitution
-                   0.8; g = 2.45 m/s²; dt = 0.1 s; unhit ball lands in ≈ 22 steps.
+                   20 kg, 1.5 m/s, jump 2 m (6.3 m/s take-off, 1.3 s in the
+                   air); ball radius 0.25 m, restitution 0.8; g = 2.45 m/s² on
+                   the ball, 9.81 m/s² on jumping agents; dt = 0.1 s; unhit
+                   ball lands in ≈ 22 steps.
 =================  ==========================================================
 
 Scene (metres, z up): the court is 0 ≤ x ≤ 20, 0 ≤ y ≤ 10, with border walls
@@ -58,10 +60,11 @@ height), the ball flies over it or bounces off it.
 
 Agents are vertical cylinders 1 m high and 1 m across, 20 kg, holonomic, with
 200 N of traction (they reach 1.5 m/s in 0.15 s). A jump leaves the floor at
-sqrt(2 g · 2 m) and peaks at 2 m: an agent's top then reaches 3 m, the net's
-height, so it never gets over. Agents start within ±0.5 m of their half's home
-points (4.5, 3.5) and (4.5, 6.5) (purple's turned half a turn about the court's
-centre), facing the net within ±30°.
+sqrt(2 g_a · 2 m) = 6.3 m/s (g_a = ``agent_gravity``) and peaks at 2 m: an
+agent's top then reaches 3 m, the net's height, so it never gets over. Agents
+start within ±0.5 m of their half's home points (4.5, 3.5) and (4.5, 6.5)
+(purple's turned half a turn about the court's centre), facing the net within
+±30°.
 
 The ball (0.27 kg) bounces with restitution 0.8 off the floor, the walls, the
 net and the agents. At each reset it is dropped at rest from a height drawn in
@@ -69,14 +72,32 @@ net and the agents. At each reset it is dropped at rest from a height drawn in
 uniformly 3.5–6.5 m from the net and 3–7 m across: the middle of the half,
 where a defender can reach it.
 
-Gravity is a quarter of Earth's (``gravity`` = 2.45 m/s²); the thesis gives
-none. At Earth's gravity a ball dropped from 6 m lands in 1.1 s, in which an
-agent running 1.5 m/s (the thesis's speed) covers 1.6 m, so a defender could
-reach only drops that fall on it. A quarter g doubles every time scale while
-every height stays (the 2 m jump, the 3 m net) — the floaty ball of game-engine
-volleyball scenes. With dt = 0.1 s (ML-Agents' decision period of 5 physics
-steps of 0.02 s) an unhit ball lands after about 22 steps, as the thesis's
-sparse-reward PPO agents' ≈ 20-step episodes (they never hit the ball).
+The ball's gravity is a quarter of Earth's (``gravity`` = 2.45 m/s²); the
+thesis gives none. At Earth's gravity a ball dropped from 6 m lands in 1.1 s,
+in which an agent running 1.5 m/s (the thesis's speed) covers 1.6 m, so a
+defender could reach only drops that fall on it. A quarter g doubles the
+ball's time scales while its heights stay (the drop, the 3 m net) — the floaty
+ball of game-engine volleyball scenes. With dt = 0.1 s (ML-Agents' decision
+period of 5 physics steps of 0.02 s) an unhit ball lands after about 22 steps,
+as the thesis's sparse-reward PPO agents' ≈ 20-step episodes (they never hit
+the ball).
+
+Agents jump at Earth's gravity (``agent_gravity`` = 9.81 m/s²), not the
+ball's: a 2 m jump takes off at 6.3 m/s and is over in 1.3 s (13 steps), within
+the ball's 2.0–2.4 s fall from the drop height to an agent's top. Game-engine
+volleyball scenes do the same: Ultimate Volleyball (the ML-Agents scene with
+the thesis's action branches and run speed) pulls falling agents down with an
+extra force "to make jumps look less floaty" while its ball falls with the
+scene's gravity. Under the ball's quarter g a jump would take off at 3.1 m/s
+and last 2.6 s, longer than a whole unhit point; uniform random actions press
+jump on half the steps, so a random agent was airborne from the first step or
+two and sinking when the ball arrived, and none of its touches sent the ball
+over the net: not one dense reward in 1500 random points (issue #16). With the
+agents' own g, 13 % of such touches go over and about 3 % of random points
+earn a dense reward, a signal PPO can learn from, while the heuristic still
+wins nearly every point against random (``benchmarks/volleyball_probe.py``,
+``benchmarks/learning_signal.py``; docs/RESULTS.md). Every height and speed
+the thesis gives stays as it is; ``agent_gravity=2.45`` is the old jump.
 
 Mirroring: purple's observations are those of blue in the court turned half a
 turn about its centre (10, 5). Every vector is in the agent's own frame, the
@@ -144,7 +165,10 @@ class VolleyballConfig:
     ray_range: float = option(20.0, "IR sensor range, m.")
     max_steps: int = option(3000, "Episode step limit (a draw when reached).")
     dt: float = option(0.1, "Seconds per env step.")
-    gravity: float = option(2.45, "Gravity, m/s² (a quarter of Earth's: see the module docstring).")
+    gravity: float = option(2.45, "Gravity on the ball, m/s² (a quarter of Earth's: see the module "
+                            "docstring).")
+    agent_gravity: float = option(9.81, "Gravity on the agents' jumps, m/s² (Earth's: a 2 m jump is "
+                                  "over in 1.3 s; see the module docstring).")
     agent_speed: float = option(1.5, "Agents' top running speed, m/s (thesis: 1.5).")
     jump_height: float = option(2.0, "Agents' highest jump, m (thesis: 2, below the 3 m net).")
     ball_radius: float = option(0.25, "Ball radius, m.")
@@ -162,6 +186,8 @@ class VolleyballConfig:
         if not 0.0 < c.jump_height < NET_HEIGHT:
             raise ConfigError(f"task.jump_height must lie in (0, {NET_HEIGHT}) m: an agent must not "
                               f"jump over the net")
+        if not (c.gravity > 0 and c.agent_gravity > 0):
+            raise ConfigError("task.gravity and task.agent_gravity are positive accelerations, m/s²")
         if not c.drop_height[0] <= c.drop_height[1] or c.drop_height[0] <= c.ball_radius:
             raise ConfigError("task.drop_height is (low, high) with ball_radius < low <= high")
 
@@ -187,7 +213,7 @@ class Volleyball(Task):
         self.agents = []
         self.team_of = np.array([0, 0, 1, 1])            # 0 blue, 1 purple
         self.side = np.array([1.0, 1.0, -1.0, -1.0])     # attack direction along x
-        self.jump_speed = math.sqrt(2.0 * c.gravity * c.jump_height)
+        self.jump_speed = math.sqrt(2.0 * c.agent_gravity * c.jump_height)
         self.robot_spec = RobotSpec(radius=AGENT_RADIUS, mass=AGENT_MASS, max_speed=c.agent_speed,
                                     max_turn_rate=TURN_RATE, max_force=AGENT_FORCE,
                                     drive="holonomic", height=AGENT_HEIGHT)
@@ -224,7 +250,7 @@ class Volleyball(Task):
         pos = homes + rng.uniform(-0.5, 0.5, (4, 2))
         heads = np.where(self.side > 0, 0.0, math.pi) + rng.uniform(-math.pi / 6, math.pi / 6, 4)
         w.add_robots(self.robot_spec, pos, heads)
-        w.set_gravity(c.gravity)
+        w.set_gravity(c.gravity, robots=c.agent_gravity)
         serve = int(rng.integers(2))                  # 0: above blue's half, 1: purple's
         p = np.array([NET_X - rng.uniform(*DROP_DEPTH), rng.uniform(*DROP_ACROSS)])
         if serve:

@@ -28,7 +28,7 @@ class VolleyballHeuristic(HeuristicPolicy):
         self.side, self.team_of, self.jump_speed = env.side, env.team_of, env.jump_speed
         # The contact model: jump moments over one jump's air time, and a time step that
         # keeps the ball's travel per step near 4 cm at Earth's g or any other.
-        self._jump_delays = int(math.ceil(2 * self.jump_speed / c.gravity / c.dt)) + 1
+        self._jump_delays = int(math.ceil(2 * self.jump_speed / c.agent_gravity / c.dt)) + 1
         self._tau = 0.004 * math.sqrt(9.81 / c.gravity)
 
     def reset(self, env):
@@ -175,7 +175,7 @@ class VolleyballHeuristic(HeuristicPolicy):
         (a cylinder agent, the ball reflected with restitution relative to the agent); a
         backend resolves contacts on its own steps, so this is an estimate."""
         c = self.cfg
-        g, r, J = c.gravity, c.ball_radius, self.jump_speed
+        g, ga, r, J = c.gravity, c.agent_gravity, c.ball_radius, self.jump_speed
         R, H = AGENT_RADIUS, AGENT_HEIGHT
         C = len(stands)
         # Times at which the ball may touch an agent: its centre below the highest top + r.
@@ -193,9 +193,9 @@ class VolleyballHeuristic(HeuristicPolicy):
         bxy = bp[:2] + bv[:2] * ts[:, None]                               # (S, 2)
         # Agent heights over time (C, S).
         tt = ts[None, :] - t_jump[:, None]
-        flying = (tt > 0) & (tt < 2 * J / g)
-        zt = np.where(flying, J * tt - 0.5 * g * tt * tt, 0.0)
-        vzt = np.where(flying, J - g * tt, 0.0)
+        flying = (tt > 0) & (tt < 2 * J / ga)
+        zt = np.where(flying, J * tt - 0.5 * ga * tt * tt, 0.0)
+        vzt = np.where(flying, J - ga * tt, 0.0)
         d = bxy[None, :, :] - stands[:, None, :]                           # (C, S, 2)
         rho = np.sqrt((d * d).sum(-1))
         out = np.maximum(rho - R, 0.0)
@@ -218,7 +218,7 @@ class VolleyballHeuristic(HeuristicPolicy):
                    s, opponents):
         """The ball's flight after contact at sample j of each candidate, scored."""
         c = self.cfg
-        g, e, r, J = c.gravity, c.ball_restitution, c.ball_radius, self.jump_speed
+        g, ga, e, r, J = c.gravity, c.agent_gravity, c.ball_restitution, c.ball_radius, self.jump_speed
         R, H = AGENT_RADIUS, AGENT_HEIGHT
         C = len(stands)
         rows = np.arange(C)
@@ -253,8 +253,8 @@ class VolleyballHeuristic(HeuristicPolicy):
         pz = po[:, 2, None] + vo[:, 2, None] * us - 0.5 * g * us * us
         pxy = po[:, None, :2] + vo[:, None, :2] * us[None, :, None]
         tt = later - t_jump[:, None]
-        fl = (tt > 0) & (tt < 2 * J / g)
-        zl = np.where(fl, J * tt - 0.5 * g * tt * tt, 0.0)
+        fl = (tt > 0) & (tt < 2 * J / ga)
+        zl = np.where(fl, J * tt - 0.5 * ga * tt * tt, 0.0)
         dd = pxy - stands[:, None, :]
         o2 = np.maximum(np.sqrt((dd * dd).sum(-1)) - R, 0.0)
         dz2 = pz - np.clip(pz, zl, zl + H)
