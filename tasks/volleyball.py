@@ -115,7 +115,7 @@ flying high over the court is out of the sensors' sight.
 (the 11 base values, then one per ray) for an attention features extractor.
 
 The scripted heuristic (``Volleyball.heuristic``:
-:class:`tasks.volleyball_heuristic.VolleyballHeuristic`) wins 94 % of points
+:class:`tasks.volleyball_heuristic.VolleyballHeuristic`) wins 98 of 100 games
 against ``random`` (see its docstring for how, and the numbers); against itself
 it plays rallies of several touches.
 """

@@ -45,7 +45,7 @@ class VolleyballHeuristic(HeuristicPolicy):
         distance at the home point of the other lane; with the ball bound for the other half
         both wait at their home points, facing the net.
 
-        Against ``random`` it wins 97 of 100 games, sides swapped every game
+        Against ``random`` it wins 98 of 100 games, sides swapped every game
         (``harness match heuristic random --task volleyball --games 100``, pymunk;
         docs/RESULTS.md); ``tests/test_volleyball.py::test_heuristic_beats_random`` plays
         10 a side. The points it loses it could not reach in time, or the contact went
