@@ -30,7 +30,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from volleyball_selfplay import TABLE_4_3, _newest_run  # noqa: E402
+from volleyball_selfplay import HARNESS, _newest_run, train  # noqa: E402
 
 AGENTS = ("blue_0", "blue_1", "purple_0", "purple_1")
 
@@ -68,16 +68,9 @@ def main() -> int:
     ap.add_argument("--no-train", action="store_true", help="skip training; use --run")
     ap.add_argument("--run", help="run id (default: the newest volleyball run in --out)")
     args = ap.parse_args()
-    harness = [sys.executable, "-m", "harness"]
-    if not args.no_train:
-        cmd = harness + ["run", "--task", "volleyball", "--algo", "ppo", "--steps", str(args.steps),
-                         "--seed", str(args.seed), "--set", "task.reward=dense",
-                         "--set", "run.progress=false", "--results", args.out]
-        for option in TABLE_4_3 + args.sets:
-            cmd += ["--set", option]
-        print("+", " ".join(cmd), flush=True)
-        if subprocess.call(cmd) != 0:
-            return 1
+    harness = HARNESS
+    if not args.no_train and train(args) != 0:
+        return 1
     run_id = args.run or _newest_run(args.out)
     curve(Path(args.out) / "runs" / run_id / "metrics.jsonl", args.windows)
     cmd = harness + ["match", run_id, "random", "--games", str(args.games), "--seed", str(args.seed),

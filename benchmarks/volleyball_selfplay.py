@@ -41,6 +41,21 @@ def _newest_run(out: str) -> str:
     return runs[-1]["run_id"]
 
 
+HARNESS = [sys.executable, "-m", "harness"]
+
+
+def train(args) -> int:
+    """PPO dense self-play with Table 4.3's options (``args``: steps, seed, sets, out);
+    the command's exit code."""
+    cmd = HARNESS + ["run", "--task", "volleyball", "--algo", "ppo", "--steps", str(args.steps),
+                     "--seed", str(args.seed), "--set", "task.reward=dense",
+                     "--set", "run.progress=false", "--results", args.out]
+    for option in TABLE_4_3 + args.sets:
+        cmd += ["--set", option]
+    print("+", " ".join(cmd), flush=True)
+    return subprocess.call(cmd)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=1_000_000, help="training budget, learner agent-steps")
@@ -52,17 +67,9 @@ def main() -> int:
     ap.add_argument("--no-train", action="store_true", help="skip training; play the matches of --run")
     ap.add_argument("--run", help="run id to play (default: the newest volleyball run in --out)")
     args = ap.parse_args()
-    harness = [sys.executable, "-m", "harness"]
-
-    if not args.no_train:
-        cmd = harness + ["run", "--task", "volleyball", "--algo", "ppo", "--steps", str(args.steps),
-                         "--seed", str(args.seed), "--set", "task.reward=dense",
-                         "--set", "run.progress=false", "--results", args.out]
-        for option in TABLE_4_3 + args.sets:
-            cmd += ["--set", option]
-        print("+", " ".join(cmd), flush=True)
-        if subprocess.call(cmd) != 0:
-            return 1
+    harness = HARNESS
+    if not args.no_train and train(args) != 0:
+        return 1
     run_id = args.run or _newest_run(args.out)
     for anchor in ("random", "heuristic"):
         cmd = harness + ["match", run_id, anchor, "--games", str(args.games), "--seed", str(args.seed),
