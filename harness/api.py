@@ -16,7 +16,7 @@ from typing import Any, Callable, ClassVar
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from harness.config import option
+from harness.config import ConfigError, build, option
 from harness.heuristic import HeuristicPolicy
 
 
@@ -69,8 +69,6 @@ class Task(ParallelEnv):
         :func:`harness.run.resolve` (or :func:`harness.run.make_task`, which the
         PettingZoo entry points ``parallel_env``/``env`` use), not here.
         """
-        from harness.config import build
-
         if not isinstance(backend, type):
             raise TypeError(f"task {self.name!r} takes a backend class, not {backend!r}; to "
                             "build a task from names use its module's parallel_env(backend=NAME, "
@@ -157,8 +155,6 @@ class RunConfig:
            "(see README, Threads).")
 
     def __post_init__(self):
-        from harness.config import ConfigError
-
         if self.threads < 0:
             raise ConfigError(f"bad value for run.threads: {self.threads}; expected 0 (automatic) "
                               "or a number of threads >= 1")

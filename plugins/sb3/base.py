@@ -162,7 +162,7 @@ class SB3Algorithm(Algorithm):
             self.selfplay.log = ctx.log
             make_env = self.selfplay.wrap(self.make_env)
             team = dict(agents=self.selfplay.learner_agents, other_actions=self.selfplay.opponent_actions)
-        return SharedPolicyVecEnv(make_env, n_envs=getattr(ctx, "n_envs", 4), seed=self.seed, **team)
+        return SharedPolicyVecEnv(make_env, n_envs=ctx.n_envs, seed=self.seed, **team)
 
     def _build_model(self, task: Task, venv: SharedPolicyVecEnv, ctx: RunContext) -> None:
         """``self.model`` over ``venv``: the checkpoint's, the one trained before, or a new one."""
