@@ -108,3 +108,28 @@ def test_leaderboard_imports_neither_torch_nor_harness():
             "'stable_baselines3'}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_fast_multicategorical_is_sb3s_distribution_with_finite_gradients():
+    import torch
+    from stable_baselines3.common.distributions import MultiCategoricalDistribution
+
+    from plugins.sb3.distributions import FastMultiCategorical
+
+    torch.manual_seed(0)
+    dims = [3, 3, 3, 2]
+    logits = torch.randn(6, sum(dims), requires_grad=True)
+    sb3 = MultiCategoricalDistribution(dims).proba_distribution(logits)
+    fast = FastMultiCategorical(dims).proba_distribution(logits)
+    actions = sb3.sample()
+    assert torch.allclose(sb3.log_prob(actions), fast.log_prob(actions))
+    assert torch.allclose(sb3.entropy(), fast.entropy())
+    assert torch.equal(sb3.mode(), fast.mode())
+    (fast.log_prob(actions).sum() + fast.entropy().sum()).backward()
+    assert torch.isfinite(logits.grad).all() and logits.grad.abs().sum() > 0
+    # Sampling follows the probabilities of each branch.
+    many = FastMultiCategorical(dims).proba_distribution(logits[:1].detach().repeat(20_000, 1))
+    drawn = many.sample()
+    assert drawn.shape == (20_000, 4) and (drawn < torch.tensor(dims)).all()
+    freq = torch.stack([(drawn[:, 3] == k).float().mean() for k in range(2)])
+    assert torch.allclose(freq, torch.softmax(logits[0, 9:].detach(), -1), atol=0.02)

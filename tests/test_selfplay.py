@@ -256,7 +256,18 @@ def test_self_play_wiring_without_ppo():
     make = sp.wrap(lambda seed: ToyTug())
     view = make(0)
     sp.attach(Model(), 0)
-    sp.policies.act = lambda opponent, obs: np.tile([FORWARD, 1], (len(obs), 1))
+    calls = []
+
+    def act(opponent, obs):
+        calls.append((opponent.key, len(obs)))
+        return np.tile([FORWARD, 1], (len(obs), 1))
+
+    sp.policies.act = act
+    other = make(1)
     obs, _ = view.reset()
-    acts = sp.opponent_actions(view, obs)
-    assert set(acts) == {"opponent_0", "opponent_1"} and list(acts["opponent_0"]) == [FORWARD, 1]
+    other_obs, _ = other.reset()
+    acts, other_acts = sp.opponent_actions([view, other], [obs, other_obs])
+    assert set(acts) == set(other_acts) == {"opponent_0", "opponent_1"}
+    assert list(acts["opponent_0"]) == [FORWARD, 1]
+    # Both copies play the same opponent: one batched call for their four agents.
+    assert calls == [(view.opponent.key, 4)]

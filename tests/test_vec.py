@@ -127,9 +127,10 @@ def test_subset_of_agents_with_other_actions():
         SharedPolicyVecEnv(make_factory(), n_envs=1, agents=["robot_0", "robot_1"])
     calls = []
 
-    def other_actions(env, obs):
-        calls.append(set(obs))
-        return {a: STAY for a in env.agents if a == "robot_2"}
+    def other_actions(envs, observations):  # one call per step, for every copy
+        assert len(envs) == len(observations) == 2
+        calls.append([set(obs) for obs in observations])
+        return [{a: STAY for a in env.agents if a == "robot_2"} for env in envs]
 
     venv = SharedPolicyVecEnv(make_factory(), n_envs=2, agents=["robot_0", "robot_1"], other_actions=other_actions)
     assert venv.num_envs == 4
@@ -137,8 +138,8 @@ def test_subset_of_agents_with_other_actions():
     start = venv.envs[0].pos["robot_2"]
     for _ in range(5):
         obs, *_ = venv.step(np.full(4, RIGHT))
-    assert obs.shape == (4, 2) and len(calls) == 10
-    assert calls[0] == {"robot_0", "robot_1", "robot_2"}
+    assert obs.shape == (4, 2) and len(calls) == 5
+    assert calls[0] == [{"robot_0", "robot_1", "robot_2"}] * 2
     assert venv.envs[0].pos["robot_2"] == start  # the other agent did stay
 
 

@@ -47,6 +47,7 @@ from stable_baselines3.common.utils import set_random_seed
 
 from harness.api import Algorithm, RunContext, Task
 from harness.selfplay import SelfPlayConfig
+from plugins.sb3.distributions import use_fast_distribution
 from plugins.sb3.selfplay import SelfPlay
 from plugins.sb3.vec import SharedPolicyVecEnv
 
@@ -184,6 +185,7 @@ class SB3Algorithm(Algorithm):
             self.model = self.sb3_class(policy, venv, policy_kwargs=self._policy_kwargs(task),
                                         tensorboard_log=tensorboard_log, device=self.config.device,
                                         verbose=0, **self._model_kwargs(), **hyper)
+        use_fast_distribution(self.model.policy)  # again after a load: SB3 rebuilds its own
 
     def _learn(self, ctx: RunContext) -> None:
         # set_random_seed, not the model's seed=...: that also seeds the vec env's spaces
@@ -219,6 +221,7 @@ class SB3Algorithm(Algorithm):
                 raise RuntimeError(f"{self.name}: act() before learn() or load()")
             self.model = self.sb3_class.load(os.path.join(self._checkpoint, MODEL_FILE),
                                              device=self.config.device)
+            use_fast_distribution(self.model.policy)
         agents = [a for a in env.agents if a in observations]
         if not agents:
             return {}

@@ -106,15 +106,23 @@ class SelfPlay:
                 self.log(f"self-play at {step:,} agent-steps: team {detail} learns now; learner "
                          f"Elo {s.elo:.1f} after {s.games:,} games, {len(s.snapshots)} snapshots")
 
-    def opponent_actions(self, view: SelfPlayEnv, observations: dict) -> dict:
-        agents = [a for a in view.agents if a in view.opponent_agents]
-        if not agents:
-            return {}
-        stacked = np.stack([np.asarray(observations[a], dtype=np.float32) for a in agents])
-        actions = self.policies.act(view.opponent, stacked)
-        if actions.ndim == 1:  # Discrete: plain ints, as the learner's actions are
-            return {a: int(u) for a, u in zip(agents, actions)}
-        return dict(zip(agents, actions))
+    def opponent_actions(self, views: list[SelfPlayEnv], observations: list[dict]) -> list[dict]:
+        """The opponents' actions in every copy: the copies that play the same frozen
+        opponent are predicted together, one batched call per opponent and step."""
+        out: list[dict] = [{} for _ in views]
+        groups: dict[str, list[tuple[int, str]]] = {}
+        for c, view in enumerate(views):
+            for a in view.agents:
+                if a in view.opponent_agents:
+                    groups.setdefault(view.opponent.key, []).append((c, a))
+        for members in groups.values():
+            opponent = views[members[0][0]].opponent
+            stacked = np.stack([np.asarray(observations[c][a], dtype=np.float32) for c, a in members])
+            actions = self.policies.act(opponent, stacked)
+            discrete = actions.ndim == 1  # Discrete: plain ints, as the learner's actions are
+            for (c, a), u in zip(members, actions):
+                out[c][a] = int(u) if discrete else u
+        return out
 
     @property
     def elo(self) -> float:

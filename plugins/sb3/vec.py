@@ -52,10 +52,11 @@ class SharedPolicyVecEnv(VecEnv):
     :param seed: base seed of the copies and of their episode resets.
     :param agents: the agents this policy controls (default: all ``possible_agents``),
         e.g. one team. They must share one observation and one action space.
-    :param other_actions: ``other_actions(env, obs) -> {agent: action}`` supplies the
-        actions of the agents not controlled here (e.g. a self-play opponent);
-        ``obs`` is the copy's latest observation dict. Required when ``agents``
-        leaves some agents out.
+    :param other_actions: ``other_actions(envs, observations) -> [{agent: action}, ...]``
+        supplies the actions of the agents not controlled here (e.g. a self-play
+        opponent) for every copy at once, so a policy acting for them predicts in one
+        batched call per step; ``observations[c]`` is copy ``c``'s latest observation
+        dict. Required when ``agents`` leaves some agents out.
     """
 
     def __init__(
@@ -64,7 +65,7 @@ class SharedPolicyVecEnv(VecEnv):
         n_envs: int = 4,
         seed: int = 0,
         agents: Sequence[str] | None = None,
-        other_actions: Callable[[Any, dict], dict] | None = None,
+        other_actions: Callable[[list, list], list] | None = None,
     ):
         if n_envs < 1:
             raise ValueError(f"n_envs must be at least 1, got {n_envs}")
@@ -174,12 +175,14 @@ class SharedPolicyVecEnv(VecEnv):
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         actions = self._actions.tolist() if self._discrete else self._actions
         alive = self._alive
+        others = (self.other_actions(self.envs, self._last_obs) if self.other_actions is not None
+                  else None)
         for c, env in enumerate(self.envs):
             base = c * n
             action_dict = {agent: actions[base + j]
                            for j, agent in enumerate(self.agent_names) if alive[base + j]}
-            if self.other_actions is not None:
-                action_dict.update(self.other_actions(env, self._last_obs[c]))
+            if others is not None:
+                action_dict.update(others[c])
             obs, rew, term, trunc, env_infos = env.step(action_dict)
             self._last_obs[c] = obs
             self._ep_lengths[c] += 1
