@@ -1,0 +1,150 @@
+"""Throughput, side by side in one run on one machine: this project's figures of issue #11
+next to the peers' (VMAS transport, mpe2 simple_spread), each with its target.
+
+    .venv/bin/python benchmarks/bench_throughput.py            # about 3 minutes on an idle machine
+    .venv/bin/python benchmarks/bench_throughput.py --quick    # shorter env-step rows, noisier
+
+The peers come with the optional extra ``bench`` (``pip install -e ".[bench]"``); a peer
+that is not installed is reported as such. Every process uses one torch thread unless
+``--threads`` says otherwise, so a run beside another job measures what it would alone.
+Speeds are agent-steps per second (agents × env steps) unless a row says env-steps;
+a training row counts the learner's agent-steps (the budget's unit), evaluation included
+as the runner does it (``run.eval_episodes=1``, end to end through ``harness run``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+TABLE_5_2 = ["task.reward=opendoor"]  # ppo's defaults are Table 5.2
+TABLE_4_3 = ["task.reward=dense", "ppo.buffer_size=20480", "ppo.batch_size=2048",
+             "ppo.learning_rate=2e-4", "ppo.gamma=0.96", "ppo.clip_range=0.15"]
+
+
+def _timed(fn, *args) -> float:
+    start = time.perf_counter()
+    fn(*args)
+    return time.perf_counter() - start
+
+
+def train_rate(task: str, variant: str | None, sets: list[str], steps: int) -> float:
+    """Learner agent-steps per second of ``harness run --algo ppo`` (training and evaluation)."""
+    from harness.run import RunSpec, run
+
+    spec = RunSpec.from_sources(task=task, algo="ppo", variant=variant, steps=steps, seed=0,
+                                sets=sets + ["run.eval_episodes=1", "run.progress=false"])
+    with tempfile.TemporaryDirectory() as tmp:
+        seconds = _timed(lambda: run(spec, results=tmp))
+    return steps / seconds
+
+
+def env_rate(task: str, steps: int, config: dict | None = None) -> tuple[float, int]:
+    """Env steps per second with uniform random actions (resets included), and the agent count."""
+    from harness import plugins
+
+    registry = plugins.get()[1]
+    cls = registry.task(task)
+    env = cls(backend=registry.backends["pymunk"], config=config or {})
+    rng = np.random.default_rng(0)
+    space = env.action_space(env.possible_agents[0])
+    env.reset(seed=0)
+
+    def loop():
+        for _ in range(steps):
+            if not env.agents:
+                env.reset()
+            if hasattr(space, "nvec"):
+                env.step({a: rng.integers(space.nvec) for a in env.agents})
+            else:
+                env.step({a: int(rng.integers(space.n)) for a in env.agents})
+
+    seconds = _timed(loop)
+    n = len(env.possible_agents)
+    env.close()
+    return steps / seconds, n
+
+
+def vmas_rate(num_envs: int, steps: int) -> float | None:
+    try:
+        import torch
+        import vmas
+    except ImportError:
+        return None
+    env = vmas.make_env("transport", num_envs=num_envs, device="cpu", continuous_actions=True,
+                        seed=0)
+    env.reset()
+    actions = [torch.zeros(num_envs, 2) for _ in env.agents]
+    seconds = _timed(lambda: [env.step(actions) for _ in range(steps)])
+    return steps * num_envs * len(env.agents) / seconds
+
+
+def mpe2_rate(steps: int) -> float | None:
+    try:
+        from mpe2 import simple_spread_v3
+    except ImportError:
+        return None
+    env = simple_spread_v3.parallel_env(N=9, max_cycles=10 ** 9)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+
+    def loop():
+        for _ in range(steps):
+            env.step({a: int(rng.integers(5)) for a in env.agents})
+
+    seconds = _timed(loop)
+    return steps * 9 / seconds
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="a tenth of the env-step rows' steps (training rows keep their budget)")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    args = ap.parse_args()
+    os.environ["OMP_NUM_THREADS"] = os.environ["MKL_NUM_THREADS"] = str(args.threads)
+    import torch
+
+    torch.set_num_threads(args.threads)
+    k = 10 if args.quick else 1
+    rows = []
+
+    def row(what, value, unit, target=None):
+        ratio = f"{value / target:.2f}" if (value is not None and target) else ""
+        shown = "not installed" if value is None else f"{value:,.0f}"
+        rows.append((what, shown, unit, f"{target:,.0f}" if target else "", ratio))
+        print(f"  {what}: {shown} {unit}", flush=True)
+
+    print("measuring (one process, one line each)", flush=True)
+    row("PPO end to end, key_to_door door_opening, Table 5.2", train_rate(
+        "key_to_door", "door_opening", TABLE_5_2, 60_000), "agent-steps/s", 20_000)
+    row("PPO dense self-play, volleyball, Table 4.3", train_rate(
+        "volleyball", None, TABLE_4_3, 30_000), "learner agent-steps/s", 10_000)
+    for task, config, n_steps, target in (
+            ("key_to_door", {}, 4000, None), ("volleyball", {}, 4000, None),
+            ("collective_transport", {}, 400, None)):
+        rate, agents = env_rate(task, n_steps // k, config)
+        label = f"env step, random actions, {task} ({agents} agents), 1 copy"
+        row(label, rate * agents, "agent-steps/s", target)
+        if task == "collective_transport":
+            row(label.replace("1 copy", "36 robots, 32² cameras"), rate, "env-steps/s", 1000)
+    row("peer: VMAS transport, 1 env", vmas_rate(1, 2000 // k), "agent-steps/s")
+    row("peer: VMAS transport, 32 batched envs", vmas_rate(32, 1000 // k), "agent-steps/s")
+    row("peer: mpe2 simple_spread N=9", mpe2_rate(2000 // k), "agent-steps/s")
+
+    print("\n| what | measured | unit | target | measured / target |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print("| " + " | ".join(r) + " |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
