@@ -143,16 +143,18 @@ class Task(ParallelEnv):
 class RunConfig:
     """Options of the run itself (``--set run.KEY=VALUE``)."""
 
-    eval_episodes: int = option(10, "Evaluation episodes of the final policy.")
-    eval_seed: int = option(10_000, "Seed of the first evaluation episode (then +1 each).")
-    checkpoint_every: int = option(50_000, "Agent-steps between checkpoints.")
-    n_envs: int = option(4, "Environment copies stepped together while training.")
+    eval_episodes: int = option(10, "Evaluation episodes of the final policy.", domain="at_least_one")
+    eval_seed: int = option(10_000, "Seed of the first evaluation episode (then +1 each).",
+                            domain="non_negative")
+    checkpoint_every: int = option(50_000, "Agent-steps between checkpoints.", domain="at_least_one")
+    n_envs: int = option(4, "Environment copies stepped together while training.",
+                         domain="at_least_one")
     progress: bool = option(True, "Show a progress bar.")
     threads: int = option(
         0, "Torch/BLAS threads of the training process (and of worker processes it starts). "
            "0: automatic, usable cores // (2 x the algorithm's worker processes), at least 1, "
            "so a neighbouring job on the machine does not make the threads fight "
-           "(see README, Threads).")
+           "(see README, Threads).", domain="non_negative")
 
     def __post_init__(self):
         if self.threads < 0:

@@ -9,11 +9,12 @@ failed, 2 a usage or configuration error (message on stderr as
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 
 from harness import __version__
-from harness.config import ConfigError, describe
+from harness.config import ConfigError, accepts, describe
 from harness.errors import UsageError
 
 LIST_KINDS = {"tasks": "tasks", "task": "tasks", "algos": "algos", "algo": "algos",
@@ -176,10 +177,11 @@ def _cmd_options(args, pm, registry) -> int:
             print()
         print(f"{title} (--set {section}.KEY=VALUE):")
         rows = describe(cls)
+        fields = {f.name: f for f in dataclasses.fields(cls)}
         if not rows:
             print("  (no options)")
         for key, type_name, default, help_text in rows:
-            print(f"  {section}.{key} ({type_name}, default {default!r})")
+            print(f"  {section}.{key} ({accepts(fields[key], type_name)}, default {default!r})")
             if help_text:
                 print(f"      {help_text}")
     return 0

@@ -80,18 +80,21 @@ class SelfPlayConfig:
     """Self-play options; an algorithm exposes them as ``selfplay_<name>`` (see :func:`option_of`)."""
 
     save_steps: int = option(20_000, "Self-play: learner agent-steps between snapshots of the "
-                                     "learning policy (ML-Agents save_steps; Table 4.1: 20000).")
+                                     "learning policy (ML-Agents save_steps; Table 4.1: 20000).",
+                                     domain="at_least_one")
     team_change: int = option(100_000, "Self-play: learner agent-steps before the other team "
-                                       "learns (ML-Agents team_change; Table 4.1: 100000).")
+                                       "learns (ML-Agents team_change; Table 4.1: 100000).",
+                                       domain="at_least_one")
     swap_steps: int = option(10_000, "Self-play: agent-steps between drawing a new opponent "
-                                     "(ML-Agents swap_steps; Table 4.1: 10000).")
+                                     "(ML-Agents swap_steps; Table 4.1: 10000).", domain="at_least_one")
     play_against_latest_model_ratio: float = option(
         0.5, "Self-play: chance that a draw picks the latest policy instead of a snapshot "
-             "from the window (Table 4.1: 0.5).")
+             "from the window (Table 4.1: 0.5).", domain="probability")
     window: int = option(10, "Self-play: snapshots kept to draw opponents from (ML-Agents "
-                             "window; Table 4.1: 10).")
+                             "window; Table 4.1: 10).", domain="at_least_one")
     elo_k: float = option(DEFAULT_K, "Self-play: Elo K factor of the learner's rating against "
-                                     "its opponents (ML-Agents' docs: 16; its code: 1).")
+                                     "its opponents (ML-Agents' docs: 16; its code: 1).",
+                                     domain="positive")
 
     def __post_init__(self):
         for name in ("save_steps", "team_change", "swap_steps", "window"):
@@ -112,7 +115,7 @@ def option_of(name: str):
     """A fresh config field with the default and help of :class:`SelfPlayConfig`'s ``name``,
     for an algorithm's ``Config`` (``selfplay_save_steps: int = option_of("save_steps")``)."""
     f = {f.name: f for f in dataclasses.fields(SelfPlayConfig)}[name]
-    return option(f.default, f.metadata["help"])
+    return option(f.default, f.metadata["help"], domain=f.metadata.get("domain"))
 
 
 # --- the schedule ---------------------------------------------------------------

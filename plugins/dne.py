@@ -66,17 +66,25 @@ from plugins.nets import CameraNet, batch_observations, camera_refusal
 
 @dataclass
 class Config:
-    population_size: int = option(24, "Individuals per generation, the elite included (thesis: N = 24).")
-    parents: int = option(2, "Best individuals that children are bred from (thesis: T = 2).")
-    sigma: float = option(0.02, "Mutation strength: child = parent + sigma * N(0, I) (thesis: 0.02).")
-    episodes_per_individual: int = option(1, "Episodes per fitness evaluation; fitness is their mean.")
+    population_size: int = option(24, "Individuals per generation, the elite included (thesis: N = 24).",
+                                  domain="at_least_one")
+    parents: int = option(2, "Best individuals that children are bred from (thesis: T = 2).",
+                          domain="at_least_one")
+    sigma: float = option(0.02, "Mutation strength: child = parent + sigma * N(0, I) (thesis: 0.02).",
+                          domain="positive")
+    episodes_per_individual: int = option(1, "Episodes per fitness evaluation; fitness is their mean.",
+                                          domain="at_least_one")
     common_episodes: bool = option(True, "All individuals of a generation play the same episode seeds.")
-    max_generations: int = option(1000, "Stop after this many generations.")
-    patience: int = option(0, "Stop when the best fitness has not improved for this many generations (0: never).")
-    workers: int = option(0, "Evaluation processes (0: one per CPU core; 1: in the training process).")
+    max_generations: int = option(1000, "Stop after this many generations.", domain="at_least_one")
+    patience: int = option(0, "Stop when the best fitness has not improved for this many generations (0: never).",
+                           domain="non_negative")
+    workers: int = option(0, "Evaluation processes (0: one per CPU core; 1: in the training process).",
+                          domain="non_negative")
     sample_actions: bool = option(False, "Sample actions from softmax(scores) instead of taking the argmax.")
-    hidden_units: int = option(256, "Units of each of the 2 fully connected layers (thesis: not given).")
-    conv_channels: int = option(64, "Channels of each of the 4 conv layers (thesis: 64).")
+    hidden_units: int = option(256, "Units of each of the 2 fully connected layers (thesis: not given).",
+                               domain="at_least_one")
+    conv_channels: int = option(64, "Channels of each of the 4 conv layers (thesis: 64).",
+                                domain="at_least_one")
     progress: bool = option(True, "Show a bar over each generation's individuals (on a terminal only).")
 
 

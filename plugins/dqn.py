@@ -58,26 +58,38 @@ from plugins.sb3.vec import SharedPolicyVecEnv
 
 @dataclass
 class Config:
-    learning_rate: float = option(2.5e-4, "RMSprop learning rate (ChainerRL's Atari DQN: 2.5e-4).")
+    learning_rate: float = option(2.5e-4, "RMSprop learning rate (ChainerRL's Atari DQN: 2.5e-4).",
+                                  domain="positive")
     buffer_size: int = option(
         50_000, "Replay buffer size in transitions (agent-steps) over all robots and copies; "
-                "about 25 kB each at 32x32 images, 393 kB at 128x128.")
-    learning_starts: int = option(10_000, "Agent-steps of random actions before the first update.")
-    batch_size: int = option(32, "Transitions per gradient mini-batch (thesis: 32).")
-    gamma: float = option(0.99, "Discount factor.")
-    train_freq: int = option(1, "Vec steps (n_envs x robots transitions each) between updates.")
-    gradient_steps: int = option(1, "Gradient steps per update.")
-    target_update_interval: int = option(10_000, "Agent-steps between hard target-network updates.")
-    exploration_initial_eps: float = option(1.0, "Epsilon during the first episode(s) (thesis: 1).")
-    exploration_final_eps: float = option(0.1, "Epsilon afterwards (thesis: 0.1).")
-    exploration_episodes: int = option(1, "Episodes every env copy plays at the initial epsilon (thesis: 1).")
-    rmsprop_alpha: float = option(0.95, "RMSprop smoothing constant (RMSpropGraves alpha).")
-    rmsprop_eps: float = option(0.1, "RMSprop eps, added after the square root (RMSpropGraves' 1e-2 inside it).")
-    max_grad_norm: float = option(10.0, "Gradient-norm clip.")
-    hidden_units: int = option(256, "Units of each of the 2 fully connected layers (thesis: not given).")
-    conv_channels: int = option(64, "Channels of each of the 4 conv layers (thesis: 64).")
+                "about 25 kB each at 32x32 images, 393 kB at 128x128.", domain="at_least_one")
+    learning_starts: int = option(10_000, "Agent-steps of random actions before the first update.",
+                                  domain="non_negative")
+    batch_size: int = option(32, "Transitions per gradient mini-batch (thesis: 32).",
+                             domain="at_least_one")
+    gamma: float = option(0.99, "Discount factor.", domain="probability")
+    train_freq: int = option(1, "Vec steps (n_envs x robots transitions each) between updates.",
+                             domain="at_least_one")
+    gradient_steps: int = option(1, "Gradient steps per update.", domain="at_least_one")
+    target_update_interval: int = option(10_000, "Agent-steps between hard target-network updates.",
+                                         domain="at_least_one")
+    exploration_initial_eps: float = option(1.0, "Epsilon during the first episode(s) (thesis: 1).",
+                                            domain="probability")
+    exploration_final_eps: float = option(0.1, "Epsilon afterwards (thesis: 0.1).",
+                                          domain="probability")
+    exploration_episodes: int = option(1, "Episodes every env copy plays at the initial epsilon (thesis: 1).",
+                                       domain="non_negative")
+    rmsprop_alpha: float = option(0.95, "RMSprop smoothing constant (RMSpropGraves alpha).",
+                                  domain="probability")
+    rmsprop_eps: float = option(0.1, "RMSprop eps, added after the square root (RMSpropGraves' 1e-2 inside it).",
+                                domain="positive")
+    max_grad_norm: float = option(10.0, "Gradient-norm clip.", domain="positive")
+    hidden_units: int = option(256, "Units of each of the 2 fully connected layers (thesis: not given).",
+                               domain="at_least_one")
+    conv_channels: int = option(64, "Channels of each of the 4 conv layers (thesis: 64).",
+                                domain="at_least_one")
     save_replay_buffer: bool = option(False, "Checkpoints include the replay buffer (buffer_size x ~25 kB).")
-    device: str = option("cpu", "Torch device: cpu, cuda or auto.")
+    device: str = option("cpu", "Torch device: cpu, cuda or auto.", domain="torch_device")
 
 
 class EpsilonStepDQN(DQN):

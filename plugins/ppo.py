@@ -49,22 +49,31 @@ ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "swish": torch.nn.S
 
 @dataclass
 class Config:
-    learning_rate: float = option(3e-4, "Adam learning rate (Table 5.2: 0.0003; Table 4.3: 0.0002).")
+    learning_rate: float = option(3e-4, "Adam learning rate (Table 5.2: 0.0003; Table 4.3: 0.0002).",
+                                  domain="positive")
     buffer_size: int = option(
         2048, "Agent-steps collected per update, summed over all robots and env copies "
               "(ML-Agents buffer_size; Table 5.2: 2048, Table 4.3: 20480). SB3's per-sub-env "
-              "n_steps is max(1, buffer_size // num_envs), num_envs = n_envs * robots.")
-    batch_size: int = option(128, "Agent-steps per gradient mini-batch (Table 5.2: 128; Table 4.3: 2048).")
-    n_epochs: int = option(3, "Passes over the buffer per update (ML-Agents num_epoch default).")
-    gamma: float = option(0.95, "Discount factor (Table 5.2: 0.95; Table 4.3: 0.96).")
-    gae_lambda: float = option(0.95, "GAE lambda (ML-Agents lambd default).")
-    clip_range: float = option(0.2, "PPO clip epsilon (Table 5.2: 0.2; Table 4.3: 0.15).")
-    ent_coef: float = option(0.005, "Entropy bonus coefficient (ML-Agents beta default).")
-    hidden_units: int = option(256, "Units per hidden layer of the actor and of the critic (Tables 4.3, 5.2).")
-    num_layers: int = option(2, "Hidden layers of the actor and of the critic (Tables 4.3, 5.2).")
+              "n_steps is max(1, buffer_size // num_envs), num_envs = n_envs * robots.",
+              domain="at_least_one")
+    batch_size: int = option(128, "Agent-steps per gradient mini-batch (Table 5.2: 128; Table 4.3: 2048).",
+                             domain="at_least_one")
+    n_epochs: int = option(3, "Passes over the buffer per update (ML-Agents num_epoch default).",
+                           domain="at_least_one")
+    gamma: float = option(0.95, "Discount factor (Table 5.2: 0.95; Table 4.3: 0.96).",
+                          domain="probability")
+    gae_lambda: float = option(0.95, "GAE lambda (ML-Agents lambd default).", domain="probability")
+    clip_range: float = option(0.2, "PPO clip epsilon (Table 5.2: 0.2; Table 4.3: 0.15).",
+                               domain="positive")
+    ent_coef: float = option(0.005, "Entropy bonus coefficient (ML-Agents beta default).",
+                             domain="non_negative")
+    hidden_units: int = option(256, "Units per hidden layer of the actor and of the critic (Tables 4.3, 5.2).",
+                               domain="at_least_one")
+    num_layers: int = option(2, "Hidden layers of the actor and of the critic (Tables 4.3, 5.2).",
+                             domain="non_negative")
     activation: str = option("tanh", "Hidden-layer activation (SB3 uses tanh; ML-Agents uses swish).",
                              choices=tuple(ACTIVATIONS))
-    device: str = option("cpu", "Torch device: cpu, cuda or auto.")
+    device: str = option("cpu", "Torch device: cpu, cuda or auto.", domain="torch_device")
     # Self-play, used on competitive tasks only; help texts from harness.selfplay.
     selfplay_save_steps: int = option_of("save_steps")
     selfplay_team_change: int = option_of("team_change")
@@ -76,7 +85,7 @@ class Config:
                                     "actor and the critic (SPEC 4.2.3); needs the task's "
                                     "entity_layout().")
     attention_units: int = option(64, "Width of the attention layer's entity embeddings and "
-                                      "Query/Key/Value.")
+                                      "Query/Key/Value.", domain="at_least_one")
 
     def __post_init__(self):
         SelfPlayConfig.from_prefixed(self)  # a bad selfplay_* value is a ConfigError before training

@@ -104,7 +104,7 @@ import numpy as np
 from gymnasium import spaces
 
 from harness.api import Metric, Task
-from harness.config import ConfigError, option
+from harness.config import ConfigError, Range, option
 from harness.heuristic import lazy_policy
 from harness.hookspecs import hookimpl
 from harness.sim.camera import FLOOR, FOOD, NEST, PALETTE, CameraSpec, _pinhole, pixel_fractions
@@ -138,32 +138,38 @@ class CollectiveTransportConfig:
     reward: str = option("distance", "Reward mode: distance (Table 3.1) or image (Table 3.2).",
                          choices=("distance", "image"))
     n_robots: int = option(36, f"Robots in the swarm (thesis: 36; scalability 6, 12, 24, 36, 48; "
-                           f"the nest holds {MAX_ROBOTS}).")
+                           f"the nest holds {MAX_ROBOTS}).", domain="at_least_one")
     food_robots_needed: int = option(3, "Robots that must push together to move a food item "
-                                     "(thesis: more than one).")
-    food_mass: float = option(50.0, "Food mass, kg.")
-    food_ring_radius: float = option(15.0, "Distance of the food centres from the nest centre, m.")
-    food_jitter_deg: float = option(15.0, "Largest random turn of a food item round the ring, degrees.")
-    food_jitter_m: float = option(1.0, "Largest random shift of a food item along the radius, m.")
+                                     "(thesis: more than one).", domain="at_least_one")
+    food_mass: float = option(50.0, "Food mass, kg.", domain="positive")
+    food_ring_radius: float = option(15.0, "Distance of the food centres from the nest centre, m.",
+                                     domain="positive")
+    food_jitter_deg: float = option(15.0, "Largest random turn of a food item round the ring, degrees.",
+                                    domain=Range(0, 180))
+    food_jitter_m: float = option(1.0, "Largest random shift of a food item along the radius, m.",
+                                  domain="non_negative")
     in_nest_distance: float = option(NEST_RADIUS, "A food item is in the nest when its centre is this "
-                                     "close to the nest centre, m (default: the nest radius).")
+                                     "close to the nest centre, m (default: the nest radius).",
+                                     domain="positive")
     end_on_success: bool = option(True, "End the episode (terminated) once all food is in the nest.")
-    max_steps: int = option(2000, "Episode step limit (thesis: 2000).")
-    robot_mass: float = option(10.0, "Robot mass, kg.")
-    robot_force: float = option(50.0, "Robot traction, N.")
-    max_speed: float = option(1.0, "Robot top speed, m/s.")
-    max_turn_rate: float = option(1.5, "Robot top turn rate, rad/s.")
-    camera_width: int = option(32, "Camera image width, pixels (thesis: 128).")
-    camera_height: int = option(32, "Camera image height, pixels (thesis: 128).")
-    camera_fov: float = option(90.0, "Camera horizontal field of view, degrees (thesis: 90).")
+    max_steps: int = option(2000, "Episode step limit (thesis: 2000).", domain="at_least_one")
+    robot_mass: float = option(10.0, "Robot mass, kg.", domain="positive")
+    robot_force: float = option(50.0, "Robot traction, N.", domain="positive")
+    max_speed: float = option(1.0, "Robot top speed, m/s.", domain="positive")
+    max_turn_rate: float = option(1.5, "Robot top turn rate, rad/s.", domain="positive")
+    camera_width: int = option(32, "Camera image width, pixels (thesis: 128).", domain="at_least_one")
+    camera_height: int = option(32, "Camera image height, pixels (thesis: 128).", domain="at_least_one")
+    camera_fov: float = option(90.0, "Camera horizontal field of view, degrees (thesis: 90).",
+                               domain=Range(0, 180, low_open=True, high_open=True))
     nest_view: str = option("pixels", "When the image reward counts the nest as in view: pixels (nest "
                             "pixels in the image, Table 3.2 read literally) or fov (the nest lies in the "
                             "camera's field of view, hidden by food or not).", choices=("pixels", "fov"))
     stay_action: bool = option(False, "Add a fourth action, stay (the thesis names only forward, "
                                "rotate left and rotate right).")
-    failed_robots: int = option(0, "Robots that fail (stop for good) at step fail_at.")
-    fail_at: int = option(1000, "Step from which the failed robots stop.")
-    dt: float = option(0.1, "Seconds per env step.")
+    failed_robots: int = option(0, "Robots that fail (stop for good) at step fail_at.",
+                                domain="non_negative")
+    fail_at: int = option(1000, "Step from which the failed robots stop.", domain="non_negative")
+    dt: float = option(0.1, "Seconds per env step.", domain="positive")
 
     def __post_init__(self):
         # Checked when the options are built (at resolve, before a run starts).

@@ -82,27 +82,31 @@ class KeyToDoorConfig:
 
     reward: str = option("sparse", "Reward mode: sparse (R_sparse), dense (R_opendoor + R_transport), "
                          "opendoor or transport.", choices=("sparse", "dense", "opendoor", "transport"))
-    n_robots: int = option(9, "Robots in the swarm (thesis: 9; scalability 4, 6, 9, 18, 36).")
-    n_food: int = option(3, "Food items (thesis: 3; flexibility 2, 3, 4, 6, 8).")
+    n_robots: int = option(9, "Robots in the swarm (thesis: 9; scalability 4, 6, 9, 18, 36).",
+                           domain="at_least_one")
+    n_food: int = option(3, "Food items (thesis: 3; flexibility 2, 3, 4, 6, 8).", domain="at_least_one")
     food_shape: str = option("disc", "Food shape: disc (cylinder), box (cube), triangle (prism), pentagram.",
                              choices=("disc", "box", "triangle", "pentagram"))
-    food_size: float = option(0.6, "Food width across, m (thesis: not given; twice a robot).")
-    food_mass: float = option(5.0, "Food mass, kg.")
-    food_robots_needed: int = option(4, "Robots needed to move a food item (thesis: more than three).")
+    food_size: float = option(0.6, "Food width across, m (thesis: not given; twice a robot).",
+                              domain="positive")
+    food_mass: float = option(5.0, "Food mass, kg.", domain="positive")
+    food_robots_needed: int = option(4, "Robots needed to move a food item (thesis: more than three).",
+                                     domain="at_least_one")
     button: str = option("fixed", "Button position: fixed at (5.5, 1.5) or random in the room.",
                          choices=("fixed", "random"))
-    button_robots_needed: int = option(5, "Robots on the button that open the door (thesis: more than four).")
+    button_robots_needed: int = option(5, "Robots on the button that open the door (thesis: more than four).",
+                                       domain="at_least_one")
     door_latch: bool = option(True, "The door stays open once opened.")
-    max_steps: int = option(4000, "Episode step limit (thesis: 4000).")
-    robot_radius: float = option(0.15, "Robot radius, m (thesis: 0.3 m diameter).")
-    robot_mass: float = option(1.0, "Robot mass, kg.")
-    robot_force: float = option(10.0, "Robot traction, N.")
-    max_speed: float = option(1.0, "Robot top speed, m/s.")
-    max_turn_rate: float = option(2.0, "Robot top turn rate, rad/s.")
-    n_sensors: int = option(12, "Distance sensors (thesis: 12, 30° apart).")
-    sensor_range: float = option(4.0, "Distance-sensor range, m (thesis: 4).")
+    max_steps: int = option(4000, "Episode step limit (thesis: 4000).", domain="at_least_one")
+    robot_radius: float = option(0.15, "Robot radius, m (thesis: 0.3 m diameter).", domain="positive")
+    robot_mass: float = option(1.0, "Robot mass, kg.", domain="positive")
+    robot_force: float = option(10.0, "Robot traction, N.", domain="positive")
+    max_speed: float = option(1.0, "Robot top speed, m/s.", domain="positive")
+    max_turn_rate: float = option(2.0, "Robot top turn rate, rad/s.", domain="positive")
+    n_sensors: int = option(12, "Distance sensors (thesis: 12, 30° apart).", domain="at_least_one")
+    sensor_range: float = option(4.0, "Distance-sensor range, m (thesis: 4).", domain="positive")
     ray_tags: bool = option(True, "Each sensor also reports what it hit (wall, door, robot, food).")
-    dt: float = option(0.1, "Seconds per env step.")
+    dt: float = option(0.1, "Seconds per env step.", domain="positive")
 
     def __post_init__(self):
         # Checked when the options are built (at resolve, before a run starts).

@@ -129,7 +129,7 @@ import numpy as np
 from gymnasium import spaces
 
 from harness.api import Task
-from harness.config import ConfigError, option
+from harness.config import ConfigError, Range, option
 from harness.heuristic import lazy_policy
 from harness.hookspecs import hookimpl
 from harness.sim import geometry
@@ -160,23 +160,29 @@ class VolleyballConfig:
 
     reward: str = option("sparse", "Reward mode: sparse (±1 for the point) or dense (+1 per hit "
                          "over the net into the opponent's half).", choices=("sparse", "dense"))
-    n_rays: int = option(0, "Front IR sensors per agent (thesis Sim. 2: 6, 20, 100; 0: none, Sim. 1).")
-    ray_arc: float = option(120.0, "Front arc the IR rays span, degrees.")
-    ray_range: float = option(20.0, "IR sensor range, m.")
-    max_steps: int = option(3000, "Episode step limit (a draw when reached).")
-    dt: float = option(0.1, "Seconds per env step.")
+    n_rays: int = option(0, "Front IR sensors per agent (thesis Sim. 2: 6, 20, 100; 0: none, Sim. 1).",
+                         domain="non_negative")
+    ray_arc: float = option(120.0, "Front arc the IR rays span, degrees.",
+                            domain=Range(0, 360, low_open=True))
+    ray_range: float = option(20.0, "IR sensor range, m.", domain="positive")
+    max_steps: int = option(3000, "Episode step limit (a draw when reached).", domain="at_least_one")
+    dt: float = option(0.1, "Seconds per env step.", domain="positive")
     gravity: float = option(2.45, "Gravity on the ball, m/s² (a quarter of Earth's: see the module "
-                            "docstring).")
+                            "docstring).", domain="positive")
     agent_gravity: float = option(9.81, "Gravity on the agents' jumps, m/s² (Earth's: a 2 m jump is "
-                                  "over in 1.3 s; see the module docstring).")
-    agent_speed: float = option(1.5, "Agents' top running speed, m/s (thesis: 1.5).")
-    jump_height: float = option(2.0, "Agents' highest jump, m (thesis: 2, below the 3 m net).")
-    ball_radius: float = option(0.25, "Ball radius, m.")
-    ball_mass: float = option(0.27, "Ball mass, kg.")
-    ball_restitution: float = option(0.8, "Ball restitution against floor, walls, net and agents.")
-    drop_height: tuple[float, float] = option((6.0, 8.0), "Range of the ball's drop height, m.")
+                                  "over in 1.3 s; see the module docstring).", domain="positive")
+    agent_speed: float = option(1.5, "Agents' top running speed, m/s (thesis: 1.5).", domain="positive")
+    jump_height: float = option(2.0, "Agents' highest jump, m (thesis: 2, below the 3 m net).",
+                                domain="positive")
+    ball_radius: float = option(0.25, "Ball radius, m.", domain="positive")
+    ball_mass: float = option(0.27, "Ball mass, kg.", domain="positive")
+    ball_restitution: float = option(0.8, "Ball restitution against floor, walls, net and agents.",
+                                     domain="unit_interval")
+    drop_height: tuple[float, float] = option((6.0, 8.0), "Range of the ball's drop height, m.",
+                                              domain="positive")
     border_height: float | None = option(None, "Height of the court's border walls, m "
-                                         "(none: unbounded, the ball never leaves the court).")
+                                         "(none: unbounded, the ball never leaves the court).",
+                                         domain="positive")
 
     def __post_init__(self):
         # Checked when the options are built (at resolve, before a run starts).

@@ -87,8 +87,10 @@ class BodySpec:
 class BackendConfig:
     """Options shared by every backend (``--set backend.KEY=VALUE``)."""
 
-    substeps: int = option(2, "Physics steps per world step (small steps keep contacts stiff).")
-    solver_iterations: int = option(10, "Constraint-solver iterations per physics step.")
+    substeps: int = option(2, "Physics steps per world step (small steps keep contacts stiff).",
+                           domain="at_least_one")
+    solver_iterations: int = option(10, "Constraint-solver iterations per physics step.",
+                                    domain="at_least_one")
 
 
 @dataclass

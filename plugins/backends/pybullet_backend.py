@@ -119,7 +119,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
-from harness.config import option
+from harness.config import Range, option
 from harness.hookspecs import hookimpl
 from harness.sim import geometry
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
@@ -159,11 +159,13 @@ class PybulletConfig(BackendConfig):
     """pybullet options (``--set backend.KEY=VALUE``)."""
 
     substeps: int = option(6, "Physics steps per world step (6 at dt = 0.1 s: Bullet's usual 1/60 s; "
-                           "robots never rest on the floor, so contacts stay stiff at this step).")
+                           "robots never rest on the floor, so contacts stay stiff at this step).",
+                           domain="at_least_one")
     solver_iterations: int = option(20, "Constraint-solver iterations per physics step (fewer let static "
-                                    "friction creep).")
+                                    "friction creep).", domain="at_least_one")
     ray_bound_above: int = option(32, "Bound rays by the shared geometry first in worlds of more objects "
-                                  "(robots, bodies, walls, doors) than this; -1: never, 0: always.")
+                                  "(robots, bodies, walls, doors) than this; -1: never, 0: always.",
+                                  domain=Range(-1))
 
 
 class PybulletWorld(World):
