@@ -22,8 +22,17 @@ LIST_KINDS = {"tasks": "tasks", "task": "tasks", "algos": "algos", "algo": "algo
 FORMATS = ("table", "csv", "json")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line like every other ``harness: error:`` (the
+    whole usage text buried the reason); ``--help`` still prints it. Subcommand parsers
+    are made of this class too."""
+
+    def error(self, message: str):
+        self.exit(2, f"harness: error: {message} (see `{self.prog} --help`)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="harness",
         description="A benchmark for learning-based controllers of multi-agent systems.")
     parser.add_argument("--version", action="version", version=f"harness {__version__}")

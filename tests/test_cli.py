@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
 import subprocess
 import sys
 
@@ -47,6 +48,68 @@ def test_argparse_errors_exit_2(toy_cli, capsys):
     assert "invalid int value: 'abc'" in capsys.readouterr().err
     assert toy_cli("frobnicate") == 2
     assert toy_cli("list", "everything") == 2
+
+
+def test_an_argparse_error_is_one_line_without_the_usage(toy_cli, capsys):
+    assert toy_cli("run", "--seed", "abc") == 2
+    err = capsys.readouterr().err
+    assert err.startswith("harness: error: argument --seed: invalid int value: 'abc'")
+    assert err.count("\n") == 1 and "usage:" not in err and "harness run --help" in err
+
+
+# --- a results directory or store that cannot be used: exit 2, nothing written --------------
+
+RUN = ("run", "--task", "toy_walk", "--algo", "toy_random", "--set", "run.eval_episodes=1")
+
+
+def _refused(toy_cli, capsys, results_dir, *argv, args=RUN):
+    assert toy_cli(*args, *argv, results_dir=results_dir) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("harness: error: ") and "Traceback" not in err, err
+    return err
+
+
+def test_results_that_is_a_file_is_refused(toy_cli, tmp_path, capsys):
+    target = tmp_path / "results.txt"
+    target.write_text("notes\n")
+    assert "is a file, not a directory" in _refused(toy_cli, capsys, target)
+    assert "cannot be created" in _refused(toy_cli, capsys, target / "below")
+    assert target.read_text() == "notes\n" and sorted(tmp_path.iterdir()) == [target]
+
+
+def test_results_under_proc_is_refused(toy_cli, capsys):
+    assert "is not writable" in _refused(toy_cli, capsys, "/proc/harness-results")
+
+
+@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0,
+                    reason="root writes into read-only directories")
+def test_results_in_a_read_only_directory_is_refused(toy_cli, tmp_path, capsys):
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    try:
+        assert "is not writable" in _refused(toy_cli, capsys, locked / "results")
+        assert "is not writable" in _refused(toy_cli, capsys, locked)
+        assert list(locked.iterdir()) == []
+    finally:
+        locked.chmod(0o755)
+
+
+def test_a_store_that_is_not_a_database_is_refused(toy_cli, results, capsys):
+    results.mkdir()
+    (results / "leaderboard.sqlite").write_text("these are my notes, not SQLite\n")
+    err = _refused(toy_cli, capsys, results)
+    assert "cannot use the results store" in err and "not a database" in err
+    assert not (results / "runs").exists()
+    assert "not a database" in _refused(toy_cli, capsys, results, args=("leaderboard",))
+    assert "not a database" in _refused(toy_cli, capsys, results, args=("run", "--resume", "x"))
+    assert (results / "leaderboard.sqlite").read_text() == "these are my notes, not SQLite\n"
+
+
+def test_a_match_of_an_unknown_run_creates_no_store(toy_cli, results, capsys):
+    assert toy_cli("match", "nope-run", "random", "--results", str(results)) == 2
+    assert "no run 'nope-run' in " in capsys.readouterr().err
+    assert not results.exists()
 
 
 def test_help_exits_0(toy_cli, capsys):

@@ -25,8 +25,8 @@ from typing import Iterator
 from harness.api import Algorithm, RunContext
 from harness.errors import UsageError
 from harness.run.evaluation import Evaluation, evaluate
-from harness.run.results import (checkpoint_dir, final_dir, load_run, new_run_id, open_store, plain,
-                                 results_dir, run_dir_of, store_path, write_json)
+from harness.run.results import (check_writable, checkpoint_dir, final_dir, load_run, new_run_id,
+                                 open_store, plain, results_dir, run_dir_of, store_path, write_json)
 from harness.run.spec import Resolved, RunSpec, resolve
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
@@ -203,12 +203,13 @@ def run(spec: RunSpec, *, results: str | os.PathLike | None = None, pm=None,
     pm, registry = _plugins(pm, registry)
     resolved = resolve(spec, registry)
     root = results_dir(results)
-    run_id = new_run_id(resolved.task, resolved.algo, resolved.backend, resolved.seed)
-    run_dir = run_dir_of(root, run_id)
-    run_dir.mkdir(parents=True)
-    config = resolved.to_config()
-    write_json(run_dir / "config.json", config)
-    with open_store(root) as store:
+    check_writable(root)
+    with open_store(root) as store:  # a file that is no results store: refused here
+        run_id = new_run_id(resolved.task, resolved.algo, resolved.backend, resolved.seed)
+        run_dir = run_dir_of(root, run_id)
+        run_dir.mkdir(parents=True)
+        config = resolved.to_config()
+        write_json(run_dir / "config.json", config)
         store.create_run(run_id, task=resolved.task, algo=resolved.algo,
                          backend=resolved.backend, variant=resolved.variant,
                          seed=resolved.seed, config=config, run_dir=str(run_dir),
@@ -228,6 +229,7 @@ def resume(run_id: str, *, results: str | os.PathLike | None = None, pm=None,
     if not store_path(root).exists():
         raise UsageError(f"no results store at {store_path(root)}; nothing to resume "
                          "(pass --results DIR where the run was recorded)")
+    check_writable(root)
     with open_store(root) as store:
         stored = load_run(store, run_id, root)
         if stored.record["status"] == "finished":

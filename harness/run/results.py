@@ -21,6 +21,7 @@ import json
 import math
 import os
 import secrets
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,11 +44,38 @@ def store_path(results: str | os.PathLike | None = None) -> Path:
     return results_dir(results) / STORE_NAME
 
 
-def open_store(results: str | os.PathLike | None = None):
-    """The results store of a results directory (created when missing)."""
-    from leaderboard.store import Store  # imported here: `harness list` needs no SQLite
+def check_writable(root: Path) -> None:
+    """UsageError unless a run can be recorded under ``root``: a directory, or one that can
+    be created, where files can be written. Checked before anything is written."""
+    if root.exists() and not root.is_dir():
+        raise UsageError(f"results directory {root} is a file, not a directory; "
+                         "pass --results DIR with a directory")
+    existing = root
+    while not existing.exists():  # the directory that the missing ones would be made in
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UsageError(f"results directory {root} cannot be created: {existing} is a file")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as exc:
+        where = "" if existing == root else f" (in {existing}, where it would be created)"
+        raise UsageError(f"results directory {root} is not writable{where}: "
+                         f"{exc.strerror or exc}") from None
 
-    return Store(store_path(results))
+
+def open_store(results: str | os.PathLike | None = None):
+    """The results store of a results directory (created when missing); a UsageError when
+    the file is not a results store (not SQLite, another schema, not readable)."""
+    import sqlite3  # imported here: `harness list` needs no SQLite
+
+    from leaderboard.store import Store
+
+    path = store_path(results)
+    try:
+        return Store(path)
+    except (sqlite3.Error, RuntimeError, OSError) as exc:
+        raise UsageError(f"cannot use the results store {path}: {exc}") from None
 
 
 def new_run_id(task: str, algo: str, backend: str, seed: int) -> str:
