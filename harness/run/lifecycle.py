@@ -10,6 +10,7 @@ is recorded.
 
 from __future__ import annotations
 
+import fcntl
 import json
 import logging
 import os
@@ -25,8 +26,9 @@ from typing import Iterator
 from harness.api import Algorithm, RunContext
 from harness.errors import UsageError
 from harness.run.evaluation import Evaluation, evaluate
-from harness.run.results import (check_writable, checkpoint_dir, final_dir, load_run, new_run_id,
-                                 open_store, plain, results_dir, run_dir_of, store_path, write_json)
+from harness.run.results import (check_writable, checkpoint_dir, final_dir, load_run, lock_path,
+                                 new_run_id, open_store, plain, results_dir, run_dir_of, store_path,
+                                 write_json)
 from harness.run.spec import Resolved, RunSpec, resolve
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
@@ -174,6 +176,34 @@ class _Context(RunContext):
         self._metrics.close()
 
 
+@contextmanager
+def _one_writer(run_dir: Path, run_id: str) -> Iterator[None]:
+    """Hold the run's lock file for as long as this process writes the run.
+
+    ``flock`` ties the lock to this process's open file, so the kernel drops it
+    when the process dies however it dies (kill -9 included): a lock left by a
+    dead process is simply taken. A live holder is named by the pid it wrote.
+    """
+    path = lock_path(run_dir)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            raise UsageError(f"run {run_id!r} is being written by process {pid}, which is still "
+                             f"alive (it holds {path}); wait for it to end, or stop it "
+                             f"(kill -INT {pid}: it saves a checkpoint) and resume then") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        try:
+            yield
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
+
+
 @dataclass
 class RunResult:
     run_id: str
@@ -208,14 +238,15 @@ def run(spec: RunSpec, *, results: str | os.PathLike | None = None, pm=None,
         run_id = new_run_id(resolved.task, resolved.algo, resolved.backend, resolved.seed)
         run_dir = run_dir_of(root, run_id)
         run_dir.mkdir(parents=True)
-        config = resolved.to_config()
-        write_json(run_dir / "config.json", config)
-        store.create_run(run_id, task=resolved.task, algo=resolved.algo,
-                         backend=resolved.backend, variant=resolved.variant,
-                         seed=resolved.seed, config=config, run_dir=str(run_dir),
-                         steps_budget=resolved.steps)
-        return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
-                        run_dir=run_dir, resume_from=None)
+        with _one_writer(run_dir, run_id):
+            config = resolved.to_config()
+            write_json(run_dir / "config.json", config)
+            store.create_run(run_id, task=resolved.task, algo=resolved.algo,
+                             backend=resolved.backend, variant=resolved.variant,
+                             seed=resolved.seed, config=config, run_dir=str(run_dir),
+                             steps_budget=resolved.steps)
+            return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
+                            run_dir=run_dir, resume_from=None)
 
 
 def resume(run_id: str, *, results: str | os.PathLike | None = None, pm=None,
@@ -232,11 +263,18 @@ def resume(run_id: str, *, results: str | os.PathLike | None = None, pm=None,
     check_writable(root)
     with open_store(root) as store:
         stored = load_run(store, run_id, root)
-        if stored.record["status"] == "finished":
-            raise UsageError(f"run {run_id!r} is already finished; start a new run instead")
-        resolved = resolve(RunSpec.from_config(stored.config), registry)
-        return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
-                        run_dir=stored.run_dir, resume_from=stored.record)
+        if not stored.run_dir.is_dir():
+            raise UsageError(f"run {run_id!r} has no directory any more ({stored.run_dir}); "
+                             "nothing to resume from")
+        # The lock first: a run that another process is writing says "running" and may
+        # finish meanwhile; its status is read once it is ours.
+        with _one_writer(stored.run_dir, run_id):
+            record = store.get_run(run_id)
+            if record["status"] == "finished":
+                raise UsageError(f"run {run_id!r} is already finished; start a new run instead")
+            resolved = resolve(RunSpec.from_config(stored.config), registry)
+            return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
+                            run_dir=stored.run_dir, resume_from=record)
 
 
 def _resume_hint(run_id: str, root: Path) -> str:

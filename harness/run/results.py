@@ -10,6 +10,7 @@ Results layout, under the results directory (``--results`` > ``$HARNESS_RESULTS`
     runs/<run_id>/checkpoints/latest/   what Algorithm.save wrote last while training
     runs/<run_id>/final/          the trained policy
     runs/<run_id>/eval.json       the final evaluation, one summary per episode
+    runs/<run_id>/lock            locked by the process writing the run, holds its pid
 
 Every path of that layout is built here and nowhere else.
 """
@@ -86,6 +87,11 @@ def new_run_id(task: str, algo: str, backend: str, seed: int) -> str:
 
 def run_dir_of(root: Path, run_id: str) -> Path:
     return root / "runs" / run_id
+
+
+def lock_path(run_dir: str | os.PathLike) -> Path:
+    """The file a run's writer holds locked while it runs (it holds the writer's pid)."""
+    return Path(run_dir) / "lock"
 
 
 def checkpoint_dir(run_dir: str | os.PathLike) -> Path:

@@ -1,0 +1,94 @@
+"""Resuming a run: one writer per run, and a clean continuation after a hard kill.
+
+The runs here are real processes (the command line with the toy plugins), so a
+run can be killed with SIGKILL at a chosen moment and resumed afterwards.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from harness import run as runner
+from harness.errors import UsageError
+from leaderboard.store import Store
+
+TESTS = Path(__file__).resolve().parent
+REPO = TESTS.parent
+
+DRIVER = f"""
+import sys
+sys.path.insert(0, {str(TESTS)!r})
+import toy_task
+from harness import plugins
+from harness.cli import main
+sys.exit(main(sys.argv[1:], plugins=plugins.build(builtin=(), entry_points=False,
+                                                  extra=[("toy", toy_task)])))
+"""
+
+
+def _start(tmp_path, results, *argv) -> subprocess.Popen:
+    """``harness run ...`` with the toy plugins in a process of its own."""
+    driver = tmp_path / "toy_harness.py"
+    driver.write_text(DRIVER)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.Popen([sys.executable, str(driver), "run", *argv, "--results", str(results)],
+                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def _wait_for(proc: subprocess.Popen, ready, what: str, timeout: float = 60.0):
+    deadline = time.monotonic() + timeout
+    while True:
+        found = ready()
+        if found:
+            return found
+        if proc.poll() is not None:
+            out, err = proc.communicate()
+            pytest.fail(f"the run ended before {what}: exit {proc.returncode}\n{out}\n{err}")
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.01)
+
+
+def _run_dir(results: Path) -> Path | None:
+    found = list(results.glob("runs/*/config.json"))
+    return found[0].parent if found else None
+
+
+def _kill(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+
+
+def test_resume_of_a_live_run_is_refused_naming_its_pid(tmp_path, toy_plugins, toy_cli, capsys):
+    results = tmp_path / "results"
+    proc = _start(tmp_path, results, "--task", "toy_walk", "--algo", "toy_learner",
+                  "--steps", "1000000", "--set", "toy_learner.step_sleep=0.01",
+                  "--set", "run.progress=false")
+    try:
+        run_dir = _wait_for(proc, lambda: _run_dir(results), "the run started")
+        lock = run_dir / "lock"
+        _wait_for(proc, lambda: lock.exists() and lock.read_text().strip() == str(proc.pid),
+                  "the run held its lock")
+        pm, registry = toy_plugins
+        with pytest.raises(UsageError, match=f"being written by process {proc.pid}, which is "
+                                             "still alive"):
+            runner.resume(run_dir.name, results=results, pm=pm, registry=registry)
+        assert toy_cli("run", "--resume", run_dir.name, results_dir=results) == 2
+        assert f"process {proc.pid}" in capsys.readouterr().err
+        assert proc.poll() is None  # refused, and the live run is left alone
+    finally:
+        _kill(proc)
+    # The dead process's lock is stale: the next writer takes it.
+    from harness.run.lifecycle import _one_writer
+
+    with _one_writer(run_dir, run_dir.name):
+        assert lock.read_text().strip() == str(os.getpid())
