@@ -290,6 +290,15 @@ class Store:
         if self._write(update) == 0:
             raise KeyError(f"unknown run {run_id!r}")
 
+    def set_steps_done(self, run_id: str, steps_done: int) -> None:
+        """Record a run's progress (its status and error stay as they are)."""
+        def update(conn: sqlite3.Connection) -> int:
+            return conn.execute("UPDATE runs SET steps_done = ?, updated_at = ? WHERE run_id = ?",
+                                (int(steps_done), time.time(), run_id)).rowcount
+
+        if self._write(update) == 0:
+            raise KeyError(f"unknown run {run_id!r}")
+
     @staticmethod
     def _run_dict(row: sqlite3.Row) -> dict:
         run = dict(row)
@@ -347,6 +356,15 @@ class Store:
                 stored.append((int(step), str(key), number))
         if stored:
             self._insert_metrics(run_id, stored)
+
+    def drop_metrics_after(self, run_id: str, step: int) -> int:
+        """Delete ``run_id``'s metric rows past ``step``; returns how many went. A run resumed
+        from a checkpoint at ``step`` records those steps again."""
+        def delete(conn: sqlite3.Connection) -> int:
+            return conn.execute("DELETE FROM metrics WHERE run_id = ? AND step > ?",
+                                (run_id, int(step))).rowcount
+
+        return self._write(delete)
 
     def metric_series(self, run_id: str, key: str) -> list[tuple[int, float]]:
         """``(step, value)`` of one metric, by step (then by insertion); NULL reads as nan."""

@@ -92,3 +92,71 @@ def test_resume_of_a_live_run_is_refused_naming_its_pid(tmp_path, toy_plugins, t
 
     with _one_writer(run_dir, run_dir.name):
         assert lock.read_text().strip() == str(os.getpid())
+
+
+def _rows(run_dir: Path) -> list[dict]:
+    return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+
+def _stored(results: Path, run_id: str) -> list[tuple[str, int, float]]:
+    with Store(results / "leaderboard.sqlite") as store:
+        return [(key, step, value) for key in store.metric_keys(run_id)
+                for step, value in store.metric_series(run_id, key)]
+
+
+def test_a_run_killed_after_a_checkpoint_resumes_as_a_clean_continuation(
+        tmp_path, toy_plugins, results):
+    steps = 1000
+    sets = ["run.checkpoint_every=100", "run.eval_episodes=1", "run.progress=false",
+            "toy_learner.learn_rate=0.05"]  # p_forward is 1 after 20 agent-steps
+    pm, registry = toy_plugins
+    clean = runner.run(runner.RunSpec.from_sources(task="toy_walk", algo="toy_learner",
+                                                   steps=steps, sets=sets),
+                       results=tmp_path / "clean", pm=pm, registry=registry)
+    assert clean.status == "finished"
+
+    proc = _start(tmp_path, results, "--task", "toy_walk", "--algo", "toy_learner",
+                  "--steps", str(steps), *(a for s in sets for a in ("--set", s)),
+                  "--set", "toy_learner.step_sleep=0.005")
+    try:
+        run_dir = _wait_for(proc, lambda: _run_dir(results), "the run started")
+        saved = run_dir / "checkpoints" / "latest" / "toy.json"
+
+        def reported_past_a_checkpoint():
+            if not saved.exists():
+                return False
+            at = json.loads(saved.read_text())["steps_done"]
+            return any(r["step"] > at for r in _rows(run_dir)[:-1])  # the last may be torn
+
+        _wait_for(proc, reported_past_a_checkpoint, "a report past a checkpoint")
+    finally:
+        _kill(proc)
+    assert proc.returncode == -signal.SIGKILL
+    run_id = run_dir.name
+    at = json.loads(saved.read_text())["steps_done"]
+    with Store(results / "leaderboard.sqlite") as store:
+        record = store.get_run(run_id)
+    assert record["status"] == "running"  # nobody recorded the kill
+    assert record["steps_done"] >= at > 0  # but the checkpoints were
+
+    again = runner.resume(run_id, results=results, pm=pm, registry=registry)
+    assert again.status == "finished"
+    assert again.record["steps_done"] == clean.record["steps_done"] >= steps
+    rows = _rows(run_dir)
+    keys = [(r["step"], k) for r in rows for k in r if k != "step"]
+    assert len(keys) == len(set(keys))  # no (step, key) twice
+    assert [r["step"] for r in rows] == sorted(r["step"] for r in rows)
+    assert rows == _rows(clean.run_dir)  # what a run that was never killed reports
+    assert _stored(results, run_id) == _stored(tmp_path / "clean", clean.run_id)
+    assert "past the checkpoint" in (run_dir / "log.txt").read_text()
+
+
+def test_dropping_reports_past_a_step_also_drops_a_torn_line(tmp_path):
+    from harness.run.results import drop_metrics_after
+
+    path = tmp_path / "metrics.jsonl"
+    path.write_text('{"step": 8, "a": 1}\n{"step": 16, "a": 2}\n{"step": 24, "a": 3}\n{"step": 3')
+    assert drop_metrics_after(tmp_path, 16) == 2
+    assert path.read_text() == '{"step": 8, "a": 1}\n{"step": 16, "a": 2}\n'
+    assert drop_metrics_after(tmp_path, 16) == 0
+    assert drop_metrics_after(tmp_path / "nothing-here", 0) == 0

@@ -255,12 +255,21 @@ def test_checkpoint_due_every_n_agent_steps(toy_plugins, tmp_path):
 
     learner = toy_task.ToyLearner(toy_task.ToyLearnerConfig(), resolved.make_env, seed=0)
     learner.steps_done = 60
-    ctx = _Context(run_id="x", run_dir=tmp_path, resolved=resolved, store=None,
+    store = Store(":memory:")
+    store.create_run("x", task="toy_walk", algo="toy_learner", backend="toy_flat", variant="near",
+                     seed=0, config={}, run_dir=str(tmp_path), steps_budget=300)
+    ctx = _Context(run_id="x", run_dir=tmp_path, resolved=resolved, store=store,
                    logger=logging.getLogger("test"), stop=threading.Event(), algorithm=learner)
     try:
-        due = [s for s in range(60, 260, 2) if ctx.checkpoint_due(s)]
+        due = []
+        for s in range(60, 260, 2):
+            learner.steps_done = s
+            if ctx.checkpoint_due(s):
+                due.append(s)
+                assert store.get_run("x")["steps_done"] == s  # the store follows the checkpoints
     finally:
         ctx.close()
+        store.close()
     assert due == [100, 150, 200, 250]
 
 

@@ -190,11 +190,13 @@ class ToyLearner(Algorithm):
                 if before < c.interrupt_at <= self.steps_done:
                     os.kill(os.getpid(), signal.SIGINT)
                 ctx.progress(self.steps_done)
-                if ctx.checkpoint_due(self.steps_done):
-                    self.save(ctx.checkpoint_dir)
                 if ctx.should_stop():
                     return
             ctx.report(self.steps_done, {**env.episode_summary(), "p_forward": self.p_forward})
+            # Between episodes, as DNE checkpoints between generations: a run resumed from
+            # here plays on exactly as it would have (once p_forward is 1, nothing is random).
+            if ctx.checkpoint_due(self.steps_done):
+                self.save(ctx.checkpoint_dir)
 
     def act(self, env, observations):
         return {a: FORWARD if self.p_forward >= 0.5 else STAY for a in env.agents}

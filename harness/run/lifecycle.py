@@ -18,6 +18,7 @@ import sys
 import threading
 import traceback
 import signal
+import sqlite3
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,9 +27,9 @@ from typing import Iterator
 from harness.api import Algorithm, RunContext
 from harness.errors import UsageError
 from harness.run.evaluation import Evaluation, evaluate
-from harness.run.results import (check_writable, checkpoint_dir, final_dir, load_run, lock_path,
-                                 new_run_id, open_store, plain, results_dir, run_dir_of, store_path,
-                                 write_json)
+from harness.run.results import (check_writable, checkpoint_dir, drop_metrics_after, final_dir,
+                                 load_run, lock_path, metrics_path, new_run_id, open_store, plain,
+                                 results_dir, run_dir_of, store_path, write_json)
 from harness.run.spec import Resolved, RunSpec, resolve
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
@@ -133,7 +134,7 @@ class _Context(RunContext):
         self._stop = stop
         self._every = max(1, resolved.run_config.checkpoint_every)
         self._next_checkpoint = (self.steps_done // self._every + 1) * self._every
-        self._metrics = open(run_dir / "metrics.jsonl", "a", encoding="utf-8")
+        self._metrics = open(metrics_path(run_dir), "a", encoding="utf-8")
         self._bar = None
         if resolved.run_config.progress and resolved.steps > 0 and sys.stderr.isatty():
             from tqdm import tqdm
@@ -165,6 +166,12 @@ class _Context(RunContext):
         if step < self._next_checkpoint:
             return False
         self._next_checkpoint = (int(step) // self._every + 1) * self._every
+        # The store follows the checkpoints, so a run killed outright (kill -9, a
+        # lost machine) is recorded near where it will resume from.
+        try:
+            self._store.set_steps_done(self.run_id, self.steps_done)
+        except sqlite3.Error as exc:  # a busy store must not stop the training
+            self._logger.warning(f"could not record the progress: {type(exc).__name__}: {exc}")
         return True
 
     def log(self, message: str) -> None:
@@ -284,6 +291,22 @@ def _resume_hint(run_id: str, root: Path) -> str:
 
 
 
+def _continue_from(step: int, *, run_dir: Path, store, run_id: str, logger) -> None:
+    """Make a resumed run a clean continuation of its checkpoint at agent-step ``step``.
+
+    Training reports past the checkpoint were made by the process that died (or
+    was stopped) after it; the resumed run makes them again, so they go, from
+    ``metrics.jsonl`` and from the store, and the curves stay monotone with one
+    row per (step, key).
+    """
+    dropped = drop_metrics_after(run_dir, step)
+    dropped_rows = store.drop_metrics_after(run_id, step)
+    store.set_steps_done(run_id, step)
+    if dropped or dropped_rows:
+        logger.info(f"dropped {dropped} report(s) past the checkpoint's {step:,} agent-steps "
+                    f"({dropped_rows} stored metric rows); training repeats them")
+
+
 def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir: Path,
              resume_from: dict | None) -> RunResult:
     logger = _open_log(run_dir, run_id)
@@ -321,6 +344,8 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
                                 f"({algorithm.steps_done:,} agent-steps)")
                 else:
                     logger.info("no checkpoint was saved; training starts from scratch")
+                _continue_from(algorithm.steps_done, run_dir=run_dir, store=store,
+                               run_id=run_id, logger=logger)
             ctx = _Context(run_id=run_id, run_dir=run_dir, resolved=resolved, store=store,
                            logger=logger, stop=stop, algorithm=algorithm)
             if resolved.algo_cls.trains and algorithm.steps_done < resolved.steps:

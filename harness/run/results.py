@@ -119,6 +119,36 @@ def plain(value: Any) -> Any:
     return value
 
 
+def metrics_path(run_dir: str | os.PathLike) -> Path:
+    """The run's training reports, one JSON object per line."""
+    return Path(run_dir) / "metrics.jsonl"
+
+
+def drop_metrics_after(run_dir: str | os.PathLike, step: int) -> int:
+    """Keep the rows of the run's ``metrics.jsonl`` up to ``step``; returns how many went.
+
+    A line that does not parse (the half-written last line of a killed process) goes too.
+    """
+    path = metrics_path(run_dir)
+    if not path.exists():
+        return 0
+    kept, dropped = [], 0
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            keep = int(json.loads(line)["step"]) <= step
+        except (ValueError, KeyError, TypeError):
+            keep = False
+        if keep:
+            kept.append(line + "\n")
+        else:
+            dropped += 1
+    if dropped:
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text("".join(kept), encoding="utf-8")
+        tmp.replace(path)
+    return dropped
+
+
 def write_json(path: Path, data: Any) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(json.dumps(plain(data), indent=2, sort_keys=False) + "\n")
