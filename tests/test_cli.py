@@ -230,6 +230,15 @@ def test_python_dash_m_harness():
     assert done.returncode == 0 and done.stdout.startswith("harness ")
 
 
+def test_list_prints_no_pybullet_banner():
+    # pybullet's C code prints "pybullet build time: ..." when imported; the backend hides it
+    done = subprocess.run([sys.executable, "-m", "harness", "list", "backends"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("backends:\n") and "pybullet" in done.stdout
+    assert "build time" not in done.stdout + done.stderr
+
+
 def test_conformance_command_checks_a_named_backend(capsys):
     assert main(["conformance", "no_such_backend"]) == 2
     err = capsys.readouterr().err

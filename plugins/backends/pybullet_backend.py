@@ -117,13 +117,50 @@ import tempfile
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 
 from harness.config import Range, option
 from harness.hookspecs import hookimpl
 from harness.sim import geometry
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
 from harness.sim.physics import BackendConfig, BodySpec, RobotSpec, World
+
+
+def _import_pybullet():
+    """``import pybullet``, without the "pybullet build time: ..." line that its C code
+    prints when the module loads (to stdout in some builds, to stderr in others, such as
+    the 3.2.7 wheel), so that ``harness list`` and a JSON leaderboard print only what
+    they mean to. Python's ``sys.stdout``/``sys.stderr`` never see that line: file
+    descriptors 1 and 2 themselves point at /dev/null during the import, and C's stdio
+    buffers are flushed before they are put back (to a pipe, stdout is buffered). An
+    import error is an exception, raised once the descriptors are back."""
+    import ctypes
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    try:
+        saved = [os.dup(1), os.dup(2)]
+    except OSError:  # a descriptor is closed: nothing to keep clean
+        import pybullet
+        return pybullet
+    quiet = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(quiet, 1)
+        os.dup2(quiet, 2)
+        import pybullet
+        try:
+            ctypes.CDLL(None).fflush(None)
+        except (OSError, AttributeError):  # no C library to ask (not on Linux or macOS)
+            pass
+    finally:
+        for fd, copy in zip((1, 2), saved):
+            os.dup2(copy, fd)
+            os.close(copy)
+        os.close(quiet)
+    return pybullet
+
+
+p = _import_pybullet()
 
 G = 9.81
 ROBOT_FRICTION = 1.0
