@@ -160,3 +160,46 @@ def test_dropping_reports_past_a_step_also_drops_a_torn_line(tmp_path):
     assert path.read_text() == '{"step": 8, "a": 1}\n{"step": 16, "a": 2}\n'
     assert drop_metrics_after(tmp_path, 16) == 0
     assert drop_metrics_after(tmp_path / "nothing-here", 0) == 0
+
+
+# --- a checkpoint that cannot be read: named, and the run's progress kept -------------------
+
+def _break_and_resume(results, run_id, pm, registry, name):
+    with Store(results / "leaderboard.sqlite") as store:
+        store.set_status(run_id, "interrupted")
+        before = store.get_run(run_id)["steps_done"]
+    run_dir = results / "runs" / run_id
+    checkpoint = run_dir / "checkpoints" / "latest"
+    (checkpoint / name).write_text('{"steps_done": 12')  # cut short by a full disk, say
+    rows = (run_dir / "metrics.jsonl").read_text()
+    out = runner.resume(run_id, results=results, pm=pm, registry=registry)
+    assert (out.status, out.exit_code) == ("failed", 1)
+    assert f"checkpoint {checkpoint}: {name} is not valid JSON" in out.record["error"]
+    assert out.record["steps_done"] == before > 0  # not reset to 0
+    assert (run_dir / "metrics.jsonl").read_text() == rows  # nothing dropped either
+    return out
+
+
+def test_a_corrupted_checkpoint_is_named_and_the_run_keeps_its_progress(toy_plugins, results,
+                                                                        capsys):
+    pm, registry = toy_plugins
+    first = runner.run(runner.RunSpec.from_sources(
+        task="toy_walk", algo="toy_learner", steps=300,
+        sets=["toy_learner.interrupt_at=100", "run.checkpoint_every=40"]),
+        results=results, pm=pm, registry=registry)
+    assert first.status == "interrupted"
+    _break_and_resume(results, first.run_id, pm, registry, "toy.json")
+    assert "toy.json is not valid JSON" in capsys.readouterr().err
+
+
+def test_a_corrupted_sb3_state_json_is_named(results):
+    from toy_task import tug_plugins
+
+    pm, registry = tug_plugins()
+    first = runner.run(runner.RunSpec.from_sources(
+        task="toy_walk", algo="ppo", steps=128,
+        sets=["run.checkpoint_every=64", "run.n_envs=1", "run.eval_episodes=1",
+              "ppo.buffer_size=64", "ppo.batch_size=32", "ppo.hidden_units=8", "ppo.n_epochs=1"]),
+        results=results, pm=pm, registry=registry)
+    assert first.status == "finished"
+    _break_and_resume(results, first.run_id, pm, registry, "state.json")

@@ -291,6 +291,28 @@ def _resume_hint(run_id: str, root: Path) -> str:
 
 
 
+class CheckpointError(Exception):
+    """A checkpoint that cannot be loaded; the message names it and what is wrong."""
+
+
+def _load_checkpoint(algorithm: Algorithm, checkpoint: Path) -> None:
+    """``algorithm.load(checkpoint)``; a failure names the checkpoint, and a file of it
+    that is not valid JSON by name (an algorithm's own error would name neither)."""
+    try:
+        algorithm.load(str(checkpoint))
+    except Exception as exc:
+        if isinstance(exc, json.JSONDecodeError):
+            for path in sorted(checkpoint.rglob("*.json")):
+                try:
+                    json.loads(path.read_text(encoding="utf-8"))
+                except (ValueError, OSError):
+                    raise CheckpointError(f"checkpoint {checkpoint}: "
+                                          f"{path.relative_to(checkpoint)} is not valid JSON "
+                                          f"({exc})") from exc
+        raise CheckpointError(f"checkpoint {checkpoint} could not be loaded: "
+                              f"{type(exc).__name__}: {exc}") from exc
+
+
 def _continue_from(step: int, *, run_dir: Path, store, run_id: str, logger) -> None:
     """Make a resumed run a clean continuation of its checkpoint at agent-step ``step``.
 
@@ -315,6 +337,7 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
     ctx = None
     algorithm = None
     evaluation = None
+    started = False  # the algorithm is built and its checkpoint (if any) loaded
     status, error = "running", None
     try:
         if resume_from is not None:
@@ -336,7 +359,7 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
                          f"{usable_cores()} usable cores)")
             if resume_from is not None and resolved.algo_cls.trains:
                 if checkpoint.exists():
-                    algorithm.load(str(checkpoint))
+                    _load_checkpoint(algorithm, checkpoint)
                     # Algorithm.load restores steps_done; the stored count covers
                     # algorithms that do not keep one.
                     algorithm.steps_done = algorithm.steps_done or resume_from["steps_done"]
@@ -346,6 +369,7 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
                     logger.info("no checkpoint was saved; training starts from scratch")
                 _continue_from(algorithm.steps_done, run_dir=run_dir, store=store,
                                run_id=run_id, logger=logger)
+            started = True
             ctx = _Context(run_id=run_id, run_dir=run_dir, resolved=resolved, store=store,
                            logger=logger, stop=stop, algorithm=algorithm)
             if resolved.algo_cls.trains and algorithm.steps_done < resolved.steps:
@@ -371,7 +395,10 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
     finally:
         if ctx is not None:
             ctx.close()
-    steps_done = algorithm.steps_done if algorithm is not None else 0
+    if started or resume_from is None:
+        steps_done = algorithm.steps_done if algorithm is not None else 0
+    else:  # a resume that failed before training (say, a bad checkpoint): its progress stays
+        steps_done = resume_from["steps_done"]
 
     try:
         if status == "finished":
