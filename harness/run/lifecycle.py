@@ -4,8 +4,10 @@
 :func:`_execute`, which owns the signals (SIGINT/SIGTERM save a checkpoint and
 mark the run ``interrupted``), the run's log, and the :class:`RunContext` an
 algorithm trains with. ``steps_done`` has one owner, the algorithm (it is part
-of its checkpoint); the context reads it, and the store gets it when the run
-is recorded.
+of its checkpoint); the context reads it, and the store gets it at each
+checkpoint and when the run is recorded. A run has one writer, the process
+holding its lock file (:func:`_one_writer`); a resumed run continues from its
+checkpoint as if it had never stopped (:func:`_continue_from`).
 """
 
 from __future__ import annotations
