@@ -9,11 +9,12 @@ failed, 2 a usage or configuration error (message on stderr as
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 
 from harness import __version__
-from harness.config import ConfigError, describe
+from harness.config import ConfigError, accepts, describe
 from harness.errors import UsageError
 
 LIST_KINDS = {"tasks": "tasks", "task": "tasks", "algos": "algos", "algo": "algos",
@@ -21,8 +22,17 @@ LIST_KINDS = {"tasks": "tasks", "task": "tasks", "algos": "algos", "algo": "algo
 FORMATS = ("table", "csv", "json")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line like every other ``harness: error:`` (the
+    whole usage text buried the reason); ``--help`` still prints it. Subcommand parsers
+    are made of this class too."""
+
+    def error(self, message: str):
+        self.exit(2, f"harness: error: {message} (see `{self.prog} --help`)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="harness",
         description="A benchmark for learning-based controllers of multi-agent systems.")
     parser.add_argument("--version", action="version", version=f"harness {__version__}")
@@ -176,10 +186,11 @@ def _cmd_options(args, pm, registry) -> int:
             print()
         print(f"{title} (--set {section}.KEY=VALUE):")
         rows = describe(cls)
+        fields = {f.name: f for f in dataclasses.fields(cls)}
         if not rows:
             print("  (no options)")
         for key, type_name, default, help_text in rows:
-            print(f"  {section}.{key} ({type_name}, default {default!r})")
+            print(f"  {section}.{key} ({accepts(fields[key], type_name)}, default {default!r})")
             if help_text:
                 print(f"      {help_text}")
     return 0

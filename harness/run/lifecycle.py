@@ -4,12 +4,15 @@
 :func:`_execute`, which owns the signals (SIGINT/SIGTERM save a checkpoint and
 mark the run ``interrupted``), the run's log, and the :class:`RunContext` an
 algorithm trains with. ``steps_done`` has one owner, the algorithm (it is part
-of its checkpoint); the context reads it, and the store gets it when the run
-is recorded.
+of its checkpoint); the context reads it, and the store gets it at each
+checkpoint and when the run is recorded. A run has one writer, the process
+holding its lock file (:func:`_one_writer`); a resumed run continues from its
+checkpoint as if it had never stopped (:func:`_continue_from`).
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import logging
 import os
@@ -17,6 +20,7 @@ import sys
 import threading
 import traceback
 import signal
+import sqlite3
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +29,8 @@ from typing import Iterator
 from harness.api import Algorithm, RunContext
 from harness.errors import UsageError
 from harness.run.evaluation import Evaluation, evaluate
-from harness.run.results import (checkpoint_dir, final_dir, load_run, new_run_id, open_store, plain,
+from harness.run.results import (check_writable, checkpoint_dir, drop_metrics_after, final_dir,
+                                 load_run, lock_path, metrics_path, new_run_id, open_store, plain,
                                  results_dir, run_dir_of, store_path, write_json)
 from harness.run.spec import Resolved, RunSpec, resolve
 
@@ -131,7 +136,7 @@ class _Context(RunContext):
         self._stop = stop
         self._every = max(1, resolved.run_config.checkpoint_every)
         self._next_checkpoint = (self.steps_done // self._every + 1) * self._every
-        self._metrics = open(run_dir / "metrics.jsonl", "a", encoding="utf-8")
+        self._metrics = open(metrics_path(run_dir), "a", encoding="utf-8")
         self._bar = None
         if resolved.run_config.progress and resolved.steps > 0 and sys.stderr.isatty():
             from tqdm import tqdm
@@ -163,6 +168,12 @@ class _Context(RunContext):
         if step < self._next_checkpoint:
             return False
         self._next_checkpoint = (int(step) // self._every + 1) * self._every
+        # The store follows the checkpoints, so a run killed outright (kill -9, a
+        # lost machine) is recorded near where it will resume from.
+        try:
+            self._store.set_steps_done(self.run_id, self.steps_done)
+        except sqlite3.Error as exc:  # a busy store must not stop the training
+            self._logger.warning(f"could not record the progress: {type(exc).__name__}: {exc}")
         return True
 
     def log(self, message: str) -> None:
@@ -172,6 +183,34 @@ class _Context(RunContext):
         if self._bar is not None:
             self._bar.close()
         self._metrics.close()
+
+
+@contextmanager
+def _one_writer(run_dir: Path, run_id: str) -> Iterator[None]:
+    """Hold the run's lock file for as long as this process writes the run.
+
+    ``flock`` ties the lock to this process's open file, so the kernel drops it
+    when the process dies however it dies (kill -9 included): a lock left by a
+    dead process is simply taken. A live holder is named by the pid it wrote.
+    """
+    path = lock_path(run_dir)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            raise UsageError(f"run {run_id!r} is being written by process {pid}, which is still "
+                             f"alive (it holds {path}); wait for it to end, or stop it "
+                             f"(kill -INT {pid}: it saves a checkpoint) and resume then") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        try:
+            yield
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
 
 
 @dataclass
@@ -203,18 +242,20 @@ def run(spec: RunSpec, *, results: str | os.PathLike | None = None, pm=None,
     pm, registry = _plugins(pm, registry)
     resolved = resolve(spec, registry)
     root = results_dir(results)
-    run_id = new_run_id(resolved.task, resolved.algo, resolved.backend, resolved.seed)
-    run_dir = run_dir_of(root, run_id)
-    run_dir.mkdir(parents=True)
-    config = resolved.to_config()
-    write_json(run_dir / "config.json", config)
-    with open_store(root) as store:
-        store.create_run(run_id, task=resolved.task, algo=resolved.algo,
-                         backend=resolved.backend, variant=resolved.variant,
-                         seed=resolved.seed, config=config, run_dir=str(run_dir),
-                         steps_budget=resolved.steps)
-        return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
-                        run_dir=run_dir, resume_from=None)
+    check_writable(root)
+    with open_store(root) as store:  # a file that is no results store: refused here
+        run_id = new_run_id(resolved.task, resolved.algo, resolved.backend, resolved.seed)
+        run_dir = run_dir_of(root, run_id)
+        run_dir.mkdir(parents=True)
+        with _one_writer(run_dir, run_id):
+            config = resolved.to_config()
+            write_json(run_dir / "config.json", config)
+            store.create_run(run_id, task=resolved.task, algo=resolved.algo,
+                             backend=resolved.backend, variant=resolved.variant,
+                             seed=resolved.seed, config=config, run_dir=str(run_dir),
+                             steps_budget=resolved.steps)
+            return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
+                            run_dir=run_dir, resume_from=None)
 
 
 def resume(run_id: str, *, results: str | os.PathLike | None = None, pm=None,
@@ -228,13 +269,21 @@ def resume(run_id: str, *, results: str | os.PathLike | None = None, pm=None,
     if not store_path(root).exists():
         raise UsageError(f"no results store at {store_path(root)}; nothing to resume "
                          "(pass --results DIR where the run was recorded)")
+    check_writable(root)
     with open_store(root) as store:
         stored = load_run(store, run_id, root)
-        if stored.record["status"] == "finished":
-            raise UsageError(f"run {run_id!r} is already finished; start a new run instead")
-        resolved = resolve(RunSpec.from_config(stored.config), registry)
-        return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
-                        run_dir=stored.run_dir, resume_from=stored.record)
+        if not stored.run_dir.is_dir():
+            raise UsageError(f"run {run_id!r} has no directory any more ({stored.run_dir}); "
+                             "nothing to resume from")
+        # The lock first: a run that another process is writing says "running" and may
+        # finish meanwhile; its status is read once it is ours.
+        with _one_writer(stored.run_dir, run_id):
+            record = store.get_run(run_id)
+            if record["status"] == "finished":
+                raise UsageError(f"run {run_id!r} is already finished; start a new run instead")
+            resolved = resolve(RunSpec.from_config(stored.config), registry)
+            return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
+                            run_dir=stored.run_dir, resume_from=record)
 
 
 def _resume_hint(run_id: str, root: Path) -> str:
@@ -242,6 +291,44 @@ def _resume_hint(run_id: str, root: Path) -> str:
     return f"harness run --resume {run_id}{flag}"
 
 
+
+
+class CheckpointError(Exception):
+    """A checkpoint that cannot be loaded; the message names it and what is wrong."""
+
+
+def _load_checkpoint(algorithm: Algorithm, checkpoint: Path) -> None:
+    """``algorithm.load(checkpoint)``; a failure names the checkpoint, and a file of it
+    that is not valid JSON by name (an algorithm's own error would name neither)."""
+    try:
+        algorithm.load(str(checkpoint))
+    except Exception as exc:
+        if isinstance(exc, json.JSONDecodeError):
+            for path in sorted(checkpoint.rglob("*.json")):
+                try:
+                    json.loads(path.read_text(encoding="utf-8"))
+                except (ValueError, OSError):
+                    raise CheckpointError(f"checkpoint {checkpoint}: "
+                                          f"{path.relative_to(checkpoint)} is not valid JSON "
+                                          f"({exc})") from exc
+        raise CheckpointError(f"checkpoint {checkpoint} could not be loaded: "
+                              f"{type(exc).__name__}: {exc}") from exc
+
+
+def _continue_from(step: int, *, run_dir: Path, store, run_id: str, logger) -> None:
+    """Make a resumed run a clean continuation of its checkpoint at agent-step ``step``.
+
+    Training reports past the checkpoint were made by the process that died (or
+    was stopped) after it; the resumed run makes them again, so they go, from
+    ``metrics.jsonl`` and from the store, and the curves stay monotone with one
+    row per (step, key).
+    """
+    dropped = drop_metrics_after(run_dir, step)
+    dropped_rows = store.drop_metrics_after(run_id, step)
+    store.set_steps_done(run_id, step)
+    if dropped or dropped_rows:
+        logger.info(f"dropped {dropped} report(s) past the checkpoint's {step:,} agent-steps "
+                    f"({dropped_rows} stored metric rows); training repeats them")
 
 
 def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir: Path,
@@ -252,6 +339,7 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
     ctx = None
     algorithm = None
     evaluation = None
+    started = False  # the algorithm is built and its checkpoint (if any) loaded
     status, error = "running", None
     try:
         if resume_from is not None:
@@ -273,7 +361,7 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
                          f"{usable_cores()} usable cores)")
             if resume_from is not None and resolved.algo_cls.trains:
                 if checkpoint.exists():
-                    algorithm.load(str(checkpoint))
+                    _load_checkpoint(algorithm, checkpoint)
                     # Algorithm.load restores steps_done; the stored count covers
                     # algorithms that do not keep one.
                     algorithm.steps_done = algorithm.steps_done or resume_from["steps_done"]
@@ -281,6 +369,9 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
                                 f"({algorithm.steps_done:,} agent-steps)")
                 else:
                     logger.info("no checkpoint was saved; training starts from scratch")
+                _continue_from(algorithm.steps_done, run_dir=run_dir, store=store,
+                               run_id=run_id, logger=logger)
+            started = True
             ctx = _Context(run_id=run_id, run_dir=run_dir, resolved=resolved, store=store,
                            logger=logger, stop=stop, algorithm=algorithm)
             if resolved.algo_cls.trains and algorithm.steps_done < resolved.steps:
@@ -306,7 +397,10 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
     finally:
         if ctx is not None:
             ctx.close()
-    steps_done = algorithm.steps_done if algorithm is not None else 0
+    if started or resume_from is None:
+        steps_done = algorithm.steps_done if algorithm is not None else 0
+    else:  # a resume that failed before training (say, a bad checkpoint): its progress stays
+        steps_done = resume_from["steps_done"]
 
     try:
         if status == "finished":

@@ -10,6 +10,7 @@ Results layout, under the results directory (``--results`` > ``$HARNESS_RESULTS`
     runs/<run_id>/checkpoints/latest/   what Algorithm.save wrote last while training
     runs/<run_id>/final/          the trained policy
     runs/<run_id>/eval.json       the final evaluation, one summary per episode
+    runs/<run_id>/lock            locked by the process writing the run, holds its pid
 
 Every path of that layout is built here and nowhere else.
 """
@@ -21,6 +22,7 @@ import json
 import math
 import os
 import secrets
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,11 +45,38 @@ def store_path(results: str | os.PathLike | None = None) -> Path:
     return results_dir(results) / STORE_NAME
 
 
-def open_store(results: str | os.PathLike | None = None):
-    """The results store of a results directory (created when missing)."""
-    from leaderboard.store import Store  # imported here: `harness list` needs no SQLite
+def check_writable(root: Path) -> None:
+    """UsageError unless a run can be recorded under ``root``: a directory, or one that can
+    be created, where files can be written. Checked before anything is written."""
+    if root.exists() and not root.is_dir():
+        raise UsageError(f"results directory {root} is a file, not a directory; "
+                         "pass --results DIR with a directory")
+    existing = root
+    while not existing.exists():  # the directory that the missing ones would be made in
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UsageError(f"results directory {root} cannot be created: {existing} is a file")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as exc:
+        where = "" if existing == root else f" (in {existing}, where it would be created)"
+        raise UsageError(f"results directory {root} is not writable{where}: "
+                         f"{exc.strerror or exc}") from None
 
-    return Store(store_path(results))
+
+def open_store(results: str | os.PathLike | None = None):
+    """The results store of a results directory (created when missing); a UsageError when
+    the file is not a results store (not SQLite, another schema, not readable)."""
+    import sqlite3  # imported here: `harness list` needs no SQLite
+
+    from leaderboard.store import Store
+
+    path = store_path(results)
+    try:
+        return Store(path)
+    except (sqlite3.Error, RuntimeError, OSError) as exc:
+        raise UsageError(f"cannot use the results store {path}: {exc}") from None
 
 
 def new_run_id(task: str, algo: str, backend: str, seed: int) -> str:
@@ -58,6 +87,11 @@ def new_run_id(task: str, algo: str, backend: str, seed: int) -> str:
 
 def run_dir_of(root: Path, run_id: str) -> Path:
     return root / "runs" / run_id
+
+
+def lock_path(run_dir: str | os.PathLike) -> Path:
+    """The file a run's writer holds locked while it runs (it holds the writer's pid)."""
+    return Path(run_dir) / "lock"
 
 
 def checkpoint_dir(run_dir: str | os.PathLike) -> Path:
@@ -83,6 +117,36 @@ def plain(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def metrics_path(run_dir: str | os.PathLike) -> Path:
+    """The run's training reports, one JSON object per line."""
+    return Path(run_dir) / "metrics.jsonl"
+
+
+def drop_metrics_after(run_dir: str | os.PathLike, step: int) -> int:
+    """Keep the rows of the run's ``metrics.jsonl`` up to ``step``; returns how many went.
+
+    A line that does not parse (the half-written last line of a killed process) goes too.
+    """
+    path = metrics_path(run_dir)
+    if not path.exists():
+        return 0
+    kept, dropped = [], 0
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            keep = int(json.loads(line)["step"]) <= step
+        except (ValueError, KeyError, TypeError):
+            keep = False
+        if keep:
+            kept.append(line + "\n")
+        else:
+            dropped += 1
+    if dropped:
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text("".join(kept), encoding="utf-8")
+        tmp.replace(path)
+    return dropped
 
 
 def write_json(path: Path, data: Any) -> None:
