@@ -251,6 +251,11 @@ def _cmd_leaderboard(args, pm, registry) -> int:
               f"`harness run --task TASK --algo ALGO`")
         return 0
     with runner.open_store(args.results) as store:
+        from harness.run.lifecycle import reap_crashed
+
+        for run_id in reap_crashed(store, runner.results_dir(args.results)):
+            _err(f"harness: run {run_id} was left running by a process that is gone; "
+                 f"recorded as failed (crashed), resumable with --resume")
         if args.task:
             tasks = [args.task]
             registry.task(args.task)  # unknown name -> UsageError listing valid ones

@@ -139,6 +139,15 @@ def test_a_run_killed_after_a_checkpoint_resumes_as_a_clean_continuation(
     assert record["status"] == "running"  # nobody recorded the kill
     assert record["steps_done"] >= at > 0  # but the checkpoints were
 
+    # The next command on the store notices that the run's process is gone.
+    from harness.cli import main
+
+    assert main(["leaderboard", "--results", str(results)], plugins=toy_plugins) == 0
+    with Store(results / "leaderboard.sqlite") as store:
+        record = store.get_run(run_id)
+    assert record["status"] == "failed" and record["error"].startswith("crashed")
+    assert record["steps_done"] >= at  # kept, for the resume
+
     again = runner.resume(run_id, results=results, pm=pm, registry=registry)
     assert again.status == "finished"
     assert again.record["steps_done"] == clean.record["steps_done"] >= steps
@@ -203,3 +212,27 @@ def test_a_corrupted_sb3_state_json_is_named(results):
         results=results, pm=pm, registry=registry)
     assert first.status == "finished"
     _break_and_resume(results, first.run_id, pm, registry, "state.json")
+
+
+def test_a_live_run_is_not_reaped(tmp_path):
+    """A run whose writer still holds its lock stays 'running'."""
+    import fcntl
+    import os
+
+    from harness.run.lifecycle import reap_crashed
+
+    run_dir = tmp_path / "runs" / "r1"
+    run_dir.mkdir(parents=True)
+    with Store(tmp_path / "leaderboard.sqlite") as store:
+        store.create_run("r1", task="t", algo="a", backend="b", variant="v", seed=0,
+                         config={}, run_dir=str(run_dir), steps_budget=10)
+        fd = os.open(run_dir / "lock", os.O_RDWR | os.O_CREAT)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        try:
+            # flock locks are per open file: a second open of the same file conflicts.
+            assert reap_crashed(store, tmp_path) == []
+            assert store.get_run("r1")["status"] == "running"
+        finally:
+            os.close(fd)
+        assert reap_crashed(store, tmp_path) == ["r1"]
+        assert store.get_run("r1")["status"] == "failed"

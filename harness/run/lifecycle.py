@@ -213,6 +213,48 @@ def _one_writer(run_dir: Path, run_id: str) -> Iterator[None]:
         os.close(fd)
 
 
+CRASHED = "crashed: its process ended without recording how the run went"
+
+
+def reap_crashed(store, root: Path) -> list[str]:
+    """Record the runs that say ``running`` but whose process is gone as failed, crashed.
+
+    A live writer holds its run's lock (:func:`_one_writer`); the kernel drops it when
+    the process dies, however it dies (kill -9, a native abort in an engine). A run
+    whose lock can be taken is therefore not being written: it becomes ``failed`` with
+    the error :data:`CRASHED` and the last lines of its log, and stays resumable with
+    ``--resume``. A run without a lock file (none yet, or from before locks) is left
+    as it is. Returns the run ids recorded.
+    """
+    reaped = []
+    for record in store.runs(status="running"):
+        run_dir = Path(record["run_dir"] or run_dir_of(root, record["run_id"]))
+        path = lock_path(run_dir)
+        if not path.exists():
+            continue
+        fd = os.open(path, os.O_RDWR)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                continue  # a live writer
+            try:
+                current = store.get_run(record["run_id"])
+                if current["status"] != "running":
+                    continue  # it ended between the two reads
+                log = run_dir / "log.txt"
+                tail = log.read_text(errors="replace").splitlines()[-3:] if log.exists() else []
+                error = CRASHED + (f"; last log lines: {' | '.join(tail)}" if tail else "")
+                store.set_status(record["run_id"], "failed", error=error,
+                                 steps_done=current["steps_done"])
+                reaped.append(record["run_id"])
+            finally:
+                fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
+    return reaped
+
+
 @dataclass
 class RunResult:
     run_id: str
@@ -244,6 +286,7 @@ def run(spec: RunSpec, *, results: str | os.PathLike | None = None, pm=None,
     root = results_dir(results)
     check_writable(root)
     with open_store(root) as store:  # a file that is no results store: refused here
+        reap_crashed(store, root)
         run_id = new_run_id(resolved.task, resolved.algo, resolved.backend, resolved.seed)
         run_dir = run_dir_of(root, run_id)
         run_dir.mkdir(parents=True)
@@ -277,6 +320,7 @@ def resume(run_id: str, *, results: str | os.PathLike | None = None, pm=None,
                              "nothing to resume from")
         # The lock first: a run that another process is writing says "running" and may
         # finish meanwhile; its status is read once it is ours.
+        reap_crashed(store, root)
         with _one_writer(stored.run_dir, run_id):
             record = store.get_run(run_id)
             if record["status"] == "finished":
