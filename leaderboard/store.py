@@ -32,6 +32,9 @@ from typing import Any, Callable, Iterable, TypeVar
 
 import numpy as np
 
+# The schema version a store records in ``PRAGMA user_version`` (and, for older code,
+# in its ``schema_version`` table). Opening a store of an older version migrates it
+# (:data:`_MIGRATIONS`); a newer one is refused before anything is written to it.
 SCHEMA_VERSION = 1
 RUN_STATUSES = ("running", "finished", "interrupted", "failed")
 MATCH_WINNERS = ("a", "b", "draw")
@@ -105,6 +108,16 @@ CREATE TABLE IF NOT EXISTS matches (
 CREATE INDEX IF NOT EXISTS matches_task ON matches (task, match_id);
 """
 
+# The statements that take a store from version N to N + 1, run after the tables of
+# :data:`_SCHEMA` are created where missing. Version 0 is a store from before
+# ``user_version`` was set; its tables are those of version 1, so nothing changes.
+_MIGRATIONS: dict[int, tuple[str, ...]] = {0: ()}
+
+
+class SchemaVersionError(RuntimeError):
+    """The store was written by newer code (a schema version this code does not know)."""
+
+
 _RUN_COLUMNS = ("run_id", "task", "algo", "backend", "variant", "seed", "status", "error",
                 "config_json", "run_dir", "steps_budget", "steps_done", "created_at",
                 "updated_at")
@@ -168,6 +181,8 @@ class Store:
         try:
             self._conn.execute("PRAGMA busy_timeout = 30000")
             self._conn.execute("PRAGMA foreign_keys = ON")
+            # Before the journal mode (a write): a newer store is left exactly as it is.
+            self._refuse_newer(_retry_locked(self._found_version))
             mode = _retry_locked(
                 lambda: self.conn.execute("PRAGMA journal_mode = WAL").fetchone()[0])
             if mode.lower() != "wal" and self.path != ":memory:":
@@ -181,24 +196,51 @@ class Store:
             self.close()
             raise
 
+    def _found_version(self) -> int:
+        """The schema version of the file as it is: ``PRAGMA user_version``, or for a store
+        from before it was set (version 0), the ``schema_version`` row when there is one."""
+        conn = self.conn
+        version = conn.execute("PRAGMA user_version").fetchone()[0]
+        has_table = conn.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND "
+                                 "name = 'schema_version'").fetchone()
+        if has_table:
+            row = conn.execute("SELECT max(version) FROM schema_version").fetchone()
+            if row[0] is not None and row[0] != version:
+                # A store of version 0 says 1 in its table (today's schema); one of
+                # another version in its table alone was not written by this code.
+                if not (version == 0 and row[0] == 1):
+                    version = max(version, row[0])
+        return version
+
+    def _refuse_newer(self, version: int) -> None:
+        if version > SCHEMA_VERSION:
+            raise SchemaVersionError(
+                f"results store {self.path} has schema version {version}, newer than this "
+                f"code's version {SCHEMA_VERSION}; upgrade the harness to use it (nothing "
+                "was written to it)")
+
     def _create_schema(self) -> None:
+        """Create the tables of a new file, or migrate an older store to
+        :data:`SCHEMA_VERSION` (:data:`_MIGRATIONS`), in one transaction."""
         conn = self.conn
         # One transaction, so two processes opening a fresh file at once cannot
         # both insert the version row. (executescript would commit the open
         # transaction first, hence the statements one by one.)
         conn.execute("BEGIN IMMEDIATE")
         try:
-            for statement in _SCHEMA.split(";"):
-                if statement.strip():
-                    conn.execute(statement)
-            rows = conn.execute("SELECT version FROM schema_version").fetchall()
-            if not rows:
+            version = self._found_version()  # again, now that the file is ours
+            self._refuse_newer(version)
+            if version < SCHEMA_VERSION:
+                for statement in _SCHEMA.split(";"):
+                    if statement.strip():
+                        conn.execute(statement)
+                for step in range(version, SCHEMA_VERSION):
+                    for statement in _MIGRATIONS.get(step, ()):
+                        conn.execute(statement)
+                conn.execute("DELETE FROM schema_version")
                 conn.execute("INSERT INTO schema_version (version) VALUES (?)",
                              (SCHEMA_VERSION,))
-            elif rows[0][0] != SCHEMA_VERSION:
-                raise RuntimeError(
-                    f"results store {self.path} has schema version {rows[0][0]}, "
-                    f"this code reads version {SCHEMA_VERSION}")
+                conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION:d}")
             conn.commit()
         except BaseException:
             conn.rollback()

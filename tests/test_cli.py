@@ -106,6 +106,28 @@ def test_a_store_that_is_not_a_database_is_refused(toy_cli, results, capsys):
     assert (results / "leaderboard.sqlite").read_text() == "these are my notes, not SQLite\n"
 
 
+def test_a_store_of_a_newer_schema_version_is_refused_writing_nothing(toy_cli, results,
+                                                                     capsys):
+    import hashlib
+    import sqlite3
+
+    from leaderboard.store import SCHEMA_VERSION, Store
+
+    Store(results / "leaderboard.sqlite").close()
+    with sqlite3.connect(results / "leaderboard.sqlite") as conn:
+        conn.execute("PRAGMA journal_mode = DELETE")
+        conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 5}")
+    files = lambda: {p.name: hashlib.sha256(p.read_bytes()).hexdigest()  # noqa: E731
+                     for p in results.rglob("*")}
+    before = files()
+    for args in (None, ("leaderboard",), ("run", "--resume", "x")):
+        err = _refused(toy_cli, capsys, results, **({} if args is None else {"args": args}))
+        assert err.startswith("harness: error:")
+        assert (f"schema version {SCHEMA_VERSION + 5}, newer than this code's version "
+                f"{SCHEMA_VERSION}") in err
+    assert files() == before
+
+
 def test_a_match_of_an_unknown_run_creates_no_store(toy_cli, results, capsys):
     assert toy_cli("match", "nope-run", "random", "--results", str(results)) == 2
     assert "no run 'nope-run' in " in capsys.readouterr().err

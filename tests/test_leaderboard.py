@@ -13,7 +13,7 @@ import pytest
 
 from harness.api import Metric
 from leaderboard.report import format_rows, leaderboard_rows, plot_learning_curves, write_report
-from leaderboard.store import Store
+from leaderboard.store import SCHEMA_VERSION, Store
 
 
 def _run(store: Store, run_id: str, *, task="key_to_door", algo="ppo", backend="pymunk",
@@ -53,6 +53,48 @@ def test_other_schema_version_is_refused(tmp_path):
         conn.execute("UPDATE schema_version SET version = 99")
     with pytest.raises(RuntimeError, match="schema version 99"):
         Store(path)
+
+
+def test_the_schema_version_is_recorded_in_user_version(tmp_path):
+    path = tmp_path / "results.sqlite"
+    Store(path).close()
+    with sqlite3.connect(path) as conn:
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 1
+
+
+def test_a_store_of_version_0_is_migrated_on_open_keeping_its_rows(tmp_path):
+    """A store from before user_version was set (its tables are those of version 1)."""
+    path = tmp_path / "results.sqlite"
+    with Store(path) as store:
+        _evaluated(store, "r1", 1.0, 3.0)
+    with sqlite3.connect(path) as conn:
+        conn.execute("PRAGMA user_version = 0")
+        tables = conn.execute("SELECT sql FROM sqlite_master ORDER BY name").fetchall()
+    with Store(path) as store:
+        assert store.get_run("r1")["status"] == "finished"
+    with sqlite3.connect(path) as conn:
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == 1
+        assert conn.execute("SELECT sql FROM sqlite_master ORDER BY name").fetchall() == tables
+        assert conn.execute("SELECT version FROM schema_version").fetchall() == [(1,)]
+
+
+def test_a_store_of_a_newer_version_is_refused_and_left_as_it_is(tmp_path):
+    import hashlib
+
+    from leaderboard.store import SchemaVersionError
+
+    path = tmp_path / "results.sqlite"
+    with Store(path) as store:
+        _evaluated(store, "r1", 1.0, 3.0)
+    with sqlite3.connect(path) as conn:
+        conn.execute("PRAGMA journal_mode = DELETE")
+        conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 1}")
+    before = hashlib.sha256(path.read_bytes()).hexdigest()
+    with pytest.raises(SchemaVersionError, match=f"schema version {SCHEMA_VERSION + 1}, newer "
+                                                 f"than this code's version {SCHEMA_VERSION}"):
+        Store(path)
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.sqlite"]
 
 
 def test_reopening_keeps_rows(tmp_path):
