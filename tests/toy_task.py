@@ -154,6 +154,7 @@ class ToyLearnerConfig:
     crash_at: int = option(-1, "Raise RuntimeError at this agent-step (-1: never).")
     interrupt_at: int = option(-1, "Send SIGINT to this process at this agent-step (-1: never).")
     step_sleep: float = option(0.0, "Seconds to sleep per environment step (a slow learner).")
+    act_sleep: float = option(0.0, "Seconds to sleep per act, as in evaluation (a slow policy).")
 
 
 class ToyLearner(Algorithm):
@@ -199,6 +200,8 @@ class ToyLearner(Algorithm):
                 self.save(ctx.checkpoint_dir)
 
     def act(self, env, observations):
+        if self.config.act_sleep:
+            time.sleep(self.config.act_sleep)
         return {a: FORWARD if self.p_forward >= 0.5 else STAY for a in env.agents}
 
     def save(self, path):
