@@ -132,17 +132,21 @@ def test_dropping_reports_past_a_step_also_drops_a_torn_line(tmp_path):
 
 # --- a checkpoint that cannot be read: named, and the run's progress kept -------------------
 
-def _break_and_resume(results, run_id, pm, registry, name):
+def _break_and_resume(results, run_id, pm, registry, name, expect=None):
+    """Corrupt ``name`` in the latest checkpoint, with no previous one to fall back to."""
+    import shutil
+
     with Store(results / "leaderboard.sqlite") as store:
         store.set_status(run_id, "interrupted")
         before = store.get_run(run_id)["steps_done"]
     run_dir = results / "runs" / run_id
     checkpoint = run_dir / "checkpoints" / "latest"
+    shutil.rmtree(run_dir / "checkpoints" / "previous")
     (checkpoint / name).write_text('{"steps_done": 12')  # cut short by a full disk, say
     rows = (run_dir / "metrics.jsonl").read_text()
     out = runner.resume(run_id, results=results, pm=pm, registry=registry)
     assert (out.status, out.exit_code) == ("failed", 1)
-    assert f"checkpoint {checkpoint}: {name} is not valid JSON" in out.record["error"]
+    assert (expect or f"checkpoint {checkpoint}: {name} is not valid JSON") in out.record["error"]
     assert out.record["steps_done"] == before > 0  # not reset to 0
     assert (run_dir / "metrics.jsonl").read_text() == rows  # nothing dropped either
     return out
@@ -156,8 +160,17 @@ def test_a_corrupted_checkpoint_is_named_and_the_run_keeps_its_progress(toy_plug
         sets=["toy_learner.interrupt_at=100", "run.checkpoint_every=40"]),
         results=results, pm=pm, registry=registry)
     assert first.status == "interrupted"
-    _break_and_resume(results, first.run_id, pm, registry, "toy.json")
-    assert "toy.json is not valid JSON" in capsys.readouterr().err
+    latest = first.run_dir / "checkpoints" / "latest"
+    _break_and_resume(results, first.run_id, pm, registry, "toy.json",
+                      expect=f"checkpoint {latest} is corrupted: toy.json has 17 bytes, its "
+                             "manifest says")
+    assert "there is no previous checkpoint to fall back to" in capsys.readouterr().err
+
+    # Without its manifest (a kill mid-save leaves none), its own load has the word.
+    (latest / "manifest.json").unlink()
+    out = runner.resume(first.run_id, results=results, pm=pm, registry=registry)
+    assert out.status == "failed"
+    assert f"checkpoint {latest}: toy.json is not valid JSON" in out.record["error"]
 
 
 def test_a_corrupted_sb3_state_json_is_named(results):
@@ -195,3 +208,81 @@ def test_a_live_run_is_not_reaped(tmp_path):
             os.close(fd)
         assert reap_crashed(store, tmp_path) == ["r1"]
         assert store.get_run("r1")["status"] == "failed"
+
+
+# --- the last two checkpoints are kept, and verified ------------------------------------------
+
+def _interrupted_toy_run(results, pm, registry):
+    first = runner.run(runner.RunSpec.from_sources(
+        task="toy_walk", algo="toy_learner", steps=300,
+        sets=["toy_learner.interrupt_at=100", "run.checkpoint_every=40", "run.eval_episodes=2"]),
+        results=results, pm=pm, registry=registry)
+    assert first.status == "interrupted"
+    config = first.run_dir / "config.json"  # resumed, it must not interrupt itself again
+    config.write_text(config.read_text().replace('"interrupt_at": 100', '"interrupt_at": -1'))
+    return first
+
+
+def _at(checkpoint):
+    return json.loads((checkpoint / "toy.json").read_text())["steps_done"]
+
+
+def test_the_last_two_checkpoints_are_kept_with_manifests(toy_plugins, results):
+    from harness.run.results import verify_checkpoint
+
+    pm, registry = toy_plugins
+    first = _interrupted_toy_run(results, pm, registry)
+    latest = first.run_dir / "checkpoints" / "latest"
+    previous = first.run_dir / "checkpoints" / "previous"
+    assert 80 <= _at(previous) < _at(latest) == first.record["steps_done"]
+    for checkpoint in (latest, previous):
+        manifest = json.loads((checkpoint / "manifest.json").read_text())
+        assert set(manifest["files"]) == {"toy.json"}
+        assert manifest["files"]["toy.json"]["size"] == (checkpoint / "toy.json").stat().st_size
+        assert verify_checkpoint(checkpoint) is None
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "delete", "truncate_no_manifest"])
+def test_a_damaged_latest_checkpoint_falls_back_to_the_previous(toy_plugins, results, damage):
+    pm, registry = toy_plugins
+    first = _interrupted_toy_run(results, pm, registry)
+    run_dir = first.run_dir
+    latest = run_dir / "checkpoints" / "latest"
+    saved = (latest / "toy.json").read_text()
+    at = _at(run_dir / "checkpoints" / "previous")
+    if damage == "truncate":
+        (latest / "toy.json").write_text(saved[:10])
+    elif damage == "flip":  # same size, other bytes
+        (latest / "toy.json").write_text(saved.replace('"steps_done": 1', '"steps_done": 9'))
+    elif damage == "delete":
+        (latest / "toy.json").unlink()
+    else:  # killed mid-save: no manifest yet, and a file cut short
+        (latest / "manifest.json").unlink()
+        (latest / "toy.json").write_text(saved[:10])
+    out = runner.resume(first.run_id, results=results, pm=pm, registry=registry)
+    assert out.status == "finished", out.record["error"]
+    assert out.record["steps_done"] >= 300
+    log = (run_dir / "log.txt").read_text()
+    why = {"truncate": "toy.json has 10 bytes, its manifest says",
+           "flip": "toy.json does not match the sha256 of its manifest",
+           "delete": "toy.json is missing",
+           "truncate_no_manifest": "it has no manifest and checkpoint"}[damage]
+    assert f"checkpoint {latest} is not usable ({why}" in log, log
+    assert "resuming from the previous checkpoint" in log
+    assert f"loaded checkpoint {run_dir / 'checkpoints' / 'previous'} ({at:,} agent-steps)" in log
+    assert (run_dir / "checkpoints" / "rejected").is_dir()
+    rows = _rows(run_dir)
+    assert [r["step"] for r in rows] == sorted(r["step"] for r in rows)
+    assert len({r["step"] for r in rows}) == len(rows)  # the steps past `at` trained again
+
+
+def test_a_latest_checkpoint_without_manifest_that_loads_is_used(toy_plugins, results):
+    pm, registry = toy_plugins
+    first = _interrupted_toy_run(results, pm, registry)
+    latest = first.run_dir / "checkpoints" / "latest"
+    (latest / "manifest.json").unlink()
+    at = _at(latest)
+    out = runner.resume(first.run_id, results=results, pm=pm, registry=registry)
+    assert out.status == "finished"
+    assert f"loaded checkpoint {latest} ({at:,} agent-steps)" in (
+        first.run_dir / "log.txt").read_text()

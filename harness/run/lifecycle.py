@@ -19,6 +19,7 @@ import os
 import sys
 import threading
 import traceback
+import shutil
 import signal
 import sqlite3
 from contextlib import contextmanager
@@ -29,9 +30,12 @@ from typing import Iterator
 from harness.api import Algorithm, RunContext
 from harness.errors import UsageError
 from harness.run.evaluation import Evaluation, evaluate
-from harness.run.results import (check_writable, checkpoint_dir, drop_metrics_after, final_dir,
-                                 load_run, lock_path, metrics_path, new_run_id, open_store, plain,
-                                 results_dir, run_dir_of, store_path, write_json)
+from harness.run.results import (MANIFEST, NO_MANIFEST, check_writable, checkpoint_dir,
+                                 drop_metrics_after, final_dir, load_run, lock_path,
+                                 metrics_path, new_run_id, open_store, plain,
+                                 previous_checkpoint_dir, rejected_checkpoint_dir, results_dir,
+                                 run_dir_of, store_path, verify_checkpoint, write_json,
+                                 write_manifest)
 from harness.run.spec import Resolved, RunSpec, resolve
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
@@ -168,6 +172,11 @@ class _Context(RunContext):
         if step < self._next_checkpoint:
             return False
         self._next_checkpoint = (int(step) // self._every + 1) * self._every
+        # The algorithm saves into latest once this returns; the one there now is complete.
+        try:
+            _rotate_checkpoints(Path(self.run_dir))
+        except OSError as exc:  # a full disk, say: the training goes on, the save may fail
+            self._logger.warning(f"could not keep the previous checkpoint: {exc}")
         # The store follows the checkpoints, so a run killed outright (kill -9, a
         # lost machine) is recorded near where it will resume from.
         try:
@@ -183,6 +192,20 @@ class _Context(RunContext):
         if self._bar is not None:
             self._bar.close()
         self._metrics.close()
+
+
+def _rotate_checkpoints(run_dir: Path) -> None:
+    """Before a new checkpoint is saved: the complete ``latest`` gets its manifest (if it
+    has none yet) and becomes ``previous``, replacing the older one. Two are kept, so a
+    ``latest`` cut short by a kill mid-save leaves ``previous`` to resume from."""
+    latest, previous = checkpoint_dir(run_dir), previous_checkpoint_dir(run_dir)
+    if not latest.is_dir() or not any(latest.iterdir()):
+        return
+    if not (latest / MANIFEST).exists():
+        write_manifest(latest)
+    if previous.exists():
+        shutil.rmtree(previous)
+    latest.rename(previous)
 
 
 @contextmanager
@@ -359,6 +382,53 @@ def _load_checkpoint(algorithm: Algorithm, checkpoint: Path) -> None:
                               f"{type(exc).__name__}: {exc}") from exc
 
 
+def _load_good_checkpoint(algorithm: Algorithm, build, run_dir: Path,
+                          logger) -> tuple[Algorithm, Path | None]:
+    """Load ``checkpoints/latest`` when it matches its manifest (or, having none, when
+    it loads), else ``checkpoints/previous``; returns the algorithm (a fresh one from
+    ``build()`` after a failed load) and the checkpoint loaded, None when there is none.
+
+    A ``latest`` that is not used is moved to ``checkpoints/rejected`` with a log line
+    saying what was wrong; with no ``previous`` to fall back to, a CheckpointError."""
+    latest, previous = checkpoint_dir(run_dir), previous_checkpoint_dir(run_dir)
+    if not latest.exists() and not previous.exists():
+        return algorithm, None
+    if latest.exists():
+        problem = verify_checkpoint(latest)
+        if problem is None or problem == NO_MANIFEST:
+            try:
+                _load_checkpoint(algorithm, latest)
+                return algorithm, latest
+            except CheckpointError as exc:
+                if not previous.exists():
+                    raise
+                problem = (f"{problem} and " if problem else "") + str(exc)
+                algorithm = build()  # a load that failed may have left half a state
+        elif not previous.exists():
+            raise CheckpointError(f"checkpoint {latest} is corrupted: {problem}; there is no "
+                                  "previous checkpoint to fall back to")
+    else:
+        problem = "it is missing"
+    try:
+        wrong = verify_checkpoint(previous)
+        if wrong is not None and wrong != NO_MANIFEST:
+            raise CheckpointError(f"checkpoint {previous} is corrupted: {wrong}")
+        _load_checkpoint(algorithm, previous)
+    except CheckpointError as exc:
+        raise CheckpointError(f"checkpoint {latest} is not usable ({problem}), nor is the "
+                              f"previous one: {exc}") from exc
+    moved = ""
+    if latest.exists():  # kept for a look, out of the way of the next checkpoint
+        rejected = rejected_checkpoint_dir(run_dir)
+        if rejected.exists():
+            shutil.rmtree(rejected)
+        latest.rename(rejected)
+        moved = f"; it is now {rejected}"
+    logger.warning(f"checkpoint {latest} is not usable ({problem}){moved}; resuming from the "
+                   f"previous checkpoint {previous}")
+    return algorithm, previous
+
+
 def _continue_from(step: int, *, run_dir: Path, store, run_id: str, logger) -> None:
     """Make a resumed run a clean continuation of its checkpoint at agent-step ``step``.
 
@@ -397,19 +467,22 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
                         f"(variant {resolved.variant}, backend {resolved.backend}, "
                         f"seed {resolved.seed}, {budget}); results in {run_dir}")
         with _stop_on_signals(stop, logger):
-            algorithm = resolved.algo_cls(resolved.algo_config, resolved.make_env,
-                                          resolved.seed)
+            def build() -> Algorithm:
+                return resolved.algo_cls(resolved.algo_config, resolved.make_env, resolved.seed)
+
+            algorithm = build()
             threads = apply_threads(resolved.run_config.threads, algorithm.worker_processes())
             logger.debug(f"torch/BLAS threads per process: {threads} "
                          f"({algorithm.worker_processes()} worker process(es), "
                          f"{usable_cores()} usable cores)")
             if resume_from is not None and resolved.algo_cls.trains:
-                if checkpoint.exists():
-                    _load_checkpoint(algorithm, checkpoint)
+                algorithm, loaded = _load_good_checkpoint(algorithm, build, run_dir, logger)
+                if loaded is not None:
                     # Algorithm.load restores steps_done; the stored count covers
-                    # algorithms that do not keep one.
-                    algorithm.steps_done = algorithm.steps_done or resume_from["steps_done"]
-                    logger.info(f"loaded checkpoint {checkpoint} "
+                    # algorithms that do not keep one (not after a fall-back: it is newer).
+                    if loaded == checkpoint:
+                        algorithm.steps_done = algorithm.steps_done or resume_from["steps_done"]
+                    logger.info(f"loaded checkpoint {loaded} "
                                 f"({algorithm.steps_done:,} agent-steps)")
                 else:
                     logger.info("no checkpoint was saved; training starts from scratch")
@@ -429,7 +502,9 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
                                       should_stop=stop.is_set)
             if stop.is_set():
                 if resolved.algo_cls.trains:
+                    _rotate_checkpoints(run_dir)
                     algorithm.save(str(checkpoint))
+                    write_manifest(checkpoint)  # its save has ended: it is complete
                 status = "interrupted"
             else:
                 status = "finished"

@@ -8,6 +8,8 @@ Results layout, under the results directory (``--results`` > ``$HARNESS_RESULTS`
     runs/<run_id>/log.txt         the run's log, tracebacks included
     runs/<run_id>/metrics.jsonl   one JSON object per report: step + metrics
     runs/<run_id>/checkpoints/latest/   what Algorithm.save wrote last while training
+    runs/<run_id>/checkpoints/previous/ the checkpoint before it (kept for a fall-back)
+    runs/<run_id>/checkpoints/*/manifest.json   its files, sizes and sha256, once complete
     runs/<run_id>/final/          the trained policy
     runs/<run_id>/eval.json       the final evaluation, one summary per episode
     runs/<run_id>/lock            locked by the process writing the run, holds its pid
@@ -18,6 +20,7 @@ Every path of that layout is built here and nowhere else.
 from __future__ import annotations
 
 import datetime
+import hashlib
 import json
 import math
 import os
@@ -97,6 +100,59 @@ def lock_path(run_dir: str | os.PathLike) -> Path:
 def checkpoint_dir(run_dir: str | os.PathLike) -> Path:
     """Where ``Algorithm.save`` writes the checkpoint a run resumes from."""
     return Path(run_dir) / "checkpoints" / "latest"
+
+
+def previous_checkpoint_dir(run_dir: str | os.PathLike) -> Path:
+    """The checkpoint before ``latest``, which a resume falls back to when ``latest`` is
+    incomplete or corrupted."""
+    return Path(run_dir) / "checkpoints" / "previous"
+
+
+def rejected_checkpoint_dir(run_dir: str | os.PathLike) -> Path:
+    """Where a resume moves a ``latest`` that it could not use (kept for a look)."""
+    return Path(run_dir) / "checkpoints" / "rejected"
+
+
+MANIFEST = "manifest.json"
+NO_MANIFEST = "it has no manifest"
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def write_manifest(checkpoint: Path) -> None:
+    """Record every file of the (complete) checkpoint directory: its size and sha256."""
+    files = {str(p.relative_to(checkpoint)): {"size": p.stat().st_size, "sha256": _sha256(p)}
+             for p in sorted(checkpoint.rglob("*"))
+             if p.is_file() and p.name != MANIFEST and not p.name.endswith(".tmp")}
+    write_json(checkpoint / MANIFEST, {"files": files})
+
+
+def verify_checkpoint(checkpoint: Path) -> str | None:
+    """None when the checkpoint matches its manifest; else what is wrong, in words
+    (:data:`NO_MANIFEST` when it has none: a save that may not have ended)."""
+    manifest = checkpoint / MANIFEST
+    if not manifest.exists():
+        return NO_MANIFEST
+    try:
+        files = json.loads(manifest.read_text(encoding="utf-8"))["files"]
+    except (ValueError, KeyError, TypeError, OSError) as exc:
+        return f"its {MANIFEST} cannot be read ({exc})"
+    for name, entry in files.items():
+        path = checkpoint / name
+        if not path.is_file():
+            return f"{name} is missing"
+        size = path.stat().st_size
+        if size != entry["size"]:
+            return f"{name} has {size} bytes, its manifest says {entry['size']}"
+        if _sha256(path) != entry["sha256"]:
+            return f"{name} does not match the sha256 of its manifest"
+    return None
 
 
 def final_dir(run_dir: str | os.PathLike) -> Path:
