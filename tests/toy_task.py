@@ -35,7 +35,7 @@ LEFT, RIGHT = BACK, FORWARD
 class ToyWalkConfig:
     length: int = option(4, "Cells from the start to the goal (the 'far' variant doubles it).")
     max_steps: int = option(12, "Steps before the episode is truncated.")
-    n_walkers: int = option(2, "Walkers (agents).")
+    n_walkers: int = option(2, "Walkers (agents).", domain="at_least_one")
 
 
 class WalkForward(HeuristicPolicy):

@@ -73,11 +73,13 @@ def open_store(results: str | os.PathLike | None = None):
     the file is not a results store (not SQLite, another schema, not readable)."""
     import sqlite3  # imported here: `harness list` needs no SQLite
 
-    from leaderboard.store import Store
+    from leaderboard.store import SchemaVersionError, Store
 
     path = store_path(results)
     try:
         return Store(path)
+    except SchemaVersionError as exc:  # it names the store already
+        raise UsageError(str(exc)) from None
     except (sqlite3.Error, RuntimeError, OSError) as exc:
         raise UsageError(f"cannot use the results store {path}: {exc}") from None
 
