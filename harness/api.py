@@ -193,7 +193,11 @@ class RunContext(abc.ABC):
 
     @abc.abstractmethod
     def checkpoint_due(self, step: int) -> bool:
-        """True when a checkpoint should be written now."""
+        """True when a checkpoint should be written now: save into ``checkpoint_dir`` then.
+
+        Before it returns True the runner moves the checkpoint already there to
+        ``checkpoints/previous`` (with a manifest of its files), so a save cut short
+        by a kill leaves the one before it to resume from."""
 
     @abc.abstractmethod
     def log(self, message: str) -> None: ...
