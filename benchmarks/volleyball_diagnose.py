@@ -1,0 +1,284 @@
+"""Why does PPO with the dense reward learn nothing on volleyball? Small, decisive experiments
+(issue #16, item 3; docs/RESULTS.md "volleyball PPO-dense: why it learns nothing").
+
+    python benchmarks/volleyball_diagnose.py obs                     # observations and actions
+    python benchmarks/volleyball_diagnose.py baseline --serve onto   # random play: the start
+    python benchmarks/volleyball_diagnose.py train --serve onto --hp small --steps 1000000
+    python benchmarks/volleyball_diagnose.py train --serve onto --hp small --steps 1000000 --dist-scale 2
+    python benchmarks/volleyball_diagnose.py train --serve onto --hp small --steps 1000000 \
+        --gamma 0.99 --lam 0.98
+    python benchmarks/volleyball_diagnose.py train --hp small --steps 1200000
+
+``obs``: statistics of the 11 base observation values over random play (are they of order 1?),
+and what each action branch does to a blue and a purple agent (does "forward" lead to the net
+for both sides after the mirroring?).
+
+``train``: Stable-Baselines3 PPO, the ``ppo`` plugin's networks (actor and critic 2 × 256 tanh,
+separate), one policy for blue's two agents, over :class:`plugins.sb3.vec.SharedPolicyVecEnv`;
+purple plays uniform random actions (``--opponent random``: a fixed opponent, no self-play).
+The dense reward. It prints a curve per window of learner agent-steps: episodes, mean length,
+blue's touches per episode, balls blue sent over the net per episode, and the dense reward per
+blue agent and episode (the same count: +1 to both blue agents per crossing).
+
+Probes, in this script only (the task is unchanged):
+``--serve onto``: the ball always drops on blue's side, onto a blue agent (within 0.4 m of its
+centre, the thesis's 6–8 m drop height): a smaller version of the task that PPO must solve —
+stand, then jump as the ball comes down.
+``--dist-scale S``: the ball's relative position (observations 7–9) divided by S metres
+instead of the task's 20 m.
+``--hp``: ``table43`` (buffer 20480, batch 2048, lr 2e-4, 3 epochs, clip 0.15) or ``small``
+(buffer 4096, batch 512, lr 3e-4, 6 epochs, clip 0.2); both entropy 0.005; ``--gamma`` (0.96,
+Table 4.3) and ``--lam`` (GAE λ, 0.95) set the credit horizon.
+``--minutes`` stops training early (the table says at which step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from harness.run.spec import make_task  # noqa: E402
+from tasks import volleyball as vb  # noqa: E402
+
+BLUE = ("blue_0", "blue_1")
+PURPLE = ("purple_0", "purple_1")
+HP = {
+    "table43": dict(n_buffer=20480, batch_size=2048, learning_rate=2e-4, n_epochs=3, clip_range=0.15),
+    "small": dict(n_buffer=4096, batch_size=512, learning_rate=3e-4, n_epochs=6, clip_range=0.2),
+}
+
+
+class ProbeVolleyball(vb.Volleyball):
+    """The volleyball task with the probes' serve and observation scale (this script only)."""
+
+    serve_mode = "normal"
+    dist_scale = vb.DIST_SCALE
+
+    def _build_world(self):
+        if self.serve_mode == "normal":
+            return super()._build_world()
+        c, rng = self.cfg, self._rng
+        w = self.backend_cls(vb.COURT, c.dt, self.backend_config)
+        x0, y0, x1, y1 = vb.COURT
+        t, hb = vb.WALL_T, c.border_height
+        w.add_wall((x0 - t / 2, y0 - t), (x0 - t / 2, y1 + t), t, height=hb)
+        w.add_wall((x1 + t / 2, y0 - t), (x1 + t / 2, y1 + t), t, height=hb)
+        w.add_wall((x0 - t, y0 - t / 2), (x1 + t, y0 - t / 2), t, height=hb)
+        w.add_wall((x0 - t, y1 + t / 2), (x1 + t, y1 + t / 2), t, height=hb)
+        self.net_id = w.add_wall((vb.NET_X, y0 - t), (vb.NET_X, y1 + t), vb.NET_T, height=vb.NET_HEIGHT)
+        homes = np.concatenate([vb.HOMES, vb._mirror(vb.HOMES)])
+        pos = homes + rng.uniform(-0.5, 0.5, (4, 2))
+        heads = np.where(self.side > 0, 0.0, math.pi) + rng.uniform(-math.pi / 6, math.pi / 6, 4)
+        w.add_robots(self.robot_spec, pos, heads)
+        w.set_gravity(c.gravity, robots=c.agent_gravity)
+        k = int(rng.integers(2))                      # onto blue_0 or blue_1
+        r, a = 0.4 * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+        p = pos[k] + r * np.array([math.cos(a), math.sin(a)])
+        w.add_ball(c.ball_radius, c.ball_mass, c.ball_restitution,
+                   (p[0], p[1], rng.uniform(*c.drop_height)), (0.0, 0.0, 0.0))
+        self.serve_side = 0
+        return w
+
+    def _observe(self):
+        obs = super()._observe()
+        if self.dist_scale != vb.DIST_SCALE:
+            w = self.world
+            pos, head, _ = w.robot_states()
+            z = w.robot_heights()
+            bp, _ = w.ball_state()
+            cos, sin = np.cos(head), np.sin(head)
+            rel = bp[:2] - pos
+            s = self.dist_scale
+            for i, a in enumerate(self.possible_agents):
+                if a in obs:
+                    o = obs[a]
+                    o[7] = (cos[i] * rel[i, 0] + sin[i] * rel[i, 1]) / s
+                    o[8] = (-sin[i] * rel[i, 0] + cos[i] * rel[i, 1]) / s
+                    o[9] = (bp[2] - z[i] - vb.AGENT_HEIGHT / 2) / s
+                    np.clip(o, -1.0, 1.0, out=o)
+        return obs
+
+    def episode_summary(self):
+        s = super().episode_summary()
+        s["hits_blue"] = float(self.hits[:2].sum())
+        s["over_blue"] = float(self.attacks[:2].sum())
+        s["return_blue"] = float(self.returns[:2].mean())
+        return s
+
+
+def make_env_fn(serve: str, dist_scale: float, backend: str = "pymunk"):
+    def make(seed: int):
+        env = make_task(ProbeVolleyball, backend=backend, config={"reward": "dense"})
+        env.serve_mode, env.dist_scale = serve, dist_scale
+        return env
+    return make
+
+
+# ---- obs: observation statistics and action semantics -------------------------------------
+NAMES = ["heading/pi", "v_fwd/1.5", "v_left/1.5", "v_up/jump", "ball_v_fwd/8", "ball_v_left/8",
+         "ball_v_up/8", "ball_fwd/20", "ball_left/20", "ball_up/20", "touched"]
+
+
+def cmd_obs(args) -> int:
+    env = make_env_fn("normal", vb.DIST_SCALE)(0)
+    rng = np.random.default_rng(args.seed)
+    rows, near = [], []
+    for ep in range(args.episodes):
+        obs, _ = env.reset(seed=args.seed + ep)
+        while env.agents:
+            for a in env.agents:
+                rows.append(obs[a])
+                d = math.hypot(obs[a][7], obs[a][8]) * vb.DIST_SCALE
+                if d < 1.0:   # ball within 1 m horizontally: where a touch can happen
+                    near.append(obs[a])
+            obs, *_ = env.step({a: rng.integers([3, 3, 3, 2]) for a in env.agents})
+    x, xn = np.array(rows), np.array(near)
+    print(f"{args.episodes} random points, {len(x)} agent-observations; "
+          f"{len(xn)} with the ball within 1 m horizontally")
+    print("| value | mean | std | min | max | |x|≥0.99 | std, ball within 1 m |")
+    print("|---|---|---|---|---|---|---|")
+    for j, n in enumerate(NAMES):
+        c = x[:, j]
+        print(f"| [{j}] {n} | {c.mean():+.3f} | {c.std():.3f} | {c.min():+.3f} | {c.max():+.3f} | "
+              f"{np.mean(np.abs(c) >= 0.99):.3f} | {xn[:, j].std() if len(xn) else float('nan'):.3f} |")
+    # Action semantics: one branch at a time, 10 steps, displacement in the court's frame.
+    print("\nAction semantics: 10 steps of one action from the start pose (ball far above);"
+          " displacement (court x, y), change of heading, last obs[1:4]")
+    print("| agent | action | dx | dy | dheading | obs v_fwd | obs v_left | obs v_up (max) |")
+    print("|---|---|---|---|---|---|---|---|")
+    tests = {"forward": [1, 0, 0, 0], "back": [2, 0, 0, 0], "left": [0, 1, 0, 0], "right": [0, 2, 0, 0],
+             "rotate left": [0, 0, 1, 0], "jump": [0, 0, 0, 1]}
+    for agent in ("blue_0", "purple_0"):
+        i = env.possible_agents.index(agent)
+        for name, act in tests.items():
+            obs, _ = env.reset(seed=1)
+            p0, h0 = env.world.robot_positions()[i].copy(), env.world.robot_states()[1][i]
+            vup = 0.0
+            for _ in range(10):
+                acts = {a: np.zeros(4, int) for a in env.agents}
+                acts[agent] = np.array(act)
+                obs, *_ = env.step(acts)
+                vup = max(vup, float(obs[agent][3]))
+            p1, h1 = env.world.robot_positions()[i], env.world.robot_states()[1][i]
+            print(f"| {agent} (heading {math.degrees(h0):.0f}°) | {name} | {p1[0] - p0[0]:+.2f} | "
+                  f"{p1[1] - p0[1]:+.2f} | {math.degrees(vb._wrap(h1 - h0)):+.0f}° | {obs[agent][1]:+.2f} | "
+                  f"{obs[agent][2]:+.2f} | {vup:+.2f} |")
+    return 0
+
+
+def cmd_baseline(args) -> int:
+    """Uniform random actions on both sides: the curve's starting point for a serve."""
+    env = make_env_fn(args.serve, args.dist_scale)(0)
+    rng = np.random.default_rng(args.seed)
+    out = []
+    for ep in range(args.episodes):
+        env.reset(seed=args.seed + ep)
+        while env.agents:
+            env.step({a: rng.integers([3, 3, 3, 2]) for a in env.agents})
+        out.append(env.episode_summary())
+    m = lambda k: np.mean([s[k] for s in out])  # noqa: E731
+    print(f"serve={args.serve}, random vs random, {args.episodes} points, seed {args.seed}")
+    print("| episodes | mean length | blue touches / ep | blue over the net / ep "
+          "| dense reward / blue agent / ep | blue won |")
+    print("|---|---|---|---|---|---|")
+    print(f"| {len(out)} | {m('length'):.1f} | {m('hits_blue'):.3f} | {m('over_blue'):.3f} | "
+          f"{m('return_blue'):.3f} | {100 * m('success'):.0f} % |")
+    return 0
+
+
+# ---- train: PPO against a fixed random opponent ---------------------------------------------
+def cmd_train(args) -> int:
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.utils import set_random_seed
+
+    from plugins.sb3.distributions import use_fast_distribution
+    from plugins.sb3.vec import SharedPolicyVecEnv
+
+    torch.set_num_threads(1)
+    set_random_seed(args.seed)
+    rng = np.random.default_rng(args.seed + 12345)
+
+    def random_purple(envs, observations):
+        return [{a: rng.integers([3, 3, 3, 2]) for a in env.agents if a in PURPLE} for env in envs]
+
+    venv = SharedPolicyVecEnv(make_env_fn(args.serve, args.dist_scale), n_envs=args.n_envs, seed=args.seed,
+                              agents=list(BLUE), other_actions=random_purple)
+    hp = dict(HP[args.hp])
+    n_steps = max(1, hp.pop("n_buffer") // venv.num_envs)
+    model = PPO("MlpPolicy", venv, n_steps=n_steps, gamma=args.gamma, gae_lambda=args.lam, ent_coef=0.005,
+                policy_kwargs=dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=torch.nn.Tanh),
+                device="cpu", verbose=0, seed=None, **hp)
+    use_fast_distribution(model.policy)
+    episodes: list[tuple[int, dict]] = []
+    t0 = time.time()
+
+    class Collect(BaseCallback):
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                s = info.get("episode_summary")
+                if s is not None:
+                    episodes.append((self.num_timesteps, s))
+            return time.time() - t0 < args.minutes * 60
+
+    model.learn(total_timesteps=args.steps, callback=Collect(), progress_bar=False)
+    wall = time.time() - t0
+    done = model.num_timesteps
+    print(f"serve={args.serve} opponent=random hp={args.hp} {HP[args.hp]} gamma={args.gamma} "
+          f"lambda={args.lam} "
+          f"dist_scale={args.dist_scale} seed={args.seed}: {done:,} learner agent-steps "
+          f"({done // (n_steps * venv.num_envs)} updates) in {wall:.0f} s")
+    if not episodes:
+        print("no finished episode")
+        return 1
+    edges = np.linspace(0, done, args.windows + 1)
+    print("| learner agent-steps | episodes | mean length | blue touches / ep | blue over the net / ep "
+          "| dense reward / blue agent / ep | blue won |")
+    print("|---|---|---|---|---|---|---|")
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        win = [s for step, s in episodes if lo < step <= hi]
+        if not win:
+            continue
+        m = lambda k: np.mean([s[k] for s in win])  # noqa: E731
+        print(f"| {int(lo):,}–{int(hi):,} | {len(win)} | {m('length'):.1f} | {m('hits_blue'):.3f} | "
+              f"{m('over_blue'):.3f} | {m('return_blue'):.3f} | {100 * m('success'):.0f} % |")
+    return 0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    o = sub.add_parser("obs", help="observation statistics over random play; action semantics")
+    o.add_argument("--episodes", type=int, default=300)
+    o.add_argument("--seed", type=int, default=0)
+    b = sub.add_parser("baseline", help="random actions on both sides (a curve's starting point)")
+    b.add_argument("--serve", choices=("normal", "onto"), default="normal")
+    b.add_argument("--dist-scale", type=float, default=vb.DIST_SCALE)
+    b.add_argument("--episodes", type=int, default=1000)
+    b.add_argument("--seed", type=int, default=0)
+    t = sub.add_parser("train", help="PPO (dense reward) for blue against random purple")
+    t.add_argument("--opponent", choices=("random",), default="random")
+    t.add_argument("--serve", choices=("normal", "onto"), default="normal")
+    t.add_argument("--hp", choices=tuple(HP), default="table43")
+    t.add_argument("--gamma", type=float, default=0.96)
+    t.add_argument("--lam", type=float, default=0.95, help="GAE lambda")
+    t.add_argument("--dist-scale", type=float, default=vb.DIST_SCALE)
+    t.add_argument("--steps", type=int, default=400_000, help="learner agent-steps")
+    t.add_argument("--n-envs", type=int, default=8, help="env copies (2 learner agents each)")
+    t.add_argument("--minutes", type=float, default=7.0, help="stop training after this wall time")
+    t.add_argument("--windows", type=int, default=8)
+    t.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    return {"obs": cmd_obs, "baseline": cmd_baseline, "train": cmd_train}[args.cmd](args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,32 @@
+"""The probes of ``benchmarks/volleyball_diagnose.py`` (docs/RESULTS.md, "volleyball PPO-dense:
+why it learns nothing"): the ``onto`` serve drops the ball onto a blue agent, and
+``dist_scale`` rescales only the ball's relative position."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+from volleyball_diagnose import make_env_fn  # noqa: E402
+
+
+def test_onto_serve_drops_the_ball_onto_a_blue_agent():
+    env = make_env_fn("onto", 20.0)(0)
+    for seed in range(20):
+        env.reset(seed=seed)
+        bp, bv = env.world.ball_state()
+        pos = env.world.robot_positions()
+        assert bp[0] < 10.0 and np.allclose(bv, 0.0)
+        assert np.linalg.norm(pos[:2] - bp[:2], axis=1).min() <= 0.4 + 1e-9
+        assert 6.0 <= bp[2] <= 8.0
+
+
+def test_dist_scale_changes_only_the_ball_position():
+    plain, scaled = make_env_fn("normal", 20.0)(0), make_env_fn("normal", 4.0)(0)
+    a, _ = plain.reset(seed=3)
+    b, _ = scaled.reset(seed=3)
+    for agent in a:
+        assert np.array_equal(a[agent][:7], b[agent][:7]) and a[agent][10] == b[agent][10]
+        assert np.allclose(np.clip(a[agent][7:10] * 5.0, -1, 1), b[agent][7:10], atol=1e-5)
