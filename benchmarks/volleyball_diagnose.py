@@ -2,6 +2,7 @@
 (issue #16, item 3; docs/RESULTS.md "volleyball PPO-dense: why it learns nothing").
 
     python benchmarks/volleyball_diagnose.py obs                     # observations and actions
+    python benchmarks/volleyball_diagnose.py gaps                    # touch → crossing delays
     python benchmarks/volleyball_diagnose.py baseline --serve onto   # random play: the start
     python benchmarks/volleyball_diagnose.py train --serve onto --hp small --steps 1000000
     python benchmarks/volleyball_diagnose.py train --serve onto --hp small --steps 1000000 --dist-scale 2
@@ -173,6 +174,31 @@ def cmd_obs(args) -> int:
     return 0
 
 
+def cmd_gaps(args) -> int:
+    """Random play (all four agents): steps from each touch that sent the ball over the net to
+    the crossing, the delay the dense reward's credit must bridge."""
+    env = make_env_fn("normal", vb.DIST_SCALE)(0)
+    rng = np.random.default_rng(args.seed)
+    gaps = []
+    for ep in range(args.episodes):
+        env.reset(seed=args.seed + ep)
+        before = env.attacks.copy()
+        touch_step = {}
+        while env.agents:
+            env.step({a: rng.integers([3, 3, 3, 2]) for a in env.agents})
+            for e in env.events:
+                if e["kind"] == "hit":
+                    touch_step[e["agent"]] = e["step"]
+            for i in np.flatnonzero(env.attacks - before):
+                gaps.append(env.steps - touch_step[env.possible_agents[i]])
+            before = env.attacks.copy()
+    g = np.array(gaps)
+    print(f"{len(g)} crossings in {args.episodes} random points (seed {args.seed}); steps from the "
+          f"touch to the crossing: mean {g.mean():.1f}, median {np.median(g):.0f}, {g.min()}–{g.max()}; "
+          f"mean 0.96^gap {(0.96 ** g).mean():.2f}, mean (0.96·0.95)^gap {((0.96 * 0.95) ** g).mean():.3f}")
+    return 0
+
+
 def cmd_baseline(args) -> int:
     """Uniform random actions on both sides: the curve's starting point for a serve."""
     env = make_env_fn(args.serve, args.dist_scale)(0)
@@ -259,6 +285,9 @@ def main() -> int:
     o = sub.add_parser("obs", help="observation statistics over random play; action semantics")
     o.add_argument("--episodes", type=int, default=300)
     o.add_argument("--seed", type=int, default=0)
+    g = sub.add_parser("gaps", help="random play: steps from a touch to its crossing of the net")
+    g.add_argument("--episodes", type=int, default=1500)
+    g.add_argument("--seed", type=int, default=0)
     b = sub.add_parser("baseline", help="random actions on both sides (a curve's starting point)")
     b.add_argument("--serve", choices=("normal", "onto"), default="normal")
     b.add_argument("--dist-scale", type=float, default=vb.DIST_SCALE)
@@ -277,7 +306,7 @@ def main() -> int:
     t.add_argument("--windows", type=int, default=8)
     t.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    return {"obs": cmd_obs, "baseline": cmd_baseline, "train": cmd_train}[args.cmd](args)
+    return {"obs": cmd_obs, "gaps": cmd_gaps, "baseline": cmd_baseline, "train": cmd_train}[args.cmd](args)
 
 
 if __name__ == "__main__":
