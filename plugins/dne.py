@@ -78,6 +78,9 @@ class Config:
     hidden_units: int = option(256, "Units of each of the 2 fully connected layers (thesis: not given).")
     conv_channels: int = option(64, "Channels of each of the 4 conv layers (thesis: 64).")
     progress: bool = option(True, "Show a bar over each generation's individuals (on a terminal only).")
+    init: str = option("torch", "Initial weights of generation 0: torch (PyTorch's defaults) or lecun "
+                       "(weights ~ N(0, 1/fan_in), biases 0: Chainer's defaults, the thesis's framework).",
+                       choices=("torch", "lecun"))
 
 
 # -- playing episodes (in this process or in a worker) ---------------------------------
@@ -121,6 +124,19 @@ def play(env: Task, net: CameraNet, params: np.ndarray, seeds: list[int], sample
 
 
 _WORKER: dict[str, Any] = {}
+
+
+def initial_weights(env: Task, config: Config, seed: int, individual: int) -> np.ndarray:
+    """The flat parameter vector of individual ``individual`` of generation 0 (``config.init``)."""
+    with torch.random.fork_rng():  # leave the global torch RNG alone
+        torch.manual_seed(derived_seed(seed, INIT, individual))
+        net = build_net(env, config)
+        if config.init == "lecun":
+            for m in net.modules():
+                if isinstance(m, (torch.nn.Linear, torch.nn.Conv2d)):
+                    torch.nn.init.normal_(m.weight, 0.0, 1.0 / math.sqrt(m.weight[0].numel()))
+                    torch.nn.init.zeros_(m.bias)
+        return parameters_to_vector(net.parameters()).detach().numpy().astype(np.float32)
 
 
 def _worker_init(make_env: Callable[[int], Task], seed: int, config: Config) -> None:
@@ -200,12 +216,8 @@ class DNEAlgorithm(Algorithm):
         return self._net
 
     def _initial_population(self, env: Task) -> np.ndarray:
-        individuals = []
-        with torch.random.fork_rng():  # leave the global torch RNG alone
-            for i in range(self.config.population_size):
-                torch.manual_seed(derived_seed(self.seed, INIT, i))
-                individuals.append(parameters_to_vector(build_net(env, self.config).parameters()).detach().numpy())
-        return np.stack(individuals).astype(np.float32)
+        return np.stack([initial_weights(env, self.config, self.seed, i)
+                         for i in range(self.config.population_size)])
 
     def _seeds(self, generation: int, individual: int) -> list[int]:
         who = 0 if self.config.common_episodes else individual + 1
@@ -322,12 +334,12 @@ class DNEAlgorithm(Algorithm):
         else:
             self.stall += 1
         elite = results[int(np.argsort(-self.fitness, kind="stable")[0])]["summary"]
-        population_mean = {f"population_mean_{k}": float(np.mean([r["summary"][k] for r in results]))
-                           for k in elite}
+        population = {f"population_{name}_{k}": float(stat([r["summary"][k] for r in results]))
+                      for name, stat in (("mean", np.mean), ("min", np.min), ("max", np.max)) for k in elite}
         ctx.report(self.steps_done, {
             "generation": self.generation, "fitness_best": best, "fitness_mean": float(self.fitness.mean()),
             "fitness_std": float(self.fitness.std()), "fitness_best_ever": self.best_fitness,
-            **elite, **population_mean})
+            **elite, **population})
         ctx.log(f"dne: generation {self.generation}: fitness best {best:.4g}, mean "
                 f"{self.fitness.mean():.4g}; {self.steps_done:,} agent-steps")
         ctx.progress(self.steps_done)
