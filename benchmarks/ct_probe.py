@@ -1,0 +1,255 @@
+"""Probes of collective_transport's learning signal (issue #16): where does DNE get none?
+
+    python benchmarks/ct_probe.py push                  # physics: n robots pushing at an angle
+    python benchmarks/ct_probe.py reward                # the distance reward's terms, scripted
+    python benchmarks/ct_probe.py random --episodes 2   # uniform random actions
+    python benchmarks/ct_probe.py genomes --genomes 24 --init torch   # DNE's generation 0
+    python benchmarks/ct_probe.py genomes --genomes 24 --init lecun --set food_robots_needed=2
+
+``push``: n robots on a food item's rim, spread evenly over ±spread° round the point straight
+behind it (relative to the nest), each aimed at the food's centre or at the nest, drive forward
+for 40 steps; how far the food goes toward the nest (m).
+
+``reward``: the distance reward (Table 3.1) of scripted robots: pushing from behind, pushing
+from the nest side (outward), one robot pushing (too few to move it), a robot idle beside it.
+
+``random``: uniform random actions (where DQN starts): robots that ever touch food, the most
+touching one item at once, food-steps with at least ``food_robots_needed`` robots touching an
+item from behind (its far side from the nest, where a push goes nestward), how far each food
+moved toward the nest.
+
+``genomes``: networks with random weights, acting greedily — what DNE's generation 0 is
+(:func:`plugins.dne.initial_weights`): each genome's action shares, how often a robot's action
+changes from one step to the next (0: one fixed action, whatever it sees), robots that touch
+food, how far each food moved toward the nest, the fitness (the reward summed over robots).
+Then the spread over genomes of the food-nest distance and of the fitness — what selection
+has to select on — and how many genomes moved any food toward the nest. All genomes play the
+same episode seed (as DNE's ``common_episodes``).
+
+Task options: ``--set KEY=VALUE`` (task options, e.g. n_robots=12, max_steps=1000,
+camera_width=16); defaults: the task's (36 robots, 2000 steps), camera 16×16 for speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from harness import plugins  # noqa: E402
+from tasks.collective_transport import FORWARD, NEST_CENTER, STAY, CollectiveTransport  # noqa: E402
+
+REACH = 3.0   # food radius + robot radius
+
+
+def make(options, backend="pymunk", **extra):
+    _, registry = plugins.build(entry_points=False)
+    config = {"camera_width": 16, "camera_height": 16, **options, **extra}
+    return CollectiveTransport(backend=registry.backends[backend], config=config)
+
+
+def _park(env, n_used):
+    """All robots from n_used on in a row in the south-west corner, out of the way."""
+    pos = env.world.robot_positions().copy()
+    k = np.arange(len(pos) - n_used)
+    pos[n_used:] = np.stack([-23.0 + 1.3 * k, np.full(len(k), -23.0)], axis=1)
+    return pos
+
+
+def _to_nest(food):
+    d = NEST_CENTER - food
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def _behind(world, contacts):
+    """(n_robots, n_food) touching an item from its far side from the nest."""
+    food, pos = world.body_positions(), world.robot_positions()
+    ahead = np.einsum("nkc,kc->nk", pos[:, None] - food[None], _to_nest(food))
+    return contacts & (ahead < 0)
+
+
+def place_pushers(env, n, spread_deg, aim, side=-1.0):
+    """n robots on food 0's rim round the point behind it (side -1) or in front (+1, the nest
+    side), aimed at its centre or along the line to the nest (``aim`` 'centre' or 'nest')."""
+    w = env.world
+    f = w.body_positions()[0].copy()
+    d = _to_nest(f)
+    pos, heads = _park(env, n), np.zeros(env.cfg.n_robots)
+    base = side * d
+    for j, a in enumerate(np.radians(np.linspace(-spread_deg, spread_deg, n)) if n > 1 else [0.0]):
+        c, s = math.cos(a), math.sin(a)
+        u = np.array([c * base[0] - s * base[1], s * base[0] + c * base[1]])
+        pos[j] = f + u * (REACH + 0.02)
+        heads[j] = math.atan2(-u[1], -u[0]) if aim == "centre" else math.atan2(-side * d[1], -side * d[0])
+    w.set_robot_poses(pos, heads)
+    return f, d
+
+
+def probe_push(args):
+    options = dict(args.options, n_robots=8, stay_action=True, camera_width=8, camera_height=8)
+    spreads = (0, 20, 40, 60, 90)
+    print(f"food moved toward the nest in 30 steps (m) by n robots spread over ±spread°; "
+          f"options {args.options or 'defaults'}")
+    print("| aim | n | " + " | ".join(f"±{s}°" for s in spreads) + " |")
+    print("|---|---|" + "---|" * len(spreads))
+    for aim in ("centre", "nest"):
+        for n in (1, 2, 3, 4, 5):
+            row = []
+            for spread in spreads:
+                env = make(options, args.backend)
+                env.reset(seed=0)
+                place_pushers(env, n, spread, aim)
+                for t in range(40):
+                    if t == 10:      # contacts settle by a centimetre or two first
+                        f0 = env.world.body_positions()[0].copy()
+                    env.step({a: FORWARD if i < n else STAY for i, a in enumerate(env.agents)})
+                row.append((env.world.body_positions()[0] - f0) @ _to_nest(f0))
+            print(f"| {aim} | {n} | " + " | ".join(f"{x:.2f}" for x in row) + " |")
+
+
+def probe_reward(args):
+    k = int(args.options.get("food_robots_needed", 3))
+    options = dict(args.options, n_robots=8, stay_action=True, camera_width=8, camera_height=8)
+    cases = (("push from behind", k, -1.0, True), ("push from the nest side", k, 1.0, True),
+             ("one robot pushing (too few)", 1, -1.0, True), ("touch nothing", 1, -1.0, False))
+    print(f"distance reward per pusher, last of 30 steps; food moved toward the nest (m); options "
+          f"{args.options or 'defaults'}")
+    for name, n, side, drive in cases:
+        env = make(options, args.backend)
+        env.reset(seed=0)
+        f, d = place_pushers(env, n, 0 if n == 1 else 20, "centre", side)
+        for _ in range(30):
+            _, rewards, *_ = env.step({a: FORWARD if i < n and drive else STAY
+                                       for i, a in enumerate(env.agents)})
+        moved = (env.world.body_positions()[0] - f) @ d
+        print(f"  {name} ({n} robots): reward {rewards['robot_0']:+.2f}; idle robots "
+              f"{rewards[env.agents[-1]]:+.2f}; food moved {moved:+.2f} m")
+
+
+def _episode(env, choose, seed):
+    """Play one episode; per-episode statistics of the module docstring."""
+    obs, _ = env.reset(seed=seed)
+    w, n = env.world, env.cfg.n_robots
+    start = env.food_nest_distances().copy()
+    counts, switches, prev = np.zeros(env.action_space("robot_0").n), 0, None
+    ever, most, behind_k, fitness, paid = np.zeros(n, bool), 0, 0, 0.0, 0
+    while env.agents:
+        acts = choose(obs)
+        if prev is not None:
+            switches += int((acts != prev).sum())
+        prev = acts
+        counts += np.bincount(acts, minlength=len(counts))
+        obs, rewards, *_ = env.step(dict(zip(env.agents, acts.tolist())))
+        fitness += sum(rewards.values())
+        if env.cfg.reward == "distance":      # robot-steps paid the "pushes food to the nest" term
+            paid += sum(r > 1.0 for r in rewards.values())
+        contacts = w.robot_body_contacts()
+        ever |= contacts.any(axis=1)
+        most = max(most, int(contacts.sum(axis=0).max()))
+        behind_k += int((_behind(w, contacts).sum(axis=0) >= env.cfg.food_robots_needed).sum())
+    moved = start - env.food_nest_distances()
+    return {"actions": counts / counts.sum(), "switch": switches / max(1, n * (env.steps - 1)),
+            "ever": int(ever.sum()), "most": most, "behind": behind_k, "moved": moved,
+            "distance": float(env.food_nest_distances().mean()), "fitness": fitness, "paid": paid,
+            "steps": env.steps}
+
+
+def _line(label, r, seconds):
+    return (f"{label}: {seconds:.0f} s; actions {np.round(r['actions'], 2).tolist()}; switch "
+            f"{r['switch']:.3f}; robots touching food {r['ever']}; most on one item {r['most']}; "
+            f"food-steps with >= needed behind {r['behind']}; robot-steps paid +2 {r['paid']}; moved toward the nest "
+            f"{np.round(r['moved'], 2).tolist()} m; distance {r['distance']:.2f} m; fitness {r['fitness']:.0f}")
+
+
+def probe_random(args):
+    env = make(args.options, args.backend)
+    rng = np.random.default_rng(args.seed)
+    n_act = env.action_space("robot_0").n
+    for k in range(args.episodes):
+        t0 = time.perf_counter()
+        r = _episode(env, lambda obs: rng.integers(n_act, size=len(obs)), seed=k)
+        print(_line(f"random, episode seed {k}", r, time.perf_counter() - t0), flush=True)
+
+
+def probe_genomes(args):
+    import torch
+
+    from plugins.dne import Config, build_net, initial_weights
+    from plugins.nets import batch_observations
+    from torch.nn.utils import vector_to_parameters
+
+    torch.set_num_threads(1)
+    env = make(args.options, args.backend)
+    config = Config(init=args.init)
+    net = build_net(env, config)
+    space = env.observation_space("robot_0")
+
+    @torch.no_grad()
+    def choose(obs):
+        return net(batch_observations(obs, env.agents, space)).argmax(dim=1).numpy()
+
+    results = []
+    for g in args.genome_ids or range(args.genomes):
+        weights = initial_weights(env, config, args.seed, g)
+        rng = np.random.default_rng(args.seed)
+        for child in range(args.children + 1):
+            label = f"genome {g}" if child == 0 else f"  child {child} of genome {g}"
+            theta = weights if child == 0 else weights + config.sigma * rng.standard_normal(
+                weights.shape, dtype=np.float32)
+            vector_to_parameters(torch.from_numpy(theta), net.parameters())
+            t0 = time.perf_counter()
+            r = _episode(env, choose, seed=args.episode_seed)
+            if child == 0:
+                results.append(r)
+            print(_line(label, r, time.perf_counter() - t0), flush=True)
+    dist = np.array([r["distance"] for r in results])
+    fit = np.array([r["fitness"] for r in results])
+    toward = np.array([r["moved"].max() for r in results])
+    print(f"\ninit {args.init}, {len(results)} genomes, options {args.options or 'defaults'}:")
+    print(f"  food-nest distance: mean {dist.mean():.2f}, std {dist.std():.3f}, min {dist.min():.2f}, "
+          f"max {dist.max():.2f} m (start {dist.mean() + np.mean([r['moved'].mean() for r in results]):.2f})")
+    print(f"  fitness: mean {fit.mean():.0f}, std {fit.std():.0f}, min {fit.min():.0f}, max {fit.max():.0f}")
+    print(f"  genomes paid the push term (+2) at all: {sum(r['paid'] > 0 for r in results)}, "
+          f"robot-steps paid it: {sum(r['paid'] for r in results)}")
+    print(f"  genomes that move some food >= 0.5 m toward the nest: {(toward >= 0.5).sum()}; away: "
+          f"{sum((r['moved'] <= -0.5).any() for r in results)}; that never change action: "
+          f"{sum(r['switch'] == 0 for r in results)}; one action >= 90 %: "
+          f"{sum(r['actions'].max() >= 0.9 for r in results)}")
+    if fit.std() > 0 and dist.std() > 0:
+        print(f"  correlation of fitness with distance: {np.corrcoef(fit, dist)[0, 1]:+.2f} "
+              f"(negative: fitter genomes bring food closer)")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("probe", choices=("push", "reward", "random", "genomes"))
+    ap.add_argument("--backend", default="pymunk")
+    ap.add_argument("--episodes", type=int, default=1, help="random: episodes (seeds 0, 1, ...)")
+    ap.add_argument("--genomes", type=int, default=24, help="genomes: how many (a generation is 24)")
+    ap.add_argument("--genome-ids", type=int, nargs="+", help="genomes: only these (of generation 0)")
+    ap.add_argument("--children", type=int, default=0,
+                    help="genomes: also play this many children (genome + sigma * N(0, I)) of each")
+    ap.add_argument("--init", default="lecun", help="genomes: dne.init of the random weights")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the random actions / weights")
+    ap.add_argument("--episode-seed", type=int, default=0, help="genomes: the episode's reset seed")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                    help="a task option (repeatable)")
+    args = ap.parse_args()
+    args.options = {}
+    for kv in args.sets:
+        key, _, value = kv.partition("=")
+        args.options[key] = value
+    if "food_robots_needed" in args.options:   # read by the probes before the config parses it
+        args.options["food_robots_needed"] = int(args.options["food_robots_needed"])
+    {"push": probe_push, "reward": probe_reward, "random": probe_random, "genomes": probe_genomes}[args.probe](args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
