@@ -17,9 +17,11 @@ Observation space  Dict with exactly two keys:
                    1 = nothing within 1 m) and the compass as
                    (sin h + 1) / 2, (cos h + 1) / 2.
 Rewards            ``distance`` (Table 3.1), per robot and step: −0.1, plus 0.2
-                   if it touches food, plus 2 if a food item it touches moves
-                   toward the nest (faster than 0.05 m/s along the line to the
-                   nest centre); the rows add.
+                   on the step it comes into contact with food
+                   (``touch_reward=contact``; ``step``: every step it touches
+                   food), plus 2 if a food item it touches moves toward the
+                   nest (faster than 0.05 m/s along the line to the nest
+                   centre); the rows add. See "Learning signal" below.
                    ``image`` (Table 3.2): 1.5 if food covers more than 45 % of
                    its image; 2.5 instead if nest pixels are in view as well
                    (the larger applies: the second row restates the first's
@@ -49,8 +51,34 @@ Robots: 1 m across and 1 m high, differential drive, top speed 1 m/s, turn rate
 1.5 rad/s (8.6° a step), 10 kg, traction 50 N. They start on a randomly shifted
 hexagonal lattice (1.1 m pitch) inside the nest, at random places and headings.
 A food item's floor friction is (``food_robots_needed`` − 0.5) × a robot's
-traction: the thesis only says one robot cannot move it; by default three
-robots pushing together can, two cannot. One env step is 0.1 s.
+traction: the thesis only says one robot cannot move it; by default two robots
+pushing together can (within about ±20° of each other; three within ±60°), one
+cannot. One env step is 0.1 s.
+
+Learning signal (issue #16; measurements in docs/RESULTS.md, probes in
+benchmarks/ct_probe.py). Robots start in the nest, inside the ring of food, so
+whatever a controller that has learned nothing does first reaches food from
+its nest side: a random genome of DNE's first generation mostly repeats one
+action whatever it sees (it spins, or it drives straight out; ``dne.init``),
+and of 36 robots driving straight out 4 to 8 end on a food item's nest side,
+pressing on it or, with others, pushing it outward to the wall; nestward pushes
+need robots that have come back from outside the ring. Two choices where the thesis is
+silent follow from that, both made so that DNE's selection points at the nest,
+as the thesis's DNE curve does (Fig. 3.4, "decreases gradually"):
+
+- ``touch_reward=contact``: Table 3.1's 0.2 "if agent touches food" is paid once
+  per contact, not on every step of it. Paid every step it nets +0.1 a step
+  for as long as a robot presses on a food item, from any side: in generation 0
+  the fitter genomes were those pushing food away (correlation of fitness
+  with the final food-nest distance +0.88 over 24 genomes), and DNE followed
+  them (the elite's distance rose from 20 to 29 m in 10 generations). Once per
+  contact the only lasting income is the nestward push (+2).
+- ``food_robots_needed=2`` (was 3): "too heavy to be moved by one robot alone"
+  read as its minimum. The one genome of 24 whose robots came back from
+  outside the ring moved food 0.08 m toward the nest with three, 1.2 m with two.
+
+In a short DNE run (6 generations, docs/RESULTS.md) the elite no longer pushes
+food out, nor yet brings it in.
 
 Camera: a pinhole on the robot's top (1 m) looking along its heading, drawn by
 the backend's ray-cast fast path (``World.robot_cameras``, one call for all
@@ -89,10 +117,10 @@ group whose food is in helps at the nearest food item still out. Each item is
 pushed to a spot of its own 3.6 m from the nest centre (with obstacles: to the
 centre, first round the obstacle's end that has more room). Evaluated with
 ``python -m harness run --task collective_transport --algo heuristic`` (10
-episodes, seeds 10000-10009, pymunk): success in 10 of 10, mean length 495 steps,
-mean food-nest distance 4.23 m at the end (about 15 m at the start); with
-``--variant obstacles``: success in 5 of 10, mean distance 4.10 m (the misses end
-with one item at 7-8 m or just outside the nest).
+episodes, seeds 10000-10009, pymunk): success in 10 of 10, mean length 422 steps,
+mean food-nest distance 4.17 m at the end (about 15 m at the start); with
+``--variant obstacles``: success in 7 of 10, mean distance 3.92 m (the misses end
+with one item at 6-7 m).
 """
 
 from __future__ import annotations
@@ -137,11 +165,17 @@ class CollectiveTransportConfig:
 
     reward: str = option("distance", "Reward mode: distance (Table 3.1) or image (Table 3.2).",
                          choices=("distance", "image"))
+    touch_reward: str = option("contact", "When the distance reward pays a robot 0.2 for touching food: "
+                               "contact (once, on the step it comes into contact) or step (every "
+                               "step it touches food).", choices=("contact", "step"))
     n_robots: int = option(36, f"Robots in the swarm (thesis: 36; scalability 6, 12, 24, 36, 48; "
                            f"the nest holds {MAX_ROBOTS}).")
-    food_robots_needed: int = option(3, "Robots that must push together to move a food item "
+    food_robots_needed: int = option(2, "Robots that must push together to move a food item "
                                      "(thesis: more than one).")
     food_mass: float = option(50.0, "Food mass, kg.")
+    food_contact_friction: float = option(1.0, "Friction coefficient between food and robots (robots "
+                                          "slide round a food item they push more than atan of it off "
+                                          "its centre).")
     food_ring_radius: float = option(15.0, "Distance of the food centres from the nest centre, m.")
     food_jitter_deg: float = option(15.0, "Largest random turn of a food item round the ring, degrees.")
     food_jitter_m: float = option(1.0, "Largest random shift of a food item along the radius, m.")
@@ -223,7 +257,7 @@ class CollectiveTransport(Task):
                                     drive="differential", height=ROBOT_HEIGHT)
         self.food_spec = BodySpec(shape="disc", size=FOOD_SIZE, mass=c.food_mass,
                                   ground_friction=(c.food_robots_needed - 0.5) * c.robot_force,
-                                  contact_friction=1.0, height=FOOD_HEIGHT)
+                                  contact_friction=c.food_contact_friction, height=FOOD_HEIGHT)
         self._rng = np.random.default_rng()
         self.world = None
 
@@ -284,6 +318,7 @@ class CollectiveTransport(Task):
         c = self.cfg
         self.world = self._build_world()
         self.returns = np.zeros(c.n_robots)
+        self._touching = np.zeros(c.n_robots, bool)   # robots touching food after the last step
         self.failed = np.zeros(c.n_robots, bool)   # robots stopped so far
         self._will_fail = np.zeros(c.n_robots, bool)
         self._will_fail[self._rng.choice(c.n_robots, c.failed_robots, replace=False)] = True
@@ -347,7 +382,10 @@ class CollectiveTransport(Task):
         to_nest = NEST_CENTER - food
         to_nest /= np.linalg.norm(to_nest, axis=1, keepdims=True) + 1e-9
         toward = np.einsum("fk,fk->f", w.body_velocities(), to_nest) > PUSH_SPEED
-        return -0.1 + 0.2 * touching.any(axis=1) + 2.0 * (touching & toward).any(axis=1)
+        touches = touching.any(axis=1)
+        paid_touch = touches & ~self._touching if self.cfg.touch_reward == "contact" else touches
+        self._touching = touches
+        return -0.1 + 0.2 * paid_touch + 2.0 * (touching & toward).any(axis=1)
 
     def _nest_in_fov(self):
         """(n,) whether any camera column's ray crosses the nest within the camera's range."""
