@@ -5,8 +5,14 @@ Competitive Alternative for Training Deep Neural Networks for Reinforcement
 Learning", as the thesis uses it (SPEC task 1, 3.3.1 and 3.3.5):
 
 - an individual is the flattened parameter vector θ of :class:`plugins.nets.CameraNet`;
-  generation 0 is ``population_size`` independently initialised networks
-  (PyTorch's default initialisation);
+  generation 0 is ``population_size`` independently initialised networks, by
+  default as the thesis's framework (Chainer) initialises its layers: weights
+  ~ N(0, 1/fan_in), biases 0 (``init=lecun``; ``init=torch``: PyTorch's
+  defaults, U(±1/√fan_in) weights and biases, which leave a random network all
+  but blind to its input: on collective_transport its action scores move over
+  observations by 17 % of its fixed offsets between actions, 51 % with lecun,
+  and 9 of 24 such genomes never change action, 4 with lecun; docs/RESULTS.md,
+  "collective_transport: the cause, and the fix");
 - its fitness is the episode's reward summed over all robots (the mean over
   ``episodes_per_individual`` episodes); every robot of an individual runs that
   individual's network, in one batched forward pass per env step, greedy
@@ -78,9 +84,9 @@ class Config:
     hidden_units: int = option(256, "Units of each of the 2 fully connected layers (thesis: not given).")
     conv_channels: int = option(64, "Channels of each of the 4 conv layers (thesis: 64).")
     progress: bool = option(True, "Show a bar over each generation's individuals (on a terminal only).")
-    init: str = option("torch", "Initial weights of generation 0: torch (PyTorch's defaults) or lecun "
-                       "(weights ~ N(0, 1/fan_in), biases 0: Chainer's defaults, the thesis's framework).",
-                       choices=("torch", "lecun"))
+    init: str = option("lecun", "Initial weights of generation 0: lecun (weights ~ N(0, 1/fan_in), biases 0: "
+                       "Chainer's defaults, the thesis's framework) or torch (PyTorch's defaults).",
+                       choices=("lecun", "torch"))
 
 
 # -- playing episodes (in this process or in a worker) ---------------------------------
@@ -126,19 +132,6 @@ def play(env: Task, net: CameraNet, params: np.ndarray, seeds: list[int], sample
 _WORKER: dict[str, Any] = {}
 
 
-def initial_weights(env: Task, config: Config, seed: int, individual: int) -> np.ndarray:
-    """The flat parameter vector of individual ``individual`` of generation 0 (``config.init``)."""
-    with torch.random.fork_rng():  # leave the global torch RNG alone
-        torch.manual_seed(derived_seed(seed, INIT, individual))
-        net = build_net(env, config)
-        if config.init == "lecun":
-            for m in net.modules():
-                if isinstance(m, (torch.nn.Linear, torch.nn.Conv2d)):
-                    torch.nn.init.normal_(m.weight, 0.0, 1.0 / math.sqrt(m.weight[0].numel()))
-                    torch.nn.init.zeros_(m.bias)
-        return parameters_to_vector(net.parameters()).detach().numpy().astype(np.float32)
-
-
 def _worker_init(make_env: Callable[[int], Task], seed: int, config: Config) -> None:
     # Ctrl-C reaches the whole process group; only the runner decides when to stop.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -174,6 +167,19 @@ INIT, EPISODE = 0, 1
 def derived_seed(seed: int, purpose: int, *keys: int) -> int:
     """A well-mixed 32-bit seed from the run seed and integer keys."""
     return int(np.random.SeedSequence([seed & 0xFFFFFFFF, purpose, *keys]).generate_state(1)[0])
+
+
+def initial_weights(env: Task, config: Config, seed: int, individual: int) -> np.ndarray:
+    """The flat parameter vector of individual ``individual`` of generation 0 (``config.init``)."""
+    with torch.random.fork_rng():  # leave the global torch RNG alone
+        torch.manual_seed(derived_seed(seed, INIT, individual))
+        net = build_net(env, config)
+        if config.init == "lecun":
+            for m in net.modules():
+                if isinstance(m, (torch.nn.Linear, torch.nn.Conv2d)):
+                    torch.nn.init.normal_(m.weight, 0.0, 1.0 / math.sqrt(m.weight[0].numel()))
+                    torch.nn.init.zeros_(m.bias)
+        return parameters_to_vector(net.parameters()).detach().numpy().astype(np.float32)
 
 
 class DNEAlgorithm(Algorithm):
