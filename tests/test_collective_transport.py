@@ -122,25 +122,35 @@ def _push_food(env, n_pushers, steps=40):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_one_robot_cannot_move_food_enough_can(backend):
+@pytest.mark.parametrize("needed", [None, 3])      # None: the default, 2
+def test_one_robot_cannot_move_food_enough_can(backend, needed):
+    cfg = {} if needed is None else {"food_robots_needed": needed}
     moved = {}
-    for n in (1, 2, 3):    # food_robots_needed = 3: friction is 2.5 robots' traction
-        env = make(backend, reward="distance", stay_action=True, n_robots=8)
+    k = make(backend, **cfg).cfg.food_robots_needed
+    for n in range(1, k + 1):    # friction is k - 0.5 robots' traction
+        env = make(backend, reward="distance", stay_action=True, n_robots=8, **cfg)
         env.reset(seed=0)
         moved[n], history = _push_food(env, n)
-        if n == 3:
-            # pushing food toward the nest: -0.1 + 0.2 (touch) + 2 (push) per pusher
-            assert [history[-1][f"robot_{i}"] for i in range(3)] == pytest.approx([2.1] * 3)
+        pushers = [f"robot_{i}" for i in range(n)]
+        # the step a robot comes into contact pays 0.2 (touch_reward=contact), no step after it
+        for a in pushers:
+            touch = [h[a] + 0.1 - 2.0 * (h[a] > 1.0) for h in history]
+            assert max(touch) == pytest.approx(0.2) and sum(touch) == pytest.approx(0.2), touch
+        if n == k:
+            # pushing food toward the nest: -0.1 + 2 (push) per pusher
+            assert [history[-1][a] for a in pushers] == pytest.approx([1.9] * n)
         else:
-            # touching food that does not move: -0.1 + 0.2
-            assert [history[-1][f"robot_{i}"] for i in range(n)] == pytest.approx([0.1] * n)
-    assert moved[1] < 0.01 and moved[2] < 0.01, moved
-    assert moved[3] > 1.0, moved
+            # touching food that does not move: the step cost only
+            assert [history[-1][a] for a in pushers] == pytest.approx([-0.1] * n)
+    assert all(moved[n] < 0.01 for n in range(1, k)), moved
+    assert moved[k] > 1.0, moved
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_distance_reward_step_cost_and_touch(backend):
-    env = make(backend, reward="distance", stay_action=True, n_robots=6, camera_width=8, camera_height=8)
+@pytest.mark.parametrize("touch_reward", ["contact", "step"])
+def test_distance_reward_step_cost_and_touch(backend, touch_reward):
+    env = make(backend, reward="distance", stay_action=True, n_robots=6, camera_width=8, camera_height=8,
+               touch_reward=touch_reward)
     env.reset(seed=0)
     _, rewards, *_ = env.step({a: STAY for a in env.agents})
     assert set(rewards.values()) == {-0.1}                  # in the nest, touching nothing
@@ -150,10 +160,13 @@ def test_distance_reward_step_cost_and_touch(backend):
     pos = _park_rest(w.robot_positions(), 1)
     pos[0] = f + u * (REACH - 0.02)                         # on the nest side: touching, not pushing
     w.set_robot_poses(pos, np.full(len(pos), math.atan2(-u[1], -u[0])))
+    paid = []
     for _ in range(3):
         _, rewards, *_ = env.step({a: STAY for a in env.agents})
-    assert rewards["robot_0"] == pytest.approx(0.1)
-    assert all(rewards[a] == pytest.approx(-0.1) for a in env.agents[1:])
+        paid.append(rewards["robot_0"])
+        assert all(rewards[a] == pytest.approx(-0.1) for a in env.agents[1:])
+    # contact: 0.2 on the step the touch begins only; step: 0.2 on every step touching
+    assert paid == pytest.approx([0.1, -0.1, -0.1] if touch_reward == "contact" else [0.1] * 3)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

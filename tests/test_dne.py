@@ -15,7 +15,8 @@ from gymnasium import spaces
 
 from harness.config import build
 from harness.plugins import build as build_plugins
-from plugins.dne import Config, DNEAlgorithm, next_generation, play
+from plugins.dne import (INIT, Config, DNEAlgorithm, build_net, derived_seed, initial_weights, next_generation,
+                         play)
 from plugins.nets import CameraNet, batch_observations
 from toy_task import CameraGoal, make_env
 
@@ -33,6 +34,7 @@ def test_registered_with_thesis_defaults():
     c = build(Config, {}, "dne")
     assert (c.population_size, c.parents, c.sigma, c.episodes_per_individual) == (24, 2, 0.02, 1)
     assert (c.conv_channels, c.patience, c.workers, c.sample_actions) == (64, 0, 0, False)
+    assert c.init == "lecun"   # the thesis's framework (Chainer) initialises layers so
 
 
 def test_camera_net_shapes():
@@ -73,6 +75,31 @@ def test_next_generation_elite_parents_and_sigma():
     assert set(used) == set(top2.tolist())  # a uniform choice picks both (chance of not: 2^-22)
     again = next_generation(population, fitness, np.random.default_rng(1), parents=2, sigma=0.02)
     np.testing.assert_array_equal(children, again)
+
+
+def test_initial_weights_lecun_and_torch():
+    env = make_env()
+    state = torch.random.get_rng_state()
+    for init in ("lecun", "torch"):
+        c = build(Config, {"init": init, "hidden_units": 64, "conv_channels": 8}, "dne")
+        w = initial_weights(env, c, seed=0, individual=3)
+        np.testing.assert_array_equal(w, initial_weights(env, c, seed=0, individual=3))
+        assert not np.array_equal(w, initial_weights(env, c, seed=0, individual=4))
+        net = build_net(env, c)
+        torch.nn.utils.vector_to_parameters(torch.from_numpy(w), net.parameters())
+        layers = [m for m in net.modules() if isinstance(m, (torch.nn.Linear, torch.nn.Conv2d))]
+        if init == "lecun":   # Chainer's defaults: N(0, 1/fan_in) weights, zero biases
+            assert all((m.bias == 0).all() for m in layers)
+            for m in layers:
+                if m.weight.numel() >= 1000:
+                    fan_in = m.weight[0].numel()
+                    assert float(m.weight.std()) == pytest.approx(fan_in ** -0.5, rel=0.1)
+        else:                 # PyTorch's own initialisation, as before the option existed
+            torch.manual_seed(derived_seed(0, INIT, 3))
+            expected = torch.nn.utils.parameters_to_vector(build_net(env, c).parameters()).detach().numpy()
+            np.testing.assert_array_equal(w, expected)
+            torch.random.set_rng_state(state)
+    assert torch.equal(torch.random.get_rng_state(), state)   # the global torch RNG is left alone
 
 
 def test_fitness_is_the_reward_summed_over_robots_and_one_forward_per_step(monkeypatch):
