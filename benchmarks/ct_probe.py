@@ -3,12 +3,14 @@
     python benchmarks/ct_probe.py push                  # physics: n robots pushing at an angle
     python benchmarks/ct_probe.py reward                # the distance reward's terms, scripted
     python benchmarks/ct_probe.py random --episodes 2   # uniform random actions
-    python benchmarks/ct_probe.py genomes --genomes 24 --init torch   # DNE's generation 0
-    python benchmarks/ct_probe.py genomes --genomes 24 --init lecun --set food_robots_needed=2
+    python benchmarks/ct_probe.py genomes                 # DNE's generation 0, 36 robots, 5 min
+    python benchmarks/ct_probe.py genomes --init torch --set food_robots_needed=3 --set touch_reward=step
+    python benchmarks/ct_probe.py genomes --genome-ids 7 --children 5   # heritability
+    python benchmarks/ct_probe.py sensitivity --genomes 12 --set camera_width=32 --set camera_height=32
 
 ``push``: n robots on a food item's rim, spread evenly over ±spread° round the point straight
 behind it (relative to the nest), each aimed at the food's centre or at the nest, drive forward
-for 40 steps; how far the food goes toward the nest (m).
+for 40 steps; how far the food goes toward the nest over the last 30 (m).
 
 ``reward``: the distance reward (Table 3.1) of scripted robots: pushing from behind, pushing
 from the nest side (outward), one robot pushing (too few to move it), a robot idle beside it.
@@ -23,8 +25,16 @@ moved toward the nest.
 changes from one step to the next (0: one fixed action, whatever it sees), robots that touch
 food, how far each food moved toward the nest, the fitness (the reward summed over robots).
 Then the spread over genomes of the food-nest distance and of the fitness — what selection
-has to select on — and how many genomes moved any food toward the nest. All genomes play the
-same episode seed (as DNE's ``common_episodes``).
+has to select on — how many genomes moved any food toward the nest, and the correlation of
+fitness with the final distance, also as it would be under the other ``task.touch_reward``
+(the same episodes, paid the other way). All genomes play the same episode seed (as DNE's
+``common_episodes``). ``--children N`` also plays N children (genome + σ·ε, as DNE breeds)
+of each genome: what a mutation keeps of its parent's behaviour.
+
+``sensitivity``: how much a random genome's action scores depend on what it sees, per
+``dne.init``: over observations from uniform random play, the spread of each action's score
+(centred over actions, as the argmax sees them) against the genome's fixed offsets between
+actions, and the share of observations that get the genome's most common action.
 
 Task options: ``--set KEY=VALUE`` (task options, e.g. n_robots=12, max_steps=1000,
 camera_width=16); defaults: the task's (36 robots, 2000 steps), camera 16×16 for speed.
@@ -114,8 +124,8 @@ def probe_push(args):
 
 
 def probe_reward(args):
-    k = int(args.options.get("food_robots_needed", 3))
     options = dict(args.options, n_robots=8, stay_action=True, camera_width=8, camera_height=8)
+    k = make(options, args.backend).cfg.food_robots_needed
     cases = (("push from behind", k, -1.0, True), ("push from the nest side", k, 1.0, True),
              ("one robot pushing (too few)", 1, -1.0, True), ("touch nothing", 1, -1.0, False))
     print(f"distance reward per pusher, last of 30 steps; food moved toward the nest (m); options "
@@ -139,6 +149,7 @@ def _episode(env, choose, seed):
     start = env.food_nest_distances().copy()
     counts, switches, prev = np.zeros(env.action_space("robot_0").n), 0, None
     ever, most, behind_k, fitness, paid = np.zeros(n, bool), 0, 0, 0.0, 0
+    touching, touch_steps, touch_events = np.zeros(n, bool), 0, 0
     while env.agents:
         acts = choose(obs)
         if prev is not None:
@@ -150,20 +161,25 @@ def _episode(env, choose, seed):
         if env.cfg.reward == "distance":      # robot-steps paid the "pushes food to the nest" term
             paid += sum(r > 1.0 for r in rewards.values())
         contacts = w.robot_body_contacts()
-        ever |= contacts.any(axis=1)
+        touch_events += int((contacts.any(axis=1) & ~touching).sum())
+        touching = contacts.any(axis=1)
+        touch_steps += int(touching.sum())
+        ever |= touching
         most = max(most, int(contacts.sum(axis=0).max()))
         behind_k += int((_behind(w, contacts).sum(axis=0) >= env.cfg.food_robots_needed).sum())
     moved = start - env.food_nest_distances()
     return {"actions": counts / counts.sum(), "switch": switches / max(1, n * (env.steps - 1)),
             "ever": int(ever.sum()), "most": most, "behind": behind_k, "moved": moved,
             "distance": float(env.food_nest_distances().mean()), "fitness": fitness, "paid": paid,
+            "touch_steps": touch_steps, "touch_events": touch_events,
             "steps": env.steps}
 
 
 def _line(label, r, seconds):
     return (f"{label}: {seconds:.0f} s; actions {np.round(r['actions'], 2).tolist()}; switch "
             f"{r['switch']:.3f}; robots touching food {r['ever']}; most on one item {r['most']}; "
-            f"food-steps with >= needed behind {r['behind']}; robot-steps paid +2 {r['paid']}; moved toward the nest "
+            f"food-steps with >= needed behind {r['behind']}; robot-steps paid +2 {r['paid']}; touch robot-steps "
+            f"{r['touch_steps']}, contacts begun {r['touch_events']}; moved toward the nest "
             f"{np.round(r['moved'], 2).tolist()} m; distance {r['distance']:.2f} m; fitness {r['fitness']:.0f}")
 
 
@@ -224,11 +240,54 @@ def probe_genomes(args):
     if fit.std() > 0 and dist.std() > 0:
         print(f"  correlation of fitness with distance: {np.corrcoef(fit, dist)[0, 1]:+.2f} "
               f"(negative: fitter genomes bring food closer)")
+    # the same episodes under the other reading of the touch term (task.touch_reward)
+    extra = 0.2 * np.array([r["touch_steps"] - r["touch_events"] for r in results])
+    other, alt = ("step", fit + extra) if env.cfg.touch_reward == "contact" else ("contact", fit - extra)
+    if alt.std() > 0 and dist.std() > 0:
+        print(f"  the same episodes with touch_reward={other}: fitness mean {alt.mean():.0f}, std "
+              f"{alt.std():.0f}; correlation with distance {np.corrcoef(alt, dist)[0, 1]:+.2f}")
+
+
+def probe_sensitivity(args):
+    import torch
+
+    from plugins.dne import Config, build_net, initial_weights
+    from plugins.nets import batch_observations
+    from torch.nn.utils import vector_to_parameters
+
+    torch.set_num_threads(1)
+    env = make(args.options, args.backend)
+    space = env.observation_space("robot_0")
+    rng = np.random.default_rng(args.seed)
+    obs, _ = env.reset(seed=args.episode_seed)
+    batches = []
+    for t in range(1500):      # robots in the nest, out in the arena, at walls and food
+        obs, *_ = env.step({a: int(rng.integers(3)) for a in env.agents})
+        if t % 100 == 99:
+            batches.append(batch_observations(obs, env.agents, space))
+    batch = {k: torch.cat([b[k] for b in batches]) for k in batches[0]}
+    print(f"{len(batch['image'])} observations of uniform random play (every 100th step of 1500); "
+          f"{args.genomes} genomes per init; options {args.options or 'defaults'}")
+    for init in ("torch", "lecun"):
+        config = Config(init=init)
+        net = build_net(env, config)
+        offset, spread, modal = [], [], []
+        for g in range(args.genomes):
+            vector_to_parameters(torch.from_numpy(initial_weights(env, config, args.seed, g)), net.parameters())
+            with torch.no_grad():
+                scores = net(batch).numpy()
+            centred = scores - scores.mean(axis=1, keepdims=True)   # what the argmax sees
+            offset.append(np.abs(centred.mean(axis=0)).mean())      # the genome's fixed preference
+            spread.append(centred.std(axis=0).mean())                # what the observation adds
+            modal.append(np.bincount(scores.argmax(axis=1), minlength=3).max() / len(scores))
+        print(f"  init {init}: action scores' offsets between actions {np.mean(offset):.4f}, their spread "
+              f"over observations {np.mean(spread):.4f} ({np.mean(np.array(spread) / np.array(offset)):.0%} "
+              f"of it); the most common action takes {np.mean(modal):.0%} of the observations")
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("probe", choices=("push", "reward", "random", "genomes"))
+    ap.add_argument("probe", choices=("push", "reward", "random", "genomes", "sensitivity"))
     ap.add_argument("--backend", default="pymunk")
     ap.add_argument("--episodes", type=int, default=1, help="random: episodes (seeds 0, 1, ...)")
     ap.add_argument("--genomes", type=int, default=24, help="genomes: how many (a generation is 24)")
@@ -245,9 +304,8 @@ def main() -> int:
     for kv in args.sets:
         key, _, value = kv.partition("=")
         args.options[key] = value
-    if "food_robots_needed" in args.options:   # read by the probes before the config parses it
-        args.options["food_robots_needed"] = int(args.options["food_robots_needed"])
-    {"push": probe_push, "reward": probe_reward, "random": probe_random, "genomes": probe_genomes}[args.probe](args)
+    {"push": probe_push, "reward": probe_reward, "random": probe_random, "genomes": probe_genomes,
+     "sensitivity": probe_sensitivity}[args.probe](args)
     return 0
 
 

@@ -1,7 +1,8 @@
 """A short DNE learning check on collective_transport: does the food–nest distance fall over
 generations? (issue #16; thesis Fig. 3.4, distance reward)
 
-    python benchmarks/dne_check.py --generations 12 --set task.n_robots=12 --set task.max_steps=1000
+    python benchmarks/dne_check.py --generations 6 --set task.max_steps=1000 \\
+        --set task.camera_width=16 --set task.camera_height=16
 
 is the same as
 
@@ -12,10 +13,9 @@ is the same as
 then prints, per generation, the fitness (best, mean over the population) and the mean
 food-nest distance at the end of the episode (m, lower is better; ≈4: all food in the nest,
 ≈15.5 where it starts): of the elite (the fittest individual, what DNE keeps), the
-population's mean and its best (smallest); and the robot-steps paid the push term are not
-logged, so the "food moved toward the nest" of the best individual stands for them. Every
+population's mean and its best (smallest), and the elite's food items in the nest. Every
 individual of a generation plays the same episode seed (``dne.common_episodes``), a fresh
-one each generation.
+one each generation. Results: docs/RESULTS.md, "collective_transport: the cause, and the fix".
 
 Extra ``--set`` pairs go to the run (``task.*``, ``dne.*``, ``run.*``).
 """
