@@ -57,8 +57,24 @@ class Task(ParallelEnv):
     """The task's scripted policy class (harness.heuristic), None when it has none; a
     :func:`~harness.heuristic.lazy_policy` names one in a module that imports the task's."""
     Config: ClassVar[type]
+    shared_spaces: ClassVar[bool] = True
+    """Whether every agent has the same observation and action space: what one network
+    shared by all agents needs (see :func:`shared_policy_refusal`)."""
+    observation_kind: ClassVar[str] = "box"
+    """'box' (a Box), 'dict' (a Dict of Boxes), or the space's name for anything else."""
+    own_backend: ClassVar[type | None] = None
+    """A task that brings its own simulation (a PettingZoo env through
+    :mod:`harness.pettingzoo_adapter`) names the stand-in backend class here; None: the
+    task runs on the registered physics backends."""
     steps: int = 0
     """Env steps of the current episode: :meth:`reset` sets 0, a task's ``step`` adds 1."""
+
+    @classmethod
+    def configured(cls, config) -> type[Task]:
+        """The class as the options ``config`` make it. A task whose spaces, action kind or
+        teams depend on its options (the PettingZoo adapter) returns a subclass that says
+        so; :func:`harness.run.resolve` asks before ``Algorithm.supports``. Default: ``cls``."""
+        return cls
 
     def _setup(self, backend, variant: str, config, render_mode: str | None):
         """What every task constructor starts with. Sets ``variant``, ``render_mode``,
@@ -201,6 +217,21 @@ class RunContext(abc.ABC):
 
     @abc.abstractmethod
     def log(self, message: str) -> None: ...
+
+
+def shared_policy_refusal(algorithm: str, task_cls: type[Task]) -> str | None:
+    """Why one network shared by every agent cannot drive ``task_cls``, or None: its agents
+    must share their spaces, and observations must be a Box or a Dict of Boxes. For the
+    ``supports`` of algorithms that share a policy (ppo, dqn, dne)."""
+    if not getattr(task_cls, "shared_spaces", True):
+        return (f"algorithm {algorithm!r} drives every agent with one shared network, but the "
+                f"agents of task {task_cls.name!r} have different spaces "
+                f"({getattr(task_cls, 'spaces_text', '')}); 'random' serves any spaces")
+    kind = getattr(task_cls, "observation_kind", "box")
+    if kind not in ("box", "dict"):
+        return (f"algorithm {algorithm!r} takes Box (or Dict of Box) observations, but task "
+                f"{task_cls.name!r} has {kind} observations")
+    return None
 
 
 class Algorithm(abc.ABC):

@@ -36,9 +36,36 @@ def backend_supports(backend_cls: type, task_cls: type) -> str | None:
     return None
 
 
+class TaskTable(dict):
+    """Task name -> class, the registered ones; a ``pettingzoo:MODULE:CALLABLE`` name is also
+    *in* it (when its module imports) and looked up on demand, so every command that reads
+    ``registry.tasks[name]`` (the leaderboard, options) treats it like a registered task.
+    Listing (``items()``, iteration) shows the registered tasks only."""
+
+    def __contains__(self, name) -> bool:
+        if dict.__contains__(self, name):
+            return True
+        from harness import pettingzoo_adapter
+
+        if not pettingzoo_adapter.is_adapter_name(name):
+            return False
+        try:
+            pettingzoo_adapter.adapter_class(name)
+        except UsageError:
+            return False
+        return True
+
+    def __missing__(self, name):
+        from harness import pettingzoo_adapter
+
+        if pettingzoo_adapter.is_adapter_name(name):
+            return pettingzoo_adapter.adapter_class(name)
+        raise KeyError(name)
+
+
 @dataclass
 class Registry:
-    tasks: dict[str, type] = field(default_factory=dict)
+    tasks: dict[str, type] = field(default_factory=TaskTable)
     algorithms: dict[str, type] = field(default_factory=dict)
     backends: dict[str, type] = field(default_factory=dict)
     providers: dict[tuple[str, str], str] = field(default_factory=dict)
@@ -74,10 +101,18 @@ class Registry:
             failed = self.plugin_errors()
             note = ("; plugins that failed to load: " + "; ".join(
                 f"{n} ({e})" for n, e in failed.items())) if failed else ""
-            raise UsageError(f"unknown {kind} {name!r}; valid {kind}s: {valid}{note}")
+            also = (" (or pettingzoo:MODULE:CALLABLE for any PettingZoo ParallelEnv)"
+                    if kind == "task" else "")
+            raise UsageError(f"unknown {kind} {name!r}; valid {kind}s: {valid}{also}{note}")
         return table[name]
 
     def task(self, name: str) -> type:
+        """The task class of ``name``; a ``pettingzoo:MODULE:CALLABLE`` name is any
+        PettingZoo ParallelEnv, made into a task on demand (harness.pettingzoo_adapter)."""
+        from harness import pettingzoo_adapter
+
+        if pettingzoo_adapter.is_adapter_name(name) and name not in dict.keys(self.tasks):
+            return pettingzoo_adapter.adapter_class(name)
         return self._get("task", self.tasks, name)
 
     def algorithm(self, name: str) -> type:

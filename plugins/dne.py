@@ -64,7 +64,7 @@ import numpy as np
 import torch
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
-from harness.api import Algorithm, RunContext, Task
+from harness.api import Algorithm, RunContext, Task, shared_policy_refusal
 from harness.config import option
 from harness.hookspecs import hookimpl
 from plugins.nets import CameraNet, batch_observations, camera_refusal
@@ -200,6 +200,7 @@ class DNEAlgorithm(Algorithm):
     @classmethod
     def supports(cls, task_cls, task_config=None, config=None):
         return (super().supports(task_cls, task_config, config)
+                or shared_policy_refusal(cls.name, task_cls)
                 or camera_refusal(cls.name, task_cls, task_config))
 
     def __init__(self, config: Config, make_env, seed: int):

@@ -20,7 +20,7 @@ class RandomPolicy(Algorithm):
     name = "random"
     description = "uniform random actions (the floor of every leaderboard)"
     Config = RandomConfig
-    action_kinds = ("discrete", "continuous")
+    action_kinds = ("discrete", "continuous", "multi_discrete", "mixed")
     competitive_ok = True
     trains = False
 

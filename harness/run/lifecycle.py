@@ -540,7 +540,8 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
         means = evaluation.mean()
         shown = [m.key for m in resolved.task_cls.ranking]
         shown += [k for k in ("success", "length", "return_mean") if k not in shown]
-        parts = [f"{k} {means[k]:.4g}" for k in shown if k in means]
+        # NaN: a metric the task did not report (a PettingZoo env without a success flag)
+        parts = [f"{k} {means[k]:.4g}" for k in shown if k in means and means[k] == means[k]]
         logger.debug(f"evaluation means: {means}")
         print(f"{run_id}: finished; {', '.join(parts)} (mean of {len(evaluation.episodes)} "
               f"evaluation episodes); results in {run_dir}", flush=True)

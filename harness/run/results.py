@@ -24,6 +24,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import secrets
 import tempfile
 from dataclasses import dataclass
@@ -86,6 +87,8 @@ def open_store(results: str | os.PathLike | None = None):
 
 def new_run_id(task: str, algo: str, backend: str, seed: int) -> str:
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    # A PettingZoo task's name holds ':' (pettingzoo:MODULE:CALLABLE): not in a directory name.
+    task = re.sub(r"[^A-Za-z0-9_.-]", "_", task)
     return f"{task}-{algo}-{backend}-s{seed}-{stamp}-{secrets.token_hex(2)}"
 
 

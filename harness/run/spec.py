@@ -206,7 +206,13 @@ def resolve(spec: RunSpec, registry) -> Resolved:
     task_cls = registry.task(spec.task)
     algo_cls = registry.algorithm(spec.algo)
 
-    if spec.backend:
+    own = getattr(task_cls, "own_backend", None)
+    if own is not None:  # a PettingZoo env brings its own simulation
+        if spec.backend and spec.backend != own.name:
+            raise UsageError(f"task {task_cls.name!r} brings its own simulation: its backend is "
+                             f"{own.name!r}, not {spec.backend!r}; leave --backend out")
+        backend_cls = own
+    elif spec.backend:
         backend_cls = registry.backend(spec.backend)
     else:
         fitting = registry.fitting_backends(task_cls)
@@ -237,6 +243,7 @@ def resolve(spec: RunSpec, registry) -> Resolved:
         raise ConfigError(f"unknown config section {unknown[0]!r}; valid sections for this "
                           f"run: {', '.join(classes)} (and 'algo' for {algo_cls.name!r})")
     built = {s: hconfig.build(cls, sections.get(s), s) for s, cls in classes.items()}
+    task_cls = task_cls.configured(built["task"])  # spaces that depend on the options
     # With the options in view: an attention layer needs the task's entity layout,
     # a camera network an image large enough for its convolutions, and so on.
     why = algo_cls.supports(task_cls, built["task"], built[algo_cls.name])

@@ -45,7 +45,7 @@ from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import set_random_seed
 
-from harness.api import Algorithm, RunContext, Task
+from harness.api import Algorithm, RunContext, Task, shared_policy_refusal
 from harness.selfplay import SelfPlayConfig
 from plugins.sb3.distributions import use_fast_distribution
 from plugins.sb3.selfplay import SelfPlay
@@ -108,6 +108,7 @@ class SB3Algorithm(Algorithm):
         from plugins.nets import camera_refusal
 
         return (super().supports(task_cls, task_config, config)
+                or shared_policy_refusal(cls.name, task_cls)
                 or camera_refusal(cls.name, task_cls, task_config))
 
     def __init__(self, config, make_env, seed: int):
