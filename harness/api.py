@@ -109,13 +109,17 @@ class Task(ParallelEnv):
     def reset(self, seed=None, options=None):
         """Start an episode: reseed the task's generator ``_rng`` when ``seed`` is given,
         close the last episode's world (a pybullet world holds an engine connection until
-        closed), reset ``agents`` and ``steps``, then build the episode (:meth:`_reset`)."""
+        closed), reset ``agents`` and ``steps``, then build the episode (:meth:`_reset`);
+        in ``human`` render mode, draw it."""
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self.close()
+        self._release_world()
         self.agents = list(self.possible_agents)
         self.steps = 0
-        return self._reset(options)
+        out = self._reset(options)
+        if self.render_mode == "human":
+            self.render()
+        return out
 
     def _reset(self, options) -> tuple[dict, dict]:
         """Build the new episode's world and state from ``_rng``; return (observations, infos)."""
@@ -137,14 +141,46 @@ class Task(ParallelEnv):
         infos = {a: {} for a in agents}
         if terminated or truncated:
             self.agents = []
+        if self.render_mode == "human":  # Gymnasium's convention: human mode draws every step
+            self.render()
         return obs, rewards, terms, truncs, infos
 
-    def close(self):
+    # ---- drawing -------------------------------------------------------------------
+    def _top_view(self) -> np.ndarray:
+        """The scene from above as an (H, W, 3) uint8 image (``self.world`` exists)."""
+        raise NotImplementedError
+
+    def render(self):
+        """``rgb_array``: the top view (:meth:`_top_view`); ``human``: the same in a live
+        window (:mod:`harness.sim.window`; none without a display), returning None, as
+        PettingZoo's ``render_test`` expects; None too before the first reset."""
+        if self.render_mode is None or getattr(self, "world", None) is None:
+            return None
+        frame = self._top_view()
+        if self.render_mode == "rgb_array":
+            return frame
+        if getattr(self, "_window", None) is None:
+            from harness.sim.window import TopViewWindow
+
+            self._window = TopViewWindow(self.metadata.get("name", self.name),
+                                         self.metadata.get("render_fps", 10))
+        self._window.show(frame)
+        return None
+
+    def _release_world(self):
         # Backends holding an engine connection (pybullet) release it in close().
         world = getattr(self, "world", None)
         if world is not None and hasattr(world, "close"):
             world.close()
         self.world = None
+
+    def close(self):
+        """Release the world (and the engine connection it may hold) and the window."""
+        self._release_world()
+        window = getattr(self, "_window", None)
+        if window is not None:
+            window.close()
+            self._window = None
 
     def teams(self) -> dict[str, list[str]]:
         """Team name -> its agents. Agents of a team share one controller."""

@@ -59,7 +59,9 @@ def _parser() -> argparse.ArgumentParser:
                "  harness run --task key_to_door --algo heuristic\n"
                "  harness run --task key_to_door --algo ppo --variant door_opening "
                "--set task.reward=opendoor --steps 20000\n"
-               "  harness run --resume RUN_ID\n\n"
+               "  harness run --resume RUN_ID\n"
+               "  harness run --task pettingzoo:mpe2.simple_spread_v3:parallel_env --algo ppo "
+               "(any PettingZoo ParallelEnv)\n\n"
                "sections: task, backend, run, and the algorithm's name (or 'algo');\n"
                "see `harness options run`, `harness options key_to_door`, ...",
         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -79,6 +81,8 @@ def _parser() -> argparse.ArgumentParser:
                    "(default: $HARNESS_RESULTS, else ./results)")
     p.add_argument("--resume", metavar="RUN_ID",
                    help="continue an interrupted run from its latest checkpoint")
+    _add_render_flag(p)
+    _add_eval_parser(sub)
 
     p = sub.add_parser(
         "match", help="play two policies against each other on a competitive task",
@@ -116,6 +120,48 @@ def _parser() -> argparse.ArgumentParser:
                    help="backends to check (default: every registered backend)")
     p.add_argument("-k", dest="select", metavar="EXPR", help="only checks matching EXPR (pytest -k)")
     return parser
+
+
+RENDER_MODES = ("human",)
+
+
+def _add_render_flag(p) -> None:
+    """``--render human``: a live window of the evaluation (harness.sim.window)."""
+    p.add_argument("--render", choices=RENDER_MODES, metavar="MODE",
+                   help="'human': watch the evaluation episodes in a live window of the top "
+                        "view (none without a display); training is not drawn")
+
+
+def _add_eval_parser(sub) -> None:
+    p = sub.add_parser("eval", help="play a recorded run's policy again (and watch it)",
+                       description="Play the policy of a recorded run for some episodes and "
+                                   "print the means of its metrics; nothing is recorded (the "
+                                   "run's own evaluation stays). With --render human the "
+                                   "episodes are shown in a live window.")
+    p.add_argument("run_id", metavar="RUN_ID", help="a run id (see `harness leaderboard`)")
+    p.add_argument("--episodes", type=int, help="episodes (default: the run's run.eval_episodes)")
+    p.add_argument("--seed", type=int, help="seed of the first episode (default: the run's "
+                                            "run.eval_seed; then +1 each)")
+    p.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
+    _add_render_flag(p)
+
+
+def _cmd_eval(args, pm, registry) -> int:
+    from harness.run.evaluation import evaluate_run
+
+    if args.episodes is not None and args.episodes < 1:
+        raise UsageError(f"--episodes must be at least 1, not {args.episodes}")
+    resolved, evaluation = evaluate_run(args.run_id, results=args.results, registry=registry,
+                                        episodes=args.episodes, seed=args.seed,
+                                        render_mode=args.render)
+    means = evaluation.mean()
+    shown = [m.key for m in resolved.task_cls.ranking]
+    shown += [k for k in ("success", "length", "return_mean") if k not in shown]
+    parts = [f"{k} {means[k]:.4g}" for k in shown if k in means and means[k] == means[k]]
+    print(f"{args.run_id}: {', '.join(parts)} (mean of {len(evaluation.episodes)} episodes, "
+          f"seeds {evaluation.seeds[0]} to {evaluation.seeds[-1]}; not recorded)")
+    return 0
 
 
 def _err(message: str) -> None:
@@ -206,12 +252,14 @@ def _cmd_run(args, pm, registry) -> int:
         if given:
             raise UsageError(f"--resume takes its options from the run's config.json; "
                              f"drop {', '.join(given)}")
-        result = runner.resume(args.resume, results=args.results, pm=pm, registry=registry)
+        result = runner.resume(args.resume, results=args.results, pm=pm, registry=registry,
+                               render_mode=args.render)
     else:
         spec = runner.RunSpec.from_sources(
             config_file=args.config, sets=args.sets, task=args.task, algo=args.algo,
             backend=args.backend, variant=args.variant, seed=args.seed, steps=args.steps)
-        result = runner.run(spec, results=args.results, pm=pm, registry=registry)
+        result = runner.run(spec, results=args.results, pm=pm, registry=registry,
+                            render_mode=args.render)
     return result.exit_code
 
 
@@ -318,7 +366,7 @@ def _cmd_conformance(args, pm, registry) -> int:
 
 
 COMMANDS = {"list": _cmd_list, "options": _cmd_options, "run": _cmd_run, "match": _cmd_match,
-            "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance}
+            "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance, "eval": _cmd_eval}
 
 
 def main(argv: list[str] | None = None, *, plugins: tuple | None = None) -> int:

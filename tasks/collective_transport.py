@@ -242,8 +242,8 @@ class CollectiveTransport(Task):
                Metric("length", False, "episode length"))
     Config = CollectiveTransportConfig
     heuristic = lazy_policy("tasks.collective_transport_heuristic:CollectiveTransportHeuristic")
-    metadata = {"name": "collective_transport_v0", "render_modes": ["rgb_array"], "render_fps": 10,
-                "is_parallelizable": True}
+    metadata = {"name": "collective_transport_v0", "render_modes": ["human", "rgb_array"],
+                "render_fps": 10, "is_parallelizable": True}
 
     def __init__(self, backend, variant: str = "standard", config=None, backend_config=None,
                  render_mode: str | None = None):
@@ -413,9 +413,7 @@ class CollectiveTransport(Task):
     def food_in_nest(self):
         return self.food_nest_distances() <= self.cfg.in_nest_distance
 
-    def render(self):
-        if self.render_mode != "rgb_array" or self.world is None:
-            return None
+    def _top_view(self):
         return self.world.render_top(px_per_m=12.0)
 
     # ---- metrics ----------------------------------------------------------------

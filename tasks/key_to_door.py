@@ -128,7 +128,7 @@ class KeyToDoor(Task):
     ranking = (Metric("success", True, "success rate"), Metric("length", False, "episode length"))
     Config = KeyToDoorConfig
     heuristic = lazy_policy("tasks.key_to_door_heuristic:KeyToDoorHeuristic")
-    metadata = {"name": "key_to_door_v0", "render_modes": ["rgb_array"], "render_fps": 10,
+    metadata = {"name": "key_to_door_v0", "render_modes": ["human", "rgb_array"], "render_fps": 10,
                 "is_parallelizable": True}
 
     def __init__(self, backend, variant: str = "full", config=None, backend_config=None,
@@ -318,9 +318,7 @@ class KeyToDoor(Task):
         inside = lambda p: np.all(np.abs(p - ctr) <= half, axis=-1)  # noqa: E731
         return not (inside(w.robot_positions()).any() or inside(w.body_positions()).any())
 
-    def render(self):
-        if self.render_mode != "rgb_array" or self.world is None:
-            return None
+    def _top_view(self):
         return self.world.render_top(px_per_m=40.0)
 
     # ---- metrics ----------------------------------------------------------------

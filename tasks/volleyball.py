@@ -208,7 +208,7 @@ class Volleyball(Task):
     required_features = frozenset({"vertical", "ball"})
     Config = VolleyballConfig
     heuristic = lazy_policy("tasks.volleyball_heuristic:VolleyballHeuristic")
-    metadata = {"name": "volleyball_v0", "render_modes": ["rgb_array"], "render_fps": 10,
+    metadata = {"name": "volleyball_v0", "render_modes": ["human", "rgb_array"], "render_fps": 10,
                 "is_parallelizable": True}
 
     def __init__(self, backend, variant: str = "point", config=None, backend_config=None,
@@ -428,9 +428,7 @@ class Volleyball(Task):
         # Ray-major inside each agent: [ray 0 (dist, tags), ray 1, ...] as entity_layout says.
         return out.reshape(4, k * (1 + N_RAY_TAGS))
 
-    def render(self):
-        if self.render_mode != "rgb_array" or self.world is None:
-            return None
+    def _top_view(self):
         px = 20.0
         img = self.world.render_top(px_per_m=px)
         h, wdt = img.shape[:2]

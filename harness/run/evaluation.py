@@ -64,3 +64,46 @@ def evaluate(policy: Algorithm | Callable[[Task, dict], dict], make_env: Callabl
         env.close()
     return out
 
+
+
+def evaluate_run(run_id: str, *, results=None, registry=None, episodes: int | None = None,
+                 seed: int | None = None, render_mode: str | None = None):
+    """Play the recorded policy of ``run_id`` again: ``episodes`` episodes (default the run's
+    ``run.eval_episodes``) from ``seed`` (default its ``run.eval_seed``), drawn in
+    ``render_mode`` (``"human"``: a live window). Returns (the run's resolved spec, the
+    :class:`Evaluation`); nothing is recorded: the run's own evaluation stays."""
+    from harness.errors import UsageError
+    from harness.run.lifecycle import check_render_mode
+    from harness.run.results import (checkpoint_dir, final_dir, load_run, open_store,
+                                     results_dir, store_path)
+    from harness.run.spec import RunSpec, resolve
+
+    if registry is None:
+        from harness import plugins
+
+        registry = plugins.get()[1]
+    root = results_dir(results)
+    if not store_path(root).exists():
+        raise UsageError(f"no results store at {store_path(root)}; nothing to evaluate "
+                         "(pass --results DIR where the run was recorded)")
+    with open_store(root) as store:
+        stored = load_run(store, run_id, root)
+    resolved = resolve(RunSpec.from_config(stored.config), registry)
+    check_render_mode(resolved, render_mode)
+    policy = resolved.algo_cls(resolved.algo_config, resolved.make_env, resolved.seed)
+    if resolved.algo_cls.trains:  # its final policy, else its latest checkpoint
+        saved = [d for d in (final_dir(stored.run_dir), checkpoint_dir(stored.run_dir))
+                 if d.is_dir()]
+        if not saved:
+            raise UsageError(f"run {run_id!r} saved no policy (neither final/ nor "
+                             f"checkpoints/latest/ in {stored.run_dir})")
+        policy.load(str(saved[0]))
+
+    def make_env(s):
+        return resolved.make_env(s, render_mode=render_mode)
+
+    run_config = resolved.run_config
+    evaluation = evaluate(policy, make_env,
+                          episodes=run_config.eval_episodes if episodes is None else episodes,
+                          seed=run_config.eval_seed if seed is None else seed)
+    return resolved, evaluation

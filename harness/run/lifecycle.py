@@ -13,6 +13,7 @@ checkpoint as if it had never stopped (:func:`_continue_from`).
 from __future__ import annotations
 
 import fcntl
+import functools
 import json
 import logging
 import os
@@ -296,16 +297,26 @@ def _plugins(pm, registry):
     return pm, registry
 
 
+def check_render_mode(resolved: Resolved, render_mode: str | None) -> None:
+    """UsageError unless the task draws in ``render_mode`` (None: no drawing, always fine)."""
+    modes = list(resolved.task_cls.metadata.get("render_modes", []) or [])
+    if render_mode is not None and render_mode not in modes:
+        raise UsageError(f"task {resolved.task!r} cannot render {render_mode!r}; its render "
+                         f"modes: {', '.join(modes) or '(none)'}")
+
+
 def run(spec: RunSpec, *, results: str | os.PathLike | None = None, pm=None,
-        registry=None) -> RunResult:
+        registry=None, render_mode: str | None = None) -> RunResult:
     """Start a new run: train (unless the algorithm is a fixed policy), evaluate, record.
 
     UsageError/ConfigError come before anything is written. Failures after
     that do not raise: they are recorded, and ``exit_code`` says 1 (failed) or
-    130 (interrupted, resumable with :func:`resume`).
+    130 (interrupted, resumable with :func:`resume`). ``render_mode="human"`` shows the
+    final evaluation in a live window (training is not drawn: it would crawl).
     """
     pm, registry = _plugins(pm, registry)
     resolved = resolve(spec, registry)
+    check_render_mode(resolved, render_mode)
     root = results_dir(results)
     check_writable(root)
     with open_store(root) as store:  # a file that is no results store: refused here
@@ -321,11 +332,11 @@ def run(spec: RunSpec, *, results: str | os.PathLike | None = None, pm=None,
                              seed=resolved.seed, config=config, run_dir=str(run_dir),
                              steps_budget=resolved.steps)
             return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
-                            run_dir=run_dir, resume_from=None)
+                            run_dir=run_dir, resume_from=None, render_mode=render_mode)
 
 
 def resume(run_id: str, *, results: str | os.PathLike | None = None, pm=None,
-           registry=None) -> RunResult:
+           registry=None, render_mode: str | None = None) -> RunResult:
     """Continue an interrupted (or failed) run from its latest checkpoint to its budget.
 
     Everything already stored stays; new metric rows and the evaluation are added.
@@ -349,8 +360,9 @@ def resume(run_id: str, *, results: str | os.PathLike | None = None, pm=None,
             if record["status"] == "finished":
                 raise UsageError(f"run {run_id!r} is already finished; start a new run instead")
             resolved = resolve(RunSpec.from_config(stored.config), registry)
+            check_render_mode(resolved, render_mode)
             return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
-                            run_dir=stored.run_dir, resume_from=record)
+                            run_dir=stored.run_dir, resume_from=record, render_mode=render_mode)
 
 
 def _resume_hint(run_id: str, root: Path) -> str:
@@ -358,6 +370,13 @@ def _resume_hint(run_id: str, root: Path) -> str:
     return f"harness run --resume {run_id}{flag}"
 
 
+
+
+def _evaluation_envs(resolved: Resolved, render_mode: str | None):
+    """``make_env`` of the final evaluation: drawn in ``render_mode`` when one is asked for."""
+    if render_mode is None:
+        return resolved.make_env
+    return functools.partial(resolved.make_env, render_mode=render_mode)
 
 
 class CheckpointError(Exception):
@@ -446,7 +465,7 @@ def _continue_from(step: int, *, run_dir: Path, store, run_id: str, logger) -> N
 
 
 def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir: Path,
-             resume_from: dict | None) -> RunResult:
+             resume_from: dict | None, render_mode: str | None = None) -> RunResult:
     logger = _open_log(run_dir, run_id)
     stop = threading.Event()
     checkpoint = checkpoint_dir(run_dir)
@@ -496,7 +515,7 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
             if not stop.is_set():
                 algorithm.save(str(final_dir(run_dir)))
                 logger.info(f"evaluating over {resolved.run_config.eval_episodes} episodes")
-                evaluation = evaluate(algorithm, resolved.make_env,
+                evaluation = evaluate(algorithm, _evaluation_envs(resolved, render_mode),
                                       episodes=resolved.run_config.eval_episodes,
                                       seed=resolved.run_config.eval_seed,
                                       should_stop=stop.is_set)

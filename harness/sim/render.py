@@ -23,54 +23,88 @@ DEFAULT_COLOURS = {
 }
 
 
-def _grid(world, px_per_m):
-    x0, y0, x1, y1 = world.bounds
-    w = max(1, int(round((x1 - x0) * px_per_m)))
-    h = max(1, int(round((y1 - y0) * px_per_m)))
-    xs = x0 + (np.arange(w) + 0.5) / px_per_m
-    ys = y1 - (np.arange(h) + 0.5) / px_per_m  # row 0 is the top: y up
-    gx, gy = np.meshgrid(xs, ys)
-    return np.stack([gx.ravel(), gy.ravel()], axis=1), (h, w)
+class _Canvas:
+    """The image and its pixel centres in world metres (row 0 at the top: y up). Each shape
+    is tested against the pixels of its bounding box only, so a frame costs about the
+    shapes' area rather than shapes x image (a 600 x 600 view of 36 robots took 0.55 s
+    when every shape met every pixel; a live window needs a few ms)."""
+
+    def __init__(self, bounds, px_per_m: float, floor):
+        self.x0, self.y0, x1, self.y1 = bounds
+        self.px = px_per_m
+        self.w = max(1, int(round((x1 - self.x0) * px_per_m)))
+        self.h = max(1, int(round((self.y1 - self.y0) * px_per_m)))
+        self.img = np.empty((self.h, self.w, 3), np.uint8)
+        self.img[:] = floor
+
+    def window(self, low, high):
+        """(row slice, column slice, (n, 2) pixel centres) of the pixels whose centres may
+        lie in the box ``low``..``high`` (world x, y); None when it misses the image."""
+        c0 = max(0, int(np.floor((low[0] - self.x0) * self.px - 0.5)))
+        c1 = min(self.w, int(np.ceil((high[0] - self.x0) * self.px + 0.5)))
+        r0 = max(0, int(np.floor((self.y1 - high[1]) * self.px - 0.5)))
+        r1 = min(self.h, int(np.ceil((self.y1 - low[1]) * self.px + 0.5)))
+        if c0 >= c1 or r0 >= r1:
+            return None
+        xs = self.x0 + (np.arange(c0, c1) + 0.5) / self.px
+        ys = self.y1 - (np.arange(r0, r1) + 0.5) / self.px
+        gx, gy = np.meshgrid(xs, ys)
+        return slice(r0, r1), slice(c0, c1), np.stack([gx.ravel(), gy.ravel()], axis=1)
+
+    def paint(self, low, high, inside, colour) -> None:
+        """Colour the pixels of the box ``low``..``high`` where ``inside(points)`` holds."""
+        found = self.window(np.asarray(low, float), np.asarray(high, float))
+        if found is None:
+            return
+        rows, cols, pts = found
+        mask = inside(pts).reshape(rows.stop - rows.start, cols.stop - cols.start)
+        self.img[rows, cols][mask] = colour  # a view of img: the assignment lands there
+
+    def polygons(self, polys, colour) -> None:
+        for poly in polys:
+            poly = np.asarray(poly, float)
+            self.paint(poly.min(axis=0), poly.max(axis=0),
+                       lambda p, q=poly: geometry.points_in_polygons(p, q[None])[:, 0], colour)
+
+    def discs(self, centers, radii, colour) -> None:
+        centers = np.asarray(centers, float).reshape(-1, 2)
+        for c, r in zip(centers, np.broadcast_to(radii, (len(centers),))):
+            self.paint(c - r, c + r,
+                       lambda p, c=c, r=r: np.einsum("nk,nk->n", p - c, p - c) <= r * r, colour)
 
 
-def _fill_polygons(img, pts, polys, colour):
-    if len(polys) == 0:
-        return
-    inside = geometry.points_in_polygons(pts, np.asarray(polys)).any(axis=1)
-    img[inside] = colour
-
-
-def _fill_discs(img, pts, centers, radii, colour):
-    for c, r in zip(np.asarray(centers).reshape(-1, 2), np.broadcast_to(radii, (len(centers),))):
-        d = pts - c
-        img[np.einsum("nk,nk->n", d, d) <= r * r] = colour
+def _zone_box(zone, bounds):
+    if zone.radius is not None:
+        return zone.center - zone.radius, zone.center + zone.radius
+    if zone.half_extents is not None:
+        return zone.center - zone.half_extents, zone.center + zone.half_extents
+    return np.asarray(bounds[:2], float), np.asarray(bounds[2:], float)
 
 
 def draw_top(world, px_per_m: float, colours: dict) -> np.ndarray:
     col = {**DEFAULT_COLOURS, **colours}
-    pts, shape = _grid(world, px_per_m)
-    img = np.empty((len(pts), 3), np.uint8)
-    img[:] = col["floor"]
+    canvas = _Canvas(world.bounds, px_per_m, col["floor"])
     for name, z in world.zones.items():
         c = col["zone"].get(name, (200, 200, 120)) if isinstance(col["zone"], dict) else col["zone"]
-        img[z.contains(pts)] = c
-    _fill_polygons(img, pts, [w[:, 0] for w in world._walls], col["wall"])
-    _fill_polygons(img, pts, [b[:, 0] for b, p in zip(world._barriers, world._barrier_present) if p],
-                   col["barrier"])
+        low, high = _zone_box(z, world.bounds)
+        canvas.paint(low, high, z.contains, c)
+    canvas.polygons([w[:, 0] for w in world._walls], col["wall"])
+    canvas.polygons([b[:, 0] for b, p in zip(world._barriers, world._barrier_present) if p],
+                    col["barrier"])
     if world.body_specs:
         pos, ang = world.body_positions(), world.body_angles()
         for i, spec in enumerate(world.body_specs):
             v = geometry.outline(spec.shape, spec.size)
             if v is None:
-                _fill_discs(img, pts, pos[i:i + 1], spec.size / 2, col["body"])
+                canvas.discs(pos[i:i + 1], spec.size / 2, col["body"])
             else:
                 for piece in geometry.convex_pieces(spec.shape, spec.size):
                     poly = geometry.transform(piece[None], pos[i:i + 1], ang[i:i + 1])[0]
-                    _fill_polygons(img, pts, [poly], col["body"])
+                    canvas.polygons([poly], col["body"])
     if world.n_robots:
         rp, rh = world.robot_positions(), world.robot_headings()
         r = world.robot_spec.radius
-        _fill_discs(img, pts, rp, r, col["robot"])
+        canvas.discs(rp, r, col["robot"])
         tips = rp + 0.6 * r * np.stack([np.cos(rh), np.sin(rh)], axis=1)
-        _fill_discs(img, pts, tips, 0.3 * r, col["robot_heading"])
-    return img.reshape(shape + (3,))
+        canvas.discs(tips, 0.3 * r, col["robot_heading"])
+    return canvas.img
