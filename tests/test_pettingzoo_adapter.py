@@ -202,3 +202,17 @@ def test_the_registry_knows_adapter_names_without_listing_them(builtin):
     assert SPREAD not in list(registry.tasks) and "pettingzoo:nope:x" not in registry.tasks
     with pytest.raises(UsageError, match="cannot import module 'nope'"):
         registry.task("pettingzoo:nope:x")
+
+
+def test_ppo_trains_by_self_play_on_two_teams_that_share_spaces(builtin, results):
+    from harness.run import run
+
+    out = run(RunSpec.from_sources(task=BEACON, algo="ppo", steps=600, sets=[
+        "task.teams=a=walker_0;b=walker_1", "run.eval_episodes=2", "run.n_envs=1",
+        "run.progress=false", "ppo.buffer_size=100", "ppo.batch_size=50", "ppo.hidden_units=8",
+        "ppo.selfplay_save_steps=100", "ppo.selfplay_swap_steps=100"]),
+        results=results, pm=builtin[0], registry=builtin[1])
+    assert out.status == "finished", (out.run_dir / "log.txt").read_text()[-2000:]
+    rows = [json.loads(line) for line in (out.run_dir / "metrics.jsonl").read_text().splitlines()]
+    games = [r for r in rows if "elo" in r]  # one per game of the learner against a snapshot
+    assert games and all(r["winner"] in (-1.0, 0.0, 1.0) for r in games)
