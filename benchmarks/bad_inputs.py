@@ -37,6 +37,7 @@ sys.exit(main(sys.argv[1:], plugins=plugins.build(builtin=(), entry_points=False
 """
 
 TIMEOUT_S = 60
+SPREAD = "pettingzoo:mpe2.simple_spread_v3:parallel_env"
 TOY = ("--task", "toy_walk", "--algo", "toy_learner", "--steps", "40", "--set",
        "run.eval_episodes=1", "--set", "run.progress=false")
 
@@ -149,6 +150,27 @@ CASES = [
                                       "--set", "ppo.learning_rate=-1"), builtin=True),
     Case("built-in: unknown variant", ("run", "--task", "key_to_door", "--algo", "heuristic",
                                        "--variant", "nope"), builtin=True),
+    Case("--render on a task that cannot draw", ("run", *TOY, "--render", "human")),
+    Case("eval of an unknown run", ("eval", "no-such-run"), setup=_a_finished_run),
+    Case("PettingZoo env: malformed name", ("run", "--task", "pettingzoo:mpe2", "--algo",
+                                            "toy_random")),
+    Case("PettingZoo env: module not installed", ("run", "--task",
+                                                  "pettingzoo:no_such_pkg.env_v0:parallel_env",
+                                                  "--algo", "toy_random")),
+    Case("PettingZoo env: unknown option", ("run", "--task", SPREAD, "--algo", "toy_random",
+                                            "--set", "task.max_cycle=5")),
+    Case("PettingZoo env: wrong type", ("run", "--task", SPREAD, "--algo", "toy_random",
+                                        "--set", "task.N=three")),
+    Case("PettingZoo env: a value the env refuses", ("run", "--task", SPREAD, "--algo",
+                                                     "toy_random", "--set", "task.local_ratio=2")),
+    Case("PettingZoo env: teams that leave agents out", ("run", "--task", SPREAD, "--algo",
+                                                         "toy_random", "--set",
+                                                         "task.teams=a=agent_0")),
+    Case("PettingZoo env: another backend", ("run", "--task", SPREAD, "--algo", "toy_random",
+                                             "--backend", "toy_flat")),
+    Case("built-in: PettingZoo env whose agents differ, for a shared network",
+         ("run", "--task", "pettingzoo:mpe2.simple_tag_v3:parallel_env", "--algo", "ppo"),
+         builtin=True),
 ]
 
 
@@ -175,7 +197,7 @@ def run_case(case: Case) -> tuple[str, int, str, bool]:
             case.setup(tmp, results)
         run_id = (tmp / "run_id").read_text() if (tmp / "run_id").exists() else "RUN_ID"
         argv = [a.format(tmp=tmp, results=results, run_id=run_id) for a in case.argv]
-        if case.results and argv and argv[0] in ("run", "match", "leaderboard") \
+        if case.results and argv and argv[0] in ("run", "match", "leaderboard", "eval") \
                 and "--results" not in argv:
             argv += ["--results", str(results)]
         try:
