@@ -190,6 +190,7 @@ def _cmd_list(args, pm, registry) -> int:
             algorithms = ", ".join(registry.fitting_algorithms(cls)) or "(none)"
             lines.append(f"  {'':<{w}} backends: {backends}")
             lines.append(f"  {'':<{w}} algorithms: {algorithms}")
+        lines += _adapter_lines(w)
         blocks.append(lines)
     if what in (None, "algos"):
         lines = ["algorithms:"]
@@ -209,6 +210,13 @@ def _cmd_list(args, pm, registry) -> int:
     print("\n\n".join("\n".join(b) for b in blocks))
     _report_plugin_errors(registry)
     return 0
+
+
+def _adapter_lines(w: int) -> list[str]:
+    """`harness list tasks` names the PettingZoo adapter after the registered tasks."""
+    return [f"  {'pettingzoo:MODULE:CALLABLE':<{w}} any PettingZoo ParallelEnv, no plugin needed "
+            "(README: Benchmark your own PettingZoo environment)",
+            f"  {'':<{w}} e.g. pettingzoo:mpe2.simple_spread_v3:parallel_env"]
 
 
 def _cmd_options(args, pm, registry) -> int:
