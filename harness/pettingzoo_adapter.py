@@ -64,6 +64,7 @@ import inspect
 import json
 import math
 import re
+import types
 import typing
 from typing import Any, ClassVar
 
@@ -171,32 +172,27 @@ def _option_type(tp, default):
     """A type the config layer checks (bool, int, float, str, their Optional, tuples or lists
     of them), or Any (a Python literal) when the annotation is something else or missing."""
     if tp in _SIMPLE:
-        return tp
+        return tp | None if default is None else tp  # `x: int = None`
     origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+    if origin in (typing.Union, types.UnionType):
         inner = [a for a in args if a is not type(None)]
         if len(inner) == 1 and inner[0] in _SIMPLE and type(None) in args:
             return inner[0] | None
     if origin in (tuple, list) and args and all(a in _SIMPLE or a is Ellipsis for a in args):
         return tp
-    if tp is inspect.Parameter.empty or tp is Any or tp is None:
-        if isinstance(default, _SIMPLE):
-            return type(default)
+    # no annotation, or one that did not evaluate (a string): the default's type says
+    if (tp is inspect.Parameter.empty or tp is Any or tp is None or isinstance(tp, str)) \
+            and isinstance(default, _SIMPLE):
+        return type(default)
     return Any
 
 
 def _type_hints(target) -> dict:
     """The annotations of ``target``'s parameters (a class's are its ``__init__``'s)."""
-    for obj in ((target.__init__,) if isinstance(target, type) else (target,)):
-        if obj is None:
-            continue
-        try:
-            hints = typing.get_type_hints(obj)
-        except Exception:  # an annotation that does not evaluate: fall back to the defaults
-            hints = {}
-        if hints:
-            return hints
-    return {}
+    try:
+        return typing.get_type_hints(target.__init__ if isinstance(target, type) else target)
+    except Exception:  # an annotation that does not evaluate: the defaults' types then
+        return {}
 
 
 def literal(value):
@@ -412,8 +408,9 @@ class PettingZooTask(Task, metaclass=_Made):
                             for t, members in self.team_map.items()}
             summary.update({f"team_return_{t}": r for t, r in team_returns.items()})
             if self.competitive:
-                first, second = team_returns.values()
-                summary["winner"] = float(np.sign(first - second)) if abs(first - second) > 1e-9 else 0.0
+                first, second = team_returns.values()  # +1: the first team won (selfplay)
+                gap = first - second
+                summary["winner"] = float(np.sign(gap)) if abs(gap) > 1e-9 else 0.0
         return summary
 
 
