@@ -11,6 +11,8 @@ import an engine.
 - :mod:`~harness.sim.hits` — the hit classes a ray reports.
 - :mod:`~harness.sim.camera` — robot cameras: the ray-cast renderer and labels.
 - :mod:`~harness.sim.render` — the top-view drawing of any world.
+- :mod:`~harness.sim.window` — the live window of ``render_mode="human"``
+  (pygame; none without a display); it imports nothing of the package.
 - :mod:`~harness.sim.conformance` — the suite every backend must pass
   (``harness conformance NAME``).
 
