@@ -1,7 +1,8 @@
 """Top-view drawing of any :class:`harness.sim.physics.World` into a numpy image.
 
 Pure numpy rasterisation (no engine, no window), so every backend draws the
-same picture and ``render_mode="rgb_array"`` works headless. Not a hot path.
+same picture and ``render_mode="rgb_array"`` works headless; a few ms a frame, so
+``render_mode="human"`` (:mod:`harness.sim.window`) can show it live.
 The world comes as an argument (``World.render_top`` calls :func:`draw_top`);
 this module imports only the geometry, never the world interface.
 """
