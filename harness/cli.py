@@ -1,4 +1,4 @@
-"""The ``harness`` command: list, options, run, match, leaderboard.
+"""The ``harness`` command: list, options, run, eval, match, leaderboard.
 
 Only argument parsing and printing live here; the work is done by
 :mod:`harness.run` and :mod:`leaderboard`. Exit codes: 0 ok, 1 a run
