@@ -57,8 +57,24 @@ class Task(ParallelEnv):
     """The task's scripted policy class (harness.heuristic), None when it has none; a
     :func:`~harness.heuristic.lazy_policy` names one in a module that imports the task's."""
     Config: ClassVar[type]
+    shared_spaces: ClassVar[bool] = True
+    """Whether every agent has the same observation and action space: what one network
+    shared by all agents needs (see :func:`shared_policy_refusal`)."""
+    observation_kind: ClassVar[str] = "box"
+    """'box' (a Box), 'dict' (a Dict of Boxes), or the space's name for anything else."""
+    own_backend: ClassVar[type | None] = None
+    """A task that brings its own simulation (a PettingZoo env through
+    :mod:`harness.pettingzoo_adapter`) names the stand-in backend class here; None: the
+    task runs on the registered physics backends."""
     steps: int = 0
     """Env steps of the current episode: :meth:`reset` sets 0, a task's ``step`` adds 1."""
+
+    @classmethod
+    def configured(cls, config) -> type[Task]:
+        """The class as the options ``config`` make it. A task whose spaces, action kind or
+        teams depend on its options (the PettingZoo adapter) returns a subclass that says
+        so; :func:`harness.run.resolve` asks before ``Algorithm.supports``. Default: ``cls``."""
+        return cls
 
     def _setup(self, backend, variant: str, config, render_mode: str | None):
         """What every task constructor starts with. Sets ``variant``, ``render_mode``,
@@ -93,13 +109,17 @@ class Task(ParallelEnv):
     def reset(self, seed=None, options=None):
         """Start an episode: reseed the task's generator ``_rng`` when ``seed`` is given,
         close the last episode's world (a pybullet world holds an engine connection until
-        closed), reset ``agents`` and ``steps``, then build the episode (:meth:`_reset`)."""
+        closed), reset ``agents`` and ``steps``, then build the episode (:meth:`_reset`);
+        in ``human`` render mode, draw it."""
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self.close()
+        self._release_world()
         self.agents = list(self.possible_agents)
         self.steps = 0
-        return self._reset(options)
+        out = self._reset(options)
+        if self.render_mode == "human":
+            self.render()
+        return out
 
     def _reset(self, options) -> tuple[dict, dict]:
         """Build the new episode's world and state from ``_rng``; return (observations, infos)."""
@@ -121,14 +141,46 @@ class Task(ParallelEnv):
         infos = {a: {} for a in agents}
         if terminated or truncated:
             self.agents = []
+        if self.render_mode == "human":  # Gymnasium's convention: human mode draws every step
+            self.render()
         return obs, rewards, terms, truncs, infos
 
-    def close(self):
+    # ---- drawing -------------------------------------------------------------------
+    def _top_view(self) -> np.ndarray:
+        """The scene from above as an (H, W, 3) uint8 image (``self.world`` exists)."""
+        raise NotImplementedError
+
+    def render(self):
+        """``rgb_array``: the top view (:meth:`_top_view`); ``human``: the same in a live
+        window (:mod:`harness.sim.window`; none without a display), returning None, as
+        PettingZoo's ``render_test`` expects; None too before the first reset."""
+        if self.render_mode is None or getattr(self, "world", None) is None:
+            return None
+        frame = self._top_view()
+        if self.render_mode == "rgb_array":
+            return frame
+        if getattr(self, "_window", None) is None:
+            from harness.sim.window import TopViewWindow
+
+            self._window = TopViewWindow(self.metadata.get("name", self.name),
+                                         self.metadata.get("render_fps", 10))
+        self._window.show(frame)
+        return None
+
+    def _release_world(self):
         # Backends holding an engine connection (pybullet) release it in close().
         world = getattr(self, "world", None)
         if world is not None and hasattr(world, "close"):
             world.close()
         self.world = None
+
+    def close(self):
+        """Release the world (and the engine connection it may hold) and the window."""
+        self._release_world()
+        window = getattr(self, "_window", None)
+        if window is not None:
+            window.close()
+            self._window = None
 
     def teams(self) -> dict[str, list[str]]:
         """Team name -> its agents. Agents of a team share one controller."""
@@ -201,6 +253,21 @@ class RunContext(abc.ABC):
 
     @abc.abstractmethod
     def log(self, message: str) -> None: ...
+
+
+def shared_policy_refusal(algorithm: str, task_cls: type[Task]) -> str | None:
+    """Why one network shared by every agent cannot drive ``task_cls``, or None: its agents
+    must share their spaces, and observations must be a Box or a Dict of Boxes. For the
+    ``supports`` of algorithms that share a policy (ppo, dqn, dne)."""
+    if not getattr(task_cls, "shared_spaces", True):
+        return (f"algorithm {algorithm!r} drives every agent with one shared network, but the "
+                f"agents of task {task_cls.name!r} have different spaces "
+                f"({getattr(task_cls, 'spaces_text', '')}); 'random' serves any spaces")
+    kind = getattr(task_cls, "observation_kind", "box")
+    if kind not in ("box", "dict"):
+        return (f"algorithm {algorithm!r} takes Box (or Dict of Box) observations, but task "
+                f"{task_cls.name!r} has {kind} observations")
+    return None
 
 
 class Algorithm(abc.ABC):
