@@ -168,6 +168,8 @@ class RunContext(abc.ABC):
     run_id: str
     run_dir: str
     """The run's directory; an algorithm may write its own artefacts (TensorBoard logs) here."""
+    results_dir: str
+    """The results directory holding the store and every run (stages go there too)."""
     checkpoint_dir: str
     """Where ``save`` writes the checkpoint the run resumes from (``run_dir/checkpoints/latest``)."""
     seed: int
@@ -202,6 +204,31 @@ class RunContext(abc.ABC):
     @abc.abstractmethod
     def log(self, message: str) -> None: ...
 
+    def run_stage(self, stage: str, *, algo: str, steps: int, variant: str | None = None,
+                  sections: dict[str, dict[str, Any]] | None = None) -> StageResult:
+        """Run (or resume, or find finished) the stage ``stage`` of this run: a run of its
+        own of ``algo`` on this run's task, backend and seed, linked to this run in the
+        store (``parent_run``, ``stage``). ``sections`` are its options (``task``,
+        ``run``, the algorithm's), ``variant`` its variant (default: this run's). A stage
+        that already finished is not run again; one that was interrupted is resumed.
+        When it ends interrupted, :meth:`should_stop` turns true: return from ``learn``.
+
+        A pipeline algorithm (``ppo_gail``: expert, demonstrations, imitation) calls it
+        from ``learn``; runners that cannot run stages raise NotImplementedError."""
+        raise NotImplementedError(f"this runner cannot run stage {stage!r}")
+
+
+@dataclass
+class StageResult:
+    """A stage's run as :meth:`RunContext.run_stage` left it."""
+
+    stage: str
+    run_id: str
+    run_dir: str
+    status: str
+    """``finished``, ``interrupted`` or ``failed``."""
+    error: str | None = None
+
 
 class Algorithm(abc.ABC):
     """A controller-learning algorithm (or a fixed policy such as ``random``).
@@ -222,6 +249,21 @@ class Algorithm(abc.ABC):
     """Training budget in agent-steps when ``--steps`` is not given (None: the runner's
     ``DEFAULT_STEPS``)."""
 
+    presets: ClassVar[dict[str, tuple[str, dict[str, Any]]]] = {}
+    """Task name -> (where the values come from, option values): the defaults this
+    algorithm takes on that task instead of its Config's (the thesis's per-task tables).
+    ``--set`` and a run file still win; ``harness options ALGO --task T`` shows the result."""
+
+    section_aliases: ClassVar[dict[str, str]] = {}
+    """Other config sections that set this algorithm's options: section -> prefix of its
+    option names (``ppo_gail`` reads ``--set gail.strength=...`` as ``gail_strength`` and
+    ``--set ppo.gamma=...`` as ``gamma``)."""
+
+    @classmethod
+    def preset_for(cls, task_name: str) -> tuple[str, dict[str, Any]]:
+        """(source, values) of this algorithm's preset on task ``task_name``; ("", {}) if none."""
+        return cls.presets.get(task_name, ("", {}))
+
     @classmethod
     def supports(cls, task_cls: type[Task], task_config=None, config=None) -> str | None:
         """None when this algorithm can serve the task, else a sentence saying why not.
@@ -237,6 +279,14 @@ class Algorithm(abc.ABC):
         if task_cls.competitive and not cls.competitive_ok:
             return (f"algorithm {cls.name!r} cannot train on the competitive task "
                     f"{task_cls.name!r} (it has no self-play)")
+        return None
+
+    @classmethod
+    def check_run(cls, resolved) -> str | None:
+        """None when this algorithm can run ``resolved`` (a :class:`harness.run.Resolved`:
+        typed configs, and ``make_env`` for checks that need the task's spaces), else a
+        sentence saying why not. :func:`harness.run.resolve` calls it last; most
+        algorithms need no more than :meth:`supports`."""
         return None
 
     def __init__(self, config, make_env: Callable[[int], Task], seed: int):

@@ -1,4 +1,4 @@
-"""The ``harness`` command: list, options, run, match, leaderboard.
+"""The ``harness`` command: list, options, run, match, leaderboard, demo, conformance.
 
 Only argument parsing and printing live here; the work is done by
 :mod:`harness.run` and :mod:`leaderboard`. Exit codes: 0 ok, 1 a run
@@ -48,6 +48,8 @@ def _parser() -> argparse.ArgumentParser:
                                    "(or of the run itself: `harness options run`), "
                                    "as set with --set SECTION.KEY=VALUE.")
     p.add_argument("name", help="a task, algorithm or backend name, or 'run'")
+    p.add_argument("--task", help="for an algorithm: its effective defaults on this task "
+                                  "(presets such as the thesis's Table 4.3 on volleyball)")
 
     p = sub.add_parser(
         "run", help="train and evaluate one algorithm on one task",
@@ -108,6 +110,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--report", metavar="DIR",
                    help="also write a report (tables and learning curves) into DIR")
 
+    _demo_parser(sub)
+
     p = sub.add_parser("conformance", help="run the backend conformance suite (needs pytest)",
                        description="Check physics backends against the conformance suite "
                                    "(harness/sim/conformance.py): the same checks every built-in "
@@ -116,6 +120,73 @@ def _parser() -> argparse.ArgumentParser:
                    help="backends to check (default: every registered backend)")
     p.add_argument("-k", dest="select", metavar="EXPR", help="only checks matching EXPR (pytest -k)")
     return parser
+
+
+def _demo_parser(sub) -> None:
+    p = sub.add_parser("demo", help="record and inspect demonstrations (for GAIL)",
+                       description="Demonstrations: episodes of a policy (a run's, or "
+                                   "'heuristic' / 'random') recorded as a file that imitation "
+                                   "learning (ppo_gail's gail.demos) trains from.")
+    demo = p.add_subparsers(dest="demo_command", metavar="ACTION", required=True)
+    q = demo.add_parser("record", help="roll out a policy and write a demonstration file")
+    q.add_argument("source", metavar="SOURCE", help="a run id, 'heuristic' or 'random'")
+    q.add_argument("--task", help="the task (needed for 'heuristic' / 'random'; a run has its own)")
+    q.add_argument("--episodes", type=int, default=20, help="episodes to record (default 20)")
+    q.add_argument("--variant", help="task variant (default: the run's, else the task's first)")
+    q.add_argument("--backend", help="physics backend (default: the run's, else the first that fits)")
+    q.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
+    q.add_argument("--set", dest="sets", action="append", default=[], metavar="task.KEY=VALUE",
+                   help="a task or backend option over the source's; repeatable")
+    q.add_argument("--out", metavar="FILE.npz", help="where to write (default: DIR/demos/...)")
+    q.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
+    q = demo.add_parser("show", help="summarise a demonstration file (and check it)")
+    q.add_argument("file", metavar="FILE")
+    q.add_argument("--format", choices=("table", "json"), default="table")
+    q = demo.add_parser("list", help="the demonstration files listed in the store")
+    q.add_argument("--task", help="only this task")
+    q.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
+
+
+def _cmd_demo(args, pm, registry) -> int:
+    from harness import demos as hdemos
+    from harness import run as runner
+
+    if args.demo_command == "record":
+        from harness.run.demonstrations import record_demos
+
+        recorded = record_demos(args.source, episodes=args.episodes, task=args.task,
+                                variant=args.variant, backend=args.backend, sets=args.sets,
+                                seed=args.seed, out=args.out, results=args.results,
+                                registry=registry, log=lambda m: _err(f"harness: {m}"))
+        info = recorded.summary()
+        print(f"{recorded.path}: {info['episodes']} episodes, {info['agent_steps']:,} agent-steps "
+              f"of {args.source} on {info['task']} ({info['variant']}); mean return per agent "
+              f"{info['mean_return_per_agent']:.4g}")
+        return 0
+    if args.demo_command == "show":
+        info = hdemos.load(args.file).summary()
+        if args.format == "json":
+            print(json.dumps(info, indent=2))
+        else:
+            width = max(len(k) for k in info)
+            for key, value in info.items():
+                print(f"{key:<{width}}  {value}")
+        return 0
+    path = runner.store_path(args.results)
+    if not path.exists():
+        print(f"no results store at {path}; no demonstrations listed")
+        return 0
+    with runner.open_store(args.results) as store:
+        rows = store.demos(task=args.task)
+    if not rows:
+        print("no demonstrations listed" + (f" for task {args.task}" if args.task else ""))
+    for r in rows:
+        print(f"{r['demo_id']:>4}  {r['task']:<14} {r['variant'] or '':<13} {r['source']:<9} "
+              f"{r['source_run'] or '-':<40} {r['episodes']:>5} ep {r['agent_steps']:>9,} steps  "
+              f"{r['path']}")
+    return 0
 
 
 def _err(message: str) -> None:
@@ -181,16 +252,32 @@ def _cmd_options(args, pm, registry) -> int:
         names = sorted({*registry.tasks, *registry.algorithms, *registry.backends, "run"})
         raise UsageError(f"no task, algorithm or backend named {args.name!r}; "
                          f"known: {', '.join(names)}")
+    preset_source, preset = "", {}
+    if args.task is not None:
+        if args.name not in registry.algorithms:
+            raise UsageError(f"--task applies to an algorithm's options; {args.name!r} is not "
+                             f"an algorithm (known: {', '.join(sorted(registry.algorithms))})")
+        preset_source, preset = registry.algorithm(args.name).preset_for(registry.task(args.task).name)
     for i, (title, section, cls) in enumerate(found):
         if i:
             print()
-        print(f"{title} (--set {section}.KEY=VALUE):")
+        heading = f"{title} (--set {section}.KEY=VALUE"
+        if section == args.name and args.name in registry.algorithms:
+            aliases = registry.algorithm(args.name).section_aliases
+            heading += "".join(f"; --set {a}.KEY for {section}.{p}KEY" for a, p in aliases.items())
+            if args.task is not None:
+                heading += f"; defaults on task {args.task}: {preset_source or 'no preset'}"
+        print(heading + "):")
         rows = describe(cls)
         fields = {f.name: f for f in dataclasses.fields(cls)}
         if not rows:
             print("  (no options)")
         for key, type_name, default, help_text in rows:
-            print(f"  {section}.{key} ({accepts(fields[key], type_name)}, default {default!r})")
+            if section == args.name and key in preset:
+                shown = f"default {preset[key]!r} from {preset_source}; built-in {default!r}"
+            else:
+                shown = f"default {default!r}"
+            print(f"  {section}.{key} ({accepts(fields[key], type_name)}, {shown})")
             if help_text:
                 print(f"      {help_text}")
     return 0
@@ -318,7 +405,7 @@ def _cmd_conformance(args, pm, registry) -> int:
 
 
 COMMANDS = {"list": _cmd_list, "options": _cmd_options, "run": _cmd_run, "match": _cmd_match,
-            "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance}
+            "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance, "demo": _cmd_demo}
 
 
 def main(argv: list[str] | None = None, *, plugins: tuple | None = None) -> int:

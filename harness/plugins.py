@@ -24,6 +24,7 @@ BUILTIN_PLUGINS = (
     "plugins.random_policy",
     "plugins.heuristic",
     "plugins.ppo",
+    "plugins.ppo_gail",
     "plugins.dne",
     "plugins.dqn",
     "tasks.key_to_door",

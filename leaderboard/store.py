@@ -35,7 +35,7 @@ import numpy as np
 # The schema version a store records in ``PRAGMA user_version`` (and, for older code,
 # in its ``schema_version`` table). Opening a store of an older version migrates it
 # (:data:`_MIGRATIONS`); a newer one is refused before anything is written to it.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 RUN_STATUSES = ("running", "finished", "interrupted", "failed")
 MATCH_WINNERS = ("a", "b", "draw")
 
@@ -111,7 +111,27 @@ CREATE INDEX IF NOT EXISTS matches_task ON matches (task, match_id);
 # The statements that take a store from version N to N + 1, run after the tables of
 # :data:`_SCHEMA` are created where missing. Version 0 is a store from before
 # ``user_version`` was set; its tables are those of version 1, so nothing changes.
-_MIGRATIONS: dict[int, tuple[str, ...]] = {0: ()}
+# Version 2: a run may be a stage of another (``parent_run``, ``stage``: ppo_gail's expert,
+# say), and demonstration files are listed with their source.
+_MIGRATIONS: dict[int, tuple[str, ...]] = {
+    0: (),
+    1: ("ALTER TABLE runs ADD COLUMN parent_run TEXT",
+        "ALTER TABLE runs ADD COLUMN stage TEXT",
+        """CREATE TABLE IF NOT EXISTS demos (
+            demo_id     INTEGER PRIMARY KEY AUTOINCREMENT,
+            path        TEXT NOT NULL,
+            task        TEXT NOT NULL,
+            variant     TEXT,
+            backend     TEXT,
+            source      TEXT NOT NULL,
+            source_run  TEXT,
+            episodes    INTEGER NOT NULL,
+            agent_steps INTEGER NOT NULL,
+            sha256      TEXT NOT NULL,
+            created_at  REAL NOT NULL
+        )""",
+        "CREATE INDEX IF NOT EXISTS demos_task ON demos (task, demo_id)"),
+}
 
 
 class SchemaVersionError(RuntimeError):
@@ -120,7 +140,9 @@ class SchemaVersionError(RuntimeError):
 
 _RUN_COLUMNS = ("run_id", "task", "algo", "backend", "variant", "seed", "status", "error",
                 "config_json", "run_dir", "steps_budget", "steps_done", "created_at",
-                "updated_at")
+                "updated_at", "parent_run", "stage")
+_DEMO_COLUMNS = ("demo_id", "path", "task", "variant", "backend", "source", "source_run",
+                 "episodes", "agent_steps", "sha256", "created_at")
 _MATCH_COLUMNS = ("match_id", "task", "player_a", "player_b", "side_a", "winner", "score_a",
                   "score_b", "length", "seed", "created_at")
 
@@ -286,8 +308,12 @@ class Store:
 
     def create_run(self, run_id: str, *, task: str, algo: str, backend: str, variant: str,
                    seed: int, config: dict, run_dir: str | os.PathLike | None,
-                   steps_budget: int | None) -> None:
+                   steps_budget: int | None, parent_run: str | None = None,
+                   stage: str | None = None) -> None:
         """Record a new run with status ``running``; ``ValueError`` if ``run_id`` exists.
+
+        A run that is a stage of another (the expert of a ``ppo_gail`` run, say) names that
+        run in ``parent_run`` and its role in ``stage``.
 
         ``config`` is stored as JSON; values JSON cannot hold (paths, enums) are
         stored as their ``str``.
@@ -296,7 +322,7 @@ class Store:
         now = time.time()
         row = (run_id, task, algo, backend, variant, int(seed), "running", None, config_json,
                None if run_dir is None else str(run_dir),
-               None if steps_budget is None else int(steps_budget), 0, now, now)
+               None if steps_budget is None else int(steps_budget), 0, now, now, parent_run, stage)
 
         def insert(conn: sqlite3.Connection) -> None:
             conn.execute(f"INSERT INTO runs ({', '.join(_RUN_COLUMNS)}) "
@@ -370,6 +396,35 @@ class Store:
             sql += " WHERE " + " AND ".join(where)
         return [self._run_dict(r) for r in self._read(sql + " ORDER BY created_at, rowid",
                                                         params)]
+
+    def stages(self, parent_run: str) -> list[dict]:
+        """The runs that are stages of run ``parent_run``, in creation order."""
+        rows = self._read(f"SELECT {', '.join(_RUN_COLUMNS)} FROM runs WHERE parent_run = ? "
+                          "ORDER BY created_at, rowid", (parent_run,))
+        return [self._run_dict(r) for r in rows]
+
+    # --- demonstrations ---------------------------------------------------
+
+    def add_demos(self, *, path: str, task: str, variant: str | None, backend: str | None,
+                  source: str, source_run: str | None, episodes: int, agent_steps: int,
+                  sha256: str) -> int:
+        """List a demonstration file written at ``path``; returns its ``demo_id``."""
+        row = (str(path), task, variant, backend, source, source_run, int(episodes),
+               int(agent_steps), sha256, time.time())
+
+        def insert(conn: sqlite3.Connection) -> int:
+            return conn.execute(f"INSERT INTO demos ({', '.join(_DEMO_COLUMNS[1:])}) "
+                                f"VALUES ({', '.join('?' * (len(_DEMO_COLUMNS) - 1))})",
+                                row).lastrowid
+
+        return self._write(insert)
+
+    def demos(self, task: str | None = None) -> list[dict]:
+        """Listed demonstration files in the order they were recorded, optionally of one task."""
+        sql, params = f"SELECT {', '.join(_DEMO_COLUMNS)} FROM demos", ()
+        if task is not None:
+            sql, params = sql + " WHERE task = ?", (task,)
+        return [dict(r) for r in self._read(sql + " ORDER BY demo_id", params)]
 
     # --- training metrics -------------------------------------------------
 

@@ -6,10 +6,12 @@ Every robot of every environment copy is one sub-env of a
 ``num_timesteps`` and what ML-Agents (and so the thesis) counts as steps.
 
 Defaults are the thesis's Table 5.2 (task 3) where it gives a value and Unity
-ML-Agents' PPO defaults where it does not; Table 4.3 (task 2) is
-``--set ppo.buffer_size=20480 ppo.batch_size=2048 ppo.learning_rate=2e-4
-ppo.gamma=0.96 ppo.clip_range=0.15``. As in ML-Agents the actor and the critic
-are separate networks.
+ML-Agents' PPO defaults where it does not. On volleyball the defaults are Table
+4.3's instead (:data:`TABLE_4_3`: buffer 20480, batch 2048, learning rate 2e-4,
+gamma 0.96, clip 0.15), a preset (``Algorithm.presets``) that ``--set`` still
+overrides; ``harness options ppo --task volleyball`` shows the effective values
+and where each comes from. As in ML-Agents the actor and the critic are
+separate networks.
 
 The training loop, checkpoints and acting are
 :class:`plugins.sb3.base.SB3Algorithm`'s; this file says what is PPO's.
@@ -91,6 +93,15 @@ class Config:
         SelfPlayConfig.from_prefixed(self)  # a bad selfplay_* value is a ConfigError before training
 
 
+TABLE_5_2 = dict(hidden_units=256, num_layers=2, batch_size=128, buffer_size=2048,
+                 learning_rate=3e-4, gamma=0.95, clip_range=0.2)
+"""The thesis's PPO settings for key-to-door (Table 5.2), which are also the built-in defaults."""
+TABLE_4_3 = dict(hidden_units=256, num_layers=2, batch_size=2048, buffer_size=20480,
+                 learning_rate=2e-4, gamma=0.96, clip_range=0.15)
+"""The thesis's PPO settings for volleyball (Table 4.3)."""
+THESIS_PRESETS = {"volleyball": ("Table 4.3", TABLE_4_3), "key_to_door": ("Table 5.2", TABLE_5_2)}
+
+
 class PPOCallback(RunCallback):
     """The runner's callback, plus a per-rollout reward report."""
 
@@ -108,6 +119,7 @@ class PPOAlgorithm(SB3Algorithm):
     competitive_ok = True
     sb3_class = PPO
     Callback = PPOCallback
+    presets = THESIS_PRESETS
 
     @classmethod
     def supports(cls, task_cls, task_config=None, config=None):

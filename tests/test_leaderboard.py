@@ -40,7 +40,7 @@ def test_schema_is_created_once_and_journal_is_wal(tmp_path):
         assert store.conn.execute("PRAGMA foreign_keys").fetchone()[0] == 1
         assert store.conn.execute("PRAGMA busy_timeout").fetchone()[0] == 30000
         versions = store.conn.execute("SELECT version FROM schema_version").fetchall()
-        assert [tuple(r) for r in versions] == [(1,)]
+        assert [tuple(r) for r in versions] == [(SCHEMA_VERSION,)]
         names = {r[0] for r in store.conn.execute("SELECT name FROM sqlite_master")}
     assert {"runs", "metrics", "evaluations", "eval_episodes", "matches"} <= names
     assert "metrics_run_key_step" in names
@@ -59,23 +59,40 @@ def test_the_schema_version_is_recorded_in_user_version(tmp_path):
     path = tmp_path / "results.sqlite"
     Store(path).close()
     with sqlite3.connect(path) as conn:
-        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 1
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 2
 
 
-def test_a_store_of_version_0_is_migrated_on_open_keeping_its_rows(tmp_path):
-    """A store from before user_version was set (its tables are those of version 1)."""
+def _old_store(path, version: int) -> None:
+    """A store as code of schema ``version`` (0 or 1) wrote it: version 1's tables, one run."""
+    from leaderboard.store import _SCHEMA
+
+    with sqlite3.connect(path) as conn:
+        conn.executescript(_SCHEMA)
+        conn.execute("INSERT INTO schema_version (version) VALUES (1)")
+        conn.execute(f"PRAGMA user_version = {version}")
+        conn.execute("INSERT INTO runs (run_id, task, algo, backend, variant, seed, status, "
+                     "config_json, created_at, updated_at) VALUES ('r1', 't', 'a', 'b', 'v', 0, "
+                     "'finished', '{}', 1.0, 1.0)")
+
+
+@pytest.mark.parametrize("version", [0, 1])
+def test_an_older_store_is_migrated_on_open_keeping_its_rows(tmp_path, version):
+    """Version 0 (before user_version was set) and 1 have the same tables; version 2 adds
+    the stage columns of runs and the demos table."""
     path = tmp_path / "results.sqlite"
+    _old_store(path, version)
     with Store(path) as store:
-        _evaluated(store, "r1", 1.0, 3.0)
+        run = store.get_run("r1")
+        assert run["status"] == "finished" and run["parent_run"] is None
+        assert store.demos() == []
+        store.create_run("r2", task="t", algo="a", backend="b", variant="v", seed=0, config={},
+                         run_dir=None, steps_budget=1, parent_run="r1", stage="expert")
+        assert [r["run_id"] for r in store.stages("r1")] == ["r2"]
     with sqlite3.connect(path) as conn:
-        conn.execute("PRAGMA user_version = 0")
-        tables = conn.execute("SELECT sql FROM sqlite_master ORDER BY name").fetchall()
-    with Store(path) as store:
-        assert store.get_run("r1")["status"] == "finished"
-    with sqlite3.connect(path) as conn:
-        assert conn.execute("PRAGMA user_version").fetchone()[0] == 1
-        assert conn.execute("SELECT sql FROM sqlite_master ORDER BY name").fetchall() == tables
-        assert conn.execute("SELECT version FROM schema_version").fetchall() == [(1,)]
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == 2
+        assert conn.execute("SELECT version FROM schema_version").fetchall() == [(2,)]
+    with Store(path) as store:  # opening again changes nothing
+        assert len(store.runs()) == 2
 
 
 def test_a_store_of_a_newer_version_is_refused_and_left_as_it_is(tmp_path):

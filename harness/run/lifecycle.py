@@ -12,6 +12,7 @@ checkpoint as if it had never stopped (:func:`_continue_from`).
 
 from __future__ import annotations
 
+import dataclasses
 import fcntl
 import json
 import logging
@@ -27,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
-from harness.api import Algorithm, RunContext
+from harness.api import Algorithm, RunContext, StageResult
 from harness.errors import UsageError
 from harness.run.evaluation import Evaluation, evaluate
 from harness.run.results import (MANIFEST, NO_MANIFEST, check_writable, checkpoint_dir,
@@ -127,8 +128,11 @@ class _Context(RunContext):
     """The :class:`RunContext` an algorithm trains with."""
 
     def __init__(self, *, run_id: str, run_dir: Path, resolved: Resolved, store,
-                 logger: logging.Logger, stop: threading.Event, algorithm: Algorithm):
+                 logger: logging.Logger, stop: threading.Event, algorithm: Algorithm,
+                 root: Path | None = None, pm=None, registry=None):
         self.run_id = run_id
+        self._resolved, self._root, self._pm, self._registry = resolved, root, pm, registry
+        self.results_dir = str(root if root is not None else Path(run_dir).parent.parent)
         self.run_dir = str(run_dir)
         self.checkpoint_dir = str(checkpoint_dir(run_dir))
         self.seed = resolved.seed
@@ -187,6 +191,38 @@ class _Context(RunContext):
 
     def log(self, message: str) -> None:
         self._logger.info(message)
+
+    def run_stage(self, stage: str, *, algo: str, steps: int, variant: str | None = None,
+                  sections: dict | None = None) -> StageResult:
+        done = [r for r in self._store.stages(self.run_id) if r["stage"] == stage]
+        if done and done[-1]["status"] == "finished":
+            record = done[-1]
+            self.log(f"stage {stage}: run {record['run_id']} finished before; not run again")
+        else:
+            if self._bar is not None:  # the stage shows its own bar
+                self._bar.clear()
+            if done:
+                self.log(f"stage {stage}: resuming run {done[-1]['run_id']} "
+                         f"({done[-1]['status']} at {done[-1]['steps_done']:,} agent-steps)")
+                result = resume(done[-1]["run_id"], results=self._root, pm=self._pm,
+                                registry=self._registry)
+            else:
+                r = self._resolved
+                given = {k: dict(v) for k, v in (sections or {}).items()}
+                # The run options (evaluation episodes, env copies, threads) are this run's.
+                given["run"] = {**dataclasses.asdict(r.run_config), **given.get("run", {})}
+                spec = RunSpec(task=r.task, algo=algo, backend=r.backend,
+                               variant=variant or r.variant, seed=r.seed, steps=steps,
+                               sections=given)
+                self.log(f"stage {stage}: {algo} on {r.task} ({spec.variant}), "
+                         f"{steps:,} agent-steps")
+                result = run(spec, results=self._root, pm=self._pm, registry=self._registry,
+                             parent=(self.run_id, stage))
+            record = result.record or self._store.get_run(result.run_id)
+            if result.status == "interrupted":
+                self._stop.set()
+        return StageResult(stage=stage, run_id=record["run_id"], run_dir=record["run_dir"],
+                           status=record["status"], error=record.get("error"))
 
     def close(self) -> None:
         if self._bar is not None:
@@ -297,12 +333,13 @@ def _plugins(pm, registry):
 
 
 def run(spec: RunSpec, *, results: str | os.PathLike | None = None, pm=None,
-        registry=None) -> RunResult:
+        registry=None, parent: tuple[str, str] | None = None) -> RunResult:
     """Start a new run: train (unless the algorithm is a fixed policy), evaluate, record.
 
     UsageError/ConfigError come before anything is written. Failures after
     that do not raise: they are recorded, and ``exit_code`` says 1 (failed) or
-    130 (interrupted, resumable with :func:`resume`).
+    130 (interrupted, resumable with :func:`resume`). ``parent`` = (run id, stage)
+    records the run as a stage of another (:meth:`RunContext.run_stage`).
     """
     pm, registry = _plugins(pm, registry)
     resolved = resolve(spec, registry)
@@ -319,9 +356,11 @@ def run(spec: RunSpec, *, results: str | os.PathLike | None = None, pm=None,
             store.create_run(run_id, task=resolved.task, algo=resolved.algo,
                              backend=resolved.backend, variant=resolved.variant,
                              seed=resolved.seed, config=config, run_dir=str(run_dir),
-                             steps_budget=resolved.steps)
+                             steps_budget=resolved.steps,
+                             parent_run=parent[0] if parent else None,
+                             stage=parent[1] if parent else None)
             return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
-                            run_dir=run_dir, resume_from=None)
+                            run_dir=run_dir, resume_from=None, registry=registry)
 
 
 def resume(run_id: str, *, results: str | os.PathLike | None = None, pm=None,
@@ -350,7 +389,7 @@ def resume(run_id: str, *, results: str | os.PathLike | None = None, pm=None,
                 raise UsageError(f"run {run_id!r} is already finished; start a new run instead")
             resolved = resolve(RunSpec.from_config(stored.config), registry)
             return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
-                            run_dir=stored.run_dir, resume_from=record)
+                            run_dir=stored.run_dir, resume_from=record, registry=registry)
 
 
 def _resume_hint(run_id: str, root: Path) -> str:
@@ -446,7 +485,7 @@ def _continue_from(step: int, *, run_dir: Path, store, run_id: str, logger) -> N
 
 
 def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir: Path,
-             resume_from: dict | None) -> RunResult:
+             resume_from: dict | None, registry=None) -> RunResult:
     logger = _open_log(run_dir, run_id)
     stop = threading.Event()
     checkpoint = checkpoint_dir(run_dir)
@@ -490,7 +529,8 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
                                run_id=run_id, logger=logger)
             started = True
             ctx = _Context(run_id=run_id, run_dir=run_dir, resolved=resolved, store=store,
-                           logger=logger, stop=stop, algorithm=algorithm)
+                           logger=logger, stop=stop, algorithm=algorithm, root=root, pm=pm,
+                           registry=registry)
             if resolved.algo_cls.trains and algorithm.steps_done < resolved.steps:
                 algorithm.learn(ctx)
             if not stop.is_set():

@@ -35,7 +35,7 @@ class MatchResult:
         return sum(1 for g in self.games if g["winner"] == winner)
 
 
-def _run_player(name: str, store, registry, root: Path) -> tuple[Algorithm, Resolved]:
+def run_policy(name: str, store, registry, root: Path) -> tuple[Algorithm, Resolved]:
     """The trained policy of a recorded run (its final policy, else its latest checkpoint)."""
     stored = load_run(store, name, root, note=f": a player is a run id or one of "
                                               f"{', '.join(FIXED_PLAYERS)}")
@@ -83,7 +83,7 @@ def match(player_a: str, player_b: str, *, games: int, seed: int = 0, task: str 
         loaded = {}
         for name in (player_a, player_b):
             if name not in FIXED_PLAYERS:
-                loaded[name] = _run_player(name, store, registry, root)
+                loaded[name] = run_policy(name, store, registry, root)
         tasks = {r.task for _, r in loaded.values()}
         if len(tasks) > 1:
             raise UsageError(f"the runs are of different tasks ({', '.join(sorted(tasks))}); "

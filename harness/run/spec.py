@@ -193,6 +193,24 @@ def make_task(task_cls: type[Task], *, backend: str | type = "pymunk", variant: 
                     backend_config=backend_config, render_mode=render_mode)
 
 
+def algo_sections(given: dict[str, dict], algo_cls: type[Algorithm],
+                  task_cls: type[Task]) -> dict[str, dict]:
+    """The config sections with the algorithm's gathered into one: ``algo.KEY`` and the
+    algorithm's ``section_aliases`` map onto its own section, over its preset for the task
+    (:attr:`Algorithm.presets`), so what is given wins over the preset."""
+    sections = {k: dict(v) for k, v in given.items()}
+    own = sections.pop(algo_cls.name, {})
+    merged: dict[str, Any] = dict(algo_cls.preset_for(task_cls.name)[1])
+    for alias, prefix in algo_cls.section_aliases.items():
+        if alias != algo_cls.name and alias in sections:
+            merged.update({prefix + k: v for k, v in sections.pop(alias).items()})
+    merged.update(sections.pop("algo", {}))  # `--set algo.x=1` means the chosen algorithm's
+    merged.update(own)
+    if merged:
+        sections[algo_cls.name] = merged
+    return sections
+
+
 def resolve(spec: RunSpec, registry) -> Resolved:
     """Look up names, apply defaults, type-check every option, refuse unworkable pairs.
 
@@ -227,22 +245,25 @@ def resolve(spec: RunSpec, registry) -> Resolved:
                               "its budget is at least 1 agent-step (a fixed policy such as "
                               "'random' needs none)")
 
-    sections = dict(spec.sections)
-    if "algo" in sections:  # `--set algo.x=1` means the chosen algorithm's section
-        sections.setdefault(algo_cls.name, {}).update(sections.pop("algo"))
+    sections = algo_sections(spec.sections, algo_cls, task_cls)
     classes = {"task": config_class(task_cls), "backend": config_class(backend_cls),
                "run": RunConfig, algo_cls.name: config_class(algo_cls)}
     unknown = [s for s in sections if s not in classes]
     if unknown:
+        aliases = "".join(f", '{a}'" for a in algo_cls.section_aliases if a != algo_cls.name)
         raise ConfigError(f"unknown config section {unknown[0]!r}; valid sections for this "
-                          f"run: {', '.join(classes)} (and 'algo' for {algo_cls.name!r})")
+                          f"run: {', '.join(classes)} (and 'algo'{aliases} for {algo_cls.name!r})")
     built = {s: hconfig.build(cls, sections.get(s), s) for s, cls in classes.items()}
     # With the options in view: an attention layer needs the task's entity layout,
     # a camera network an image large enough for its convolutions, and so on.
     why = algo_cls.supports(task_cls, built["task"], built[algo_cls.name])
     if why:
         raise UsageError(why)
-    return Resolved(task_cls=task_cls, algo_cls=algo_cls, backend_cls=backend_cls,
-                    variant=variant, seed=seed, steps=steps, task_config=built["task"],
-                    backend_config=built["backend"], run_config=built["run"],
-                    algo_config=built[algo_cls.name])
+    resolved = Resolved(task_cls=task_cls, algo_cls=algo_cls, backend_cls=backend_cls,
+                        variant=variant, seed=seed, steps=steps, task_config=built["task"],
+                        backend_config=built["backend"], run_config=built["run"],
+                        algo_config=built[algo_cls.name])
+    why = algo_cls.check_run(resolved)  # checks that need the task built (demos' spaces)
+    if why:
+        raise UsageError(why)
+    return resolved
