@@ -5,7 +5,7 @@ whole of Simulation 1's third experiment, each stage its own run record linked
 to this one (``harness leaderboard`` lists them; the store's ``parent_run`` and
 ``stage`` columns say which is which):
 
-1. **expert** (stage run): PPO with ``task.reward=dense`` (``gail.expert_reward``),
+1. **expert** (stage run): PPO with ``task.reward=dense``,
    by self-play on a competitive task, ``gail.expert_steps`` agent-steps, with this
    run's PPO settings (Table 4.3 on volleyball);
 2. **demonstrations**: ``gail.demo_episodes`` episodes of the expert, recorded into
@@ -43,7 +43,7 @@ import torch
 from gymnasium import spaces
 
 from harness import demos as hdemos
-from harness.config import option
+from harness.config import Pattern, option
 from harness.hookspecs import hookimpl
 from plugins import ppo as ppo_plugin
 from plugins.gail import GAILReward, GAILRolloutBuffer, GAILSettings
@@ -51,6 +51,8 @@ from plugins.sb3.base import MODEL_FILE, STATE_FILE
 
 GAIL_FILE = "gail.pt"
 DEMO_FILE = "demos.npz"
+EXPERT_REWARD = "dense"
+"""The expert stage's ``task.reward`` (the thesis's PPO-dense expert)."""
 PIPELINE_ONLY = "pipeline_only"
 """``state.json`` key of a checkpoint saved before the imitation stage built a model."""
 
@@ -58,13 +60,15 @@ PIPELINE_ONLY = "pipeline_only"
 @dataclass
 class Config(ppo_plugin.Config):
     gail_expert: str = option("auto", "The expert whose demonstrations GAIL imitates: auto (train "
-                              "PPO with the dense reward as a stage run where the task has one, "
-                              "else the heuristic), heuristic, random, or a run id.")
+                              "PPO with task.reward=dense as a stage run where the task has a "
+                              "dense reward, else the heuristic), heuristic, random, or a run id.",
+                              domain=Pattern(r"auto|heuristic|random|.+-s[0-9]+-[0-9]{8}-[0-9]{6}-"
+                                             r"[0-9a-f]{4}", "auto, heuristic, random or a run id"))
     gail_demos: str = option("", "A demonstration file to imitate (harness demo record); when "
-                             "given, no expert is trained and nothing is recorded.")
+                             "given, no expert is trained and nothing is recorded.",
+                             domain=Pattern(r"(.+\.npz)?", "a .npz file, or empty for none"))
     gail_expert_steps: int = option(100_000, "Agent-steps of the expert stage (gail.expert=auto).",
                                     domain="at_least_one")
-    gail_expert_reward: str = option("dense", "The expert stage's task.reward.")
     gail_demo_episodes: int = option(50, "Episodes of the expert recorded as demonstrations.",
                                      domain="at_least_one")
     gail_strength: float = option(1.0, "Scale of the GAIL reward (ML-Agents default 1.0).",
@@ -142,7 +146,7 @@ class PPOGAILAlgorithm(ppo_plugin.PPOAlgorithm):
         task.close()
         ppo_options = {k: getattr(c, k) for k in _PPO_FIELDS}
         result = ctx.run_stage("expert", algo="ppo", steps=c.gail_expert_steps, sections={
-            "task": {**task_options, "reward": c.gail_expert_reward}, "ppo": ppo_options,
+            "task": {**task_options, "reward": EXPERT_REWARD}, "ppo": ppo_options,
             "run": {"n_envs": ctx.n_envs}})
         if result.status == "failed":
             raise RuntimeError(f"stage expert (run {result.run_id}) failed: {result.error}")
@@ -163,7 +167,7 @@ class PPOGAILAlgorithm(ppo_plugin.PPOAlgorithm):
         source = c.gail_expert
         if source == "auto":
             task = self.make_env(self.seed)
-            dense = c.gail_expert_reward in _reward_choices_of(type(task))
+            dense = EXPERT_REWARD in _reward_choices_of(type(task))
             task.close()
             source = "heuristic"
             if dense:
