@@ -56,6 +56,10 @@ class Task(ParallelEnv):
     heuristic: ClassVar[type[HeuristicPolicy] | None] = None
     """The task's scripted policy class (harness.heuristic), None when it has none; a
     :func:`~harness.heuristic.lazy_policy` names one in a module that imports the task's."""
+    subtasks: ClassVar[dict[str, tuple[str, dict[str, Any]]]] = {}
+    """Sub-task name -> (variant, task options) for hierarchical methods (``hrl``, ``hil``):
+    the variant and options (a sub-task's reward, say) a sub-controller is trained on, in
+    the order a high-level controller numbers them. Empty: the task has no hierarchy."""
     Config: ClassVar[type]
     steps: int = 0
     """Env steps of the current episode: :meth:`reset` sets 0, a task's ``step`` adds 1."""
@@ -170,6 +174,8 @@ class RunContext(abc.ABC):
     """The run's directory; an algorithm may write its own artefacts (TensorBoard logs) here."""
     results_dir: str
     """The results directory holding the store and every run (stages go there too)."""
+    registry: Any = None
+    """The plugin registry this run was resolved with (for stages and recorded policies)."""
     checkpoint_dir: str
     """Where ``save`` writes the checkpoint the run resumes from (``run_dir/checkpoints/latest``)."""
     seed: int

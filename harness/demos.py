@@ -133,6 +133,36 @@ class Demos:
                 "mean_return_per_agent": float(per_episode.mean() / max(1, agents)) if self.episodes else 0.0}
 
 
+def concatenate(parts: list[Demos], *, source: str, meta: dict[str, Any] | None = None) -> Demos:
+    """One demonstration set of several recorded on the same task and spaces (the HIL
+    method gathers every sub-controller's into one); episodes are numbered on."""
+    if not parts:
+        raise ValueError("nothing to concatenate")
+    first = parts[0].meta
+    for p in parts[1:]:
+        for key in ("task", "observation_space", "action_space"):
+            if p.meta[key] != first[key]:
+                raise DemoError(f"demonstrations {p.path} differ from {parts[0].path} in {key}")
+    offsets = np.cumsum([0] + [p.episodes for p in parts[:-1]])
+    if isinstance(parts[0].obs, dict):
+        obs: np.ndarray | dict = {k: np.concatenate([p.obs[k] for p in parts]) for k in parts[0].obs}
+    else:
+        obs = np.concatenate([p.obs for p in parts])
+    full = {**{k: v for k, v in first.items() if k not in ("sha256", "variant", "source_run",
+                                                            "task_config", "seed")},
+            "episodes": int(sum(p.episodes for p in parts)), "source": source,
+            "source_run": None, "variant": "+".join(dict.fromkeys(p.meta["variant"] for p in parts)),
+            "parts": [{k: p.meta.get(k) for k in ("variant", "source", "source_run", "episodes",
+                                                  "sha256")} for p in parts],
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S"), **(meta or {})}
+    return Demos(meta=full, obs=obs,
+                 actions=np.concatenate([p.actions for p in parts]),
+                 rewards=np.concatenate([p.rewards for p in parts]),
+                 episode=np.concatenate([p.episode + o for p, o in zip(parts, offsets)]).astype(np.int32),
+                 agent=np.concatenate([p.agent for p in parts]),
+                 last=np.concatenate([p.last for p in parts]))
+
+
 def _arrays(demos: Demos) -> dict[str, np.ndarray]:
     out = {"actions": demos.actions, "rewards": demos.rewards, "episode": demos.episode,
            "agent": demos.agent, "last": demos.last}

@@ -25,6 +25,7 @@ BUILTIN_PLUGINS = (
     "plugins.heuristic",
     "plugins.ppo",
     "plugins.ppo_gail",
+    "plugins.hierarchical",
     "plugins.dne",
     "plugins.dqn",
     "tasks.key_to_door",

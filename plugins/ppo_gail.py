@@ -183,7 +183,8 @@ class PPOGAILAlgorithm(ppo_plugin.PPOAlgorithm):
         ctx.log(f"recording {c.gail_demo_episodes} episodes of {source} as demonstrations")
         record_demos(source, episodes=c.gail_demo_episodes, task=type(task).name, variant=variant,
                      backend=backend, sections={"task": options} if source in ("heuristic", "random")
-                     else None, seed=self.seed, out=path, results=ctx.results_dir, log=ctx.log)
+                     else None, seed=self.seed, out=path, results=ctx.results_dir,
+                     registry=getattr(ctx, "registry", None), log=ctx.log)
         return path
 
     def _learn(self, ctx) -> None:
@@ -250,16 +251,11 @@ class PPOGAILAlgorithm(ppo_plugin.PPOAlgorithm):
         if self.model is not None:
             super().save(path)
             return
-        os.makedirs(path, exist_ok=True)
-        from harness.run.results import write_json
-
-        write_json(Path(path) / STATE_FILE, {"algorithm": self.name, "steps_done": 0,
-                                             PIPELINE_ONLY: True})
+        save_pipeline_state(self.name, path)
 
     def load(self, path: str) -> None:
-        with open(os.path.join(path, STATE_FILE)) as f:
-            state = json.load(f)
-        if state.get(PIPELINE_ONLY) and not os.path.exists(os.path.join(path, MODEL_FILE)):
+        state = read_state(path)
+        if pipeline_only(state, path):
             self.steps_done = 0  # stopped in a stage: learn() finds the stages in the store
             return
         super().load(path)
@@ -268,6 +264,25 @@ class PPOGAILAlgorithm(ppo_plugin.PPOAlgorithm):
             self._gail_state = torch.load(gail, weights_only=False)
         if state.get("demos") and os.path.exists(state["demos"]):
             self._demos = hdemos.load(state["demos"])
+
+
+def save_pipeline_state(algorithm: str, path: str) -> None:
+    """The checkpoint of a pipeline stopped before its own model exists (in a stage)."""
+    from harness.run.results import write_json
+
+    os.makedirs(path, exist_ok=True)
+    write_json(Path(path) / STATE_FILE, {"algorithm": algorithm, "steps_done": 0,
+                                         PIPELINE_ONLY: True})
+
+
+def read_state(path: str) -> dict:
+    with open(os.path.join(path, STATE_FILE)) as f:
+        return json.load(f)
+
+
+def pipeline_only(state: dict, path: str) -> bool:
+    """Whether checkpoint ``path`` (its ``state.json`` is ``state``) holds no model yet."""
+    return bool(state.get(PIPELINE_ONLY)) and not os.path.exists(os.path.join(path, MODEL_FILE))
 
 
 def _fields(task_cls) -> dict:

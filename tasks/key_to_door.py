@@ -123,6 +123,12 @@ class KeyToDoor(Task):
         "door_opening": "sub-task: the episode ends when the door opens",
         "transport": "sub-task: the door starts open; push all food into the goal area",
     }
+    subtasks = {
+        "opendoor": ("door_opening", {"reward": "opendoor", "button": "fixed"}),
+        "transport": ("transport", {"reward": "transport", "button": "fixed"}),
+    }
+    """The thesis's two sub-controllers (ch. 5): each trained with the fixed button, as in
+    Experiments 5-6, whatever button the high-level controller then sees."""
     action_kind = "discrete"
     competitive = False
     ranking = (Metric("success", True, "success rate"), Metric("length", False, "episode length"))

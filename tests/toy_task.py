@@ -603,3 +603,108 @@ class FakeContext(RunContext):
 
     def log(self, message):
         self.messages.append(message)
+
+
+# --- a two-stage toy task for the hierarchical methods -------------------------------------
+
+class KeyCorridor(Task):
+    """1-D toy with two sub-tasks: fetch the key at the left end, then reach the door at the
+    right end. Robots on cells ``-size..size`` start at 0; a robot leaves the episode once
+    through the door with its key.
+
+    | agents       | robot_0, robot_1                                               |
+    | actions      | Discrete(3): left, stay, right                                 |
+    | observations | Box(2): own position / size, has the key (0 or 1)              |
+    | variants     | full; key (ends with the key); door (starts on the key cell with it) |
+    | rewards      | sparse: +1 through the door with the key (full task only pays this); |
+    |              | key: +1 on taking the key; door: +1 through the door             |
+    """
+
+    name = "key_corridor"
+    description = "Toy two-stage task: fetch the key on the left, then open the door on the right."
+    variants = {"full": "key, then door", "key": "sub-task: fetch the key",
+                "door": "sub-task: start with the key, reach the door"}
+    subtasks = {"key": ("key", {"reward": "key"}), "door": ("door", {"reward": "door"})}
+    action_kind = "discrete"
+    ranking = (Metric("success", True), Metric("length", False))
+    metadata = {"name": "key_corridor_v0", "render_modes": []}
+
+    @dataclass
+    class Config:
+        size: int = option(6, "Cells either side of the start.", domain="at_least_one")
+        max_steps: int = option(50, "Steps before the episode is truncated.", domain="at_least_one")
+        n_robots: int = option(2, "Number of robots.", domain="at_least_one")
+        reward: str = option("sparse", "sparse, key or door.", choices=("sparse", "key", "door"))
+
+    def __init__(self, backend=None, variant="full", config=None, backend_config=None,
+                 render_mode=None):
+        self.cfg = config if isinstance(config, KeyCorridor.Config) else KeyCorridor.Config(**(config or {}))
+        self.variant, self.render_mode = variant, render_mode
+        self.backend_cls = backend
+        self.possible_agents = [f"robot_{i}" for i in range(self.cfg.n_robots)]
+        self.agents = []
+        self._obs_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self._act_space = spaces.Discrete(3)
+        self._rng = np.random.default_rng()
+
+    def _obs(self, a):
+        return np.array([self.pos[a] / self.cfg.size, float(self.key[a])], dtype=np.float32)
+
+    def reset(self, seed=None, options=None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.agents = list(self.possible_agents)
+        start = -self.cfg.size if self.variant == "door" else 0  # door: where the key sub-task ends
+        self.pos = dict.fromkeys(self.agents, start)
+        self.key = dict.fromkeys(self.agents, self.variant == "door")
+        self.done = set()
+        self.t = 0
+        self.returns = dict.fromkeys(self.agents, 0.0)
+        return {a: self._obs(a) for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions):
+        s, c = self.cfg.size, self.cfg
+        self.t += 1
+        rewards, terms = {}, {}
+        for a in self.agents:
+            self.pos[a] = int(np.clip(self.pos[a] + int(actions[a]) - 1, -s, s))
+            r, finished = 0.0, False
+            if self.pos[a] == -s and not self.key[a]:
+                self.key[a] = True
+                r += 1.0 if c.reward == "key" else 0.0
+                finished = self.variant == "key"
+            if self.pos[a] == s and self.key[a]:
+                r += 1.0 if c.reward in ("sparse", "door") else 0.0
+                finished = True
+            if finished:
+                self.done.add(a)
+            rewards[a], terms[a] = r, finished
+            self.returns[a] += r
+        truncs = {a: self.t >= c.max_steps and not terms[a] for a in self.agents}
+        obs = {a: self._obs(a) for a in self.agents}
+        infos = {a: {} for a in self.agents}
+        self.agents = [a for a in self.agents if not (terms[a] or truncs[a])]
+        return obs, rewards, terms, truncs, infos
+
+    def episode_summary(self):
+        return {"length": float(self.t), "success": float(len(self.done) == len(self.possible_agents)),
+                "return_mean": float(np.mean(list(self.returns.values())))}
+
+
+class CorridorPlugin:
+    @staticmethod
+    @hookimpl
+    def harness_register(registry):
+        registry.add_task(KeyCorridor)
+
+
+def corridor_plugins():
+    """Plugin manager and registry: the toy backend and tasks, KeyCorridor, random, ppo,
+    ppo_gail, hrl and hil."""
+    import sys
+
+    from harness import plugins
+
+    return plugins.build(builtin=("plugins.random_policy", "plugins.ppo", "plugins.ppo_gail",
+                                  "plugins.hierarchical"), entry_points=False,
+                         extra=[("toy", sys.modules[__name__]), ("corridor", CorridorPlugin)])

@@ -132,6 +132,7 @@ class _Context(RunContext):
                  root: Path | None = None, pm=None, registry=None):
         self.run_id = run_id
         self._resolved, self._root, self._pm, self._registry = resolved, root, pm, registry
+        self.registry = registry
         self.results_dir = str(root if root is not None else Path(run_dir).parent.parent)
         self.run_dir = str(run_dir)
         self.checkpoint_dir = str(checkpoint_dir(run_dir))

@@ -39,14 +39,25 @@ def run_policy(name: str, store, registry, root: Path) -> tuple[Algorithm, Resol
     """The trained policy of a recorded run (its final policy, else its latest checkpoint)."""
     stored = load_run(store, name, root, note=f": a player is a run id or one of "
                                               f"{', '.join(FIXED_PLAYERS)}")
-    resolved = resolve(RunSpec.from_config(stored.config), registry)
+    return policy_of_run_dir(stored.run_dir, registry, config=stored.config, name=name)
+
+
+def policy_of_run_dir(run_dir: str | os.PathLike, registry, *, config: dict | None = None,
+                      name: str | None = None) -> tuple[Algorithm, Resolved]:
+    """The trained policy saved in run directory ``run_dir`` (``final/``, else
+    ``checkpoints/latest/``), built from its ``config.json`` (or ``config``)."""
+    import json
+
+    run_dir = Path(run_dir)
+    if config is None:
+        config = json.loads((run_dir / "config.json").read_text())
+    resolved = resolve(RunSpec.from_config(config), registry)
     algorithm = resolved.algo_cls(resolved.algo_config, resolved.make_env, resolved.seed)
     if resolved.algo_cls.trains:
-        saved = [d for d in (final_dir(stored.run_dir), checkpoint_dir(stored.run_dir))
-                 if d.is_dir()]
+        saved = [d for d in (final_dir(run_dir), checkpoint_dir(run_dir)) if d.is_dir()]
         if not saved:
-            raise UsageError(f"run {name!r} saved no policy (neither final/ nor "
-                             f"checkpoints/latest/ in {stored.run_dir})")
+            raise UsageError(f"run {name or run_dir.name!r} saved no policy (neither final/ nor "
+                             f"checkpoints/latest/ in {run_dir})")
         algorithm.load(str(saved[0]))
     return algorithm, resolved
 
