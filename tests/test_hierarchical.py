@@ -12,27 +12,29 @@ from toy_task import FakeContext, KeyCorridor, corridor_plugins
 
 SMALL = ["ppo.hidden_units=32", "ppo.buffer_size=512", "ppo.batch_size=64", "ppo.learning_rate=1e-3",
          "run.eval_episodes=20", "run.n_envs=4"]
-HIGH_LEVEL_STEPS = 20_000
 
 
 @pytest.fixture(scope="module")
 def corridor(tmp_path_factory):
-    """hrl with its sub-controllers trained as stages, hil reusing them, flat PPO with the
-    sparse reward: the same high-level budget each (run once for the tests below)."""
+    """hrl with its sub-controllers trained as stages (10,000 agent-steps each), hil reusing
+    them, and flat PPO with the sparse reward given at least as many agent-steps of the
+    full task as either high-level controller: hrl 10,000 high-level steps of 6-step
+    options (60,000 task steps), hil 40,000, flat PPO 60,000. Measured: hrl and hil 1.0
+    success, flat PPO 0.0 (it never sees the reward). About a minute on one core."""
     pm, registry = corridor_plugins()
     results = tmp_path_factory.mktemp("corridor")
 
-    def go(algo, sets):
-        return run(RunSpec.from_sources(task="key_corridor", algo=algo, steps=HIGH_LEVEL_STEPS,
+    def go(algo, steps, sets):
+        return run(RunSpec.from_sources(task="key_corridor", algo=algo, steps=steps,
                                         sets=SMALL + sets), results=results, pm=pm, registry=registry)
 
-    hrl = go("hrl", ["hier.subcontroller_steps=10000", "hier.option_steps=6"])
+    hrl = go("hrl", 10_000, ["hier.subcontroller_steps=10000", "hier.option_steps=6"])
     with open_store(results) as store:
         stages = store.stages(hrl.run_id)
     subs = ",".join(s["run_id"] for s in stages)
-    hil = go("hil", [f"hier.subcontrollers={subs}", "gail.demo_episodes=10", "gail.use_actions=true",
-                     "gail.learning_rate=1e-3"])
-    flat = go("ppo", [])
+    hil = go("hil", 40_000, [f"hier.subcontrollers={subs}", "gail.demo_episodes=10",
+                             "gail.learning_rate=1e-3"])
+    flat = go("ppo", 60_000, [])
     return {"results": results, "hrl": hrl, "hil": hil, "ppo": flat, "stages": stages}
 
 
@@ -73,9 +75,13 @@ def test_switching_task_holds_a_choice_for_an_option_and_sums_its_rewards():
     obs, rewards, *_ = env.step({"robot_0": 0})  # two steps left: onto the key cell
     assert obs["robot_0"].tolist() == [-1.0, 1.0] and rewards["robot_0"] == 0.0
     obs, rewards, terms, *_ = env.step({"robot_0": 1})  # two steps right: back to 0
-    obs, rewards, terms, *_ = env.step({"robot_0": 1})  # and through the door
-    assert rewards["robot_0"] == 1.0 and terms["robot_0"] and env.agents == []
+    obs, rewards, terms, *_ = env.step({"robot_0": 1})  # and through the door: home
+    assert rewards["robot_0"] == 1.0 and not terms["robot_0"]
     assert env.episode_summary()["success"] == 1.0 and env.episode_summary()["length"] == 6
+    while env.agents:  # home until the episode ends, paid nothing more
+        obs, rewards, terms, truncs, _ = env.step({"robot_0": 0})
+        assert rewards["robot_0"] == 0.0
+    assert truncs["robot_0"] and env.inner.t == 50 and obs["robot_0"].tolist() == [1.0, 1.0]
 
 
 class StageRecorder(FakeContext):
@@ -108,6 +114,6 @@ def test_key_to_door_subcontrollers_keep_the_fixed_button_when_the_high_level_is
 
 def test_tasks_without_subtasks_are_refused():
     registry = plugins.get()[1]
-    for cls in (HRLAlgorithm, HILAlgorithm):
-        why = cls.supports(registry.task("volleyball"))
-        assert why and "declares its sub-tasks" in why
+    why = HRLAlgorithm.supports(registry.task("collective_transport"))
+    assert why and "declares its sub-tasks" in why
+    assert "no self-play" in HILAlgorithm.supports(registry.task("volleyball"))

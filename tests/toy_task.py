@@ -609,15 +609,19 @@ class FakeContext(RunContext):
 
 class KeyCorridor(Task):
     """1-D toy with two sub-tasks: fetch the key at the left end, then reach the door at the
-    right end. Robots on cells ``-size..size`` start at 0; a robot leaves the episode once
-    through the door with its key.
+    right end. Robots on cells ``-size..size`` start at 0. A robot through the door with its
+    key is home: it waits there (its actions do nothing) until the episode ends at
+    ``max_steps``, so every episode of the full task has the same length and no robot
+    gains or loses steps by finishing (imitation rewards paid per step stay unbiased).
 
     | agents       | robot_0, robot_1                                               |
     | actions      | Discrete(3): left, stay, right                                 |
     | observations | Box(2): own position / size, has the key (0 or 1)              |
-    | variants     | full; key (ends with the key); door (starts on the key cell with it) |
-    | rewards      | sparse: +1 through the door with the key (full task only pays this); |
-    |              | key: +1 on taking the key; door: +1 through the door             |
+    | variants     | full; key (a robot leaves once it has the key); door (start on |
+    |              | the key cell with the key)                                     |
+    | rewards      | sparse: +1 on coming home (the full task pays only this);      |
+    |              | key: +1 on taking the key; door: +1 on coming home             |
+    | summary      | success: every robot home; length: the step the last came home |
     """
 
     name = "key_corridor"
@@ -632,7 +636,7 @@ class KeyCorridor(Task):
     @dataclass
     class Config:
         size: int = option(6, "Cells either side of the start.", domain="at_least_one")
-        max_steps: int = option(50, "Steps before the episode is truncated.", domain="at_least_one")
+        max_steps: int = option(50, "Steps of an episode.", domain="at_least_one")
         n_robots: int = option(2, "Number of robots.", domain="at_least_one")
         reward: str = option("sparse", "sparse, key or door.", choices=("sparse", "key", "door"))
 
@@ -657,8 +661,8 @@ class KeyCorridor(Task):
         start = -self.cfg.size if self.variant == "door" else 0  # door: where the key sub-task ends
         self.pos = dict.fromkeys(self.agents, start)
         self.key = dict.fromkeys(self.agents, self.variant == "door")
-        self.done = set()
-        self.t = 0
+        self.home: set[str] = set()
+        self.t = self.all_home_at = 0
         self.returns = dict.fromkeys(self.agents, 0.0)
         return {a: self._obs(a) for a in self.agents}, {a: {} for a in self.agents}
 
@@ -667,19 +671,20 @@ class KeyCorridor(Task):
         self.t += 1
         rewards, terms = {}, {}
         for a in self.agents:
-            self.pos[a] = int(np.clip(self.pos[a] + int(actions[a]) - 1, -s, s))
-            r, finished = 0.0, False
-            if self.pos[a] == -s and not self.key[a]:
-                self.key[a] = True
-                r += 1.0 if c.reward == "key" else 0.0
-                finished = self.variant == "key"
-            if self.pos[a] == s and self.key[a]:
-                r += 1.0 if c.reward in ("sparse", "door") else 0.0
-                finished = True
-            if finished:
-                self.done.add(a)
-            rewards[a], terms[a] = r, finished
+            r, leaves = 0.0, False
+            if a not in self.home:
+                self.pos[a] = int(np.clip(self.pos[a] + int(actions[a]) - 1, -s, s))
+                if self.pos[a] == -s and not self.key[a]:
+                    self.key[a] = True
+                    r += 1.0 if c.reward == "key" else 0.0
+                    leaves = self.variant == "key"
+                if self.pos[a] == s and self.key[a]:
+                    self.home.add(a)
+                    r += 1.0 if c.reward in ("sparse", "door") else 0.0
+            rewards[a], terms[a] = r, leaves
             self.returns[a] += r
+        if len(self.home) == len(self.possible_agents) and not self.all_home_at:
+            self.all_home_at = self.t
         truncs = {a: self.t >= c.max_steps and not terms[a] for a in self.agents}
         obs = {a: self._obs(a) for a in self.agents}
         infos = {a: {} for a in self.agents}
@@ -687,7 +692,12 @@ class KeyCorridor(Task):
         return obs, rewards, terms, truncs, infos
 
     def episode_summary(self):
-        return {"length": float(self.t), "success": float(len(self.done) == len(self.possible_agents)),
+        done = self.all_home_at or self.t
+        if self.variant == "key":
+            success = all(self.key.values())
+        else:
+            success = len(self.home) == len(self.possible_agents)
+        return {"length": float(done), "success": float(success),
                 "return_mean": float(np.mean(list(self.returns.values())))}
 
 
