@@ -24,6 +24,8 @@ BUILTIN_PLUGINS = (
     "plugins.random_policy",
     "plugins.heuristic",
     "plugins.ppo",
+    "plugins.ppo_gail",
+    "plugins.hierarchical",
     "plugins.dne",
     "plugins.dqn",
     "tasks.key_to_door",
