@@ -35,7 +35,7 @@ import numpy as np
 # The schema version a store records in ``PRAGMA user_version`` (and, for older code,
 # in its ``schema_version`` table). Opening a store of an older version migrates it
 # (:data:`_MIGRATIONS`); a newer one is refused before anything is written to it.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 RUN_STATUSES = ("running", "finished", "interrupted", "failed")
 MATCH_WINNERS = ("a", "b", "draw")
 
@@ -109,9 +109,21 @@ CREATE INDEX IF NOT EXISTS matches_task ON matches (task, match_id);
 """
 
 # The statements that take a store from version N to N + 1, run after the tables of
-# :data:`_SCHEMA` are created where missing. Version 0 is a store from before
-# ``user_version`` was set; its tables are those of version 1, so nothing changes.
-_MIGRATIONS: dict[int, tuple[str, ...]] = {0: ()}
+# :data:`_SCHEMA` (those of version 1) are created where missing; a new file goes
+# through them all. Version 0 is a store from before ``user_version`` was set; its
+# tables are those of version 1, so nothing changes. Version 2 records under which
+# evaluation protocol (``harness eval --protocol``) and setting (the task options
+# it changed, as JSON) an evaluation was made; the evaluations before it are all
+# of the standard protocol.
+_MIGRATIONS: dict[int, tuple[str, ...]] = {
+    0: (),
+    1: ("ALTER TABLE evaluations ADD COLUMN protocol TEXT NOT NULL DEFAULT 'standard'",
+        "ALTER TABLE evaluations ADD COLUMN setting_json TEXT NOT NULL DEFAULT '{}'",
+        "CREATE INDEX IF NOT EXISTS evaluations_protocol ON evaluations (run_id, protocol, "
+        "eval_id)"),
+}
+STANDARD_PROTOCOL = "standard"
+"""The protocol of the evaluation a run makes when it finishes; the leaderboard ranks by it."""
 
 
 class SchemaVersionError(RuntimeError):
@@ -422,8 +434,13 @@ class Store:
     # --- evaluations ------------------------------------------------------
 
     def add_evaluation(self, run_id: str, episodes: list[dict[str, float]],
-                       seeds: list[int] | None = None) -> int:
+                       seeds: list[int] | None = None, *, protocol: str = STANDARD_PROTOCOL,
+                       setting: dict | None = None) -> int:
         """Record one evaluation of ``run_id``'s policy; returns its ``eval_id``.
+
+        ``protocol`` names how it was made (``standard``: the run's own task options;
+        else ``harness eval --protocol``'s name) and ``setting`` the task options that
+        protocol changed (stored as JSON, ``{}`` for none).
 
         Each episode's numeric values are stored (non-numeric ones skipped,
         bools as 0/1, NaN/inf as NULL). The summary holds ``n`` (episodes) and,
@@ -453,11 +470,13 @@ class Store:
             "std": {k: float(np.std(v)) if v else None for k, v in sorted(finite.items())},
         }
         summary_json = json.dumps(summary, allow_nan=False)
+        setting_json = json.dumps(setting or {}, sort_keys=True, default=str)
 
         def insert(conn: sqlite3.Connection) -> int:
             cur = conn.execute("INSERT INTO evaluations (run_id, created_at, n_episodes, "
-                               "summary_json) VALUES (?, ?, ?, ?)",
-                               (run_id, time.time(), len(episodes), summary_json))
+                               "summary_json, protocol, setting_json) VALUES (?, ?, ?, ?, ?, ?)",
+                               (run_id, time.time(), len(episodes), summary_json, str(protocol),
+                                setting_json))
             eval_id = cur.lastrowid
             conn.executemany("INSERT INTO eval_episodes (eval_id, episode, seed, key, value) "
                              "VALUES (?, ?, ?, ?, ?)", [(eval_id, *r) for r in rows])
@@ -470,13 +489,18 @@ class Store:
                 raise KeyError(f"unknown run {run_id!r}") from None
             raise
 
-    def _evaluations(self, run_id: str, latest_only: bool) -> list[dict]:
-        sql = ("SELECT eval_id, created_at, n_episodes, summary_json FROM evaluations "
-               "WHERE run_id = ? ORDER BY eval_id")
+    def _evaluations(self, run_id: str, latest_only: bool, protocol: str | None) -> list[dict]:
+        sql = ("SELECT eval_id, created_at, n_episodes, summary_json, protocol, setting_json "
+               "FROM evaluations WHERE run_id = ?")
+        params: tuple = (run_id,)
+        if protocol is not None:
+            sql += " AND protocol = ?"
+            params += (protocol,)
+        sql += " ORDER BY eval_id"
         if latest_only:
             sql += " DESC LIMIT 1"
         out = []
-        for ev in self._read(sql, (run_id,)):
+        for ev in self._read(sql, params):
             n = int(ev["n_episodes"])
             # Built from n_episodes, so an episode with no numeric value still
             # appears (as an empty dict) and the list lines up with the seeds.
@@ -489,16 +513,21 @@ class Store:
             out.append({"eval_id": ev["eval_id"], "run_id": run_id,
                         "created_at": ev["created_at"], "n_episodes": n,
                         "summary": json.loads(ev["summary_json"]),
-                        "episodes": episodes, "seeds": seeds})
+                        "episodes": episodes, "seeds": seeds, "protocol": ev["protocol"],
+                        "setting": json.loads(ev["setting_json"])})
         return out
 
-    def evaluations(self, run_id: str) -> list[dict]:
-        """Evaluations of a run, oldest first: ``eval_id``, ``created_at``, ``n_episodes``,
-        ``summary``, ``episodes`` (one dict of values each) and ``seeds``."""
-        return self._evaluations(run_id, latest_only=False)
+    def evaluations(self, run_id: str, protocol: str | None = None) -> list[dict]:
+        """Evaluations of a run, oldest first, of every protocol or only ``protocol``:
+        ``eval_id``, ``created_at``, ``n_episodes``, ``summary``, ``episodes`` (one dict
+        of values each), ``seeds``, ``protocol`` and ``setting``."""
+        return self._evaluations(run_id, latest_only=False, protocol=protocol)
 
-    def latest_evaluation(self, run_id: str) -> dict | None:
-        found = self._evaluations(run_id, latest_only=True)
+    def latest_evaluation(self, run_id: str,
+                          protocol: str | None = STANDARD_PROTOCOL) -> dict | None:
+        """The run's newest evaluation of ``protocol`` (standard: the one the leaderboard
+        ranks by; None: of any protocol), or None."""
+        found = self._evaluations(run_id, latest_only=True, protocol=protocol)
         return found[0] if found else None
 
     # --- matches ----------------------------------------------------------

@@ -40,7 +40,7 @@ def test_schema_is_created_once_and_journal_is_wal(tmp_path):
         assert store.conn.execute("PRAGMA foreign_keys").fetchone()[0] == 1
         assert store.conn.execute("PRAGMA busy_timeout").fetchone()[0] == 30000
         versions = store.conn.execute("SELECT version FROM schema_version").fetchall()
-        assert [tuple(r) for r in versions] == [(1,)]
+        assert [tuple(r) for r in versions] == [(SCHEMA_VERSION,)]
         names = {r[0] for r in store.conn.execute("SELECT name FROM sqlite_master")}
     assert {"runs", "metrics", "evaluations", "eval_episodes", "matches"} <= names
     assert "metrics_run_key_step" in names
@@ -59,24 +59,47 @@ def test_the_schema_version_is_recorded_in_user_version(tmp_path):
     path = tmp_path / "results.sqlite"
     Store(path).close()
     with sqlite3.connect(path) as conn:
-        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 1
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 2
 
 
-def test_a_store_of_version_0_is_migrated_on_open_keeping_its_rows(tmp_path):
-    """A store from before user_version was set (its tables are those of version 1)."""
-    path = tmp_path / "results.sqlite"
-    with Store(path) as store:
-        _evaluated(store, "r1", 1.0, 3.0)
+def _old_store(path, user_version: int) -> None:
+    """A store as code of schema version 1 wrote it (version 0: before user_version was
+    set), holding one finished, evaluated run."""
+    from leaderboard.store import _SCHEMA
+
     with sqlite3.connect(path) as conn:
-        conn.execute("PRAGMA user_version = 0")
-        tables = conn.execute("SELECT sql FROM sqlite_master ORDER BY name").fetchall()
+        conn.executescript(_SCHEMA)
+        conn.execute("INSERT INTO schema_version (version) VALUES (1)")
+        conn.execute(f"PRAGMA user_version = {user_version}")
+        conn.execute("INSERT INTO runs VALUES ('r1', 'key_to_door', 'ppo', 'pymunk', 'default', "
+                     "0, 'finished', NULL, '{}', NULL, 10, 10, 1.0, 1.0)")
+        conn.execute("INSERT INTO evaluations (run_id, created_at, n_episodes, summary_json) "
+                     "VALUES ('r1', 1.0, 1, '{\"n\": 1, \"mean\": {\"success\": 1.0}, "
+                     "\"std\": {\"success\": 0.0}}')")
+        conn.execute("INSERT INTO eval_episodes VALUES (1, 0, 7, 'success', 1.0)")
+
+
+@pytest.mark.parametrize("old_version", [0, 1])
+def test_an_older_store_is_migrated_on_open_keeping_its_rows(tmp_path, old_version):
+    """Version 0 (before user_version was set) and 1 (before evaluation protocols): their
+    evaluations become standard ones, and the file says version 2 afterwards."""
+    path = tmp_path / "results.sqlite"
+    _old_store(path, old_version)
     with Store(path) as store:
         assert store.get_run("r1")["status"] == "finished"
+        latest = store.latest_evaluation("r1")
+        assert latest["protocol"] == "standard" and latest["setting"] == {}
+        assert latest["episodes"] == [{"success": 1.0}] and latest["seeds"] == [7]
+        store.add_evaluation("r1", [{"success": 0.0}], protocol="scalability",
+                             setting={"n_robots": 4})
+        assert store.latest_evaluation("r1")["eval_id"] == latest["eval_id"]  # still standard
+        assert store.latest_evaluation("r1", protocol=None)["setting"] == {"n_robots": 4}
     with sqlite3.connect(path) as conn:
-        assert conn.execute("PRAGMA user_version").fetchone()[0] == 1
-        assert conn.execute("SELECT sql FROM sqlite_master ORDER BY name").fetchall() == tables
-        assert conn.execute("SELECT version FROM schema_version").fetchall() == [(1,)]
-
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
+        assert conn.execute("SELECT version FROM schema_version").fetchall() == [(SCHEMA_VERSION,)]
+    with Store(path) as store:  # opening it again changes nothing
+        assert [e["protocol"] for e in store.evaluations("r1")] == ["standard", "scalability"]
+        assert len(store.evaluations("r1", protocol="scalability")) == 1
 
 def test_a_store_of_a_newer_version_is_refused_and_left_as_it_is(tmp_path):
     import hashlib
