@@ -46,18 +46,34 @@ def _run_means(store: Store, run: dict) -> tuple[int, dict[str, float | None]] |
     return evaluation["eval_id"], evaluation["summary"].get("mean", {})
 
 
+def reward_of(run: dict) -> str:
+    """The reward setting a run trained under (its ``task.reward`` option), or ``'-'`` for
+    a task without one. Runs of different reward settings never share a ranking."""
+    sections = run.get("config", {}).get("sections", {})
+    reward = sections.get("task", {}).get("reward") if isinstance(sections, dict) else None
+    return "-" if reward is None else str(reward)
+
+
+def setting_of(run: dict) -> tuple[str, str]:
+    """``(variant, reward)``: what a ranking holds fixed."""
+    return str(run["variant"]), reward_of(run)
+
+
 def leaderboard_rows(store: Store, task: str, ranking: tuple[Metric, ...], *,
                      include_status: tuple[str, ...] = ("finished",)) -> list[dict]:
-    """One row per (algo, backend, variant) of ``task``, best first.
+    """One row per (algo, backend, variant, reward) of ``task``, ranked within each setting.
 
-    Each run contributes the episode means of its latest evaluation; a row
-    holds, per ranking metric, ``metrics[key] = {"mean", "std"}`` over its seeds
-    (population std, 0 for one seed; both None when no seed has the key), and
-    ``n_seeds``, ``seeds``, ``run_ids`` and a 1-based ``rank``. Entries that tie
-    on every ranking metric share a rank. Runs without an evaluation, or whose
-    status is not in ``include_status``, are left out.
+    A setting is a (variant, reward) pair (:func:`setting_of`): rows of one setting are
+    ranked against each other only, the rank starting at 1 in each, and the settings
+    follow one another in the order their first run was made. Each run contributes the
+    episode means of its latest standard evaluation; a row holds, per ranking metric,
+    ``metrics[key] = {"mean", "std"}`` over its seeds (population std, 0 for one seed;
+    both None when no seed has the key), and ``reward``, ``n_seeds``, ``seeds``,
+    ``run_ids`` and a 1-based ``rank``. Entries of one setting that tie on every
+    ranking metric share a rank. Runs without an evaluation, or whose status is not in
+    ``include_status``, are left out.
     """
-    groups: dict[tuple[str, str, str], dict[int, tuple[int, dict, str]]] = {}
+    groups: dict[tuple[str, str, str, str], dict[int, tuple[int, dict, str]]] = {}
     for run in store.runs(task=task):
         if run["status"] not in include_status:
             continue
@@ -65,15 +81,17 @@ def leaderboard_rows(store: Store, task: str, ranking: tuple[Metric, ...], *,
         if found is None:
             continue
         eval_id, means = found
-        by_seed = groups.setdefault((run["algo"], run["backend"], run["variant"]), {})
+        variant, reward = setting_of(run)
+        by_seed = groups.setdefault((variant, reward, run["algo"], run["backend"]), {})
         # A seed that was run twice counts once, with its most recent
         # evaluation, so a rerun replaces a result rather than weighting it double.
         previous = by_seed.get(run["seed"])
         if previous is None or eval_id > previous[0]:
             by_seed[run["seed"]] = (eval_id, means, run["run_id"])
 
+    settings = list(dict.fromkeys((v, r) for v, r, _, _ in groups))
     rows = []
-    for (algo, backend, variant), by_seed in groups.items():
+    for (variant, reward, algo, backend), by_seed in groups.items():
         seeds = sorted(by_seed)
         metrics = {}
         for metric in ranking:
@@ -82,26 +100,30 @@ def leaderboard_rows(store: Store, task: str, ranking: tuple[Metric, ...], *,
             metrics[metric.key] = ({"mean": float(np.mean(values)), "std": float(np.std(values))}
                                    if values else {"mean": None, "std": None})
         rows.append({"rank": 0, "algo": algo, "backend": backend, "variant": variant,
-                     "metrics": metrics, "n_seeds": len(seeds), "seeds": seeds,
-                     "run_ids": [by_seed[s][2] for s in seeds]})
+                     "reward": reward, "metrics": metrics, "n_seeds": len(seeds),
+                     "seeds": seeds, "run_ids": [by_seed[s][2] for s in seeds]})
 
     def order(row: dict) -> tuple:
-        key: list = []
+        key: list = [settings.index((row["variant"], row["reward"]))]
         for metric in ranking:
             mean = row["metrics"][metric.key]["mean"]
             # A missing metric sorts after every value, whatever the direction.
             key.append((1, 0.0) if mean is None
                        else (0, -mean if metric.higher_is_better else mean))
         # Name order last, only so that equal rows always print the same way.
-        return (*key, row["algo"], row["backend"], row["variant"])
+        return (*key, row["algo"], row["backend"])
 
     rows.sort(key=order)
+    first = 0  # index of the first row of the current setting
     for i, row in enumerate(rows):
         means = [row["metrics"][m.key]["mean"] for m in ranking]
-        if i > 0 and means == [rows[i - 1]["metrics"][m.key]["mean"] for m in ranking]:
+        if i == 0 or (rows[i - 1]["variant"], rows[i - 1]["reward"]) != (row["variant"],
+                                                                         row["reward"]):
+            first, row["rank"] = i, 1
+        elif means == [rows[i - 1]["metrics"][m.key]["mean"] for m in ranking]:
             row["rank"] = rows[i - 1]["rank"]
         else:
-            row["rank"] = i + 1
+            row["rank"] = i - first + 1
     return rows
 
 
@@ -122,26 +144,30 @@ def _metric_cell(row: dict, key: str) -> str:
 
 
 def _table(rows: list[dict], ranking: tuple[Metric, ...]) -> str:
-    header = ["rank", "algo", "backend", "variant",
+    header = ["rank", "algo", "backend", "variant", "reward",
               *[m.label or m.key for m in ranking], "n_seeds"]
-    body = [[str(r["rank"]), r["algo"], r["backend"], r["variant"],
+    body = [[str(r["rank"]), r["algo"], r["backend"], r["variant"], r["reward"],
              *[_metric_cell(r, m.key) for m in ranking], str(r["n_seeds"])] for r in rows]
     widths = [max(len(line[i]) for line in [header, *body]) for i in range(len(header))]
-    numeric = {0, len(header) - 1, *range(4, 4 + len(ranking))}
+    numeric = {0, len(header) - 1, *range(5, 5 + len(ranking))}
 
     def line(cells: list[str]) -> str:
         return "  ".join(c.rjust(w) if i in numeric else c.ljust(w)
                          for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
 
     out = [line(header), "  ".join("-" * w for w in widths)]
-    out += [line(cells) for cells in body]
+    for i, cells in enumerate(body):
+        if i and (rows[i]["variant"], rows[i]["reward"]) != (rows[i - 1]["variant"],
+                                                             rows[i - 1]["reward"]):
+            out.append("")  # a new setting: a new ranking
+        out.append(line(cells))
     return "\n".join(out) + "\n"
 
 
 def _csv(rows: list[dict], ranking: tuple[Metric, ...]) -> str:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["rank", "algo", "backend", "variant",
+    writer.writerow(["rank", "algo", "backend", "variant", "reward",
                      *[f"{m.key}_{stat}" for m in ranking for stat in ("mean", "std")],
                      "n_seeds", "seeds", "run_ids"])
     for r in rows:
@@ -150,7 +176,7 @@ def _csv(rows: list[dict], ranking: tuple[Metric, ...]) -> str:
             cell = r["metrics"].get(m.key, {"mean": None, "std": None})
             stats += ["" if cell[s] is None else repr(cell[s]) for s in ("mean", "std")]
         # Lists joined with ';' so that each stays one CSV field.
-        writer.writerow([r["rank"], r["algo"], r["backend"], r["variant"], *stats,
+        writer.writerow([r["rank"], r["algo"], r["backend"], r["variant"], r["reward"], *stats,
                          r["n_seeds"], ";".join(map(str, r["seeds"])), ";".join(r["run_ids"])])
     return buffer.getvalue()
 

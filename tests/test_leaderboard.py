@@ -368,11 +368,36 @@ def rows(tmp_path):
         yield leaderboard_rows(store, "key_to_door", SUCCESS_THEN_SHORT)
 
 
+def _with_reward(store, run_id, reward, success, *, variant="default", algo="ppo", seed=0):
+    store.create_run(run_id, task="key_to_door", algo=algo, backend="pymunk", variant=variant,
+                     seed=seed, config={"sections": {"task": {"reward": reward}}},
+                     run_dir=None, steps_budget=10)
+    store.set_status(run_id, "finished")
+    store.add_evaluation(run_id, [{"success": success, "length": 100.0}])
+
+
+def test_variants_and_reward_settings_never_share_a_ranking(tmp_path):
+    """The issue's example: ppo on door_opening shared rank 2 with random on full."""
+    with Store(tmp_path / "results.sqlite") as store:
+        _with_reward(store, "a", "sparse", 0.9, variant="full", algo="heuristic")
+        _with_reward(store, "b", "sparse", 0.0, variant="full", algo="random")
+        _with_reward(store, "c", "sparse", 0.5, variant="door_opening", algo="ppo")
+        _with_reward(store, "d", "dense", 0.7, variant="full", algo="ppo")
+        _with_reward(store, "e", "sparse", 0.4, variant="full", algo="ppo")
+        rows = leaderboard_rows(store, "key_to_door", SUCCESS_THEN_SHORT)
+    got = [(r["variant"], r["reward"], r["rank"], r["algo"]) for r in rows]
+    assert got == [("full", "sparse", 1, "heuristic"), ("full", "sparse", 2, "ppo"),
+                   ("full", "sparse", 3, "random"), ("door_opening", "sparse", 1, "ppo"),
+                   ("full", "dense", 1, "ppo")]
+    table = format_rows(rows, SUCCESS_THEN_SHORT, "table").splitlines()
+    assert table[5] == "" and table[7] == ""  # a blank line between rankings
+
+
 def test_format_table(rows):
     text = format_rows(rows, SUCCESS_THEN_SHORT, "table")
     lines = text.splitlines()
-    assert lines[0].split() == ["rank", "algo", "backend", "variant", "success", "rate",
-                                "length", "n_seeds"]
+    assert lines[0].split() == ["rank", "algo", "backend", "variant", "reward", "success",
+                                "rate", "length", "n_seeds"]
     assert "0.7 ± 0.1" in lines[2] and "110 ± 10" in lines[2]
     assert lines[2].split()[:2] == ["1", "ppo"] and lines[3].split()[:2] == ["2", "random"]
     assert len({len(line) for line in lines[:2]}) == 1  # fixed width: header as wide as rule
@@ -380,7 +405,7 @@ def test_format_table(rows):
 
 def test_format_csv(rows):
     parsed = list(csv.DictReader(io.StringIO(format_rows(rows, SUCCESS_THEN_SHORT, "csv"))))
-    assert list(parsed[0]) == ["rank", "algo", "backend", "variant", "success_mean",
+    assert list(parsed[0]) == ["rank", "algo", "backend", "variant", "reward", "success_mean",
                                "success_std", "length_mean", "length_std", "n_seeds", "seeds",
                                "run_ids"]
     assert parsed[0]["algo"] == "ppo" and float(parsed[0]["success_mean"]) == pytest.approx(0.7)
