@@ -115,6 +115,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("backends", nargs="*", metavar="BACKEND",
                    help="backends to check (default: every registered backend)")
     p.add_argument("-k", dest="select", metavar="EXPR", help="only checks matching EXPR (pytest -k)")
+    _add_report_parsers(sub)
     return parser
 
 
@@ -289,14 +290,14 @@ def _cmd_leaderboard(args, pm, registry) -> int:
                 tables.append(text.rstrip("\n"))
             else:
                 tables.append(f"{task}\n{text.rstrip()}")
-            if args.report:
-                written = report.write_report(store, task, ranking, args.report)
-                _err(f"harness: report for {task} written to {written}")
         if args.format == "json":
             # One JSON document either way: the rows of --task, else task -> rows.
             print(json.dumps(documents[args.task] if args.task else documents, indent=2))
         else:
             print("\n\n".join(tables))
+        if args.report:
+            _write_report(store, registry, [t for t in tasks if t in registry.tasks],
+                          args.report)
     return 0
 
 
@@ -317,8 +318,84 @@ def _cmd_conformance(args, pm, registry) -> int:
                             suite.__file__, *extra], env=env)
 
 
+# --- report -------------------------------------------------------------------------
+
+def _add_report_parsers(sub) -> None:
+    p = sub.add_parser(
+        "report", help="write the HTML and Markdown report of the recorded results",
+        description="Write a self-contained static HTML report (index.html), its Markdown "
+                    "twin (report.md, pictures in img/) and its numbers (report.json), "
+                    "built only from the results store and the run directories: per task "
+                    "and setting the leaderboard with bootstrap 95% intervals of the mean "
+                    "and IQM, learning curves, ratings and win rates of competitive tasks, "
+                    "and the protocol evaluations of `harness eval`.")
+    p.add_argument("--task", help="only this task (default: every task with runs or matches)")
+    p.add_argument("--out", metavar="DIR", help="where to write it (default: RESULTS/report)")
+    p.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
+    p.add_argument("--bootstrap", type=int, default=2000, metavar="N",
+                   help="bootstrap resamples per interval (default 2000)")
+
+
+def task_info(registry, name: str):
+    """A :class:`leaderboard.page.TaskInfo` of a registered task (its default setting
+    from its options' defaults)."""
+    from harness import config as hconfig
+    from harness.registry import config_class
+    from leaderboard.page import TaskInfo
+
+    cls = registry.task(name)
+    try:
+        reward = getattr(hconfig.build(config_class(cls), {}, "task"), "reward", None)
+    except Exception:  # a task whose options need values: no default setting
+        reward = None
+    variants = list(getattr(cls, "variants", {}) or {})
+    return TaskInfo(name=cls.name, ranking=tuple(cls.ranking), competitive=bool(cls.competitive),
+                    description=getattr(cls, "description", ""),
+                    default_setting=(variants[0] if variants else "default",
+                                     "-" if reward is None else str(reward)))
+
+
+def _write_report(store, registry, tasks: list[str], out, *, reps: int = 2000) -> None:
+    from harness.run.progress import Progress
+    from leaderboard.page import build_report
+
+    infos = [task_info(registry, t) for t in tasks]
+    with Progress(len(infos), "report", unit="task") as bar:
+        paths = build_report(store, infos, out, reps=reps,
+                             progress=lambda done, total, what: bar.update(done, what))
+    _err(f"harness: report written to {paths['html']} (Markdown: {paths['markdown']})")
+
+
+def _cmd_report(args, pm, registry) -> int:
+    from harness import run as runner
+
+    if args.bootstrap < 1:
+        raise UsageError(f"--bootstrap must be at least 1, got {args.bootstrap}")
+    path = runner.store_path(args.results)
+    if not path.exists():
+        raise UsageError(f"no results store at {path}: record runs first "
+                         "(`harness run --task TASK --algo ALGO`) or pass --results DIR")
+    if args.task:
+        registry.task(args.task)  # unknown name -> UsageError listing the valid ones
+    out = args.out or runner.results_dir(args.results) / "report"
+    with runner.open_store(args.results) as store:
+        if args.task:
+            tasks = [args.task]
+        else:
+            found = dict.fromkeys([*(r["task"] for r in store.runs()),
+                                   *(m["task"] for m in store.matches())])
+            for task in found:
+                if task not in registry.tasks:
+                    _err(f"harness: skipping task {task!r}: no plugin registers it now")
+            tasks = [t for t in found if t in registry.tasks]
+        _write_report(store, registry, tasks, out, reps=args.bootstrap)
+    return 0
+
+
 COMMANDS = {"list": _cmd_list, "options": _cmd_options, "run": _cmd_run, "match": _cmd_match,
-            "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance}
+            "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance,
+            "report": _cmd_report}
 
 
 def main(argv: list[str] | None = None, *, plugins: tuple | None = None) -> int:

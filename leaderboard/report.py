@@ -1,10 +1,9 @@
-"""Leaderboards and learning curves computed from a :class:`~leaderboard.store.Store`.
+"""Leaderboards computed from a :class:`~leaderboard.store.Store`.
 
-:func:`leaderboard_rows` ranks the (algorithm, backend, variant) entries of one
-task by the task's ranking metrics; :func:`format_rows` prints them as a text
-table, CSV or JSON; :func:`plot_learning_curves` draws training metrics over
-agent-steps; :func:`write_report` puts a table and its curves into one Markdown
-file. Competitive tasks are ranked instead by :func:`rating_rows`: batch
+:func:`leaderboard_rows` ranks the (algorithm, backend) entries of one task by the
+task's ranking metrics, one ranking per setting (variant and reward);
+:func:`format_rows` prints them as a text table, CSV or JSON. The report (HTML and
+Markdown, with intervals and curves) is :mod:`leaderboard.page`. Competitive tasks are ranked instead by :func:`rating_rows`: batch
 Bradley–Terry ratings (:mod:`leaderboard.ratings`) from every recorded match,
 ``random`` held at 1200, with bootstrap intervals; :func:`format_rating_rows`
 prints them. Everything here only reads the store; which metrics rank a task comes
@@ -17,9 +16,6 @@ import csv
 import io
 import json
 import math
-import os
-import re
-from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -273,87 +269,3 @@ def format_rating_rows(rows: list[dict], fmt: str) -> str:
     if several:
         note += "; players in different groups never met, their ratings do not compare"
     return "\n".join(out) + "\n" + note + "\n"
-
-
-def plot_learning_curves(store: Store, task: str, key: str,
-                         out_path: str | os.PathLike) -> str | None:
-    """A PNG of training metric ``key`` over agent-steps, one line per run of ``task``.
-
-    All runs are drawn, whatever their status, so that a run in progress can
-    be watched. Returns ``out_path``, or None (and writes nothing) when no run
-    has a finite value of ``key``.
-    """
-    runs = store.runs(task=task)
-    lines = []
-    for run in runs:
-        series = [(s, v) for s, v in store.metric_series(run["run_id"], key) if math.isfinite(v)]
-        if series:
-            lines.append((run, series))
-    if not lines:
-        return None
-
-    import matplotlib
-    matplotlib.use("Agg")  # files only: no display is needed or wanted
-    import matplotlib.pyplot as plt
-
-    several_variants = len({run["variant"] for run, _ in lines}) > 1
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    try:
-        for run, series in lines:
-            steps, values = zip(*series)
-            label = f"{run['algo']}/{run['backend']}/seed {run['seed']}"
-            if several_variants:
-                label = f"{run['algo']}/{run['backend']}/{run['variant']}/seed {run['seed']}"
-            ax.plot(steps, values, label=label, linewidth=1.2)
-        ax.set_title(f"{task}: {key}")
-        ax.set_xlabel("agent-steps")
-        ax.set_ylabel(key)
-        ax.grid(True, alpha=0.3)
-        if len(lines) <= 20:  # beyond that a legend hides the curves it explains
-            ax.legend(fontsize="small")
-        fig.tight_layout()
-        Path(out_path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out_path, dpi=100)
-    finally:
-        plt.close(fig)
-    return str(out_path)
-
-
-def _file_part(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text)
-
-
-def write_report(store: Store, task: str, ranking: tuple[Metric, ...],
-                 out_dir: str | os.PathLike) -> str:
-    """Write ``leaderboard_<task>.md`` (table and learning curves) into ``out_dir``; its path."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    rows = leaderboard_rows(store, task, ranking)
-    order = ", ".join(f"{m.label or m.key} ({'higher' if m.higher_is_better else 'lower'} "
-                      "is better)" for m in ranking)
-    lines = [f"# Leaderboard: {task}", ""]
-    if order:
-        lines += [f"Ranked by {order}; ties are broken by the next metric.", ""]
-    lines += ["Each cell is the mean ± std over seeds of each run's latest evaluation "
-              "(finished runs only).", ""]
-    if rows:
-        lines += ["```", format_rows(rows, ranking, "table").rstrip("\n"), "```", ""]
-    else:
-        lines += ["No finished run of this task has been evaluated yet.", ""]
-
-    curve_keys = [ranking[0].key] if ranking else []
-    if "length" not in curve_keys:
-        curve_keys.append("length")
-    pictures = []
-    for key in curve_keys:
-        name = f"curves_{_file_part(task)}_{_file_part(key)}.png"
-        if plot_learning_curves(store, task, key, out_dir / name) is not None:
-            pictures.append(f"![{key} over agent-steps]({name})")
-    if pictures:
-        lines += ["## Learning curves", ""]
-        for picture in pictures:
-            lines += [picture, ""]
-
-    path = out_dir / f"leaderboard_{_file_part(task)}.md"
-    path.write_text("\n".join(lines))
-    return str(path)

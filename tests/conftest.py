@@ -47,7 +47,7 @@ def toy_cli(toy_plugins, results):
 
     def call(*argv, results_dir=results):
         argv = list(argv)
-        if argv and argv[0] in ("run", "leaderboard") and "--results" not in argv:
+        if argv and argv[0] in ("run", "leaderboard", "report", "eval", "render") and "--results" not in argv:
             argv += ["--results", str(results_dir)]
         return main(argv, plugins=toy_plugins)
 

@@ -235,7 +235,12 @@ def test_leaderboard_formats(toy_cli, filled, capsys):
 
 def test_leaderboard_report_and_errors(toy_cli, filled, tmp_path, capsys):
     assert toy_cli("leaderboard", "--report", str(tmp_path / "report")) == 0
-    assert (tmp_path / "report" / "leaderboard_toy_walk.md").exists()
+    assert "toy_learner" in (tmp_path / "report" / "index.html").read_text()
+    assert (tmp_path / "report" / "report.md").exists()
+    assert toy_cli("report", "--out", str(tmp_path / "again"), "--task", "toy_walk") == 0
+    assert "report written to" in capsys.readouterr().err
+    assert (tmp_path / "again" / "index.html").exists()
+    assert toy_cli("report", "--task", "nope") == 2
     assert toy_cli("leaderboard", "--task", "nope") == 2
     assert "unknown task 'nope'" in capsys.readouterr().err
 

@@ -12,7 +12,7 @@ import sqlite3
 import pytest
 
 from harness.api import Metric
-from leaderboard.report import format_rows, leaderboard_rows, plot_learning_curves, write_report
+from leaderboard.report import format_rows, leaderboard_rows
 from leaderboard.store import SCHEMA_VERSION, Store
 
 
@@ -421,26 +421,3 @@ def test_format_json(rows):
 def test_format_unknown(rows):
     with pytest.raises(ValueError, match="'html'.*table, csv, json"):
         format_rows(rows, SUCCESS_THEN_SHORT, "html")
-
-
-def test_learning_curves_and_report(tmp_path):
-    with Store(tmp_path / "results.sqlite") as store:
-        for seed in range(2):
-            run_id = f"ppo{seed}"
-            _evaluated(store, run_id, 0.5 + seed / 4, 80, seed=seed)
-            store.add_metrics_many(run_id, [(s, "success", s / 100) for s in range(0, 100, 10)]
-                                   + [(s, "length", 100 - s / 2) for s in range(0, 100, 10)])
-
-        png = tmp_path / "out" / "curves.png"
-        assert plot_learning_curves(store, "key_to_door", "success", png) == str(png)
-        assert png.stat().st_size > 0
-        assert plot_learning_curves(store, "key_to_door", "missing", tmp_path / "x.png") is None
-        assert not (tmp_path / "x.png").exists()
-
-        report = write_report(store, "key_to_door", SUCCESS_THEN_SHORT, tmp_path / "report")
-        text = open(report).read()
-        assert report.endswith("leaderboard_key_to_door.md")
-        assert "0.625 ± 0.125" in text
-        assert "](curves_key_to_door_success.png)" in text
-        assert "](curves_key_to_door_length.png)" in text
-        assert (tmp_path / "report" / "curves_key_to_door_length.png").stat().st_size > 0

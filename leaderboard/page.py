@@ -1,0 +1,693 @@
+"""The report: one static HTML page (``index.html``) and its Markdown twin (``report.md``),
+built only from the results store and the run directories.
+
+What a page holds, per task and per setting (variant and reward: one ranking each,
+never mixed): the leaderboard with bootstrap 95 % intervals of the mean and of the
+interquartile mean (:mod:`leaderboard.stats`) over seeds and evaluation episodes,
+the ``random`` / ``heuristic`` anchors marked; learning curves (a smoothing window,
+the mean over seeds with the seeds' range shaded, axes with units; against
+agent-steps, or against generations where every run drawn reports ``generation``);
+for competitive tasks the batch Bradley–Terry ratings (Elo scale, bootstrap intervals
+over games) beside each run's last sequential Elo from training, and the win-rate
+matrix of every pair that met; the protocol evaluations of ``harness eval``
+(scalability, flexibility, fault tolerance) as plots; and the top policy's episode
+as an animated GIF when ``harness render`` made one (``<run_dir>/episode.gif``).
+A trained run with no plottable metric is named, with what it did record.
+
+The page is self-contained: the pictures are embedded as base64 data URIs (the PNG
+files are also written beside it, for the Markdown). Every string that comes from a
+run (names, ids, options) is HTML-escaped when the page is written; the document is
+first built as plain blocks (:class:`Doc`), so no text reaches the page unescaped.
+
+Nothing here imports the harness: a task is described by a :class:`TaskInfo`.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from leaderboard import stats
+from leaderboard.report import (RATING_ANCHOR, Metric, leaderboard_rows, setting_of)
+from leaderboard.store import STANDARD_PROTOCOL, Store
+
+ANCHORS = ("random", "heuristic")
+"""Fixed policies that anchor a ranking between chance and a scripted solution."""
+
+UNITS = {
+    "length": "episode length (env steps)",
+    "return_mean": "return per agent (sum of rewards)",
+    "success": "success rate (fraction of episodes)",
+    "food_nest_distance": "mean food–nest distance (m)",
+    "elo": "Elo rating (sequential, vs snapshots)",
+    "fitness_best": "best fitness (sum of rewards, population)",
+    "fitness_mean": "mean fitness (sum of rewards, population)",
+    "door_open_step": "door-open step (env steps)",
+    "food_delivered": "food items delivered",
+    "reward_per_agent_step": "reward per agent-step",
+}
+"""Axis labels of the training metrics a report draws; a metric not named here is not
+drawn (a loss says little about a policy), and a run that recorded none is named."""
+
+CURVE_KEYS = ("length", "return_mean", "elo", "fitness_best")
+"""Drawn after a task's ranking metrics, when some run recorded them."""
+
+PROTOCOLS_DRAWN = ("scalability", "flexibility", "fault_tolerance")
+
+
+@dataclass(frozen=True)
+class TaskInfo:
+    """What the report needs to know of a task (``harness.api.Task`` classes give it)."""
+
+    name: str
+    ranking: tuple[Metric, ...] = ()
+    competitive: bool = False
+    description: str = ""
+    default_setting: tuple[str, str] | None = None
+    """(variant, reward) of the task's defaults: the setting of games between fixed
+    players, which need no run (``harness match random heuristic --task T``)."""
+
+
+# --- the document, as plain blocks --------------------------------------------------
+
+@dataclass
+class Doc:
+    """A report as a list of blocks; :meth:`html` and :meth:`markdown` write it out,
+    escaping every string on the way."""
+
+    title: str
+    blocks: list[tuple] = field(default_factory=list)
+
+    def heading(self, level: int, text: str, anchor: str | None = None) -> None:
+        self.blocks.append(("h", level, str(text), anchor))
+
+    def para(self, text: str, cls: str = "") -> None:
+        self.blocks.append(("p", str(text), cls))
+
+    def table(self, header: list[str], rows: list[list], row_classes: list[str] | None = None,
+              cell_styles: list[list[str]] | None = None) -> None:
+        self.blocks.append(("table", [str(h) for h in header],
+                            [[str(c) for c in r] for r in rows],
+                            row_classes or [""] * len(rows), cell_styles))
+
+    def image(self, path: Path, alt: str, mime: str = "image/png") -> None:
+        self.blocks.append(("img", Path(path), str(alt), mime))
+
+    def html(self, base: Path) -> str:
+        e = html.escape
+        out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+               '<meta name="viewport" content="width=device-width, initial-scale=1">',
+               f"<title>{e(self.title)}</title>", f"<style>{_CSS}</style></head><body>"]
+        out.append(f"<h1>{e(self.title)}</h1>")
+        toc = [(b[2], b[3]) for b in self.blocks if b[0] == "h" and b[1] == 2 and b[3]]
+        if toc:
+            out.append("<nav>" + " · ".join(f'<a href="#{e(a)}">{e(t)}</a>' for t, a in toc)
+                       + "</nav>")
+        for block in self.blocks:
+            kind = block[0]
+            if kind == "h":
+                _, level, text, anchor = block
+                ident = f' id="{e(anchor)}"' if anchor else ""
+                out.append(f"<h{level}{ident}>{e(text)}</h{level}>")
+            elif kind == "p":
+                _, text, cls = block
+                out.append(f'<p class="{e(cls)}">{e(text)}</p>' if cls else f"<p>{e(text)}</p>")
+            elif kind == "table":
+                _, header, rows, classes, styles = block
+                out.append("<table><thead><tr>" + "".join(f"<th>{e(h)}</th>" for h in header)
+                           + "</tr></thead><tbody>")
+                for i, (row, cls) in enumerate(zip(rows, classes)):
+                    cells = []
+                    for j, c in enumerate(row):
+                        style = styles[i][j] if styles else ""
+                        cells.append(f'<td style="{e(style)}">{e(c)}</td>' if style
+                                     else f"<td>{e(c)}</td>")
+                    attr = f' class="{e(cls)}"' if cls else ""
+                    out.append(f"<tr{attr}>" + "".join(cells) + "</tr>")
+                out.append("</tbody></table>")
+            elif kind == "img":
+                _, path, alt, mime = block
+                data = base64.b64encode(Path(base, path).read_bytes()).decode("ascii")
+                out.append(f'<figure><img src="data:{mime};base64,{data}" alt="{e(alt)}">'
+                           f"<figcaption>{e(alt)}</figcaption></figure>")
+        out.append("</body></html>")
+        return "\n".join(out) + "\n"
+
+    def markdown(self) -> str:
+        out = [f"# {_md(self.title)}", ""]
+        for block in self.blocks:
+            kind = block[0]
+            if kind == "h":
+                out += ["#" * block[1] + " " + _md(block[2]), ""]
+            elif kind == "p":
+                out += [_md(block[1]), ""]
+            elif kind == "table":
+                _, header, rows, _, _ = block
+                out.append("| " + " | ".join(_md(h) for h in header) + " |")
+                out.append("|" + "|".join("---" for _ in header) + "|")
+                out += ["| " + " | ".join(_md(c) for c in row) + " |" for row in rows]
+                out.append("")
+            elif kind == "img":
+                out += [f"![{_md(block[2])}]({block[1].as_posix()})", ""]
+        return "\n".join(out)
+
+
+def _md(text: str) -> str:
+    """Text for Markdown: HTML-escaped (a Markdown viewer renders raw HTML) and with the
+    characters that would break a table cell or start markup escaped."""
+    text = html.escape(str(text), quote=False)
+    return re.sub(r"([|\\`*_\[\]])", r"\\\1", text).replace("\n", " ")
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,"DejaVu Sans",sans-serif;margin:2em auto;max-width:72em;
+padding:0 1em;color:#222;line-height:1.4}
+h1{border-bottom:2px solid #444}h2{margin-top:2em;border-bottom:1px solid #bbb}
+nav{margin:.5em 0 1.5em 0}
+table{border-collapse:collapse;margin:.5em 0 1em 0;font-size:.92em}
+th,td{border:1px solid #ccc;padding:.25em .6em;text-align:left}
+th{background:#f0f0f0}tr.anchor td{background:#f7f4e8;font-style:italic}
+td{font-variant-numeric:tabular-nums}
+figure{margin:1em 0}img{max-width:100%;border:1px solid #ddd}
+figcaption{font-size:.85em;color:#555}p.note{color:#7a4b00}p.small{font-size:.85em;color:#555}
+"""
+
+
+# --- small helpers ------------------------------------------------------------------
+
+def _file_part(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", str(text))[:80]
+
+
+def _fmt(value: float | None) -> str:
+    if value is None or not math.isfinite(value):
+        return "-"
+    if abs(value) >= 100 and abs(value) < 1e6:
+        return f"{value:.0f}"
+    return f"{value:.3g}"
+
+
+def _interval(cell: dict | None) -> str:
+    if cell is None:
+        return "-"
+    return f"{_fmt(cell['value'])} [{_fmt(cell['low'])}, {_fmt(cell['high'])}]"
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")  # files only: no display is needed or wanted
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def smooth(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing moving average over ``window`` points (fewer at the start)."""
+    values = np.asarray(values, dtype=float)
+    if window <= 1 or values.size == 0:
+        return values
+    cum = np.cumsum(np.insert(values, 0, 0.0))
+    idx = np.arange(1, values.size + 1)
+    lo = np.maximum(0, idx - window)
+    return (cum[idx] - cum[lo]) / (idx - lo)
+
+
+def auto_window(n_points: int) -> int:
+    """Smoothing window for a curve of ``n_points`` reports: about 2 % of them."""
+    return max(1, int(round(n_points / 50)))
+
+
+# --- per-setting statistics ---------------------------------------------------------
+
+def scores_of(store: Store, run_ids: list[str], key: str,
+              protocol: str = STANDARD_PROTOCOL) -> list[list[float]]:
+    """Per run (seed): the episode values of ``key`` in its latest ``protocol`` evaluation."""
+    out = []
+    for run_id in run_ids:
+        ev = store.latest_evaluation(run_id, protocol=protocol)
+        if ev is not None:
+            out.append([e[key] for e in ev["episodes"] if key in e])
+    return out
+
+
+def ranked_settings(store: Store, task: TaskInfo, *, reps: int = stats.DEFAULT_REPS) -> list[dict]:
+    """The leaderboard of ``task`` split by setting: ``[{"variant", "reward", "rows"}]``,
+    each row of :func:`leaderboard.report.leaderboard_rows` plus ``intervals[key]``
+    (:meth:`stats.Aggregate.as_dict`, or None) and ``anchor`` (a fixed policy)."""
+    out: dict[tuple[str, str], dict] = {}
+    for row in leaderboard_rows(store, task.name, task.ranking):
+        setting = out.setdefault((row["variant"], row["reward"]),
+                                 {"variant": row["variant"], "reward": row["reward"], "rows": []})
+        row["anchor"] = row["algo"] in ANCHORS
+        row["intervals"] = {}
+        for metric in task.ranking:
+            agg = stats.aggregate(scores_of(store, row["run_ids"], metric.key), reps=reps)
+            row["intervals"][metric.key] = None if agg is None else agg.as_dict()
+        setting["rows"].append(row)
+    return list(out.values())
+
+
+def win_rate_matrix(games: list[tuple[str, str, float]]) -> tuple[list[str], np.ndarray,
+                                                                  np.ndarray]:
+    """(players, score rate of row vs column with draws as half, games between them)."""
+    players = list(dict.fromkeys(p for g in games for p in g[:2]))
+    index = {p: i for i, p in enumerate(players)}
+    n = len(players)
+    points, count = np.zeros((n, n)), np.zeros((n, n))
+    for a, b, s in games:
+        i, j = index[a], index[b]
+        points[i, j] += s
+        points[j, i] += 1 - s
+        count[i, j] += 1
+        count[j, i] += 1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rate = np.where(count > 0, points / np.maximum(count, 1), np.nan)
+    return players, rate, count
+
+
+# --- the builder --------------------------------------------------------------------
+
+class _Builder:
+    def __init__(self, store: Store, out_dir: Path, reps: int):
+        self.store = store
+        self.out = out_dir
+        self.reps = reps
+        self.images: list[Path] = []
+        self.last_caption = ""
+
+    def save(self, fig, name: str) -> Path:
+        path = Path("img") / name
+        (self.out / "img").mkdir(parents=True, exist_ok=True)
+        fig.savefig(self.out / path, dpi=90)
+        _plt().close(fig)
+        self.images.append(path)
+        return path
+
+    # -- leaderboard ---------------------------------------------------------------
+
+    def leaderboard(self, doc: Doc, task: TaskInfo, setting: dict) -> None:
+        ranking = task.ranking
+        header = ["rank", "algo", "backend", "seeds", "episodes"]
+        for m in ranking:
+            arrow = "↑" if m.higher_is_better else "↓"
+            header += [f"{m.label or m.key} {arrow}: mean [95% CI]", "IQM [95% CI]"]
+        body, classes = [], []
+        for row in setting["rows"]:
+            n_episodes = max((c["n_scores"] for c in row["intervals"].values() if c), default=0)
+            cells = [row["rank"], row["algo"] + (" (anchor)" if row["anchor"] else ""),
+                     row["backend"], row["n_seeds"], n_episodes]
+            for m in ranking:
+                cell = row["intervals"].get(m.key)
+                cells += [_interval(cell and cell["mean"]), _interval(cell and cell["iqm"])]
+            body.append(cells)
+            classes.append("anchor" if row["anchor"] else "")
+        doc.table(header, body, classes)
+        present = {r["algo"] for r in setting["rows"]}
+        missing = [a for a in ANCHORS if a not in present]
+        if missing:
+            variant, reward = setting["variant"], setting["reward"]
+            sets = "" if reward == "-" else f" --set task.reward={reward}"
+            doc.para(f"No {' or '.join(missing)} anchor in this setting; add one with "
+                     + "; ".join(f"`harness run --task {task.name} --algo {a} --variant "
+                                 f"{variant}{sets}`" for a in missing) + ".", "note")
+        doc.para("Intervals: percentile bootstrap (2,000 resamples of the seeds, then of each "
+                 "seed's evaluation episodes); IQM = mean of the middle 50 % of the episode "
+                 "scores. A row of one seed shows that policy's evaluation noise only.", "small")
+
+    # -- learning curves -----------------------------------------------------------
+
+    def curves(self, doc: Doc, task: TaskInfo, variant: str, reward: str,
+               runs: list[dict], anchors: dict[str, dict[str, float]]) -> None:
+        trained = [r for r in runs if r["steps_done"] > 0 or self.store.metric_keys(r["run_id"])]
+        if not trained:
+            return
+        keys_of = {r["run_id"]: set(self.store.metric_keys(r["run_id"])) for r in trained}
+        recorded = set().union(*keys_of.values())
+        wanted = [m.key for m in task.ranking] + [k for k in CURVE_KEYS]
+        wanted += sorted(k for k in recorded if k in UNITS)  # the rest that have a unit
+        wanted = [k for k in dict.fromkeys(wanted) if k in UNITS]
+        drawn_any = False
+        for key in wanted:
+            with_key = [r for r in trained if key in keys_of[r["run_id"]]]
+            if not with_key:
+                continue
+            path = self.curve(task, variant, reward, key, with_key, anchors)
+            if path is not None:
+                if not drawn_any:
+                    doc.heading(4, "Learning curves")
+                drawn_any = True
+                doc.image(path, f"{task.name} ({variant}, reward {reward}): {UNITS[key]}; "
+                                f"{self.last_caption}")
+        for r in trained:
+            if not keys_of[r["run_id"]] & set(wanted):
+                recorded = ", ".join(sorted(keys_of[r["run_id"]])) or "nothing"
+                doc.para(f"Run {r['run_id']} ({r['algo']}, seed {r['seed']}) has no plottable "
+                         f"training metric: it recorded {recorded}; the report draws "
+                         f"{', '.join(wanted)}.", "note")
+
+    def curve(self, task: TaskInfo, variant: str, reward: str, key: str, runs: list[dict],
+              anchors: dict[str, dict[str, float]]) -> Path | None:
+        # Generations where every run counts them (DNE), else agent-steps for all.
+        series = {}
+        by_generation = True
+        for r in runs:
+            points = [(s, v) for s, v in self.store.metric_series(r["run_id"], key)
+                      if math.isfinite(v)]
+            if not points:
+                continue
+            gens = dict(self.store.metric_series(r["run_id"], "generation"))
+            if not gens or any(s not in gens for s, _ in points):
+                by_generation = False
+            series[r["run_id"]] = (r, points, gens)
+        if not series:
+            return None
+        plt = _plt()
+        fig, ax = plt.subplots(figsize=(8, 4.2))
+        groups: dict[tuple[str, str], list] = {}
+        for run_id, (r, points, gens) in series.items():
+            groups.setdefault((r["algo"], r["backend"]), []).append((r, points, gens))
+        colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+        windows = []
+        for g, ((algo, backend), members) in enumerate(groups.items()):
+            colour = colours[g % len(colours)]
+            lines = []
+            for r, points, gens in members:
+                x = np.array([gens[s] if by_generation else s for s, _ in points], float)
+                y = np.array([v for _, v in points], float)
+                order = np.argsort(x, kind="stable")
+                x, y = x[order], y[order]
+                w = auto_window(len(y))
+                windows.append(w)
+                lines.append((x, smooth(y, w)))
+            lo = min(x[0] for x, _ in lines)
+            hi = max(x[-1] for x, _ in lines)
+            grid = np.linspace(lo, hi, 200) if hi > lo else np.array([lo])
+            stack = np.array([np.where((grid >= x[0]) & (grid <= x[-1]),
+                                       np.interp(grid, x, y), np.nan) for x, y in lines])
+            with np.errstate(all="ignore"), _quiet():
+                mean = np.nanmean(stack, axis=0)
+            label = f"{algo}/{backend} ({len(lines)} seed{'s' if len(lines) > 1 else ''})"
+            ax.plot(grid, mean, color=colour, label=label, linewidth=1.6)
+            if len(lines) > 1:
+                with _quiet():
+                    ax.fill_between(grid, np.nanmin(stack, axis=0), np.nanmax(stack, axis=0),
+                                    color=colour, alpha=0.2, linewidth=0)
+        for a, (algo, means) in enumerate(anchors.items()):
+            value = means.get(key)
+            if value is not None and math.isfinite(value):
+                ax.axhline(value, color="0.3", linestyle=("--", ":")[a % 2], linewidth=1,
+                           label=f"{algo} (evaluation)")
+        window = max(windows) if windows else 1
+        self.last_caption = (f"line: mean over seeds of a trailing mean over {window} "
+                             f"report{'s' if window > 1 else ''}; band: range over seeds"
+                             "; dashed: fixed policies' evaluation")
+        ax.set_title(f"{task.name} · {variant} · reward {reward}: {key}", fontsize=10)
+        ax.set_xlabel("generation" if by_generation else "agent-steps (summed over learners)")
+        ax.set_ylabel(UNITS.get(key, key))
+        ax.grid(True, alpha=0.3)
+        if len(groups) + len(anchors) <= 12:
+            ax.legend(fontsize="small")
+        fig.tight_layout()
+        return self.save(fig, f"curve_{_file_part(task.name)}_{_file_part(variant)}_"
+                              f"{_file_part(reward)}_{_file_part(key)}.png")
+
+    # -- competitive tasks -----------------------------------------------------------
+
+    def ratings(self, doc: Doc, task: TaskInfo) -> None:
+        from leaderboard.ratings import INITIAL_RATING, bradley_terry
+
+        matches = self.store.matches(task.name)
+        if not matches:
+            doc.para(f"No matches recorded: rate players with `harness match RUN_A RUN_B` "
+                     f"(or `harness match random heuristic --task {task.name}`).", "note")
+            return
+        runs = {r["run_id"]: r for r in self.store.runs(task=task.name)}
+        score = {"a": 1.0, "b": 0.0, "draw": 0.5}
+        by_setting: dict[tuple[str, str], list] = {}
+        for m in matches:
+            settings = {setting_of(runs[p]) for p in (m["player_a"], m["player_b"]) if p in runs}
+            if len(settings) > 1:
+                key = ("mixed", "mixed")
+            elif settings:
+                key = settings.pop()
+            else:
+                key = task.default_setting or ("task defaults", "-")
+            by_setting.setdefault(key, []).append((m["player_a"], m["player_b"],
+                                                   score[m["winner"]]))
+        for (variant, reward), games in by_setting.items():
+            doc.heading(3, f"Ratings: variant {variant}, reward {reward}")
+            r = bradley_terry(games, anchor=RATING_ANCHOR, anchor_rating=INITIAL_RATING,
+                              bootstrap=min(self.reps, 1000), seed=0)
+            body, classes = [], []
+            for rank, player in enumerate(r.ranked(), 1):
+                run = runs.get(player)
+                algo = run["algo"] if run else player
+                elo = self.store.metric_series(player, "elo") if run else []
+                last_elo = _fmt(elo[-1][1]) if elo else "-"
+                ci = ("-" if not math.isfinite(r.ci_low[player])
+                      else f"{r.ci_low[player]:.0f} to {r.ci_high[player]:.0f}")
+                body.append([rank, player, algo, f"{r.rating[player]:.0f}", ci, last_elo,
+                             r.games[player], f"{r.wins[player]}-{r.draws[player]}-"
+                                              f"{r.losses[player]}"])
+                classes.append("anchor" if player in ANCHORS or algo in ANCHORS else "")
+            doc.table(["rank", "player", "algo", "batch rating (BT, Elo scale)", "95% CI",
+                       "sequential Elo (training, last)", "games", "W-D-L"], body, classes)
+            doc.para(f"Bradley–Terry maximum a posteriori ratings from {len(games)} games "
+                     f"({r.anchor}), bootstrap percentile intervals over the games. The "
+                     "sequential Elo is the learner's rating against its own snapshots "
+                     "during training: a different pool, shown for comparison only.", "small")
+            if len(set(r.component.values())) > 1:
+                doc.para("Some players never met, even through others: their ratings "
+                         "do not compare across groups.", "note")
+            players, rate, count = win_rate_matrix(games)
+            styles, rows = [], []
+            for i, p in enumerate(players):
+                cells, style = [p], [""]
+                for j in range(len(players)):
+                    if count[i, j] == 0:
+                        cells.append("-" if i != j else "")
+                        style.append("")
+                    else:
+                        v = rate[i, j]
+                        cells.append(f"{v:.0%} ({int(count[i, j])})")
+                        style.append(f"background:rgb({int(255 - 120 * v)},{int(135 + 120 * v)},"
+                                     f"{int(160)})")
+                rows.append(cells)
+                styles.append(style)
+            doc.heading(4, "Win-rate matrix")
+            doc.para("Score rate of the row player against the column player (draws count "
+                     "half), games in brackets.", "small")
+            doc.table(["row vs column", *players], rows, cell_styles=styles)
+
+    # -- protocol evaluations ------------------------------------------------------------
+
+    def protocols(self, doc: Doc, task: TaskInfo, runs: list[dict]) -> None:
+        if not task.ranking:
+            metrics = [("success", "success rate (fraction of episodes)")]
+        else:
+            metrics = [(m.key, UNITS.get(m.key, m.label or m.key)) for m in task.ranking]
+        for protocol in PROTOCOLS_DRAWN:
+            # run -> factor -> [(value, scores)]
+            found: dict[str, dict[str, list]] = {}
+            for r in runs:
+                for ev in self.store.evaluations(r["run_id"], protocol=protocol):
+                    factor = ", ".join(sorted(ev["setting"])) or "setting"
+                    value = ", ".join(str(ev["setting"][k]) for k in sorted(ev["setting"]))
+                    found.setdefault(r["run_id"], {}).setdefault(factor, []).append(
+                        (value, ev["episodes"]))
+            if not found:
+                continue
+            doc.heading(3, f"{protocol.replace('_', ' ')} (harness eval --protocol {protocol})")
+            factors = list(dict.fromkeys(f for per in found.values() for f in per))
+            for factor in factors:
+                for key, unit in metrics:
+                    path = self.protocol_plot(task, protocol, factor, key, unit,
+                                              {rid: per[factor] for rid, per in found.items()
+                                               if factor in per}, runs)
+                    if path is not None:
+                        doc.image(path, f"{task.name}, {protocol}: {unit} against {factor} "
+                                        "(mean, 95% bootstrap interval over the trials)")
+
+    def protocol_plot(self, task: TaskInfo, protocol: str, factor: str, key: str, unit: str,
+                      per_run: dict[str, list], runs: list[dict]) -> Path | None:
+        by_id = {r["run_id"]: r for r in runs}
+        values = list(dict.fromkeys(v for evs in per_run.values() for v, _ in evs))
+        numeric = all(_is_number(v) for v in values)
+        if numeric:
+            values.sort(key=float)
+        plt = _plt()
+        fig, ax = plt.subplots(figsize=(7, 3.8))
+        drawn = False
+        for n, (run_id, evs) in enumerate(per_run.items()):
+            latest = {v: eps for v, eps in evs}  # the newest evaluation of each value
+            xs, ys, lo, hi = [], [], [], []
+            for i, v in enumerate(values):
+                scores = [e[key] for e in latest.get(v, []) if key in e]
+                agg = stats.aggregate([scores], reps=min(self.reps, 1000))
+                if agg is None:
+                    continue
+                xs.append(float(v) if numeric else i)
+                ys.append(agg.mean.value)
+                lo.append(agg.mean.value - agg.mean.low)
+                hi.append(agg.mean.high - agg.mean.value)
+            if not xs:
+                continue
+            r = by_id[run_id]
+            offset = 0 if numeric else (n - (len(per_run) - 1) / 2) * 0.08
+            ax.errorbar(np.array(xs) + offset, ys, yerr=[lo, hi], marker="o", capsize=3,
+                        label=f"{r['algo']} seed {r['seed']} ({r['variant']})")
+            drawn = True
+        if not drawn:
+            plt.close(fig)
+            return None
+        if not numeric:
+            ax.set_xticks(range(len(values)))
+            ax.set_xticklabels(values)
+        ax.set_xlabel(factor)
+        ax.set_ylabel(unit)
+        ax.set_title(f"{task.name}: {protocol.replace('_', ' ')}", fontsize=10)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small")
+        fig.tight_layout()
+        return self.save(fig, f"protocol_{_file_part(task.name)}_{protocol}_"
+                              f"{_file_part(factor)}_{_file_part(key)}.png")
+
+    # -- a rendered episode --------------------------------------------------------------
+
+    def episode_gif(self, doc: Doc, task: TaskInfo, settings: list[dict]) -> None:
+        for setting in settings:
+            for row in setting["rows"]:
+                for run_id in row["run_ids"]:
+                    run = self.store.get_run(run_id)
+                    gif = Path(run["run_dir"] or "") / "episode.gif"
+                    if run["run_dir"] and gif.is_file():
+                        target = Path("img") / f"episode_{_file_part(run_id)}.gif"
+                        (self.out / "img").mkdir(parents=True, exist_ok=True)
+                        (self.out / target).write_bytes(gif.read_bytes())
+                        doc.heading(4, "An episode of the top policy")
+                        doc.image(target, f"{run_id} ({row['algo']}, variant "
+                                          f"{setting['variant']}): one episode, top view",
+                                  mime="image/gif")
+                        return
+                break  # only the top row of each setting
+
+
+class _quiet:
+    """Silence numpy's 'mean of empty slice' where a grid point has no seed."""
+
+    def __enter__(self):
+        import warnings
+
+        self._w = warnings.catch_warnings()
+        self._w.__enter__()
+        warnings.simplefilter("ignore", RuntimeWarning)
+
+    def __exit__(self, *exc):
+        self._w.__exit__(*exc)
+
+
+def _is_number(v) -> bool:
+    try:
+        float(v)
+        return True
+    except (TypeError, ValueError):
+        return False
+
+
+def _anchor_means(store: Store, rows: list[dict]) -> dict[str, dict[str, float]]:
+    out = {}
+    for row in rows:
+        if row["anchor"]:
+            ev = store.latest_evaluation(row["run_ids"][0])
+            if ev is not None:
+                out[row["algo"]] = {k: v for k, v in ev["summary"]["mean"].items()
+                                    if v is not None}
+    return out
+
+
+def task_blocks(builder: _Builder, doc: Doc, task: TaskInfo) -> dict:
+    """Append one task's part of the report to ``doc``; returns its data (for JSON)."""
+    store = builder.store
+    doc.heading(2, task.name, anchor=f"task-{_file_part(task.name)}")
+    if task.description:
+        doc.para(task.description, "small")
+    if task.ranking:
+        order = ", ".join(f"{m.label or m.key} ({'higher' if m.higher_is_better else 'lower'}"
+                          " is better)" for m in task.ranking)
+        doc.para(f"Ranked by {order}; ties go to the next metric. One ranking per variant "
+                 "and reward setting; finished runs, latest standard evaluation.")
+    settings = ranked_settings(store, task, reps=builder.reps)
+    runs = store.runs(task=task.name)
+    if task.competitive:
+        builder.ratings(doc, task)
+    by_setting: dict[tuple[str, str], list[dict]] = {}
+    for r in runs:
+        by_setting.setdefault(setting_of(r), []).append(r)
+    seen = set()
+    for setting in settings:
+        key = (setting["variant"], setting["reward"])
+        seen.add(key)
+        doc.heading(3, f"Variant {key[0]}, reward {key[1]}")
+        if task.ranking:
+            builder.leaderboard(doc, task, setting)
+        else:
+            doc.para("Competitive: ranked by the ratings above; the runs of this setting:")
+            doc.table(["algo", "backend", "seeds", "runs"],
+                      [[r["algo"], r["backend"], r["n_seeds"], ", ".join(r["run_ids"])]
+                       for r in setting["rows"]])
+        builder.curves(doc, task, *key, by_setting.get(key, []),
+                       _anchor_means(store, setting["rows"]))
+    for key, members in by_setting.items():  # runs not yet evaluated: their curves only
+        if key not in seen:
+            doc.heading(3, f"Variant {key[0]}, reward {key[1]}")
+            doc.para("No finished, evaluated run in this setting yet.", "note")
+            builder.curves(doc, task, *key, members, {})
+    if not runs and not task.competitive:
+        doc.para("No run of this task is recorded.", "note")
+    builder.protocols(doc, task, runs)
+    builder.episode_gif(doc, task, settings)
+    return {"task": task.name, "settings": settings}
+
+
+def build_report(store: Store, tasks: list[TaskInfo], out_dir: str | os.PathLike, *,
+                 reps: int = stats.DEFAULT_REPS, title: str = "harness report",
+                 progress=None) -> dict[str, Path]:
+    """Write ``index.html`` (self-contained), ``report.md`` (pictures in ``img/``) and
+    ``report.json`` (the numbers) into ``out_dir``; returns their paths.
+    ``progress(done, total, what)`` is called after each task when given."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    builder = _Builder(store, out, reps)
+    doc = Doc(title)
+    doc.para(f"Built from {store.path}. Every number comes from the store's recorded runs, "
+             "evaluations and matches; `harness report` rebuilds this page.", "small")
+    data = []
+    for i, task in enumerate(tasks):
+        data.append(task_blocks(builder, doc, task))
+        if progress is not None:
+            progress(i + 1, len(tasks), task.name)
+    if not tasks:
+        doc.para("No task has recorded runs or matches yet.", "note")
+    paths = {"html": out / "index.html", "markdown": out / "report.md",
+             "json": out / "report.json"}
+    paths["html"].write_text(doc.html(out), encoding="utf-8")
+    paths["markdown"].write_text(doc.markdown(), encoding="utf-8")
+    paths["json"].write_text(json.dumps(data, indent=2, default=_json_default) + "\n",
+                             encoding="utf-8")
+    return paths
+
+
+def _json_default(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    raise TypeError(f"not JSON: {type(value).__name__}")

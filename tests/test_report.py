@@ -1,0 +1,228 @@
+"""The report (leaderboard/page.py) and its statistics (leaderboard/stats.py): intervals,
+escaping of every string that comes from a run, and the page as a browser shows it."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from harness.api import Metric
+from leaderboard import stats
+from leaderboard.page import TaskInfo, build_report, ranked_settings, smooth, win_rate_matrix
+from leaderboard.store import Store
+
+KEY_TO_DOOR = TaskInfo("key_to_door", (Metric("success", True, "success rate"),
+                                      Metric("length", False, "episode length")))
+TUG = TaskInfo("toy_tug", (), competitive=True, default_setting=("default", "-"))
+
+
+# --- statistics -------------------------------------------------------------------
+
+def test_iqm_cuts_a_quarter_from_each_end():
+    assert stats.iqm([1, 2, 3, 4, 5, 6, 7, 100]) == pytest.approx(np.mean([3, 4, 5, 6]))
+    assert stats.iqm([5.0]) == 5.0 and math.isnan(stats.iqm([]))
+    scipy = pytest.importorskip("scipy.stats")
+    x = np.random.default_rng(1).normal(size=37)
+    assert stats.iqm(x) == pytest.approx(scipy.trim_mean(x, 0.25))
+
+
+def test_bootstrap_intervals_hold_the_estimate_shrink_with_data_and_repeat():
+    rng = np.random.default_rng(0)
+    small = [rng.normal(1.0, 1.0, 5) for _ in range(3)]
+    large = [rng.normal(1.0, 1.0, 200) for _ in range(3)]
+    a, b = stats.aggregate(small), stats.aggregate(large)
+    for agg in (a, b):
+        assert agg.mean.low < agg.mean.value < agg.mean.high
+        assert agg.iqm.low < agg.iqm.value < agg.iqm.high
+    assert (b.mean.high - b.mean.low) < (a.mean.high - a.mean.low) / 3
+    assert 0.7 < b.mean.value < 1.3 and b.n_seeds == 3 and b.n_scores == 600
+    assert stats.aggregate(small) == a  # seeded
+    assert stats.aggregate(small, seed=5) != a
+
+
+def test_a_seed_far_from_the_others_widens_the_interval_of_the_mean_more_than_the_iqm():
+    seeds = [np.full(10, 1.0 + 0.01 * k) for k in range(11)] + [np.full(10, 50.0)]
+    agg = stats.aggregate(seeds)
+    assert agg.iqm.value == pytest.approx(1.05, abs=0.01)
+    assert agg.mean.value == pytest.approx(5.13, abs=0.1)
+    assert agg.mean.high - agg.mean.low > 3 * (agg.iqm.high - agg.iqm.low)
+
+
+def test_aggregate_drops_non_finite_scores_and_ragged_seeds_work():
+    agg = stats.aggregate([[1.0, math.nan, 3.0], [2.0], [math.inf]])
+    assert agg.n_seeds == 2 and agg.n_scores == 3 and agg.mean.value == pytest.approx(2.0)
+    assert agg.mean.low >= 1.0 and agg.mean.high <= 3.0
+    assert stats.aggregate([[math.nan]]) is None
+    one = stats.aggregate([[4.0]])
+    assert one.mean.as_dict() == {"value": 4.0, "low": 4.0, "high": 4.0}
+    with pytest.raises(ValueError, match="level"):
+        stats.aggregate([[1.0]], level=1.5)
+
+
+def test_smoothing_and_win_rates():
+    assert smooth(np.array([0.0, 2.0, 4.0, 6.0]), 2).tolist() == [0.0, 1.0, 3.0, 5.0]
+    players, rate, count = win_rate_matrix([("a", "b", 1.0), ("a", "b", 0.5), ("b", "c", 0.0)])
+    assert players == ["a", "b", "c"]
+    assert rate[0, 1] == 0.75 and rate[1, 0] == 0.25 and rate[2, 1] == 1.0
+    assert count[0, 1] == 2 and math.isnan(rate[0, 2])
+
+
+# --- the report, built from a real store -----------------------------------------------
+
+def _run(store, run_id, algo, seed, *, variant="full", reward="sparse", task="key_to_door",
+         run_dir=None, config_extra=None):
+    sections = {"task": {"reward": reward, **(config_extra or {})}}
+    store.create_run(run_id, task=task, algo=algo, backend="pymunk", variant=variant, seed=seed,
+                     config={"sections": sections}, run_dir=run_dir, steps_budget=1000)
+    store.set_status(run_id, "finished", steps_done=1000 if algo not in ("random", "heuristic")
+                     else 0)
+
+
+def _episodes(success_rate: float, length: float, n: int = 6) -> list[dict]:
+    return [{"success": float(i < success_rate * n), "length": length + 7 * i} for i in range(n)]
+
+
+@pytest.fixture
+def store(tmp_path):
+    with Store(tmp_path / "results.sqlite") as store:
+        for seed in range(3):
+            run_id = f"ppo{seed}"
+            _run(store, run_id, "ppo", seed)
+            store.add_metrics_many(run_id, [(s, key, value)
+                                            for s in range(0, 1000, 20)
+                                            for key, value in (("success", s / 1000 + 0.05 * seed),
+                                                               ("length", 300 - s / 5))])
+            store.add_evaluation(run_id, _episodes(0.5 + 0.1 * seed, 100))
+        _run(store, "rnd", "random", 0)
+        store.add_evaluation("rnd", _episodes(0.0, 300))
+        _run(store, "heur", "heuristic", 0)
+        store.add_evaluation("heur", _episodes(1.0, 60))
+        _run(store, "lossy", "ppo", 0, variant="door_opening", reward="opendoor")
+        store.add_metrics_many("lossy", [(s, "loss", 1.0 / (s + 1)) for s in range(0, 500, 50)])
+        store.add_evaluation("lossy", _episodes(0.0, 300))
+        for n in (4, 9, 18):
+            store.add_evaluation("ppo0", _episodes(1.0 - n / 30, 100 + n), protocol="scalability",
+                                 setting={"n_robots": n})
+        for shape in ("disc", "box"):
+            store.add_evaluation("ppo0", _episodes(0.5, 120), protocol="flexibility",
+                                 setting={"food_shape": shape})
+        _run(store, "tugger", "toy_learner", 0, task="toy_tug", reward=None)
+        store.add_metrics_many("tugger", [(s, "elo", 1200 + s / 10) for s in range(0, 1000, 100)])
+        for g in range(12):
+            store.add_match(task="toy_tug", player_a="tugger", player_b="random", side_a=None,
+                            winner="a" if g % 3 else "b", score_a=1, score_b=0, length=10, seed=g)
+            store.add_match(task="toy_tug", player_a="heuristic", player_b="random", side_a=None,
+                            winner="a" if g % 4 else "draw", score_a=1, score_b=0, length=10,
+                            seed=g)
+        yield store
+
+
+def test_ranked_settings_keep_variants_apart_with_intervals(store):
+    settings = ranked_settings(store, KEY_TO_DOOR, reps=300)
+    assert [(s["variant"], s["reward"]) for s in settings] == [("full", "sparse"),
+                                                               ("door_opening", "opendoor")]
+    full = settings[0]["rows"]
+    assert [r["algo"] for r in full] == ["heuristic", "ppo", "random"]
+    assert [r["anchor"] for r in full] == [True, False, True]
+    ppo = full[1]["intervals"]["success"]
+    assert ppo["n_seeds"] == 3 and ppo["n_scores"] == 18
+    assert ppo["mean"]["value"] == pytest.approx(np.mean([3 / 6, 4 / 6, 5 / 6]))
+    assert ppo["mean"]["low"] < ppo["mean"]["value"] < ppo["mean"]["high"]
+
+
+def test_report_holds_tables_curves_ratings_protocols_and_names_a_run_without_curves(store,
+                                                                                    tmp_path):
+    paths = build_report(store, [KEY_TO_DOOR, TUG], tmp_path / "report", reps=200)
+    page = paths["html"].read_text()
+    markdown = paths["markdown"].read_text()
+    assert "mean [95% CI]" in page and "IQM [95% CI]" in page and "heuristic (anchor)" in page
+    assert "Variant door_opening, reward opendoor" in page
+    assert re.search(r"Run lossy \(ppo, seed 0\) has no plottable training metric: it recorded "
+                     r"loss", page)
+    assert "batch rating (BT, Elo scale)" in page and "Win-rate matrix" in page
+    assert "sequential Elo (training, last)" in page and ">1290<" in page  # tugger's last elo
+    images = sorted(p.name for p in (tmp_path / "report" / "img").iterdir())
+    assert "curve_key_to_door_full_sparse_success.png" in images
+    assert "curve_key_to_door_full_sparse_length.png" in images
+    assert "curve_toy_tug_full_-_elo.png" in images
+    assert "protocol_key_to_door_scalability_n_robots_success.png" in images
+    assert "protocol_key_to_door_flexibility_food_shape_length.png" in images
+    assert page.count("<img ") == len(images) and page.count("data:image/png;base64,") == len(images)
+    assert markdown.count("](img/") == len(images)
+    assert "| rank | algo |" in markdown
+    data = json.loads(paths["json"].read_text())
+    assert [t["task"] for t in data] == ["key_to_door", "toy_tug"]
+
+
+SCRIPT = "<script>alert('x')</script>"
+
+
+def test_script_text_in_a_run_cannot_inject_markup(tmp_path):
+    with Store(tmp_path / "results.sqlite") as store:
+        evil = f"ppo{SCRIPT}"
+        _run(store, evil, f"algo{SCRIPT}", 0, variant=f"v{SCRIPT}", reward=f"r{SCRIPT}",
+             config_extra={"note": SCRIPT})
+        store.add_metrics_many(evil, [(s, "success", s / 10) for s in range(10)]
+                               + [(s, f"k{SCRIPT}", 1.0) for s in range(3)])
+        store.add_evaluation(evil, _episodes(0.5, 100))
+        store.add_evaluation(evil, _episodes(0.5, 100), protocol="flexibility",
+                             setting={f"f{SCRIPT}": SCRIPT})
+        _run(store, f"b{SCRIPT}", "random", 0, task="toy_tug", reward=None)
+        store.add_match(task="toy_tug", player_a=f"b{SCRIPT}", player_b=SCRIPT, side_a=None,
+                        winner="a", score_a=1, score_b=0, length=3, seed=0)
+        info = TaskInfo("key_to_door", KEY_TO_DOOR.ranking, description=f"d{SCRIPT}")
+        paths = build_report(store, [info, TUG], tmp_path / "report", reps=50)
+    page = paths["html"].read_text()
+    assert "<script" not in page.lower()
+    assert "&lt;script&gt;alert(&#x27;x&#x27;)&lt;/script&gt;" in page
+    assert page.count("&lt;script&gt;") >= 6  # run id, algo, variant, reward, player, ...
+    markdown = paths["markdown"].read_text()
+    assert "<script" not in markdown.lower() and "&lt;script&gt;" in markdown
+    assert re.fullmatch(r"[A-Za-z0-9_.\-]+", "".join(
+        p.name for p in (tmp_path / "report" / "img").iterdir()))  # file names are cleaned
+
+
+# --- the page in a real browser ---------------------------------------------------------
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+_PROBE = ("<script>window.addEventListener('load', () => { const i = [...document.images]; "
+          "document.title = 'PROBE' + JSON.stringify({n: i.length, broken: i.filter(x => "
+          "!(x.complete && x.naturalWidth > 0)).length}); });</script>")
+
+
+def _chromium(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
+                           "--hide-scrollbars", "--virtual-time-budget=5000", *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (scripts/setup.sh "
+                                              "installs Debian's chromium where apt works)")
+def test_the_report_renders_in_headless_chromium_with_every_image(store, tmp_path):
+    import matplotlib.image
+
+    paths = build_report(store, [KEY_TO_DOOR, TUG], tmp_path / "report", reps=100)
+    expected = paths["html"].read_text().count("<img ")
+    assert expected >= 5
+    # A copy with a probe script that counts the images and those that failed to load.
+    probe = tmp_path / "report" / "probe.html"
+    probe.write_text(paths["html"].read_text().replace("</body>", _PROBE + "</body>"))
+    dom = _chromium("--dump-dom", probe.as_uri())
+    found = re.search(r"PROBE(\{.*?\})", dom.stdout)
+    assert found, f"chromium printed no probe result: {dom.stderr[-2000:]}"
+    result = json.loads(found.group(1))
+    assert result == {"n": expected, "broken": 0}
+
+    shot = tmp_path / "shot.png"
+    _chromium("--window-size=1280,1600", f"--screenshot={shot}", paths["html"].as_uri())
+    assert shot.is_file(), "chromium wrote no screenshot"
+    pixels = matplotlib.image.imread(shot)[..., :3]
+    assert pixels.shape[:2] == (1600, 1280)
+    assert pixels.std() > 0.05  # not one flat colour
+    assert (pixels.reshape(-1, 3).max(axis=1) - pixels.reshape(-1, 3).min(axis=1)).max() > 0.3
