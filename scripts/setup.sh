@@ -16,4 +16,16 @@ if ! "$py" -c 'import sys, torch; sys.exit(torch.__version__.split("+")[0] != "2
   "$py" -m pip install --disable-pip-version-check -q torch==2.13.0
 fi
 "$py" -m pip install --disable-pip-version-check -q -e ".[test]"
+
+# Headless Chromium for the report's browser test (tests/test_report.py), from Debian's
+# packages; only where it is missing and apt can be used (as root, or by sudo without a
+# password). Elsewhere nothing happens and that one test skips, saying why.
+if ! command -v chromium >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ]; then apt=(apt-get); elif sudo -n true 2>/dev/null; then apt=(sudo -n apt-get); else apt=(); fi
+  if [ "${#apt[@]}" -gt 0 ]; then
+    { "${apt[@]}" update -qq && DEBIAN_FRONTEND=noninteractive "${apt[@]}" install -y -qq \
+        --no-install-recommends chromium fonts-dejavu-core; } >/dev/null 2>&1 \
+      || echo "setup: could not install chromium; the report's browser test will skip"
+  fi
+fi
 echo "setup: ready ($("$py" -c 'import harness; print("harness", harness.__version__)') in $(pwd)/.venv)"
