@@ -336,6 +336,25 @@ def _add_report_parsers(sub) -> None:
     p.add_argument("--bootstrap", type=int, default=2000, metavar="N",
                    help="bootstrap resamples per interval (default 2000)")
 
+    from harness.run.protocols import DEFAULT_TRIALS, PROTOCOLS
+
+    p = sub.add_parser(
+        "eval", help="evaluate a recorded run under a protocol (scalability, ...)",
+        description="Play a recorded run's policy for --trials episodes in each setting of "
+                    "a protocol and record every setting's episodes in the leaderboard "
+                    "store (with the protocol and the options it changed); "
+                    "`harness report` draws them. Protocols: "
+                    + "; ".join(f"{k}: {v}" for k, v in PROTOCOLS.items()) + ".")
+    p.add_argument("run_id", metavar="RUN_ID", help="a run id (see `harness leaderboard`)")
+    p.add_argument("--protocol", default="standard", help="one of " + ", ".join(PROTOCOLS)
+                   + " (default standard)")
+    p.add_argument("--trials", type=int, default=DEFAULT_TRIALS,
+                   help=f"episodes per setting (default {DEFAULT_TRIALS})")
+    p.add_argument("--seed", type=int, help="seed of the first episode of each setting "
+                   "(default: the run's run.eval_seed)")
+    p.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
+
 
 def task_info(registry, name: str):
     """A :class:`leaderboard.page.TaskInfo` of a registered task (its default setting
@@ -393,9 +412,40 @@ def _cmd_report(args, pm, registry) -> int:
     return 0
 
 
+def _cmd_eval(args, pm, registry) -> int:
+    from harness import run as runner
+    from harness.run.protocols import run_protocol
+    from leaderboard import stats
+
+    result = run_protocol(args.run_id, args.protocol, trials=args.trials, seed=args.seed,
+                          results=args.results, registry=registry)
+    ranking = registry.tasks[result.task].ranking if result.task in registry.tasks else ()
+    keys = [m.key for m in ranking] or ["success", "length"]
+    print(f"{result.task}: run {result.run_id}, protocol {result.protocol}, {result.trials} "
+          f"trials per setting (mean [95% bootstrap CI])")
+    for r in result.results:
+        if r.skipped:
+            print(f"  {r.setting.label}: skipped: {r.skipped}")
+            continue
+        if r.evaluation is None:
+            continue
+        parts = []
+        for key in keys:
+            agg = stats.aggregate([[e[key] for e in r.evaluation.episodes if key in e]])
+            if agg is not None:
+                m = agg.mean
+                parts.append(f"{key} {m.value:.4g} [{m.low:.4g}, {m.high:.4g}]")
+        print(f"  {r.setting.label}: {', '.join(parts) or 'no ranking metric'}")
+    print(f"  recorded in {runner.store_path(args.results)}")
+    if not result.complete:
+        _err("harness: interrupted; the settings finished so far are recorded")
+        return runner.EXIT_INTERRUPTED
+    return 0
+
+
 COMMANDS = {"list": _cmd_list, "options": _cmd_options, "run": _cmd_run, "match": _cmd_match,
             "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance,
-            "report": _cmd_report}
+            "report": _cmd_report, "eval": _cmd_eval}
 
 
 def main(argv: list[str] | None = None, *, plugins: tuple | None = None) -> int:

@@ -497,12 +497,20 @@ class _Builder:
         for protocol in PROTOCOLS_DRAWN:
             # run -> factor -> [(value, scores)]
             found: dict[str, dict[str, list]] = {}
-            for r in runs:
-                for ev in self.store.evaluations(r["run_id"], protocol=protocol):
-                    factor = ", ".join(sorted(ev["setting"])) or "setting"
-                    value = ", ".join(str(ev["setting"][k]) for k in sorted(ev["setting"]))
-                    found.setdefault(r["run_id"], {}).setdefault(factor, []).append(
-                        (value, ev["episodes"]))
+            evs = [(r, ev) for r in runs
+                   for ev in self.store.evaluations(r["run_id"], protocol=protocol)]
+            # An option a protocol sets to one value everywhere (fault_tolerance's fail_at)
+            # is not what the plot is against.
+            seen: dict[str, set] = {}
+            for _, ev in evs:
+                for k, v in ev["setting"].items():
+                    seen.setdefault(k, set()).add(json.dumps(v, sort_keys=True, default=str))
+            for r, ev in evs:
+                keys = sorted(k for k in ev["setting"] if len(seen[k]) > 1) or sorted(ev["setting"])
+                factor = ", ".join(keys) or "setting"
+                value = ", ".join(str(ev["setting"][k]) for k in keys)
+                found.setdefault(r["run_id"], {}).setdefault(factor, []).append(
+                    (value, ev["episodes"]))
             if not found:
                 continue
             doc.heading(3, f"{protocol.replace('_', ' ')} (harness eval --protocol {protocol})")
@@ -665,6 +673,10 @@ def build_report(store: Store, tasks: list[TaskInfo], out_dir: str | os.PathLike
     ``progress(done, total, what)`` is called after each task when given."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    # Pictures of an earlier report in this folder would linger in the Markdown's folder.
+    for old in (out / "img").glob("*"):
+        if old.is_file() and old.name.startswith(("curve_", "protocol_", "episode_")):
+            old.unlink()
     builder = _Builder(store, out, reps)
     doc = Doc(title)
     doc.para(f"Built from {store.path}. Every number comes from the store's recorded runs, "

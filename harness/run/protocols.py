@@ -1,0 +1,229 @@
+"""Evaluation protocols: a recorded run's policy played under changed task options.
+
+``harness eval RUN_ID --protocol P --trials N`` loads the run's policy (its final
+one, else its latest checkpoint) and plays ``N`` episodes in each *setting* of the
+protocol, each setting the run's own task options with a few changed:
+
+=================  =====================================================================
+protocol           settings (SPEC's numbers)
+=================  =====================================================================
+standard           the run's own options (its result replaces the run's leaderboard entry)
+scalability        robot counts: collective_transport 6, 12, 24, 36, 48;
+                   key_to_door 4, 6, 9, 18, 36 (``task.n_robots``)
+flexibility        key_to_door: food shapes (disc, box, triangle, pentagram), food counts
+                   (2, 3, 4, 6, 8), the button fixed or random; collective_transport: the
+                   open arena and the obstacles variant
+fault_tolerance    robots that stop for good mid-episode: 0, 1/6, 1/3 and 1/2 of the swarm
+                   from ``task.fail_at`` on, or from half the episode limit where fail_at
+                   lies beyond it (``task.failed_robots``; collective_transport)
+=================  =====================================================================
+
+Every setting goes through :func:`~harness.run.spec.resolve`, the one gate, and a
+setting whose observation or action space differs from the one the policy was trained
+on is skipped with the reason (a policy cannot read a longer observation). Each
+setting's episodes are recorded as one evaluation in the store, with the protocol and
+the options it changed, and in ``<run_dir>/eval_<protocol>.json``; the report draws
+them. A task that a protocol does not apply to is refused with a sentence naming the
+tasks it does apply to. Episodes use seeds ``seed, seed + 1, ...`` in every setting, so
+settings differ in their options only.
+
+What must not live here: the episode loop (that is :func:`~harness.run.evaluation.evaluate`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from harness.errors import UsageError
+from harness.run.evaluation import Evaluation, evaluate
+from harness.run.progress import Progress
+from harness.run.results import (check_writable, checkpoint_dir, final_dir, load_run, open_store,
+                                 plain, results_dir, store_path, write_json)
+from harness.run.spec import RunSpec, resolve
+
+PROTOCOLS = {
+    "standard": "the run's own task options, N trials (replaces its leaderboard entry)",
+    "scalability": "robot counts from the thesis (task.n_robots)",
+    "flexibility": "food shapes and counts, obstacles, button position",
+    "fault_tolerance": "robots stopped for good mid-episode (task.failed_robots)",
+}
+
+SCALABILITY = {"collective_transport": (6, 12, 24, 36, 48), "key_to_door": (4, 6, 9, 18, 36)}
+FLEXIBILITY = {
+    "key_to_door": (("food_shape", ("disc", "box", "triangle", "pentagram")),
+                    ("n_food", (2, 3, 4, 6, 8)),
+                    ("button", ("fixed", "random"))),
+    "collective_transport": (("variant", ("standard", "obstacles")),),
+}
+FAULT_FRACTIONS = (0.0, 1 / 6, 1 / 3, 1 / 2)
+DEFAULT_TRIALS = 20
+
+
+@dataclass
+class Setting:
+    """One setting of a protocol: the task options it changes (``variant`` included)."""
+
+    changes: dict
+    label: str
+
+
+@dataclass
+class SettingResult:
+    setting: Setting
+    evaluation: Evaluation | None = None
+    skipped: str | None = None
+    eval_id: int | None = None
+
+
+@dataclass
+class ProtocolResult:
+    run_id: str
+    task: str
+    protocol: str
+    trials: int
+    results: list[SettingResult] = field(default_factory=list)
+    complete: bool = True
+
+
+def settings_for(protocol: str, task: str, task_config, variant: str) -> list[Setting]:
+    """The settings of ``protocol`` for a run of ``task``; UsageError where it does not apply."""
+    if protocol not in PROTOCOLS:
+        raise UsageError(f"unknown protocol {protocol!r}; valid: {', '.join(PROTOCOLS)}")
+    if protocol == "standard":
+        return [Setting({}, "the run's options")]
+    if protocol == "scalability":
+        if task not in SCALABILITY:
+            raise UsageError(f"protocol scalability varies the robot count, which task {task!r} "
+                             f"does not have; it applies to {', '.join(SCALABILITY)}")
+        return [Setting({"n_robots": n}, f"{n} robots") for n in SCALABILITY[task]]
+    if protocol == "flexibility":
+        if task not in FLEXIBILITY:
+            raise UsageError(f"protocol flexibility varies food and obstacles, which task "
+                             f"{task!r} does not have; it applies to {', '.join(FLEXIBILITY)}")
+        return [Setting({key: value}, f"{key} {value}")
+                for key, values in FLEXIBILITY[task] for value in values]
+    # fault_tolerance
+    if not hasattr(task_config, "failed_robots") or not hasattr(task_config, "n_robots"):
+        raise UsageError(f"protocol fault_tolerance stops robots mid-episode through the "
+                         f"task option failed_robots, which task {task!r} does not have; it "
+                         f"applies to collective_transport")
+    n = int(task_config.n_robots)
+    counts = list(dict.fromkeys(int(round(f * n)) for f in FAULT_FRACTIONS))
+    # The robots fail at the run's fail_at (thesis default: 1000 of 2000 steps), or half
+    # way through the episode where that lies beyond the episode's end.
+    fail_at = int(task_config.fail_at)
+    if fail_at >= int(getattr(task_config, "max_steps", fail_at + 1)):
+        fail_at = int(task_config.max_steps) // 2
+    return [Setting({"failed_robots": k, "fail_at": fail_at},
+                    f"{k} of {n} robots fail at step {fail_at}") for k in counts]
+
+
+def load_policy(store, run_id: str, registry, root: Path):
+    """(algorithm with the run's policy loaded, the run's Resolved): its final policy, else
+    its latest checkpoint; a fixed policy (random, heuristic) needs neither."""
+    stored = load_run(store, run_id, root, note=" (pass --results DIR where it was recorded)")
+    resolved = resolve(RunSpec.from_config(stored.config), registry)
+    algorithm = resolved.algo_cls(resolved.algo_config, resolved.make_env, resolved.seed)
+    if resolved.algo_cls.trains:
+        saved = [d for d in (final_dir(stored.run_dir), checkpoint_dir(stored.run_dir))
+                 if d.is_dir()]
+        if not saved:
+            raise UsageError(f"run {run_id!r} saved no policy (neither final/ nor "
+                             f"checkpoints/latest/ in {stored.run_dir})")
+        algorithm.load(str(saved[0]))
+    return algorithm, resolved, stored
+
+
+def _spaces(env) -> tuple:
+    agent = env.possible_agents[0]
+    return env.observation_space(agent), env.action_space(agent)
+
+
+def run_protocol(run_id: str, protocol: str, *, trials: int = DEFAULT_TRIALS,
+                 seed: int | None = None, results: str | os.PathLike | None = None,
+                 registry=None, progress: bool = True) -> ProtocolResult:
+    """Evaluate run ``run_id`` under ``protocol`` (see the module docstring) and record
+    each setting's episodes. ``seed`` defaults to the run's ``run.eval_seed``. A Ctrl-C
+    keeps the settings finished so far (``complete=False``)."""
+    if trials < 1:
+        raise UsageError(f"--trials must be at least 1, got {trials}")
+    if protocol not in PROTOCOLS:
+        raise UsageError(f"unknown protocol {protocol!r}; valid: {', '.join(PROTOCOLS)}")
+    if registry is None:
+        from harness import plugins
+
+        registry = plugins.get()[1]
+    root = results_dir(results)
+    if not store_path(root).exists():
+        raise UsageError(f"no run {run_id!r} in {store_path(root)}: the file does not exist "
+                         "(pass --results DIR where the run was recorded)")
+    check_writable(root)
+    with open_store(root) as store:
+        algorithm, resolved, stored = load_policy(store, run_id, registry, root)
+        run_dir = Path(stored.run_dir)
+        settings = settings_for(protocol, resolved.task, resolved.task_config, resolved.variant)
+        first_seed = resolved.run_config.eval_seed if seed is None else int(seed)
+        env = resolved.make_env()
+        try:
+            trained_spaces = _spaces(env)
+        finally:
+            env.close()
+        out = ProtocolResult(run_id, resolved.task, protocol, trials)
+        base = RunSpec.from_config(resolved.to_config())
+        plans = []
+        for setting in settings:
+            spec = RunSpec.from_config(resolved.to_config())
+            changes = dict(setting.changes)
+            if "variant" in changes:
+                spec.variant = changes.pop("variant")
+            spec.sections = {**base.sections, "task": {**base.sections["task"], **changes}}
+            done = SettingResult(setting)
+            out.results.append(done)
+            try:
+                here = resolve(spec, registry)
+                env = here.make_env()
+                try:
+                    if _spaces(env) != trained_spaces:
+                        done.skipped = ("its observation or action space differs from the one "
+                                        "the policy was trained on")
+                finally:
+                    env.close()
+            except Exception as exc:  # a setting the task refuses: say why, go on
+                done.skipped = f"{type(exc).__name__}: {exc}"
+                continue
+            if done.skipped is None:
+                plans.append((done, here))
+        total = trials * len(plans)
+        chunk = max(1, min(trials, math.ceil(trials / 10)))
+        with Progress(total, f"eval {protocol}", enabled=progress) as bar:
+            try:
+                for k, (done, here) in enumerate(plans):
+                    episodes = Evaluation([], [])
+                    # Played a few episodes at a time, each call with the seeds it would
+                    # have had in one call, so the bar moves without a hook in evaluate().
+                    while len(episodes.episodes) < trials:
+                        n = min(chunk, trials - len(episodes.episodes))
+                        part = evaluate(algorithm, here.make_env, episodes=n,
+                                        seed=first_seed + len(episodes.episodes))
+                        episodes.episodes += part.episodes
+                        episodes.seeds += part.seeds
+                        bar.update(k * trials + len(episodes.episodes), done.setting.label)
+                    done.evaluation = episodes
+                    done.eval_id = store.add_evaluation(
+                        run_id, episodes.episodes, seeds=episodes.seeds, protocol=protocol,
+                        setting=done.setting.changes)
+            except KeyboardInterrupt:
+                out.complete = False
+        if run_dir.is_dir():
+            write_json(run_dir / f"eval_{protocol}.json", plain({
+                "run_id": run_id, "protocol": protocol, "trials": trials,
+                "first_seed": first_seed, "complete": out.complete,
+                "settings": [{"changes": r.setting.changes, "label": r.setting.label,
+                              "skipped": r.skipped, "eval_id": r.eval_id,
+                              "mean": None if r.evaluation is None else r.evaluation.mean(),
+                              "episodes": None if r.evaluation is None else r.evaluation.episodes}
+                             for r in out.results]}))
+        return out
