@@ -53,7 +53,6 @@ def test_scalability_of_the_key_to_door_heuristic_is_recorded_per_robot_count(tm
     assert main(["eval", run_id, "--protocol", "scalability", "--trials", "1",
                  "--results", results]) == 0
     out, err = capsys.readouterr()
-    assert "harness: eval scalability: 5/5 episodes (100%)" in err  # not a terminal: one line
     assert re.search(r"4 robots: success 0 ", out) and re.search(r"9 robots: success 1 ", out)
     with Store(tmp_path / "results" / "leaderboard.sqlite") as store:
         evals = store.evaluations(run_id, protocol="scalability")

@@ -39,13 +39,15 @@ def _aggregate(episodes: list[dict], fn) -> dict[str, float]:
 
 def evaluate(policy: Algorithm | Callable[[Task, dict], dict], make_env: Callable[[int], Task],
              *, episodes: int, seed: int,
-             should_stop: Callable[[], bool] | None = None) -> Evaluation:
+             should_stop: Callable[[], bool] | None = None,
+             on_episode: Callable[[int], None] | None = None) -> Evaluation:
     """Play ``episodes`` episodes (seeds ``seed``, ``seed+1``, ...) with ``policy``.
 
     ``policy`` is an :class:`Algorithm` (its ``act``) or any ``act(env, observations)``.
     Each episode runs until ``env.agents`` is empty; its ``env.episode_summary()``
     is collected. ``should_stop`` is polled every step; when it turns true the
-    episodes finished so far come back with ``complete=False``.
+    episodes finished so far come back with ``complete=False``. ``on_episode(n)`` is
+    called when ``n`` episodes are done (a progress bar).
     """
     act = policy.act if hasattr(policy, "act") else policy
     env = make_env(seed)
@@ -60,6 +62,8 @@ def evaluate(policy: Algorithm | Callable[[Task, dict], dict], make_env: Callabl
                 observations, *_ = env.step(act(env, observations))
             out.episodes.append(dict(env.episode_summary()))
             out.seeds.append(seed + i)
+            if on_episode is not None:
+                on_episode(len(out.episodes))
     finally:
         env.close()
     return out

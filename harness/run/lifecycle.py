@@ -30,6 +30,7 @@ from typing import Iterator
 from harness.api import Algorithm, RunContext
 from harness.errors import UsageError
 from harness.run.evaluation import Evaluation, evaluate
+from harness.run.progress import Progress
 from harness.run.results import (MANIFEST, NO_MANIFEST, check_writable, checkpoint_dir,
                                  drop_metrics_after, final_dir, load_run, lock_path,
                                  metrics_path, new_run_id, open_store, plain,
@@ -496,10 +497,12 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
             if not stop.is_set():
                 algorithm.save(str(final_dir(run_dir)))
                 logger.info(f"evaluating over {resolved.run_config.eval_episodes} episodes")
-                evaluation = evaluate(algorithm, resolved.make_env,
-                                      episodes=resolved.run_config.eval_episodes,
-                                      seed=resolved.run_config.eval_seed,
-                                      should_stop=stop.is_set)
+                with Progress(resolved.run_config.eval_episodes, "evaluation",
+                              enabled=resolved.run_config.progress) as bar:
+                    evaluation = evaluate(algorithm, resolved.make_env,
+                                          episodes=resolved.run_config.eval_episodes,
+                                          seed=resolved.run_config.eval_seed,
+                                          should_stop=stop.is_set, on_episode=bar.update)
             if stop.is_set():
                 if resolved.algo_cls.trains:
                     _rotate_checkpoints(run_dir)

@@ -9,6 +9,7 @@ from pathlib import Path
 from harness import config as hconfig
 from harness.api import Algorithm
 from harness.errors import UsageError
+from harness.run.progress import Progress
 from harness.registry import config_class
 from harness.run.results import (check_writable, checkpoint_dir, final_dir, load_run, open_store,
                                  results_dir, store_path)
@@ -123,6 +124,7 @@ def match(player_a: str, player_b: str, *, games: int, seed: int = 0, task: str 
             out = MatchResult(resolved.task, player_a, player_b, [])
             teams = env.teams()
             sides = list(teams)
+            bar = Progress(games, f"match {player_a} vs {player_b}", unit="game")
             try:
                 for g in range(games):
                     side_a, side_b = (sides[0], sides[1]) if g % 2 == 0 else (sides[1], sides[0])
@@ -144,8 +146,11 @@ def match(player_a: str, player_b: str, *, games: int, seed: int = 0, task: str 
                     store.add_match(task=resolved.task, player_a=player_a, player_b=player_b,
                                     **game)
                     out.games.append(game)
+                    bar.update(g + 1)
             except KeyboardInterrupt:
                 out.complete = False
+            finally:
+                bar.close()
             return out
         finally:
             env.close()

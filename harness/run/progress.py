@@ -2,8 +2,9 @@
 
 :class:`Progress` is a tqdm bar with a known total when stderr is a terminal, and a
 one-line status (``harness: eval: 12/30 episodes (40%), 1m05s, ~1m38s left``) at most
-every ``every_s`` seconds, plus one at the end, when it is not (a log file or CI keeps
-a trace instead of carriage returns). The count never passes the total: ``update``
+every ``every_s`` seconds, plus one at the end if the work took that long, when it is
+not (a log file or CI keeps a trace instead of carriage returns; a quick command stays
+quiet). The count never passes the total: ``update``
 takes the number done so far, not an increment. Training's bar is the run context's
 (:mod:`harness.run.lifecycle`); it goes the same way on a terminal.
 """
@@ -87,8 +88,9 @@ class Progress:
         if self._bar is not None:
             self._bar.close()
             self._bar = None
-        elif self._enabled and self._printed_at != self.done:
-            self._status()
+        elif (self._enabled and self._printed_at != self.done
+              and time.monotonic() - self._start >= self._every):
+            self._status()  # a work that took a while ends with its count; a quick one is quiet
 
     def __enter__(self) -> Progress:
         return self

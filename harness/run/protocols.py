@@ -32,7 +32,6 @@ What must not live here: the episode loop (that is :func:`~harness.run.evaluatio
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -196,21 +195,13 @@ def run_protocol(run_id: str, protocol: str, *, trials: int = DEFAULT_TRIALS,
                 continue
             if done.skipped is None:
                 plans.append((done, here))
-        total = trials * len(plans)
-        chunk = max(1, min(trials, math.ceil(trials / 10)))
-        with Progress(total, f"eval {protocol}", enabled=progress) as bar:
+        with Progress(trials * len(plans), f"eval {protocol}", enabled=progress) as bar:
             try:
                 for k, (done, here) in enumerate(plans):
-                    episodes = Evaluation([], [])
-                    # Played a few episodes at a time, each call with the seeds it would
-                    # have had in one call, so the bar moves without a hook in evaluate().
-                    while len(episodes.episodes) < trials:
-                        n = min(chunk, trials - len(episodes.episodes))
-                        part = evaluate(algorithm, here.make_env, episodes=n,
-                                        seed=first_seed + len(episodes.episodes))
-                        episodes.episodes += part.episodes
-                        episodes.seeds += part.seeds
-                        bar.update(k * trials + len(episodes.episodes), done.setting.label)
+                    label = done.setting.label
+                    episodes = evaluate(algorithm, here.make_env, episodes=trials,
+                                        seed=first_seed,
+                                        on_episode=lambda n: bar.update(k * trials + n, label))
                     done.evaluation = episodes
                     done.eval_id = store.add_evaluation(
                         run_id, episodes.episodes, seeds=episodes.seeds, protocol=protocol,
