@@ -91,6 +91,13 @@ def test_progress_prints_a_status_line_off_a_terminal_and_never_passes_its_total
     assert lines[-1].startswith("harness: eval standard: 10/10 episodes (100%)")
     assert all("/10 " in line for line in lines)
 
+    resumed = io.StringIO()
+    with Progress(20_000, "ppo on key_to_door", unit="agent-step", stream=resumed, every_s=0.0,
+                  tty=False, initial=12_000) as bar:
+        bar.update(20_500)  # an algorithm may overshoot its budget by part of a rollout
+    assert resumed.getvalue().splitlines()[-1].startswith(
+        "harness: ppo on key_to_door: 20,000/20,000 agent-steps (100%)")
+
     quiet = io.StringIO()
     with Progress(5, "match", stream=quiet, tty=False, enabled=False) as bar:
         bar.update(5)

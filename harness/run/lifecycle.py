@@ -142,13 +142,10 @@ class _Context(RunContext):
         self._every = max(1, resolved.run_config.checkpoint_every)
         self._next_checkpoint = (self.steps_done // self._every + 1) * self._every
         self._metrics = open(metrics_path(run_dir), "a", encoding="utf-8")
-        self._bar = None
-        if resolved.run_config.progress and resolved.steps > 0 and sys.stderr.isatty():
-            from tqdm import tqdm
-
-            self._bar = tqdm(total=resolved.steps, initial=self.steps_done, unit="step",
-                             unit_scale=True, dynamic_ncols=True, leave=False,
-                             desc=f"{resolved.algo} on {resolved.task}")
+        # A bar on a terminal, a status line every 30 s off one (harness.run.progress).
+        self._bar = Progress(resolved.steps, f"{resolved.algo} on {resolved.task}",
+                             unit="agent-step", initial=self.steps_done,
+                             enabled=resolved.run_config.progress and resolved.steps > 0)
 
     @property
     def steps_done(self) -> int:
@@ -163,8 +160,7 @@ class _Context(RunContext):
 
     def progress(self, step: int) -> None:
         self._algorithm.steps_done = max(self._algorithm.steps_done, int(step))
-        if self._bar is not None and self.steps_done > self._bar.n:
-            self._bar.update(min(self.steps_done, self._bar.total) - self._bar.n)
+        self._bar.update(self.steps_done)  # clamped to the budget: never 20.5 k of 20 k
 
     def should_stop(self) -> bool:
         return self._stop.is_set()
@@ -190,8 +186,7 @@ class _Context(RunContext):
         self._logger.info(message)
 
     def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
+        self._bar.close()
         self._metrics.close()
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 import time
 
-STATUS_EVERY_S = 15.0
+STATUS_EVERY_S = 30.0
 
 
 def _duration(seconds: float) -> str:
@@ -34,11 +34,13 @@ class Progress:
     shows nothing."""
 
     def __init__(self, total: int, desc: str, *, unit: str = "episode", enabled: bool = True,
-                 stream=None, every_s: float = STATUS_EVERY_S, tty: bool | None = None):
+                 stream=None, every_s: float = STATUS_EVERY_S, tty: bool | None = None,
+                 initial: int = 0):
         self.total = max(0, int(total))
         self.desc = desc
         self.unit = unit
-        self.done = 0
+        self.done = min(max(0, int(initial)), self.total)
+        self._initial = self.done  # a resumed run: the rate counts from here
         self._stream = stream if stream is not None else sys.stderr
         self._every = every_s
         self._enabled = enabled and self.total > 0
@@ -52,8 +54,9 @@ class Progress:
         if self._enabled and tty:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=self.total, desc=desc, unit=unit, dynamic_ncols=True,
-                             leave=False, file=self._stream)
+            self._bar = tqdm(total=self.total, initial=self.done, desc=desc, unit=unit,
+                             unit_scale=self.total >= 10_000, dynamic_ncols=True, leave=False,
+                             file=self._stream)
 
     def update(self, done: int, what: str | None = None) -> None:
         """``done`` units are finished (clamped to the total); ``what`` names the last."""
@@ -75,10 +78,11 @@ class Progress:
 
     def _status(self, what: str | None = None) -> None:
         elapsed = time.monotonic() - self._start
-        line = (f"harness: {self.desc}: {self.done}/{self.total} {self.unit}s "
+        line = (f"harness: {self.desc}: {self.done:,}/{self.total:,} {self.unit}s "
                 f"({self.done / self.total:.0%}), {_duration(elapsed)}")
-        if 0 < self.done < self.total:
-            line += f", ~{_duration(elapsed / self.done * (self.total - self.done))} left"
+        if self._initial < self.done < self.total:
+            rate = (self.done - self._initial) / max(elapsed, 1e-9)
+            line += f", ~{_duration((self.total - self.done) / rate)} left"
         if what:
             line += f" ({what})"
         self._printed_at = self.done
