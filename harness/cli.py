@@ -354,6 +354,7 @@ def _add_report_parsers(sub) -> None:
                    "(default: the run's run.eval_seed)")
     p.add_argument("--results", metavar="DIR", help="results directory "
                    "(default: $HARNESS_RESULTS, else ./results)")
+    _add_render_parser(sub)
 
 
 def task_info(registry, name: str):
@@ -412,6 +413,34 @@ def _cmd_report(args, pm, registry) -> int:
     return 0
 
 
+def _add_render_parser(sub) -> None:
+    p = sub.add_parser(
+        "render", help="an animated GIF of a recorded run's policy (top view)",
+        description="Play episodes of a recorded run's policy and write them as an animated "
+                    "GIF of the task's top view. Without --out it goes to "
+                    "RUN_DIR/episode.gif, which `harness report` embeds.")
+    p.add_argument("run_id", metavar="RUN_ID", help="a run id (see `harness leaderboard`)")
+    p.add_argument("--out", metavar="FILE.gif", help="where to write the GIF")
+    p.add_argument("--episodes", type=int, default=1, help="episodes to play (default 1)")
+    p.add_argument("--every", type=int, metavar="K",
+                   help="one frame every K env steps (default: about 150 frames an episode)")
+    p.add_argument("--seed", type=int, help="seed of the first episode (default: the run's "
+                   "run.eval_seed)")
+    p.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
+
+
+def _cmd_render(args, pm, registry) -> int:
+    from harness.run.render import render_run
+
+    done = render_run(args.run_id, out=args.out, episodes=args.episodes, every=args.every,
+                      seed=args.seed, results=args.results, registry=registry)
+    lengths = ", ".join(f"{e.get('length', float('nan')):.0f}" for e in done.summaries)
+    print(f"{done.path}: {done.frames} frames (one every {done.every} steps) of "
+          f"{done.episodes} episode(s), lengths {lengths}")
+    return 0
+
+
 def _cmd_eval(args, pm, registry) -> int:
     from harness import run as runner
     from harness.run.protocols import run_protocol
@@ -445,7 +474,7 @@ def _cmd_eval(args, pm, registry) -> int:
 
 COMMANDS = {"list": _cmd_list, "options": _cmd_options, "run": _cmd_run, "match": _cmd_match,
             "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance,
-            "report": _cmd_report, "eval": _cmd_eval}
+            "report": _cmd_report, "eval": _cmd_eval, "render": _cmd_render}
 
 
 def main(argv: list[str] | None = None, *, plugins: tuple | None = None) -> int:
