@@ -19,7 +19,7 @@ from harness.errors import UsageError
 
 LIST_KINDS = {"tasks": "tasks", "task": "tasks", "algos": "algos", "algo": "algos",
               "algorithms": "algos", "backends": "backends", "backend": "backends"}
-FORMATS = ("table", "csv", "json")
+FORMATS = ("table", "csv", "json", "marl-eval")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -266,6 +266,8 @@ def _cmd_leaderboard(args, pm, registry) -> int:
         if not tasks:
             print(f"no runs recorded in {path.parent} yet")
             return 0
+        if args.format == "marl-eval":
+            return _print_marl_eval(store, registry, tasks)
         if args.format == "csv" and len(tasks) > 1:
             raise UsageError(f"--format csv shows one task at a time; pick one with --task "
                              f"(tasks with runs: {', '.join(tasks)})")
@@ -298,6 +300,18 @@ def _cmd_leaderboard(args, pm, registry) -> int:
         if args.report:
             _write_report(store, registry, [t for t in tasks if t in registry.tasks],
                           args.report)
+    return 0
+
+
+def _print_marl_eval(store, registry, tasks: list[str]) -> int:
+    """``leaderboard --format marl-eval``: the raw-data JSON of marl-eval
+    (:mod:`leaderboard.export`): the ranking metrics, episode length and return."""
+    from leaderboard.export import marl_eval
+
+    known = [t for t in tasks if t in registry.tasks]
+    metrics = {t: [*(m.key for m in registry.tasks[t].ranking), "success", "length",
+                   "return_mean"] for t in known}
+    print(json.dumps(marl_eval(store, known, metrics), indent=2, allow_nan=False))
     return 0
 
 

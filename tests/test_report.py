@@ -226,3 +226,36 @@ def test_the_report_renders_in_headless_chromium_with_every_image(store, tmp_pat
     assert pixels.shape[:2] == (1600, 1280)
     assert pixels.std() > 0.05  # not one flat colour
     assert (pixels.reshape(-1, 3).max(axis=1) - pixels.reshape(-1, 3).min(axis=1)).max() > 0.3
+
+
+# --- marl-eval export ---------------------------------------------------------------------
+
+def test_marl_eval_export_has_marl_evals_layout_per_setting(store):
+    from leaderboard.export import marl_eval
+
+    data = marl_eval(store, ["key_to_door"], {"key_to_door": ["success", "length"]})
+    assert list(data) == ["key_to_door"]
+    assert sorted(data["key_to_door"]) == ["door_opening_opendoor", "full_sparse"]
+    ppo = data["key_to_door"]["full_sparse"]["ppo"]
+    assert sorted(ppo) == ["run_0", "run_1", "run_2"]
+    run = ppo["run_1"]
+    assert run["absolute_metrics"] == {"success": [1.0] * 4 + [0.0] * 2,
+                                       "episode_length": [100.0 + 7 * i for i in range(6)]}
+    steps = [run[f"step_{k}"] for k in range(20)]
+    assert len(run) == 21 and all(len(s["success"]) >= 2 for s in steps)
+    counts = [s["step_count"] for s in steps]
+    assert counts == sorted(counts) and counts[-1] == 980
+    assert sum(len(s["success"]) for s in steps) == 50  # every training report, once
+    random = data["key_to_door"]["full_sparse"]["random"]["run_0"]
+    assert sorted(random) == ["absolute_metrics", "step_0"]  # a fixed policy: its evaluation
+    assert random["step_0"]["success"] == random["absolute_metrics"]["success"]
+
+
+def test_leaderboard_format_marl_eval_on_the_command_line(toy_cli, capsys):
+    assert toy_cli("run", "--task", "toy_walk", "--algo", "toy_random",
+                   "--set", "run.eval_episodes=2") == 0
+    capsys.readouterr()
+    assert toy_cli("leaderboard", "--format", "marl-eval") == 0
+    data = json.loads(capsys.readouterr().out)
+    run = data["toy_walk"]["near"]["toy_random"]["run_0"]
+    assert len(run["absolute_metrics"]["success"]) == 2
