@@ -8,8 +8,9 @@ reads::
 How the harness maps onto it:
 
 - ``env`` is the harness task (``key_to_door``); ``task`` its setting: the variant,
-  then the reward setting where the task has one, then the backend where the task was
-  run on more than one (``door_opening_opendoor``), so no entry mixes settings;
+  then the reward setting where the task has one, then the other task options whose
+  values differ between the task's runs (``n_robots=12``), then the backend where the
+  task was run on more than one (``door_opening_opendoor``), so no entry mixes settings;
 - ``algorithm`` is the harness algorithm; ``run`` is ``run_<seed>`` (a seed run twice
   counts with its newest run, as on the leaderboard); finished runs only;
 - ``absolute_metrics``: the episodes of the run's latest standard evaluation;
@@ -29,7 +30,7 @@ import math
 
 import numpy as np
 
-from leaderboard.report import setting_of
+from leaderboard.report import setting_of, varying_options
 from leaderboard.store import Store
 
 STEP_BINS = 20
@@ -52,12 +53,14 @@ def marl_eval(store: Store, tasks: list[str], metrics: dict[str, list[str]]) -> 
         keys = list(dict.fromkeys(metrics.get(task, [])))
         runs = [r for r in store.runs(task=task) if r["status"] == "finished"]
         several_backends = len({r["backend"] for r in runs}) > 1
+        varying = varying_options(store.runs(task=task))
         for run in runs:  # creation order: a newer run of the same seed replaces the older
             evaluation = store.latest_evaluation(run["run_id"])
             if evaluation is None:
                 continue
-            variant, reward = setting_of(run)
+            variant, reward, options = setting_of(run, varying)
             name = variant + ("" if reward == "-" else f"_{reward}")
+            name += f"_{options.replace(', ', '_')}" if options else ""
             name += f"_{run['backend']}" if several_backends else ""
             entry = {"absolute_metrics": {
                 _metric_name(k): _finite(e.get(k) for e in evaluation["episodes"])

@@ -36,7 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from leaderboard import stats
-from leaderboard.report import (RATING_ANCHOR, Metric, leaderboard_rows, setting_of)
+from leaderboard.report import (RATING_ANCHOR, Metric, leaderboard_rows, setting_key, setting_of,
+                                varying_options)
 from leaderboard.store import STANDARD_PROTOCOL, Store
 
 ANCHORS = ("random", "heuristic")
@@ -176,7 +177,8 @@ table{border-collapse:collapse;margin:.5em 0 1em 0;font-size:.92em}
 th,td{border:1px solid #ccc;padding:.25em .6em;text-align:left}
 th{background:#f0f0f0}tr.anchor td{background:#f7f4e8;font-style:italic}
 td{font-variant-numeric:tabular-nums}
-figure{margin:1em 0}img{max-width:100%;border:1px solid #ddd}
+figure{display:inline-block;vertical-align:top;width:49%;margin:.4em 0;box-sizing:border-box;
+padding-right:.5em}img{max-width:100%;border:1px solid #ddd}
 figcaption{font-size:.85em;color:#555}p.note{color:#7a4b00}p.small{font-size:.85em;color:#555}
 """
 
@@ -244,8 +246,9 @@ def ranked_settings(store: Store, task: TaskInfo, *, reps: int = stats.DEFAULT_R
     (:meth:`stats.Aggregate.as_dict`, or None) and ``anchor`` (a fixed policy)."""
     out: dict[tuple[str, str], dict] = {}
     for row in leaderboard_rows(store, task.name, task.ranking):
-        setting = out.setdefault((row["variant"], row["reward"]),
-                                 {"variant": row["variant"], "reward": row["reward"], "rows": []})
+        setting = out.setdefault(setting_key(row),
+                                 {"variant": row["variant"], "reward": row["reward"],
+                                  "options": row["options"], "rows": []})
         row["anchor"] = row["algo"] in ANCHORS
         row["intervals"] = {}
         for metric in task.ranking:
@@ -315,6 +318,8 @@ class _Builder:
         if missing:
             variant, reward = setting["variant"], setting["reward"]
             sets = "" if reward == "-" else f" --set task.reward={reward}"
+            sets += "".join(f" --set task.{kv.strip()}" for kv in setting["options"].split(",")
+                            if kv.strip())
             doc.para(f"No {' or '.join(missing)} anchor in this setting; add one with "
                      + "; ".join(f"`harness run --task {task.name} --algo {a} --variant "
                                  f"{variant}{sets}`" for a in missing) + ".", "note")
@@ -324,7 +329,7 @@ class _Builder:
 
     # -- learning curves -----------------------------------------------------------
 
-    def curves(self, doc: Doc, task: TaskInfo, variant: str, reward: str,
+    def curves(self, doc: Doc, task: TaskInfo, variant: str, reward: str, options: str,
                runs: list[dict], anchors: dict[str, dict[str, float]]) -> None:
         trained = [r for r in runs if r["steps_done"] > 0 or self.store.metric_keys(r["run_id"])]
         if not trained:
@@ -339,13 +344,13 @@ class _Builder:
             with_key = [r for r in trained if key in keys_of[r["run_id"]]]
             if not with_key:
                 continue
-            path = self.curve(task, variant, reward, key, with_key, anchors)
+            path = self.curve(task, variant, reward, options, key, with_key, anchors)
             if path is not None:
                 if not drawn_any:
                     doc.heading(4, "Learning curves")
                 drawn_any = True
-                doc.image(path, f"{task.name} ({variant}, reward {reward}): {UNITS[key]}; "
-                                f"{self.last_caption}")
+                doc.image(path, f"{task.name} ({_setting_title(variant, reward, options)}): "
+                                f"{UNITS[key]}; {self.last_caption}")
         for r in trained:
             if not keys_of[r["run_id"]] & set(wanted):
                 recorded = ", ".join(sorted(keys_of[r["run_id"]])) or "nothing"
@@ -353,8 +358,8 @@ class _Builder:
                          f"training metric: it recorded {recorded}; the report draws "
                          f"{', '.join(wanted)}.", "note")
 
-    def curve(self, task: TaskInfo, variant: str, reward: str, key: str, runs: list[dict],
-              anchors: dict[str, dict[str, float]]) -> Path | None:
+    def curve(self, task: TaskInfo, variant: str, reward: str, options: str, key: str,
+              runs: list[dict], anchors: dict[str, dict[str, float]]) -> Path | None:
         # Generations where every run counts them (DNE), else agent-steps for all.
         series = {}
         by_generation = True
@@ -406,18 +411,21 @@ class _Builder:
                 ax.axhline(value, color="0.3", linestyle=("--", ":")[a % 2], linewidth=1,
                            label=f"{algo} (evaluation)")
         window = max(windows) if windows else 1
-        self.last_caption = (f"line: mean over seeds of a trailing mean over {window} "
-                             f"report{'s' if window > 1 else ''}; band: range over seeds"
-                             "; dashed: fixed policies' evaluation")
-        ax.set_title(f"{task.name} · {variant} · reward {reward}: {key}", fontsize=10)
+        smoothing = (f"a trailing mean over {window} reports" if window > 1
+                     else "unsmoothed (few reports)")
+        self.last_caption = (f"line: mean over seeds of {smoothing}; band: range over seeds; "
+                             "dashed: fixed policies' evaluation")
+        where = f"{task.name} · {variant} · reward {reward}" + (f" · {options}" if options else "")
+        ax.set_title(f"{where}: {key}", fontsize=10)
         ax.set_xlabel("generation" if by_generation else "agent-steps (summed over learners)")
         ax.set_ylabel(UNITS.get(key, key))
         ax.grid(True, alpha=0.3)
         if len(groups) + len(anchors) <= 12:
             ax.legend(fontsize="small")
         fig.tight_layout()
+        extra = f"_{_file_part(options)}" if options else ""
         return self.save(fig, f"curve_{_file_part(task.name)}_{_file_part(variant)}_"
-                              f"{_file_part(reward)}_{_file_part(key)}.png")
+                              f"{_file_part(reward)}{extra}_{_file_part(key)}.png")
 
     # -- competitive tasks -----------------------------------------------------------
 
@@ -430,20 +438,22 @@ class _Builder:
                      f"(or `harness match random heuristic --task {task.name}`).", "note")
             return
         runs = {r["run_id"]: r for r in self.store.runs(task=task.name)}
+        varying = varying_options(list(runs.values()))
         score = {"a": 1.0, "b": 0.0, "draw": 0.5}
-        by_setting: dict[tuple[str, str], list] = {}
+        by_setting: dict[tuple[str, str, str], list] = {}
         for m in matches:
-            settings = {setting_of(runs[p]) for p in (m["player_a"], m["player_b"]) if p in runs}
+            settings = {setting_of(runs[p], varying) for p in (m["player_a"], m["player_b"])
+                        if p in runs}
             if len(settings) > 1:
-                key = ("mixed", "mixed")
+                key = ("mixed", "mixed", "")
             elif settings:
                 key = settings.pop()
             else:
-                key = task.default_setting or ("task defaults", "-")
+                key = (*(task.default_setting or ("task defaults", "-")), "task defaults")
             by_setting.setdefault(key, []).append((m["player_a"], m["player_b"],
                                                    score[m["winner"]]))
-        for (variant, reward), games in by_setting.items():
-            doc.heading(3, f"Ratings: variant {variant}, reward {reward}")
+        for key, games in by_setting.items():
+            doc.heading(3, "Ratings: " + _setting_title(*key))
             r = bradley_terry(games, anchor=RATING_ANCHOR, anchor_rating=INITIAL_RATING,
                               bootstrap=min(self.reps, 1000), seed=0)
             body, classes = [], []
@@ -453,6 +463,7 @@ class _Builder:
                 elo = self.store.metric_series(player, "elo") if run else []
                 last_elo = _fmt(elo[-1][1]) if elo else "-"
                 ci = ("-" if not math.isfinite(r.ci_low[player])
+                      else "held (anchor)" if player == RATING_ANCHOR
                       else f"{r.ci_low[player]:.0f} to {r.ci_high[player]:.0f}")
                 body.append([rank, player, algo, f"{r.rating[player]:.0f}", ci, last_elo,
                              r.games[player], f"{r.wins[player]}-{r.draws[player]}-"
@@ -602,6 +613,10 @@ class _quiet:
         self._w.__exit__(*exc)
 
 
+def _setting_title(variant: str, reward: str, options: str = "") -> str:
+    return f"variant {variant}, reward {reward}" + (f", {options}" if options else "")
+
+
 def _is_number(v) -> bool:
     try:
         float(v)
@@ -636,14 +651,15 @@ def task_blocks(builder: _Builder, doc: Doc, task: TaskInfo) -> dict:
     runs = store.runs(task=task.name)
     if task.competitive:
         builder.ratings(doc, task)
-    by_setting: dict[tuple[str, str], list[dict]] = {}
+    varying = varying_options(runs)
+    by_setting: dict[tuple[str, str, str], list[dict]] = {}
     for r in runs:
-        by_setting.setdefault(setting_of(r), []).append(r)
+        by_setting.setdefault(setting_of(r, varying), []).append(r)
     seen = set()
     for setting in settings:
-        key = (setting["variant"], setting["reward"])
+        key = (setting["variant"], setting["reward"], setting["options"])
         seen.add(key)
-        doc.heading(3, f"Variant {key[0]}, reward {key[1]}")
+        doc.heading(3, _setting_title(*key).capitalize())
         if task.ranking:
             builder.leaderboard(doc, task, setting)
         else:
@@ -655,7 +671,7 @@ def task_blocks(builder: _Builder, doc: Doc, task: TaskInfo) -> dict:
                        _anchor_means(store, setting["rows"]))
     for key, members in by_setting.items():  # runs not yet evaluated: their curves only
         if key not in seen:
-            doc.heading(3, f"Variant {key[0]}, reward {key[1]}")
+            doc.heading(3, _setting_title(*key).capitalize())
             doc.para("No finished, evaluated run in this setting yet.", "note")
             builder.curves(doc, task, *key, members, {})
     if not runs and not task.competitive:

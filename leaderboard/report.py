@@ -50,16 +50,42 @@ def reward_of(run: dict) -> str:
     return "-" if reward is None else str(reward)
 
 
-def setting_of(run: dict) -> tuple[str, str]:
-    """``(variant, reward)``: what a ranking holds fixed."""
-    return str(run["variant"]), reward_of(run)
+def _task_options(run: dict) -> dict:
+    sections = run.get("config", {}).get("sections", {})
+    task = sections.get("task", {}) if isinstance(sections, dict) else {}
+    return {k: v for k, v in task.items() if k != "reward"} if isinstance(task, dict) else {}
+
+
+def varying_options(runs: list[dict]) -> tuple[str, ...]:
+    """The task options (reward aside) whose values differ between ``runs`` of one task:
+    runs that differ in one of them (a shorter episode, fewer robots) do not compare."""
+    values: dict[str, set] = {}
+    for run in runs:
+        for key, value in _task_options(run).items():
+            values.setdefault(key, set()).add(json.dumps(value, sort_keys=True, default=str))
+    counted = [run for run in runs if _task_options(run)]
+    return tuple(sorted(k for k, v in values.items()
+                        if len(v) > 1 or sum(k in _task_options(r) for r in counted) < len(counted)))
+
+
+def setting_of(run: dict, varying: tuple[str, ...] = ()) -> tuple[str, str, str]:
+    """``(variant, reward, options)``: what a ranking holds fixed; ``options`` names the
+    values of the ``varying`` task options (:func:`varying_options`), '' for none."""
+    options = _task_options(run)
+    note = ", ".join(f"{k}={options.get(k, '-')}" for k in varying)
+    return str(run["variant"]), reward_of(run), note
+
+
+def setting_key(row: dict) -> tuple[str, str, str]:
+    return row["variant"], row["reward"], row.get("options", "")
 
 
 def leaderboard_rows(store: Store, task: str, ranking: tuple[Metric, ...], *,
                      include_status: tuple[str, ...] = ("finished",)) -> list[dict]:
     """One row per (algo, backend, variant, reward) of ``task``, ranked within each setting.
 
-    A setting is a (variant, reward) pair (:func:`setting_of`): rows of one setting are
+    A setting is a variant, a reward and the values of the other task options that differ
+    between the task's runs (:func:`setting_of`): rows of one setting are
     ranked against each other only, the rank starting at 1 in each, and the settings
     follow one another in the order their first run was made. Each run contributes the
     episode means of its latest standard evaluation; a row holds, per ranking metric,
@@ -69,25 +95,27 @@ def leaderboard_rows(store: Store, task: str, ranking: tuple[Metric, ...], *,
     ranking metric share a rank. Runs without an evaluation, or whose status is not in
     ``include_status``, are left out.
     """
-    groups: dict[tuple[str, str, str, str], dict[int, tuple[int, dict, str]]] = {}
-    for run in store.runs(task=task):
+    groups: dict[tuple[str, str, str, str, str], dict[int, tuple[int, dict, str]]] = {}
+    runs = store.runs(task=task)
+    varying = varying_options(runs)
+    for run in runs:
         if run["status"] not in include_status:
             continue
         found = _run_means(store, run)
         if found is None:
             continue
         eval_id, means = found
-        variant, reward = setting_of(run)
-        by_seed = groups.setdefault((variant, reward, run["algo"], run["backend"]), {})
+        variant, reward, options = setting_of(run, varying)
+        by_seed = groups.setdefault((variant, reward, options, run["algo"], run["backend"]), {})
         # A seed that was run twice counts once, with its most recent
         # evaluation, so a rerun replaces a result rather than weighting it double.
         previous = by_seed.get(run["seed"])
         if previous is None or eval_id > previous[0]:
             by_seed[run["seed"]] = (eval_id, means, run["run_id"])
 
-    settings = list(dict.fromkeys((v, r) for v, r, _, _ in groups))
+    settings = list(dict.fromkeys((v, r, o) for v, r, o, _, _ in groups))
     rows = []
-    for (variant, reward, algo, backend), by_seed in groups.items():
+    for (variant, reward, options, algo, backend), by_seed in groups.items():
         seeds = sorted(by_seed)
         metrics = {}
         for metric in ranking:
@@ -96,11 +124,12 @@ def leaderboard_rows(store: Store, task: str, ranking: tuple[Metric, ...], *,
             metrics[metric.key] = ({"mean": float(np.mean(values)), "std": float(np.std(values))}
                                    if values else {"mean": None, "std": None})
         rows.append({"rank": 0, "algo": algo, "backend": backend, "variant": variant,
-                     "reward": reward, "metrics": metrics, "n_seeds": len(seeds),
+                     "reward": reward, "options": options, "metrics": metrics,
+                     "n_seeds": len(seeds),
                      "seeds": seeds, "run_ids": [by_seed[s][2] for s in seeds]})
 
     def order(row: dict) -> tuple:
-        key: list = [settings.index((row["variant"], row["reward"]))]
+        key: list = [settings.index(setting_key(row))]
         for metric in ranking:
             mean = row["metrics"][metric.key]["mean"]
             # A missing metric sorts after every value, whatever the direction.
@@ -113,8 +142,7 @@ def leaderboard_rows(store: Store, task: str, ranking: tuple[Metric, ...], *,
     first = 0  # index of the first row of the current setting
     for i, row in enumerate(rows):
         means = [row["metrics"][m.key]["mean"] for m in ranking]
-        if i == 0 or (rows[i - 1]["variant"], rows[i - 1]["reward"]) != (row["variant"],
-                                                                         row["reward"]):
+        if i == 0 or setting_key(rows[i - 1]) != setting_key(row):
             first, row["rank"] = i, 1
         elif means == [rows[i - 1]["metrics"][m.key]["mean"] for m in ranking]:
             row["rank"] = rows[i - 1]["rank"]
@@ -144,8 +172,12 @@ def _table(rows: list[dict], ranking: tuple[Metric, ...]) -> str:
               *[m.label or m.key for m in ranking], "n_seeds"]
     body = [[str(r["rank"]), r["algo"], r["backend"], r["variant"], r["reward"],
              *[_metric_cell(r, m.key) for m in ranking], str(r["n_seeds"])] for r in rows]
+    if any(r.get("options") for r in rows):  # runs whose task options differ
+        header.append("options")
+        for cells, r in zip(body, rows):
+            cells.append(r.get("options", ""))
     widths = [max(len(line[i]) for line in [header, *body]) for i in range(len(header))]
-    numeric = {0, len(header) - 1, *range(5, 5 + len(ranking))}
+    numeric = {0, 5 + len(ranking), *range(5, 5 + len(ranking))}  # rank, metrics, n_seeds
 
     def line(cells: list[str]) -> str:
         return "  ".join(c.rjust(w) if i in numeric else c.ljust(w)
@@ -153,8 +185,7 @@ def _table(rows: list[dict], ranking: tuple[Metric, ...]) -> str:
 
     out = [line(header), "  ".join("-" * w for w in widths)]
     for i, cells in enumerate(body):
-        if i and (rows[i]["variant"], rows[i]["reward"]) != (rows[i - 1]["variant"],
-                                                             rows[i - 1]["reward"]):
+        if i and setting_key(rows[i]) != setting_key(rows[i - 1]):
             out.append("")  # a new setting: a new ranking
         out.append(line(cells))
     return "\n".join(out) + "\n"
@@ -165,7 +196,7 @@ def _csv(rows: list[dict], ranking: tuple[Metric, ...]) -> str:
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(["rank", "algo", "backend", "variant", "reward",
                      *[f"{m.key}_{stat}" for m in ranking for stat in ("mean", "std")],
-                     "n_seeds", "seeds", "run_ids"])
+                     "n_seeds", "seeds", "run_ids", "options"])
     for r in rows:
         stats = []
         for m in ranking:
@@ -173,7 +204,8 @@ def _csv(rows: list[dict], ranking: tuple[Metric, ...]) -> str:
             stats += ["" if cell[s] is None else repr(cell[s]) for s in ("mean", "std")]
         # Lists joined with ';' so that each stays one CSV field.
         writer.writerow([r["rank"], r["algo"], r["backend"], r["variant"], r["reward"], *stats,
-                         r["n_seeds"], ";".join(map(str, r["seeds"])), ";".join(r["run_ids"])])
+                         r["n_seeds"], ";".join(map(str, r["seeds"])), ";".join(r["run_ids"]),
+                         r.get("options", "")])
     return buffer.getvalue()
 
 

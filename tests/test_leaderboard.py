@@ -368,9 +368,11 @@ def rows(tmp_path):
         yield leaderboard_rows(store, "key_to_door", SUCCESS_THEN_SHORT)
 
 
-def _with_reward(store, run_id, reward, success, *, variant="default", algo="ppo", seed=0):
+def _with_reward(store, run_id, reward, success, *, variant="default", algo="ppo", seed=0,
+                 n_robots=9):
     store.create_run(run_id, task="key_to_door", algo=algo, backend="pymunk", variant=variant,
-                     seed=seed, config={"sections": {"task": {"reward": reward}}},
+                     seed=seed, config={"sections": {"task": {"reward": reward,
+                                                              "n_robots": n_robots}}},
                      run_dir=None, steps_budget=10)
     store.set_status(run_id, "finished")
     store.add_evaluation(run_id, [{"success": success, "length": 100.0}])
@@ -391,6 +393,19 @@ def test_variants_and_reward_settings_never_share_a_ranking(tmp_path):
                    ("full", "dense", 1, "ppo")]
     table = format_rows(rows, SUCCESS_THEN_SHORT, "table").splitlines()
     assert table[5] == "" and table[7] == ""  # a blank line between rankings
+    assert "options" not in table[0]  # every run has the same other task options
+
+
+def test_runs_with_other_task_options_never_share_a_ranking(tmp_path):
+    with Store(tmp_path / "results.sqlite") as store:
+        _with_reward(store, "a", "sparse", 0.9, algo="heuristic")
+        _with_reward(store, "b", "sparse", 0.5, algo="ppo", n_robots=4)
+        _with_reward(store, "c", "sparse", 0.1, algo="random")
+        rows = leaderboard_rows(store, "key_to_door", SUCCESS_THEN_SHORT)
+    assert [(r["options"], r["rank"], r["algo"]) for r in rows] == [
+        ("n_robots=9", 1, "heuristic"), ("n_robots=9", 2, "random"), ("n_robots=4", 1, "ppo")]
+    table = format_rows(rows, SUCCESS_THEN_SHORT, "table").splitlines()
+    assert table[0].split()[-1] == "options" and table[-1].endswith("n_robots=4")
 
 
 def test_format_table(rows):
@@ -407,7 +422,7 @@ def test_format_csv(rows):
     parsed = list(csv.DictReader(io.StringIO(format_rows(rows, SUCCESS_THEN_SHORT, "csv"))))
     assert list(parsed[0]) == ["rank", "algo", "backend", "variant", "reward", "success_mean",
                                "success_std", "length_mean", "length_std", "n_seeds", "seeds",
-                               "run_ids"]
+                               "run_ids", "options"]
     assert parsed[0]["algo"] == "ppo" and float(parsed[0]["success_mean"]) == pytest.approx(0.7)
     assert parsed[0]["run_ids"] == "ppo0;ppo1"
 
