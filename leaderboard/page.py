@@ -645,8 +645,9 @@ def task_blocks(builder: _Builder, doc: Doc, task: TaskInfo) -> dict:
     if task.ranking:
         order = ", ".join(f"{m.label or m.key} ({'higher' if m.higher_is_better else 'lower'}"
                           " is better)" for m in task.ranking)
-        doc.para(f"Ranked by {order}; ties go to the next metric. One ranking per variant "
-                 "and reward setting; finished runs, latest standard evaluation.")
+        doc.para(f"Ranked by {order}; ties go to the next metric. One ranking per setting "
+                 "(variant, reward, and any task option that differs between the runs); "
+                 "finished runs, latest standard evaluation.")
     settings = ranked_settings(store, task, reps=builder.reps)
     runs = store.runs(task=task.name)
     if task.competitive:
