@@ -15,8 +15,8 @@ How the harness maps onto it:
   counts with its newest run, as on the leaderboard); finished runs only;
 - ``absolute_metrics``: the episodes of the run's latest standard evaluation;
 - ``step_k``: the training episodes the run reported, in :data:`STEP_BINS` windows
-  holding equally many report steps, ``step_count`` the window's last agent-step. A fixed policy (random,
-  heuristic) has one ``step_0`` holding its evaluation episodes. These are training
+  holding equally many report steps, ``step_count`` the window's last agent-step. A
+  fixed policy (random, heuristic) has one ``step_0`` holding its evaluation episodes. These are training
   episodes, not separate evaluations: marl-eval's sample-efficiency curves then show
   training performance.
 

@@ -415,7 +415,8 @@ class _Builder:
                      else "unsmoothed (few reports)")
         self.last_caption = (f"line: mean over seeds of {smoothing}; band: range over seeds; "
                              "dashed: fixed policies' evaluation")
-        where = f"{task.name} · {variant} · reward {reward}" + (f" · {options}" if options else "")
+        where = f"{task.name} · {variant} · reward {reward}"
+        where += f" · {options}" if options else ""
         ax.set_title(f"{where}: {key}", fontsize=10)
         ax.set_xlabel("generation" if by_generation else "agent-steps (summed over learners)")
         ax.set_ylabel(UNITS.get(key, key))

@@ -1,10 +1,11 @@
 """Leaderboards computed from a :class:`~leaderboard.store.Store`.
 
 :func:`leaderboard_rows` ranks the (algorithm, backend) entries of one task by the
-task's ranking metrics, one ranking per setting (variant and reward);
-:func:`format_rows` prints them as a text table, CSV or JSON. The report (HTML and
-Markdown, with intervals and curves) is :mod:`leaderboard.page`. Competitive tasks are ranked instead by :func:`rating_rows`: batch
-Bradley–Terry ratings (:mod:`leaderboard.ratings`) from every recorded match,
+task's ranking metrics, one ranking per setting (variant, reward, and the task
+options that differ between the task's runs); :func:`format_rows` prints them as a
+text table, CSV or JSON. The report (HTML and Markdown, with intervals and curves) is
+:mod:`leaderboard.page`. Competitive tasks are ranked instead by :func:`rating_rows`:
+batch Bradley–Terry ratings (:mod:`leaderboard.ratings`) from every recorded match,
 ``random`` held at 1200, with bootstrap intervals; :func:`format_rating_rows`
 prints them. Everything here only reads the store; which metrics rank a task comes
 from the caller (a task's ``ranking``), never from here.
@@ -63,9 +64,10 @@ def varying_options(runs: list[dict]) -> tuple[str, ...]:
     for run in runs:
         for key, value in _task_options(run).items():
             values.setdefault(key, set()).add(json.dumps(value, sort_keys=True, default=str))
-    counted = [run for run in runs if _task_options(run)]
+    counted = [_task_options(run) for run in runs if _task_options(run)]
+    # An option some runs lack (a run from before it existed) also sets them apart.
     return tuple(sorted(k for k, v in values.items()
-                        if len(v) > 1 or sum(k in _task_options(r) for r in counted) < len(counted)))
+                        if len(v) > 1 or any(k not in options for options in counted)))
 
 
 def setting_of(run: dict, varying: tuple[str, ...] = ()) -> tuple[str, str, str]:

@@ -153,7 +153,8 @@ def test_report_holds_tables_curves_ratings_protocols_and_names_a_run_without_cu
     assert "curve_toy_tug_full_-_elo.png" in images
     assert "protocol_key_to_door_scalability_n_robots_success.png" in images
     assert "protocol_key_to_door_flexibility_food_shape_length.png" in images
-    assert page.count("<img ") == len(images) and page.count("data:image/png;base64,") == len(images)
+    assert page.count("<img ") == len(images)
+    assert page.count("data:image/png;base64,") == len(images)
     assert markdown.count("](img/") == len(images)
     assert "| rank | algo |" in markdown
     data = json.loads(paths["json"].read_text())
