@@ -285,6 +285,7 @@ class _Builder:
         self.reps = reps
         self.images: list[Path] = []
         self.last_caption = ""
+        self.rating_of: dict[str, float] = {}  # batch ratings of the task being written
 
     def save(self, fig, name: str) -> Path:
         path = Path("img") / name
@@ -457,6 +458,7 @@ class _Builder:
             doc.heading(3, "Ratings: " + _setting_title(*key))
             r = bradley_terry(games, anchor=RATING_ANCHOR, anchor_rating=INITIAL_RATING,
                               bootstrap=min(self.reps, 1000), seed=0)
+            self.rating_of.update(r.rating)
             body, classes = [], []
             for rank, player in enumerate(r.ranked(), 1):
                 run = runs.get(player)
@@ -583,21 +585,118 @@ class _Builder:
     # -- a rendered episode --------------------------------------------------------------
 
     def episode_gif(self, doc: Doc, task: TaskInfo, settings: list[dict]) -> None:
-        for setting in settings:
-            for row in setting["rows"]:
-                for run_id in row["run_ids"]:
-                    run = self.store.get_run(run_id)
-                    gif = Path(run["run_dir"] or "") / "episode.gif"
-                    if run["run_dir"] and gif.is_file():
-                        target = Path("img") / f"episode_{_file_part(run_id)}.gif"
-                        (self.out / "img").mkdir(parents=True, exist_ok=True)
-                        (self.out / target).write_bytes(gif.read_bytes())
-                        doc.heading(4, "An episode of the top policy")
-                        doc.image(target, f"{run_id} ({row['algo']}, variant "
-                                          f"{setting['variant']}): one episode, top view",
-                                  mime="image/gif")
-                        return
-                break  # only the top row of each setting
+        """The GIF of the top policy that has one: the best-ranked row of each setting in
+        turn, or for a competitive task the best-rated player."""
+        if task.competitive:
+            candidates = [(s, r) for s in settings for r in s["rows"]]
+            def rated(row: dict) -> float:  # a fixed policy plays under its own name
+                names = [*row["run_ids"], *([row["algo"]] if row["anchor"] else [])]
+                return max((self.rating_of.get(n, -math.inf) for n in names), default=-math.inf)
+
+            candidates.sort(key=lambda c: -rated(c[1]))
+        else:
+            candidates = [(s, s["rows"][0]) for s in settings if s["rows"]]
+        for setting, row in candidates:
+            for run_id in row["run_ids"]:
+                run = self.store.get_run(run_id)
+                gif = Path(run["run_dir"] or "") / "episode.gif"
+                if run["run_dir"] and gif.is_file():
+                    target = Path("img") / f"episode_{_file_part(run_id)}.gif"
+                    (self.out / "img").mkdir(parents=True, exist_ok=True)
+                    (self.out / target).write_bytes(gif.read_bytes())
+                    doc.heading(4, "An episode of the top policy")
+                    doc.image(target, f"{run_id} ({row['algo']}, "
+                                      f"{_setting_title(*setting_key_of(setting))}): "
+                                      "rendered episodes, top view", mime="image/gif")
+                    self.episode_pictures(doc, task, run_id, gif)
+                    return
+
+    def episode_pictures(self, doc: Doc, task: TaskInfo, run_id: str, gif: Path) -> None:
+        """Trajectories over the top view and, for volleyball, passer and catcher heat maps,
+        from the ``episode.json`` that ``harness render`` wrote beside the GIF."""
+        recorded = gif.with_suffix(".json")
+        if not recorded.is_file():
+            return
+        try:
+            data = json.loads(recorded.read_text())
+            import imageio.v3 as iio
+
+            background = iio.imread(gif, index=0)[..., :3]
+        except (OSError, ValueError, ImportError) as exc:
+            doc.para(f"Could not read the rendered episode: {type(exc).__name__}: {exc}", "note")
+            return
+        x0, y0, x1, y1 = data["bounds"]
+        tracks = data.get("tracks") or []
+        plt = _plt()
+        if tracks and tracks[0]:
+            path = np.asarray(tracks[0], float)          # (steps, robots, 2)
+            fig, ax = plt.subplots(figsize=(7, 7 * (y1 - y0) / max(x1 - x0, 1e-9) + 0.6))
+            ax.imshow(background, extent=(x0, x1, y0, y1), alpha=0.55)
+            for r in range(path.shape[1]):
+                line, = ax.plot(path[:, r, 0], path[:, r, 1], linewidth=1)
+                ax.plot(*path[0, r], "o", color=line.get_color(), markersize=3)
+                ax.plot(*path[-1, r], "x", color=line.get_color(), markersize=5)
+            ax.set_xlim(x0, x1)
+            ax.set_ylim(y0, y1)
+            ax.set_xlabel("x (m)")
+            ax.set_ylabel("y (m)")
+            ax.set_title(f"{task.name}: robot trajectories of one episode ({len(path) - 1} "
+                         "steps; o start, x end)", fontsize=10)
+            fig.tight_layout()
+            doc.image(self.save(fig, f"episode_{_file_part(run_id)}_tracks.png"),
+                      f"{run_id}: each robot's path over the top view (the first frame)")
+        every_touch = [e for episode in data.get("events") or [] for e in episode
+                       if e.get("kind") == "hit"]
+        touches = [e for e in every_touch if e.get("role") in ("passer", "catcher")]
+        if every_touch and not touches:
+            doc.para(f"No passes in the rendered episodes ({len(every_touch)} touches, none a "
+                     "pass): no passer or catcher heat map.", "note")
+        if touches:
+            fig, axes = plt.subplots(1, 2, figsize=(10, 3.4), sharey=True)
+            for ax, role in zip(axes, ("passer", "catcher")):
+                xy = np.array([[e["x"], e["y"]] for e in touches if e["role"] == role], float)
+                ax.imshow(background, extent=(x0, x1, y0, y1), alpha=0.35)
+                if len(xy):
+                    h = ax.hist2d(xy[:, 0], xy[:, 1], bins=(20, 10), range=((x0, x1), (y0, y1)),
+                                  cmap="magma_r", cmin=1, alpha=0.85)
+                    fig.colorbar(h[3], ax=ax, label="touches")
+                ax.set_title(f"{role}: {len(xy)} touches", fontsize=10)
+                ax.set_xlabel("x (m)")
+            axes[0].set_ylabel("y (m)")
+            fig.tight_layout()
+            episodes = len(data.get("events") or [])
+            doc.image(self.save(fig, f"episode_{_file_part(run_id)}_heat.png"),
+                      f"{run_id}: where the passer and the catcher touched the ball, "
+                      f"{episodes} rendered episode(s)")
+
+    def distance_boxes(self, doc: Doc, task: TaskInfo, runs: list[dict]) -> None:
+        """Box plots of a per-episode distance (volleyball's ``lost_point_distance``, thesis
+        Fig. 4.17) over each run's latest standard evaluation."""
+        for key, label in (("lost_point_distance", "mean ball–agent distance at a lost "
+                                                    "point (m)"),
+                           ("receive_teammate_distance", "teammate distance when receiving "
+                                                         "(m)")):
+            boxes = []
+            for r in runs:
+                ev = self.store.latest_evaluation(r["run_id"])
+                if ev is None:
+                    continue
+                values = [e[key] for e in ev["episodes"] if math.isfinite(e.get(key, math.nan))]
+                if values:
+                    boxes.append((f"{r['algo']} s{r['seed']}", values))
+            if not boxes:
+                continue
+            plt = _plt()
+            fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(boxes) + 2), 3.6))
+            ax.boxplot([v for _, v in boxes])
+            ax.set_xticks(range(1, len(boxes) + 1))
+            ax.set_xticklabels([n for n, _ in boxes], rotation=20, fontsize=8)
+            ax.set_ylabel(label)
+            ax.grid(True, alpha=0.3)
+            ax.set_title(f"{task.name}: {key} over evaluation episodes", fontsize=10)
+            fig.tight_layout()
+            doc.image(self.save(fig, f"box_{_file_part(task.name)}_{key}.png"),
+                      f"{task.name}: {label}, one box per run (latest standard evaluation)")
 
 
 class _quiet:
@@ -612,6 +711,10 @@ class _quiet:
 
     def __exit__(self, *exc):
         self._w.__exit__(*exc)
+
+
+def setting_key_of(setting: dict) -> tuple[str, str, str]:
+    return setting["variant"], setting["reward"], setting.get("options", "")
 
 
 def _setting_title(variant: str, reward: str, options: str = "") -> str:
@@ -640,6 +743,7 @@ def _anchor_means(store: Store, rows: list[dict]) -> dict[str, dict[str, float]]
 def task_blocks(builder: _Builder, doc: Doc, task: TaskInfo) -> dict:
     """Append one task's part of the report to ``doc``; returns its data (for JSON)."""
     store = builder.store
+    builder.rating_of = {}
     doc.heading(2, task.name, anchor=f"task-{_file_part(task.name)}")
     if task.description:
         doc.para(task.description, "small")
@@ -679,6 +783,7 @@ def task_blocks(builder: _Builder, doc: Doc, task: TaskInfo) -> dict:
     if not runs and not task.competitive:
         doc.para("No run of this task is recorded.", "note")
     builder.protocols(doc, task, runs)
+    builder.distance_boxes(doc, task, [r for r in runs if r["status"] == "finished"])
     builder.episode_gif(doc, task, settings)
     return {"task": task.name, "settings": settings}
 
@@ -693,7 +798,7 @@ def build_report(store: Store, tasks: list[TaskInfo], out_dir: str | os.PathLike
     out.mkdir(parents=True, exist_ok=True)
     # Pictures of an earlier report in this folder would linger in the Markdown's folder.
     for old in (out / "img").glob("*"):
-        if old.is_file() and old.name.startswith(("curve_", "protocol_", "episode_")):
+        if old.is_file() and old.name.startswith(("curve_", "protocol_", "episode_", "box_")):
             old.unlink()
     builder = _Builder(store, out, reps)
     doc = Doc(title)

@@ -72,7 +72,8 @@ def test_scalability_of_the_key_to_door_heuristic_is_recorded_per_robot_count(tm
     assert main(["eval", "no-such-run", "--results", results]) == 2
     assert "no run 'no-such-run'" in capsys.readouterr().err
 
-    assert main(["report", "--results", results, "--out", str(tmp_path / "report")]) == 0
+    assert main(["report", "--results", results, "--out", str(tmp_path / "report"),
+                 "--bootstrap", "200"]) == 0
     page = (tmp_path / "report" / "index.html").read_text()
     assert "scalability (harness eval --protocol scalability)" in page
     assert (tmp_path / "report" / "img" /

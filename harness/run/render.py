@@ -6,7 +6,11 @@ picture). Drawing is not cheap (a raster of the whole arena), so only every ``ev
 step becomes a frame: by default enough for about :data:`FRAMES_PER_EPISODE` frames
 over the task's episode limit. The GIF plays at the task's ``render_fps`` times the
 stride, so it runs at the simulation's own speed. Without ``--out`` it is written to
-``<run_dir>/episode.gif``, where ``harness report`` finds and embeds it.
+``<run_dir>/episode.gif``, where ``harness report`` finds and embeds it. Beside it,
+``episode.json`` holds every robot's position at every step, the world's bounds and,
+where the task records them (volleyball's touches and points), its episode events:
+the report draws the trajectories over the top view and volleyball's passer and
+catcher heat maps from them.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import numpy as np
 
 from harness.errors import UsageError
 from harness.run.progress import Progress
-from harness.run.results import open_store, results_dir, store_path
+from harness.run.results import open_store, results_dir, store_path, write_json
 
 FRAMES_PER_EPISODE = 150
 GIF_NAME = "episode.gif"
@@ -67,6 +71,9 @@ def render_run(run_id: str, *, out: str | os.PathLike | None = None, episodes: i
     limit = int(getattr(resolved.task_config, "max_steps", 1000))
     stride = every or max(1, math.ceil(limit / FRAMES_PER_EPISODE))
     frames: list[np.ndarray] = []
+    tracks: list[list] = []      # per episode: robot positions at every step
+    events: list[list] = []      # per episode: the task's episode_events(), where it has them
+    bounds: list = []
 
     def make_env(env_seed):
         env = resolved.make_env(env_seed, render_mode="rgb_array")
@@ -76,14 +83,19 @@ def render_run(run_id: str, *, out: str | os.PathLike | None = None, episodes: i
         def stepped(actions):
             result = step(actions)
             env._render_steps += 1
+            tracks[-1].append(np.round(env.world.robot_positions(), 3).tolist())
             if env._render_steps % stride == 0 or not env.agents:
                 frames.append(np.asarray(env.render()))
+            if not env.agents and hasattr(env, "episode_events"):
+                events.append(env.episode_events())
             return result
 
         def restarted(*args, **kwargs):
             result = reset(*args, **kwargs)
             env._render_steps = 0
             frames.append(np.asarray(env.render()))
+            tracks.append([np.round(env.world.robot_positions(), 3).tolist()])
+            bounds[:] = list(map(float, env.world.bounds))
             return result
 
         env._render_steps = 0
@@ -98,4 +110,8 @@ def render_run(run_id: str, *, out: str | os.PathLike | None = None, episodes: i
     target.parent.mkdir(parents=True, exist_ok=True)
     fps = float(resolved.task_cls.metadata.get("render_fps", 10)) / stride
     iio.imwrite(target, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
+    # Beside the GIF: what the report draws over the top view (trajectories, heat maps).
+    write_json(target.with_suffix(".json"), {
+        "run_id": run_id, "task": resolved.task, "bounds": bounds, "first_seed": first,
+        "tracks": tracks, "events": events, "summaries": played.episodes})
     return Rendered(target, len(frames), len(played.episodes), stride, played.episodes)
