@@ -64,6 +64,14 @@ def test_scalability_of_the_key_to_door_heuristic_is_recorded_per_robot_count(tm
                        .read_text())
     assert [s["changes"] for s in saved["settings"]][0] == {"n_robots": 4}
 
+    assert main(["eval", run_id, "--protocol", "standard", "--trials", "2", "--seed", "5",
+                 "--results", results]) == 0  # a new standard evaluation: the leaderboard's
+    with Store(tmp_path / "results" / "leaderboard.sqlite") as store:
+        latest = store.latest_evaluation(run_id)
+        assert latest["protocol"] == "standard" and latest["seeds"] == [5, 6]
+        assert len(store.evaluations(run_id, protocol="standard")) == 2
+    capsys.readouterr()
+
     assert main(["eval", run_id, "--protocol", "fault_tolerance", "--results", results]) == 2
     assert "it applies to collective_transport" in capsys.readouterr().err
     assert main(["eval", run_id, "--protocol", "scalability", "--trials", "0",
