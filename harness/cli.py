@@ -366,6 +366,8 @@ def _add_report_parsers(sub) -> None:
                    help=f"episodes per setting (default {DEFAULT_TRIALS})")
     p.add_argument("--seed", type=int, help="seed of the first episode of each setting "
                    "(default: the run's run.eval_seed)")
+    p.add_argument("--render", action="store_true", help="also write one episode of each "
+                   "setting as a GIF into RUN_DIR/eval_PROTOCOL/")
     p.add_argument("--results", metavar="DIR", help="results directory "
                    "(default: $HARNESS_RESULTS, else ./results)")
     _add_render_parser(sub)
@@ -461,7 +463,7 @@ def _cmd_eval(args, pm, registry) -> int:
     from leaderboard import stats
 
     result = run_protocol(args.run_id, args.protocol, trials=args.trials, seed=args.seed,
-                          results=args.results, registry=registry)
+                          results=args.results, registry=registry, render=args.render)
     ranking = registry.tasks[result.task].ranking if result.task in registry.tasks else ()
     keys = [m.key for m in ranking] or ["success", "length"]
     print(f"{result.task}: run {result.run_id}, protocol {result.protocol}, {result.trials} "
@@ -478,7 +480,8 @@ def _cmd_eval(args, pm, registry) -> int:
             if agg is not None:
                 m = agg.mean
                 parts.append(f"{key} {m.value:.4g} [{m.low:.4g}, {m.high:.4g}]")
-        print(f"  {r.setting.label}: {', '.join(parts) or 'no ranking metric'}")
+        print(f"  {r.setting.label}: {', '.join(parts) or 'no ranking metric'}"
+              + (f"; GIF {r.gif}" if r.gif else ""))
     print(f"  recorded in {runner.store_path(args.results)}")
     if not result.complete:
         _err("harness: interrupted; the settings finished so far are recorded")

@@ -65,7 +65,9 @@ def test_scalability_of_the_key_to_door_heuristic_is_recorded_per_robot_count(tm
     assert [s["changes"] for s in saved["settings"]][0] == {"n_robots": 4}
 
     assert main(["eval", run_id, "--protocol", "standard", "--trials", "2", "--seed", "5",
-                 "--results", results]) == 0  # a new standard evaluation: the leaderboard's
+                 "--render", "--results", results]) == 0  # the leaderboard's new entry
+    assert (tmp_path / "results" / "runs" / run_id / "eval_standard" /
+            "the_run_s_options.gif").is_file()
     with Store(tmp_path / "results" / "leaderboard.sqlite") as store:
         latest = store.latest_evaluation(run_id)
         assert latest["protocol"] == "standard" and latest["seeds"] == [5, 6]

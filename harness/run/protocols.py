@@ -33,6 +33,7 @@ What must not live here: the episode loop (that is :func:`~harness.run.evaluatio
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -75,6 +76,7 @@ class SettingResult:
     evaluation: Evaluation | None = None
     skipped: str | None = None
     eval_id: int | None = None
+    gif: Path | None = None
 
 
 @dataclass
@@ -143,10 +145,11 @@ def _spaces(env) -> tuple:
 
 def run_protocol(run_id: str, protocol: str, *, trials: int = DEFAULT_TRIALS,
                  seed: int | None = None, results: str | os.PathLike | None = None,
-                 registry=None, progress: bool = True) -> ProtocolResult:
+                 registry=None, progress: bool = True, render: bool = False) -> ProtocolResult:
     """Evaluate run ``run_id`` under ``protocol`` (see the module docstring) and record
     each setting's episodes. ``seed`` defaults to the run's ``run.eval_seed``. A Ctrl-C
-    keeps the settings finished so far (``complete=False``)."""
+    keeps the settings finished so far (``complete=False``). ``render``: also one
+    episode of each setting as a GIF, ``<run_dir>/eval_<protocol>/<setting>.gif``."""
     if trials < 1:
         raise UsageError(f"--trials must be at least 1, got {trials}")
     if protocol not in PROTOCOLS:
@@ -206,6 +209,13 @@ def run_protocol(run_id: str, protocol: str, *, trials: int = DEFAULT_TRIALS,
                     done.eval_id = store.add_evaluation(
                         run_id, episodes.episodes, seeds=episodes.seeds, protocol=protocol,
                         setting=done.setting.changes)
+                    if render:
+                        from harness.run.render import render_episodes
+
+                        name = re.sub(r"[^A-Za-z0-9_.-]+", "_", done.setting.label)
+                        done.gif = render_episodes(
+                            algorithm, here, run_dir / f"eval_{protocol}" / f"{name}.gif",
+                            run_id=run_id, seed=first_seed, progress=False).path
             except KeyboardInterrupt:
                 out.complete = False
         if run_dir.is_dir():

@@ -45,9 +45,6 @@ def render_run(run_id: str, *, out: str | os.PathLike | None = None, episodes: i
                progress: bool = True) -> Rendered:
     """Play ``episodes`` episodes of ``run_id``'s policy (seeds from the run's
     ``run.eval_seed``, or ``seed``) and write them as one GIF; returns what was written."""
-    import imageio.v3 as iio
-
-    from harness.run.evaluation import evaluate
     from harness.run.protocols import load_policy
 
     if episodes < 1:
@@ -66,6 +63,20 @@ def render_run(run_id: str, *, out: str | os.PathLike | None = None, episodes: i
                          "(pass --results DIR where the run was recorded)")
     with open_store(root) as store:
         algorithm, resolved, stored = load_policy(store, run_id, registry, root)
+    target = Path(out) if out is not None else stored.run_dir / GIF_NAME
+    return render_episodes(algorithm, resolved, target, run_id=run_id, episodes=episodes,
+                           every=every, seed=seed, progress=progress)
+
+
+def render_episodes(algorithm, resolved, target: Path, *, run_id: str, episodes: int = 1,
+                    every: int | None = None, seed: int | None = None,
+                    progress: bool = True) -> Rendered:
+    """Play ``episodes`` episodes of ``algorithm`` on ``resolved``'s task options and write
+    the GIF ``target`` and its ``.json`` (see the module docstring)."""
+    import imageio.v3 as iio
+
+    from harness.run.evaluation import evaluate
+
     if "rgb_array" not in resolved.task_cls.metadata.get("render_modes", []):
         raise UsageError(f"task {resolved.task!r} cannot draw itself (no rgb_array render mode)")
     limit = int(getattr(resolved.task_config, "max_steps", 1000))
@@ -106,7 +117,6 @@ def render_run(run_id: str, *, out: str | os.PathLike | None = None, episodes: i
     with Progress(episodes, "render", enabled=progress) as bar:
         played = evaluate(algorithm, make_env, episodes=episodes, seed=first,
                           on_episode=bar.update)
-    target = Path(out) if out is not None else stored.run_dir / GIF_NAME
     target.parent.mkdir(parents=True, exist_ok=True)
     fps = float(resolved.task_cls.metadata.get("render_fps", 10)) / stride
     iio.imwrite(target, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
