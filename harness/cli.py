@@ -19,7 +19,7 @@ from harness.errors import UsageError
 
 LIST_KINDS = {"tasks": "tasks", "task": "tasks", "algos": "algos", "algo": "algos",
               "algorithms": "algos", "backends": "backends", "backend": "backends"}
-FORMATS = ("table", "csv", "json")
+FORMATS = ("table", "csv", "json", "marl-eval")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -84,7 +84,6 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", metavar="RUN_ID",
                    help="continue an interrupted run from its latest checkpoint")
     _add_render_flag(p)
-    _add_eval_parser(sub)
 
     p = sub.add_parser(
         "match", help="play two policies against each other on a competitive task",
@@ -123,6 +122,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("backends", nargs="*", metavar="BACKEND",
                    help="backends to check (default: every registered backend)")
     p.add_argument("-k", dest="select", metavar="EXPR", help="only checks matching EXPR (pytest -k)")
+    _add_report_parsers(sub)
     return parser
 
 
@@ -134,37 +134,6 @@ def _add_render_flag(p) -> None:
     p.add_argument("--render", choices=RENDER_MODES, metavar="MODE",
                    help="'human': watch the evaluation episodes in a live window of the top "
                         "view (none without a display); training is not drawn")
-
-
-def _add_eval_parser(sub) -> None:
-    p = sub.add_parser("eval", help="play a recorded run's policy again (and watch it)",
-                       description="Play the policy of a recorded run for some episodes and "
-                                   "print the means of its metrics; nothing is recorded (the "
-                                   "run's own evaluation stays). With --render human the "
-                                   "episodes are shown in a live window.")
-    p.add_argument("run_id", metavar="RUN_ID", help="a run id (see `harness leaderboard`)")
-    p.add_argument("--episodes", type=int, help="episodes (default: the run's run.eval_episodes)")
-    p.add_argument("--seed", type=int, help="seed of the first episode (default: the run's "
-                                            "run.eval_seed; then +1 each)")
-    p.add_argument("--results", metavar="DIR", help="results directory "
-                   "(default: $HARNESS_RESULTS, else ./results)")
-    _add_render_flag(p)
-
-
-def _cmd_eval(args, pm, registry) -> int:
-    from harness.run.evaluation import evaluate_run
-
-    if args.episodes is not None and args.episodes < 1:
-        raise UsageError(f"--episodes must be at least 1, not {args.episodes}")
-    resolved, evaluation = evaluate_run(args.run_id, results=args.results, registry=registry,
-                                        episodes=args.episodes, seed=args.seed,
-                                        render_mode=args.render)
-    means = evaluation.mean()
-    shown = [m.key for m in resolved.task_cls.ranking]
-    shown += [k for k in ("success", "length", "return_mean") if k not in shown]
-    parts = [f"{k} {means[k]:.4g}" for k in shown if k in means and means[k] == means[k]]
-    print(f"{args.run_id}: {', '.join(parts)} (mean of {len(evaluation.episodes)} episodes, "
-          f"seeds {evaluation.seeds[0]} to {evaluation.seeds[-1]}; not recorded)")
 
 
 def _demo_parser(sub) -> None:
@@ -407,6 +376,8 @@ def _cmd_leaderboard(args, pm, registry) -> int:
         if not tasks:
             print(f"no runs recorded in {path.parent} yet")
             return 0
+        if args.format == "marl-eval":
+            return _print_marl_eval(store, registry, tasks)
         if args.format == "csv" and len(tasks) > 1:
             raise UsageError(f"--format csv shows one task at a time; pick one with --task "
                              f"(tasks with runs: {', '.join(tasks)})")
@@ -431,14 +402,26 @@ def _cmd_leaderboard(args, pm, registry) -> int:
                 tables.append(text.rstrip("\n"))
             else:
                 tables.append(f"{task}\n{text.rstrip()}")
-            if args.report:
-                written = report.write_report(store, task, ranking, args.report)
-                _err(f"harness: report for {task} written to {written}")
         if args.format == "json":
             # One JSON document either way: the rows of --task, else task -> rows.
             print(json.dumps(documents[args.task] if args.task else documents, indent=2))
         else:
             print("\n\n".join(tables))
+        if args.report:
+            _write_report(store, registry, [t for t in tasks if t in registry.tasks],
+                          args.report)
+    return 0
+
+
+def _print_marl_eval(store, registry, tasks: list[str]) -> int:
+    """``leaderboard --format marl-eval``: the raw-data JSON of marl-eval
+    (:mod:`leaderboard.export`): the ranking metrics, episode length and return."""
+    from leaderboard.export import marl_eval
+
+    known = [t for t in tasks if t in registry.tasks]
+    metrics = {t: [*(m.key for m in registry.tasks[t].ranking), "success", "length",
+                   "return_mean"] for t in known}
+    print(json.dumps(marl_eval(store, known, metrics), indent=2, allow_nan=False))
     return 0
 
 
@@ -459,9 +442,194 @@ def _cmd_conformance(args, pm, registry) -> int:
                             suite.__file__, *extra], env=env)
 
 
+# --- report -------------------------------------------------------------------------
+
+def _add_report_parsers(sub) -> None:
+    p = sub.add_parser(
+        "report", help="write the HTML and Markdown report of the recorded results",
+        description="Write a self-contained static HTML report (index.html), its Markdown "
+                    "twin (report.md, pictures in img/) and its numbers (report.json), "
+                    "built only from the results store and the run directories: per task "
+                    "and setting the leaderboard with bootstrap 95% intervals of the mean "
+                    "and IQM, learning curves, ratings and win rates of competitive tasks, "
+                    "and the protocol evaluations of `harness eval`.")
+    p.add_argument("--task", help="only this task (default: every task with runs or matches)")
+    p.add_argument("--out", metavar="DIR", help="where to write it (default: RESULTS/report)")
+    p.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
+    p.add_argument("--bootstrap", type=int, default=2000, metavar="N",
+                   help="bootstrap resamples per interval (default 2000)")
+
+    from harness.run.protocols import DEFAULT_TRIALS, PROTOCOLS
+
+    p = sub.add_parser(
+        "eval", help="evaluate a recorded run under a protocol (scalability, ...)",
+        description="Play a recorded run's policy for --trials episodes in each setting of "
+                    "a protocol and record every setting's episodes in the leaderboard "
+                    "store (with the protocol and the options it changed); "
+                    "`harness report` draws them. Protocols: "
+                    + "; ".join(f"{k}: {v}" for k, v in PROTOCOLS.items()) + ".")
+    p.add_argument("run_id", metavar="RUN_ID", help="a run id (see `harness leaderboard`)")
+    p.add_argument("--protocol", default="standard", help="one of " + ", ".join(PROTOCOLS)
+                   + " (default standard)")
+    p.add_argument("--trials", "--episodes", dest="trials", type=int, default=None,
+                   help=f"episodes per setting (default {DEFAULT_TRIALS}; with --render human, "
+                        "the run's run.eval_episodes)")
+    p.add_argument("--seed", type=int, help="seed of the first episode of each setting "
+                   "(default: the run's run.eval_seed)")
+    p.add_argument("--render", nargs="?", const="gif", choices=("gif", *RENDER_MODES),
+                   metavar="MODE", help="gif (the default when MODE is left out): also write "
+                   "one episode of each setting as a GIF into RUN_DIR/eval_PROTOCOL/; human: "
+                   "watch the episodes in a live window of the top view instead (none without "
+                   "a display), standard protocol only, nothing recorded")
+    p.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
+    _add_render_parser(sub)
+
+
+def task_info(registry, name: str):
+    """A :class:`leaderboard.page.TaskInfo` of a registered task (its default setting
+    from its options' defaults)."""
+    from harness import config as hconfig
+    from harness.registry import config_class
+    from leaderboard.page import TaskInfo
+
+    cls = registry.task(name)
+    try:
+        reward = getattr(hconfig.build(config_class(cls), {}, "task"), "reward", None)
+    except Exception:  # a task whose options need values: no default setting
+        reward = None
+    variants = list(getattr(cls, "variants", {}) or {})
+    return TaskInfo(name=cls.name, ranking=tuple(cls.ranking), competitive=bool(cls.competitive),
+                    description=getattr(cls, "description", ""),
+                    default_setting=(variants[0] if variants else "default",
+                                     "-" if reward is None else str(reward)))
+
+
+def _write_report(store, registry, tasks: list[str], out, *, reps: int = 2000) -> None:
+    from harness.run.progress import Progress
+    from leaderboard.page import build_report
+
+    infos = [task_info(registry, t) for t in tasks]
+    with Progress(len(infos), "report", unit="task") as bar:
+        paths = build_report(store, infos, out, reps=reps,
+                             progress=lambda done, total, what: bar.update(done, what))
+    _err(f"harness: report written to {paths['html']} (Markdown: {paths['markdown']})")
+
+
+def _cmd_report(args, pm, registry) -> int:
+    from harness import run as runner
+
+    if args.bootstrap < 1:
+        raise UsageError(f"--bootstrap must be at least 1, got {args.bootstrap}")
+    path = runner.store_path(args.results)
+    if not path.exists():
+        raise UsageError(f"no results store at {path}: record runs first "
+                         "(`harness run --task TASK --algo ALGO`) or pass --results DIR")
+    if args.task:
+        registry.task(args.task)  # unknown name -> UsageError listing the valid ones
+    out = args.out or runner.results_dir(args.results) / "report"
+    with runner.open_store(args.results) as store:
+        if args.task:
+            tasks = [args.task]
+        else:
+            found = dict.fromkeys([*(r["task"] for r in store.runs()),
+                                   *(m["task"] for m in store.matches())])
+            for task in found:
+                if task not in registry.tasks:
+                    _err(f"harness: skipping task {task!r}: no plugin registers it now")
+            tasks = [t for t in found if t in registry.tasks]
+        _write_report(store, registry, tasks, out, reps=args.bootstrap)
+    return 0
+
+
+def _add_render_parser(sub) -> None:
+    p = sub.add_parser(
+        "render", help="an animated GIF of a recorded run's policy (top view)",
+        description="Play episodes of a recorded run's policy and write them as an animated "
+                    "GIF of the task's top view. Without --out it goes to "
+                    "RUN_DIR/episode.gif, which `harness report` embeds.")
+    p.add_argument("run_id", metavar="RUN_ID", help="a run id (see `harness leaderboard`)")
+    p.add_argument("--out", metavar="FILE.gif", help="where to write the GIF")
+    p.add_argument("--episodes", type=int, default=1, help="episodes to play (default 1)")
+    p.add_argument("--every", type=int, metavar="K",
+                   help="one frame every K env steps (default: about 150 frames an episode)")
+    p.add_argument("--seed", type=int, help="seed of the first episode (default: the run's "
+                   "run.eval_seed)")
+    p.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
+
+
+def _cmd_render(args, pm, registry) -> int:
+    from harness.run.render import render_run
+
+    done = render_run(args.run_id, out=args.out, episodes=args.episodes, every=args.every,
+                      seed=args.seed, results=args.results, registry=registry)
+    lengths = ", ".join(f"{e.get('length', float('nan')):.0f}" for e in done.summaries)
+    print(f"{done.path}: {done.frames} frames (one every {done.every} steps) of "
+          f"{done.episodes} episode(s), lengths {lengths}")
+    return 0
+
+
+def _cmd_watch(args, registry) -> int:
+    """``harness eval RUN_ID --render human``: play the run's policy in a live window."""
+    from harness.run.evaluation import evaluate_run
+
+    if args.protocol != "standard":
+        raise UsageError(f"--render human plays the standard protocol only, not "
+                         f"{args.protocol!r}; drop --protocol or use --render gif")
+    if args.trials is not None and args.trials < 1:
+        raise UsageError(f"--episodes must be at least 1, not {args.trials}")
+    resolved, evaluation = evaluate_run(args.run_id, results=args.results, registry=registry,
+                                        episodes=args.trials, seed=args.seed,
+                                        render_mode="human")
+    means = evaluation.mean()
+    shown = [m.key for m in resolved.task_cls.ranking]
+    shown += [k for k in ("success", "length", "return_mean") if k not in shown]
+    parts = [f"{k} {means[k]:.4g}" for k in shown if k in means and means[k] == means[k]]
+    print(f"{args.run_id}: {', '.join(parts)} (mean of {len(evaluation.episodes)} episodes, "
+          f"seeds {evaluation.seeds[0]} to {evaluation.seeds[-1]}; not recorded)")
+    return 0
+
+
+def _cmd_eval(args, pm, registry) -> int:
+    from harness import run as runner
+    from harness.run.protocols import DEFAULT_TRIALS, run_protocol
+    from leaderboard import stats
+
+    if args.render == "human":
+        return _cmd_watch(args, registry)
+    trials = DEFAULT_TRIALS if args.trials is None else args.trials
+    result = run_protocol(args.run_id, args.protocol, trials=trials, seed=args.seed,
+                          results=args.results, registry=registry, render=args.render == "gif")
+    ranking = registry.tasks[result.task].ranking if result.task in registry.tasks else ()
+    keys = [m.key for m in ranking] or ["success", "length"]
+    print(f"{result.task}: run {result.run_id}, protocol {result.protocol}, {result.trials} "
+          f"trials per setting (mean [95% bootstrap CI])")
+    for r in result.results:
+        if r.skipped:
+            print(f"  {r.setting.label}: skipped: {r.skipped}")
+            continue
+        if r.evaluation is None:
+            continue
+        parts = []
+        for key in keys:
+            agg = stats.aggregate([[e[key] for e in r.evaluation.episodes if key in e]])
+            if agg is not None:
+                m = agg.mean
+                parts.append(f"{key} {m.value:.4g} [{m.low:.4g}, {m.high:.4g}]")
+        print(f"  {r.setting.label}: {', '.join(parts) or 'no ranking metric'}"
+              + (f"; GIF {r.gif}" if r.gif else ""))
+    print(f"  recorded in {runner.store_path(args.results)}")
+    if not result.complete:
+        _err("harness: interrupted; the settings finished so far are recorded")
+        return runner.EXIT_INTERRUPTED
+    return 0
+
+
 COMMANDS = {"list": _cmd_list, "options": _cmd_options, "run": _cmd_run, "match": _cmd_match,
-            "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance, "eval": _cmd_eval,
-            "demo": _cmd_demo}
+            "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance,
+            "report": _cmd_report, "eval": _cmd_eval, "render": _cmd_render, "demo": _cmd_demo}
 
 
 def main(argv: list[str] | None = None, *, plugins: tuple | None = None) -> int:

@@ -1,11 +1,11 @@
-"""Leaderboards and learning curves computed from a :class:`~leaderboard.store.Store`.
+"""Leaderboards computed from a :class:`~leaderboard.store.Store`.
 
-:func:`leaderboard_rows` ranks the (algorithm, backend, variant) entries of one
-task by the task's ranking metrics; :func:`format_rows` prints them as a text
-table, CSV or JSON; :func:`plot_learning_curves` draws training metrics over
-agent-steps; :func:`write_report` puts a table and its curves into one Markdown
-file. Competitive tasks are ranked instead by :func:`rating_rows`: batch
-Bradley–Terry ratings (:mod:`leaderboard.ratings`) from every recorded match,
+:func:`leaderboard_rows` ranks the (algorithm, backend) entries of one task by the
+task's ranking metrics, one ranking per setting (variant, reward, and the task
+options that differ between the task's runs); :func:`format_rows` prints them as a
+text table, CSV or JSON. The report (HTML and Markdown, with intervals and curves) is
+:mod:`leaderboard.page`. Competitive tasks are ranked instead by :func:`rating_rows`:
+batch Bradley–Terry ratings (:mod:`leaderboard.ratings`) from every recorded match,
 ``random`` held at 1200, with bootstrap intervals; :func:`format_rating_rows`
 prints them. Everything here only reads the store; which metrics rank a task comes
 from the caller (a task's ``ranking``), never from here.
@@ -17,9 +17,6 @@ import csv
 import io
 import json
 import math
-import os
-import re
-from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -46,34 +43,81 @@ def _run_means(store: Store, run: dict) -> tuple[int, dict[str, float | None]] |
     return evaluation["eval_id"], evaluation["summary"].get("mean", {})
 
 
+def reward_of(run: dict) -> str:
+    """The reward setting a run trained under (its ``task.reward`` option), or ``'-'`` for
+    a task without one. Runs of different reward settings never share a ranking."""
+    sections = run.get("config", {}).get("sections", {})
+    reward = sections.get("task", {}).get("reward") if isinstance(sections, dict) else None
+    return "-" if reward is None else str(reward)
+
+
+def _task_options(run: dict) -> dict:
+    sections = run.get("config", {}).get("sections", {})
+    task = sections.get("task", {}) if isinstance(sections, dict) else {}
+    return {k: v for k, v in task.items() if k != "reward"} if isinstance(task, dict) else {}
+
+
+def varying_options(runs: list[dict]) -> tuple[str, ...]:
+    """The task options (reward aside) whose values differ between ``runs`` of one task:
+    runs that differ in one of them (a shorter episode, fewer robots) do not compare."""
+    values: dict[str, set] = {}
+    for run in runs:
+        for key, value in _task_options(run).items():
+            values.setdefault(key, set()).add(json.dumps(value, sort_keys=True, default=str))
+    counted = [_task_options(run) for run in runs if _task_options(run)]
+    # An option some runs lack (a run from before it existed) also sets them apart.
+    return tuple(sorted(k for k, v in values.items()
+                        if len(v) > 1 or any(k not in options for options in counted)))
+
+
+def setting_of(run: dict, varying: tuple[str, ...] = ()) -> tuple[str, str, str]:
+    """``(variant, reward, options)``: what a ranking holds fixed; ``options`` names the
+    values of the ``varying`` task options (:func:`varying_options`), '' for none."""
+    options = _task_options(run)
+    note = ", ".join(f"{k}={options.get(k, '-')}" for k in varying)
+    return str(run["variant"]), reward_of(run), note
+
+
+def setting_key(row: dict) -> tuple[str, str, str]:
+    return row["variant"], row["reward"], row.get("options", "")
+
+
 def leaderboard_rows(store: Store, task: str, ranking: tuple[Metric, ...], *,
                      include_status: tuple[str, ...] = ("finished",)) -> list[dict]:
-    """One row per (algo, backend, variant) of ``task``, best first.
+    """One row per (algo, backend, variant, reward) of ``task``, ranked within each setting.
 
-    Each run contributes the episode means of its latest evaluation; a row
-    holds, per ranking metric, ``metrics[key] = {"mean", "std"}`` over its seeds
-    (population std, 0 for one seed; both None when no seed has the key), and
-    ``n_seeds``, ``seeds``, ``run_ids`` and a 1-based ``rank``. Entries that tie
-    on every ranking metric share a rank. Runs without an evaluation, or whose
-    status is not in ``include_status``, are left out.
+    A setting is a variant, a reward and the values of the other task options that differ
+    between the task's runs (:func:`setting_of`): rows of one setting are
+    ranked against each other only, the rank starting at 1 in each, and the settings
+    follow one another in the order their first run was made. Each run contributes the
+    episode means of its latest standard evaluation; a row holds, per ranking metric,
+    ``metrics[key] = {"mean", "std"}`` over its seeds (population std, 0 for one seed;
+    both None when no seed has the key), and ``reward``, ``n_seeds``, ``seeds``,
+    ``run_ids`` and a 1-based ``rank``. Entries of one setting that tie on every
+    ranking metric share a rank. Runs without an evaluation, or whose status is not in
+    ``include_status``, are left out.
     """
-    groups: dict[tuple[str, str, str], dict[int, tuple[int, dict, str]]] = {}
-    for run in store.runs(task=task):
+    groups: dict[tuple[str, str, str, str, str], dict[int, tuple[int, dict, str]]] = {}
+    runs = store.runs(task=task)
+    varying = varying_options(runs)
+    for run in runs:
         if run["status"] not in include_status:
             continue
         found = _run_means(store, run)
         if found is None:
             continue
         eval_id, means = found
-        by_seed = groups.setdefault((run["algo"], run["backend"], run["variant"]), {})
+        variant, reward, options = setting_of(run, varying)
+        by_seed = groups.setdefault((variant, reward, options, run["algo"], run["backend"]), {})
         # A seed that was run twice counts once, with its most recent
         # evaluation, so a rerun replaces a result rather than weighting it double.
         previous = by_seed.get(run["seed"])
         if previous is None or eval_id > previous[0]:
             by_seed[run["seed"]] = (eval_id, means, run["run_id"])
 
+    settings = list(dict.fromkeys((v, r, o) for v, r, o, _, _ in groups))
     rows = []
-    for (algo, backend, variant), by_seed in groups.items():
+    for (variant, reward, options, algo, backend), by_seed in groups.items():
         seeds = sorted(by_seed)
         metrics = {}
         for metric in ranking:
@@ -82,26 +126,30 @@ def leaderboard_rows(store: Store, task: str, ranking: tuple[Metric, ...], *,
             metrics[metric.key] = ({"mean": float(np.mean(values)), "std": float(np.std(values))}
                                    if values else {"mean": None, "std": None})
         rows.append({"rank": 0, "algo": algo, "backend": backend, "variant": variant,
-                     "metrics": metrics, "n_seeds": len(seeds), "seeds": seeds,
-                     "run_ids": [by_seed[s][2] for s in seeds]})
+                     "reward": reward, "options": options, "metrics": metrics,
+                     "n_seeds": len(seeds),
+                     "seeds": seeds, "run_ids": [by_seed[s][2] for s in seeds]})
 
     def order(row: dict) -> tuple:
-        key: list = []
+        key: list = [settings.index(setting_key(row))]
         for metric in ranking:
             mean = row["metrics"][metric.key]["mean"]
             # A missing metric sorts after every value, whatever the direction.
             key.append((1, 0.0) if mean is None
                        else (0, -mean if metric.higher_is_better else mean))
         # Name order last, only so that equal rows always print the same way.
-        return (*key, row["algo"], row["backend"], row["variant"])
+        return (*key, row["algo"], row["backend"])
 
     rows.sort(key=order)
+    first = 0  # index of the first row of the current setting
     for i, row in enumerate(rows):
         means = [row["metrics"][m.key]["mean"] for m in ranking]
-        if i > 0 and means == [rows[i - 1]["metrics"][m.key]["mean"] for m in ranking]:
+        if i == 0 or setting_key(rows[i - 1]) != setting_key(row):
+            first, row["rank"] = i, 1
+        elif means == [rows[i - 1]["metrics"][m.key]["mean"] for m in ranking]:
             row["rank"] = rows[i - 1]["rank"]
         else:
-            row["rank"] = i + 1
+            row["rank"] = i - first + 1
     return rows
 
 
@@ -122,36 +170,44 @@ def _metric_cell(row: dict, key: str) -> str:
 
 
 def _table(rows: list[dict], ranking: tuple[Metric, ...]) -> str:
-    header = ["rank", "algo", "backend", "variant",
+    header = ["rank", "algo", "backend", "variant", "reward",
               *[m.label or m.key for m in ranking], "n_seeds"]
-    body = [[str(r["rank"]), r["algo"], r["backend"], r["variant"],
+    body = [[str(r["rank"]), r["algo"], r["backend"], r["variant"], r["reward"],
              *[_metric_cell(r, m.key) for m in ranking], str(r["n_seeds"])] for r in rows]
+    if any(r.get("options") for r in rows):  # runs whose task options differ
+        header.append("options")
+        for cells, r in zip(body, rows):
+            cells.append(r.get("options", ""))
     widths = [max(len(line[i]) for line in [header, *body]) for i in range(len(header))]
-    numeric = {0, len(header) - 1, *range(4, 4 + len(ranking))}
+    numeric = {0, 5 + len(ranking), *range(5, 5 + len(ranking))}  # rank, metrics, n_seeds
 
     def line(cells: list[str]) -> str:
         return "  ".join(c.rjust(w) if i in numeric else c.ljust(w)
                          for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
 
     out = [line(header), "  ".join("-" * w for w in widths)]
-    out += [line(cells) for cells in body]
+    for i, cells in enumerate(body):
+        if i and setting_key(rows[i]) != setting_key(rows[i - 1]):
+            out.append("")  # a new setting: a new ranking
+        out.append(line(cells))
     return "\n".join(out) + "\n"
 
 
 def _csv(rows: list[dict], ranking: tuple[Metric, ...]) -> str:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["rank", "algo", "backend", "variant",
+    writer.writerow(["rank", "algo", "backend", "variant", "reward",
                      *[f"{m.key}_{stat}" for m in ranking for stat in ("mean", "std")],
-                     "n_seeds", "seeds", "run_ids"])
+                     "n_seeds", "seeds", "run_ids", "options"])
     for r in rows:
         stats = []
         for m in ranking:
             cell = r["metrics"].get(m.key, {"mean": None, "std": None})
             stats += ["" if cell[s] is None else repr(cell[s]) for s in ("mean", "std")]
         # Lists joined with ';' so that each stays one CSV field.
-        writer.writerow([r["rank"], r["algo"], r["backend"], r["variant"], *stats,
-                         r["n_seeds"], ";".join(map(str, r["seeds"])), ";".join(r["run_ids"])])
+        writer.writerow([r["rank"], r["algo"], r["backend"], r["variant"], r["reward"], *stats,
+                         r["n_seeds"], ";".join(map(str, r["seeds"])), ";".join(r["run_ids"]),
+                         r.get("options", "")])
     return buffer.getvalue()
 
 
@@ -247,87 +303,3 @@ def format_rating_rows(rows: list[dict], fmt: str) -> str:
     if several:
         note += "; players in different groups never met, their ratings do not compare"
     return "\n".join(out) + "\n" + note + "\n"
-
-
-def plot_learning_curves(store: Store, task: str, key: str,
-                         out_path: str | os.PathLike) -> str | None:
-    """A PNG of training metric ``key`` over agent-steps, one line per run of ``task``.
-
-    All runs are drawn, whatever their status, so that a run in progress can
-    be watched. Returns ``out_path``, or None (and writes nothing) when no run
-    has a finite value of ``key``.
-    """
-    runs = store.runs(task=task)
-    lines = []
-    for run in runs:
-        series = [(s, v) for s, v in store.metric_series(run["run_id"], key) if math.isfinite(v)]
-        if series:
-            lines.append((run, series))
-    if not lines:
-        return None
-
-    import matplotlib
-    matplotlib.use("Agg")  # files only: no display is needed or wanted
-    import matplotlib.pyplot as plt
-
-    several_variants = len({run["variant"] for run, _ in lines}) > 1
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    try:
-        for run, series in lines:
-            steps, values = zip(*series)
-            label = f"{run['algo']}/{run['backend']}/seed {run['seed']}"
-            if several_variants:
-                label = f"{run['algo']}/{run['backend']}/{run['variant']}/seed {run['seed']}"
-            ax.plot(steps, values, label=label, linewidth=1.2)
-        ax.set_title(f"{task}: {key}")
-        ax.set_xlabel("agent-steps")
-        ax.set_ylabel(key)
-        ax.grid(True, alpha=0.3)
-        if len(lines) <= 20:  # beyond that a legend hides the curves it explains
-            ax.legend(fontsize="small")
-        fig.tight_layout()
-        Path(out_path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out_path, dpi=100)
-    finally:
-        plt.close(fig)
-    return str(out_path)
-
-
-def _file_part(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text)
-
-
-def write_report(store: Store, task: str, ranking: tuple[Metric, ...],
-                 out_dir: str | os.PathLike) -> str:
-    """Write ``leaderboard_<task>.md`` (table and learning curves) into ``out_dir``; its path."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    rows = leaderboard_rows(store, task, ranking)
-    order = ", ".join(f"{m.label or m.key} ({'higher' if m.higher_is_better else 'lower'} "
-                      "is better)" for m in ranking)
-    lines = [f"# Leaderboard: {task}", ""]
-    if order:
-        lines += [f"Ranked by {order}; ties are broken by the next metric.", ""]
-    lines += ["Each cell is the mean ± std over seeds of each run's latest evaluation "
-              "(finished runs only).", ""]
-    if rows:
-        lines += ["```", format_rows(rows, ranking, "table").rstrip("\n"), "```", ""]
-    else:
-        lines += ["No finished run of this task has been evaluated yet.", ""]
-
-    curve_keys = [ranking[0].key] if ranking else []
-    if "length" not in curve_keys:
-        curve_keys.append("length")
-    pictures = []
-    for key in curve_keys:
-        name = f"curves_{_file_part(task)}_{_file_part(key)}.png"
-        if plot_learning_curves(store, task, key, out_dir / name) is not None:
-            pictures.append(f"![{key} over agent-steps]({name})")
-    if pictures:
-        lines += ["## Learning curves", ""]
-        for picture in pictures:
-            lines += [picture, ""]
-
-    path = out_dir / f"leaderboard_{_file_part(task)}.md"
-    path.write_text("\n".join(lines))
-    return str(path)

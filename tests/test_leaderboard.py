@@ -12,7 +12,7 @@ import sqlite3
 import pytest
 
 from harness.api import Metric
-from leaderboard.report import format_rows, leaderboard_rows, plot_learning_curves, write_report
+from leaderboard.report import format_rows, leaderboard_rows
 from leaderboard.store import SCHEMA_VERSION, Store
 
 
@@ -62,37 +62,49 @@ def test_the_schema_version_is_recorded_in_user_version(tmp_path):
         assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 2
 
 
-def _old_store(path, version: int) -> None:
-    """A store as code of schema ``version`` (0 or 1) wrote it: version 1's tables, one run."""
+def _old_store(path, user_version: int) -> None:
+    """A store as code of schema version 1 wrote it (version 0: before user_version was
+    set), holding one finished, evaluated run."""
     from leaderboard.store import _SCHEMA
 
     with sqlite3.connect(path) as conn:
         conn.executescript(_SCHEMA)
         conn.execute("INSERT INTO schema_version (version) VALUES (1)")
-        conn.execute(f"PRAGMA user_version = {version}")
-        conn.execute("INSERT INTO runs (run_id, task, algo, backend, variant, seed, status, "
-                     "config_json, created_at, updated_at) VALUES ('r1', 't', 'a', 'b', 'v', 0, "
-                     "'finished', '{}', 1.0, 1.0)")
+        conn.execute(f"PRAGMA user_version = {user_version}")
+        conn.execute("INSERT INTO runs VALUES ('r1', 'key_to_door', 'ppo', 'pymunk', 'default', "
+                     "0, 'finished', NULL, '{}', NULL, 10, 10, 1.0, 1.0)")
+        conn.execute("INSERT INTO evaluations (run_id, created_at, n_episodes, summary_json) "
+                     "VALUES ('r1', 1.0, 1, '{\"n\": 1, \"mean\": {\"success\": 1.0}, "
+                     "\"std\": {\"success\": 0.0}}')")
+        conn.execute("INSERT INTO eval_episodes VALUES (1, 0, 7, 'success', 1.0)")
 
 
-@pytest.mark.parametrize("version", [0, 1])
-def test_an_older_store_is_migrated_on_open_keeping_its_rows(tmp_path, version):
-    """Version 0 (before user_version was set) and 1 have the same tables; version 2 adds
-    the stage columns of runs and the demos table."""
+@pytest.mark.parametrize("old_version", [0, 1])
+def test_an_older_store_is_migrated_on_open_keeping_its_rows(tmp_path, old_version):
+    """Version 0 (before user_version was set) and 1 (before evaluation protocols, stages
+    and demonstrations): their evaluations become standard ones, runs gain the stage
+    columns, the demos table appears, and the file says version 2 afterwards."""
     path = tmp_path / "results.sqlite"
-    _old_store(path, version)
+    _old_store(path, old_version)
     with Store(path) as store:
-        run = store.get_run("r1")
-        assert run["status"] == "finished" and run["parent_run"] is None
-        assert store.demos() == []
+        assert store.get_run("r1")["status"] == "finished"
+        latest = store.latest_evaluation("r1")
+        assert latest["protocol"] == "standard" and latest["setting"] == {}
+        assert latest["episodes"] == [{"success": 1.0}] and latest["seeds"] == [7]
+        store.add_evaluation("r1", [{"success": 0.0}], protocol="scalability",
+                             setting={"n_robots": 4})
+        assert store.latest_evaluation("r1")["eval_id"] == latest["eval_id"]  # still standard
+        assert store.latest_evaluation("r1", protocol=None)["setting"] == {"n_robots": 4}
+        assert store.get_run("r1")["parent_run"] is None and store.demos() == []
         store.create_run("r2", task="t", algo="a", backend="b", variant="v", seed=0, config={},
                          run_dir=None, steps_budget=1, parent_run="r1", stage="expert")
         assert [r["run_id"] for r in store.stages("r1")] == ["r2"]
     with sqlite3.connect(path) as conn:
-        assert conn.execute("PRAGMA user_version").fetchone()[0] == 2
-        assert conn.execute("SELECT version FROM schema_version").fetchall() == [(2,)]
-    with Store(path) as store:  # opening again changes nothing
-        assert len(store.runs()) == 2
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
+        assert conn.execute("SELECT version FROM schema_version").fetchall() == [(SCHEMA_VERSION,)]
+    with Store(path) as store:  # opening it again changes nothing
+        assert [e["protocol"] for e in store.evaluations("r1")] == ["standard", "scalability"]
+        assert len(store.evaluations("r1", protocol="scalability")) == 1
 
 
 def test_a_store_of_a_newer_version_is_refused_and_left_as_it_is(tmp_path):
@@ -362,11 +374,51 @@ def rows(tmp_path):
         yield leaderboard_rows(store, "key_to_door", SUCCESS_THEN_SHORT)
 
 
+def _with_reward(store, run_id, reward, success, *, variant="default", algo="ppo", seed=0,
+                 n_robots=9):
+    store.create_run(run_id, task="key_to_door", algo=algo, backend="pymunk", variant=variant,
+                     seed=seed, config={"sections": {"task": {"reward": reward,
+                                                              "n_robots": n_robots}}},
+                     run_dir=None, steps_budget=10)
+    store.set_status(run_id, "finished")
+    store.add_evaluation(run_id, [{"success": success, "length": 100.0}])
+
+
+def test_variants_and_reward_settings_never_share_a_ranking(tmp_path):
+    """The issue's example: ppo on door_opening shared rank 2 with random on full."""
+    with Store(tmp_path / "results.sqlite") as store:
+        _with_reward(store, "a", "sparse", 0.9, variant="full", algo="heuristic")
+        _with_reward(store, "b", "sparse", 0.0, variant="full", algo="random")
+        _with_reward(store, "c", "sparse", 0.5, variant="door_opening", algo="ppo")
+        _with_reward(store, "d", "dense", 0.7, variant="full", algo="ppo")
+        _with_reward(store, "e", "sparse", 0.4, variant="full", algo="ppo")
+        rows = leaderboard_rows(store, "key_to_door", SUCCESS_THEN_SHORT)
+    got = [(r["variant"], r["reward"], r["rank"], r["algo"]) for r in rows]
+    assert got == [("full", "sparse", 1, "heuristic"), ("full", "sparse", 2, "ppo"),
+                   ("full", "sparse", 3, "random"), ("door_opening", "sparse", 1, "ppo"),
+                   ("full", "dense", 1, "ppo")]
+    table = format_rows(rows, SUCCESS_THEN_SHORT, "table").splitlines()
+    assert table[5] == "" and table[7] == ""  # a blank line between rankings
+    assert "options" not in table[0]  # every run has the same other task options
+
+
+def test_runs_with_other_task_options_never_share_a_ranking(tmp_path):
+    with Store(tmp_path / "results.sqlite") as store:
+        _with_reward(store, "a", "sparse", 0.9, algo="heuristic")
+        _with_reward(store, "b", "sparse", 0.5, algo="ppo", n_robots=4)
+        _with_reward(store, "c", "sparse", 0.1, algo="random")
+        rows = leaderboard_rows(store, "key_to_door", SUCCESS_THEN_SHORT)
+    assert [(r["options"], r["rank"], r["algo"]) for r in rows] == [
+        ("n_robots=9", 1, "heuristic"), ("n_robots=9", 2, "random"), ("n_robots=4", 1, "ppo")]
+    table = format_rows(rows, SUCCESS_THEN_SHORT, "table").splitlines()
+    assert table[0].split()[-1] == "options" and table[-1].endswith("n_robots=4")
+
+
 def test_format_table(rows):
     text = format_rows(rows, SUCCESS_THEN_SHORT, "table")
     lines = text.splitlines()
-    assert lines[0].split() == ["rank", "algo", "backend", "variant", "success", "rate",
-                                "length", "n_seeds"]
+    assert lines[0].split() == ["rank", "algo", "backend", "variant", "reward", "success",
+                                "rate", "length", "n_seeds"]
     assert "0.7 ± 0.1" in lines[2] and "110 ± 10" in lines[2]
     assert lines[2].split()[:2] == ["1", "ppo"] and lines[3].split()[:2] == ["2", "random"]
     assert len({len(line) for line in lines[:2]}) == 1  # fixed width: header as wide as rule
@@ -374,9 +426,9 @@ def test_format_table(rows):
 
 def test_format_csv(rows):
     parsed = list(csv.DictReader(io.StringIO(format_rows(rows, SUCCESS_THEN_SHORT, "csv"))))
-    assert list(parsed[0]) == ["rank", "algo", "backend", "variant", "success_mean",
+    assert list(parsed[0]) == ["rank", "algo", "backend", "variant", "reward", "success_mean",
                                "success_std", "length_mean", "length_std", "n_seeds", "seeds",
-                               "run_ids"]
+                               "run_ids", "options"]
     assert parsed[0]["algo"] == "ppo" and float(parsed[0]["success_mean"]) == pytest.approx(0.7)
     assert parsed[0]["run_ids"] == "ppo0;ppo1"
 
@@ -390,26 +442,3 @@ def test_format_json(rows):
 def test_format_unknown(rows):
     with pytest.raises(ValueError, match="'html'.*table, csv, json"):
         format_rows(rows, SUCCESS_THEN_SHORT, "html")
-
-
-def test_learning_curves_and_report(tmp_path):
-    with Store(tmp_path / "results.sqlite") as store:
-        for seed in range(2):
-            run_id = f"ppo{seed}"
-            _evaluated(store, run_id, 0.5 + seed / 4, 80, seed=seed)
-            store.add_metrics_many(run_id, [(s, "success", s / 100) for s in range(0, 100, 10)]
-                                   + [(s, "length", 100 - s / 2) for s in range(0, 100, 10)])
-
-        png = tmp_path / "out" / "curves.png"
-        assert plot_learning_curves(store, "key_to_door", "success", png) == str(png)
-        assert png.stat().st_size > 0
-        assert plot_learning_curves(store, "key_to_door", "missing", tmp_path / "x.png") is None
-        assert not (tmp_path / "x.png").exists()
-
-        report = write_report(store, "key_to_door", SUCCESS_THEN_SHORT, tmp_path / "report")
-        text = open(report).read()
-        assert report.endswith("leaderboard_key_to_door.md")
-        assert "0.625 ± 0.125" in text
-        assert "](curves_key_to_door_success.png)" in text
-        assert "](curves_key_to_door_length.png)" in text
-        assert (tmp_path / "report" / "curves_key_to_door_length.png").stat().st_size > 0

@@ -32,6 +32,7 @@ from typing import Iterator
 from harness.api import Algorithm, RunContext, StageResult
 from harness.errors import UsageError
 from harness.run.evaluation import Evaluation, evaluate
+from harness.run.progress import Progress
 from harness.run.results import (MANIFEST, NO_MANIFEST, check_writable, checkpoint_dir,
                                  drop_metrics_after, final_dir, load_run, lock_path,
                                  metrics_path, new_run_id, open_store, plain,
@@ -147,13 +148,10 @@ class _Context(RunContext):
         self._every = max(1, resolved.run_config.checkpoint_every)
         self._next_checkpoint = (self.steps_done // self._every + 1) * self._every
         self._metrics = open(metrics_path(run_dir), "a", encoding="utf-8")
-        self._bar = None
-        if resolved.run_config.progress and resolved.steps > 0 and sys.stderr.isatty():
-            from tqdm import tqdm
-
-            self._bar = tqdm(total=resolved.steps, initial=self.steps_done, unit="step",
-                             unit_scale=True, dynamic_ncols=True, leave=False,
-                             desc=f"{resolved.algo} on {resolved.task}")
+        # A bar on a terminal, a status line every 30 s off one (harness.run.progress).
+        self._bar = Progress(resolved.steps, f"{resolved.algo} on {resolved.task}",
+                             unit="agent-step", initial=self.steps_done,
+                             enabled=resolved.run_config.progress and resolved.steps > 0)
 
     @property
     def steps_done(self) -> int:
@@ -168,8 +166,7 @@ class _Context(RunContext):
 
     def progress(self, step: int) -> None:
         self._algorithm.steps_done = max(self._algorithm.steps_done, int(step))
-        if self._bar is not None and self.steps_done > self._bar.n:
-            self._bar.update(min(self.steps_done, self._bar.total) - self._bar.n)
+        self._bar.update(self.steps_done)  # clamped to the budget: never 20.5 k of 20 k
 
     def should_stop(self) -> bool:
         return self._stop.is_set()
@@ -201,8 +198,7 @@ class _Context(RunContext):
             record = done[-1]
             self.log(f"stage {stage}: run {record['run_id']} finished before; not run again")
         else:
-            if self._bar is not None:  # the stage shows its own bar
-                self._bar.clear()
+            self._bar.clear()  # the stage shows its own progress
             if done:
                 self.log(f"stage {stage}: resuming run {done[-1]['run_id']} "
                          f"({done[-1]['status']} at {done[-1]['steps_done']:,} agent-steps)")
@@ -227,8 +223,7 @@ class _Context(RunContext):
                            status=record["status"], error=record.get("error"))
 
     def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
+        self._bar.close()
         self._metrics.close()
 
 
@@ -561,10 +556,12 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
             if not stop.is_set():
                 algorithm.save(str(final_dir(run_dir)))
                 logger.info(f"evaluating over {resolved.run_config.eval_episodes} episodes")
-                evaluation = evaluate(algorithm, _evaluation_envs(resolved, render_mode),
-                                      episodes=resolved.run_config.eval_episodes,
-                                      seed=resolved.run_config.eval_seed,
-                                      should_stop=stop.is_set)
+                with Progress(resolved.run_config.eval_episodes, "evaluation",
+                              enabled=resolved.run_config.progress) as bar:
+                    evaluation = evaluate(algorithm, _evaluation_envs(resolved, render_mode),
+                                          episodes=resolved.run_config.eval_episodes,
+                                          seed=resolved.run_config.eval_seed,
+                                          should_stop=stop.is_set, on_episode=bar.update)
             if stop.is_set():
                 if resolved.algo_cls.trains:
                     _rotate_checkpoints(run_dir)
