@@ -39,7 +39,6 @@ import os
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 from gymnasium import spaces
 
 from harness import demos as hdemos
@@ -294,17 +293,8 @@ class HILAlgorithm(_Hierarchy, gail_plugin.PPOGAILAlgorithm):
     def supports(cls, task_cls, task_config=None, config=None):
         return super().supports(task_cls, task_config, config) or _refusal(cls, task_cls)
 
-    def _demo_file(self, ctx) -> str | None:
+    def _record_demos(self, ctx, path: str) -> str | None:
         c = self.config
-        if c.gail_demos:
-            return c.gail_demos
-        path = os.path.join(ctx.run_dir, gail_plugin.DEMO_FILE)
-        if os.path.exists(path):
-            try:
-                hdemos.load(path)
-                return path
-            except hdemos.DemoError as exc:
-                ctx.log(f"gathering the demonstrations again: {exc}")
         subs = self._subcontroller_runs(ctx)
         if subs is None:
             return None

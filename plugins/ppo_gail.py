@@ -164,6 +164,11 @@ class PPOGAILAlgorithm(ppo_plugin.PPOAlgorithm):
                 return path
             except hdemos.DemoError as exc:
                 ctx.log(f"recording the demonstrations again: {exc}")
+        return self._record_demos(ctx, path)
+
+    def _record_demos(self, ctx, path: str) -> str | None:
+        """Record the demonstrations into ``path``; None when a stage was interrupted."""
+        c = self.config
         source = c.gail_expert
         if source == "auto":
             task = self.make_env(self.seed)

@@ -78,9 +78,7 @@ def evaluate_run(run_id: str, *, results=None, registry=None, episodes: int | No
     :class:`Evaluation`); nothing is recorded: the run's own evaluation stays."""
     from harness.errors import UsageError
     from harness.run.lifecycle import check_render_mode
-    from harness.run.results import (checkpoint_dir, final_dir, load_run, open_store,
-                                     results_dir, store_path)
-    from harness.run.spec import RunSpec, resolve
+    from harness.run.results import load_run, open_store, results_dir, store_path
 
     if registry is None:
         from harness import plugins
@@ -92,16 +90,11 @@ def evaluate_run(run_id: str, *, results=None, registry=None, episodes: int | No
                          "(pass --results DIR where the run was recorded)")
     with open_store(root) as store:
         stored = load_run(store, run_id, root)
-    resolved = resolve(RunSpec.from_config(stored.config), registry)
+    from harness.run.matches import policy_of_run_dir
+
+    policy, resolved = policy_of_run_dir(stored.run_dir, registry, config=stored.config,
+                                         name=run_id)
     check_render_mode(resolved, render_mode)
-    policy = resolved.algo_cls(resolved.algo_config, resolved.make_env, resolved.seed)
-    if resolved.algo_cls.trains:  # its final policy, else its latest checkpoint
-        saved = [d for d in (final_dir(stored.run_dir), checkpoint_dir(stored.run_dir))
-                 if d.is_dir()]
-        if not saved:
-            raise UsageError(f"run {run_id!r} saved no policy (neither final/ nor "
-                             f"checkpoints/latest/ in {stored.run_dir})")
-        policy.load(str(saved[0]))
 
     def make_env(s):
         return resolved.make_env(s, render_mode=render_mode)

@@ -40,8 +40,8 @@ from pathlib import Path
 from harness.errors import UsageError
 from harness.run.evaluation import Evaluation, evaluate
 from harness.run.progress import Progress
-from harness.run.results import (check_writable, checkpoint_dir, final_dir, load_run, open_store,
-                                 plain, results_dir, store_path, write_json)
+from harness.run.results import (check_writable, load_run, open_store, plain, results_dir,
+                                 store_path, write_json)
 from harness.run.spec import RunSpec, resolve
 
 PROTOCOLS = {
@@ -125,16 +125,11 @@ def settings_for(protocol: str, task: str, task_config, variant: str) -> list[Se
 def load_policy(store, run_id: str, registry, root: Path):
     """(algorithm with the run's policy loaded, the run's Resolved): its final policy, else
     its latest checkpoint; a fixed policy (random, heuristic) needs neither."""
+    from harness.run.matches import policy_of_run_dir
+
     stored = load_run(store, run_id, root, note=" (pass --results DIR where it was recorded)")
-    resolved = resolve(RunSpec.from_config(stored.config), registry)
-    algorithm = resolved.algo_cls(resolved.algo_config, resolved.make_env, resolved.seed)
-    if resolved.algo_cls.trains:
-        saved = [d for d in (final_dir(stored.run_dir), checkpoint_dir(stored.run_dir))
-                 if d.is_dir()]
-        if not saved:
-            raise UsageError(f"run {run_id!r} saved no policy (neither final/ nor "
-                             f"checkpoints/latest/ in {stored.run_dir})")
-        algorithm.load(str(saved[0]))
+    algorithm, resolved = policy_of_run_dir(stored.run_dir, registry, config=stored.config,
+                                            name=run_id)
     return algorithm, resolved, stored
 
 
