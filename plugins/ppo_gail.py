@@ -134,7 +134,6 @@ class PPOGAILAlgorithm(ppo_plugin.PPOAlgorithm):
         self.gail: GAILReward | None = None
         self._demos: hdemos.Demos | None = None
         self._gail_state: dict | None = None
-        self._ctx = None
 
     # -- the pipeline --------------------------------------------------------------------
 
@@ -146,8 +145,7 @@ class PPOGAILAlgorithm(ppo_plugin.PPOAlgorithm):
         task.close()
         ppo_options = {k: getattr(c, k) for k in _PPO_FIELDS}
         result = ctx.run_stage("expert", algo="ppo", steps=c.gail_expert_steps, sections={
-            "task": {**task_options, "reward": EXPERT_REWARD}, "ppo": ppo_options,
-            "run": {"n_envs": ctx.n_envs}})
+            "task": {**task_options, "reward": EXPERT_REWARD}, "ppo": ppo_options})
         if result.status == "failed":
             raise RuntimeError(f"stage expert (run {result.run_id}) failed: {result.error}")
         return result.run_id if result.status == "finished" else None
@@ -193,7 +191,6 @@ class PPOGAILAlgorithm(ppo_plugin.PPOAlgorithm):
         return path
 
     def _learn(self, ctx) -> None:
-        self._ctx = ctx
         if self._demos is None:
             path = self._demo_file(ctx)
             if path is None or ctx.should_stop():
