@@ -22,6 +22,13 @@ SMALL_ALGO = {
     "dne": ["dne.population_size=3", "dne.workers=1", "dne.hidden_units=16"],
     "dqn": ["dqn.buffer_size=500", "dqn.learning_starts=50", "dqn.hidden_units=16",
             "dqn.target_update_interval=100"],
+    # the pipelines: their stages small too (sub-controllers take ppo's own defaults)
+    "ppo_gail": ["ppo.buffer_size=64", "ppo.batch_size=32", "ppo.hidden_units=16",
+                 "gail.hidden_units=16", "gail.expert_steps=64", "gail.demo_episodes=1"],
+    "hrl": ["ppo.buffer_size=64", "ppo.batch_size=32", "ppo.hidden_units=16",
+            "hier.subcontroller_steps=64"],
+    "hil": ["ppo.buffer_size=64", "ppo.batch_size=32", "ppo.hidden_units=16",
+            "gail.hidden_units=16", "hier.subcontroller_steps=64", "gail.demo_episodes=1"],
 }
 PAIRS = [(t, a) for t in sorted(REGISTRY.tasks) for a in sorted(REGISTRY.algorithms)
          if REGISTRY.algorithms[a].supports(REGISTRY.tasks[t]) is None]
