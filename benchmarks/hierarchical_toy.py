@@ -5,7 +5,8 @@
 The same settings as ``tests/test_hierarchical.py``: sub-controllers (key, door) trained
 as stage runs of 10,000 agent-steps each; ``hrl`` 10,000 high-level steps of 6-step
 options (60,000 task steps); ``hil`` 40,000 agent-steps imitating the gathered
-sub-controller demonstrations with the sparse reward; flat ``ppo`` with the sparse
+sub-controller demonstrations (discriminator D(s, a), learning rate 1e-3) with the
+sparse reward; flat ``ppo`` with the sparse
 reward 60,000 agent-steps. Prints evaluation success and episode length (20
 deterministic episodes) per method and seed as a Markdown table.
 """
@@ -49,7 +50,7 @@ def main() -> None:
         with open_store(args.results) as store:
             subs = ",".join(s["run_id"] for s in store.stages(hrl.run_id))
         go("hil", 40_000, [f"hier.subcontrollers={subs}", "gail.demo_episodes=10",
-                           "gail.learning_rate=1e-3"])
+                           "gail.learning_rate=1e-3", "gail.use_actions=true"])
         go("ppo", 60_000, [])
     print("\n| method | seed | high-level agent-steps | success (20 episodes) | episode length | seconds |")
     print("|---|---|---|---|---|---|")

@@ -19,7 +19,8 @@ def corridor(tmp_path_factory):
     """hrl with its sub-controllers trained as stages (10,000 agent-steps each), hil reusing
     them, and flat PPO with the sparse reward given at least as many agent-steps of the
     full task as either high-level controller: hrl 10,000 high-level steps of 6-step
-    options (60,000 task steps), hil 40,000, flat PPO 60,000. Measured: hrl and hil 1.0
+    options (60,000 task steps), hil 40,000 (D(s, a): state-only GAIL solves seed 0 but not
+    1-3 at this budget, docs/RESULTS.md), flat PPO 60,000. Measured: hrl and hil 1.0
     success, flat PPO 0.0 (it never sees the reward). About a minute on one core."""
     pm, registry = corridor_plugins()
     results = tmp_path_factory.mktemp("corridor")
@@ -33,7 +34,7 @@ def corridor(tmp_path_factory):
         stages = store.stages(hrl.run_id)
     subs = ",".join(s["run_id"] for s in stages)
     hil = go("hil", 40_000, [f"hier.subcontrollers={subs}", "gail.demo_episodes=10",
-                             "gail.learning_rate=1e-3"])
+                             "gail.learning_rate=1e-3", "gail.use_actions=true"])
     flat = go("ppo", 60_000, [])
     return {"results": results, "hrl": hrl, "hil": hil, "ppo": flat, "stages": stages}
 
