@@ -47,6 +47,29 @@ def train_rate(task: str, variant: str | None, sets: list[str], steps: int) -> f
     return steps / seconds
 
 
+def eval_seconds(in_flight: int, episodes: int = 20) -> tuple[float, int]:
+    """Seconds to evaluate an (untrained) PPO policy over ``episodes`` key_to_door
+    door_opening episodes of up to 4000 steps, ``in_flight`` of them stepped together;
+    and the env steps played."""
+    from stable_baselines3 import PPO
+
+    from harness import plugins
+    from harness.run import RunSpec, evaluate, resolve
+    from plugins.sb3.vec import SharedPolicyVecEnv
+
+    spec = RunSpec.from_sources(task="key_to_door", algo="ppo", variant="door_opening", seed=0,
+                                sets=TABLE_5_2)
+    resolved = resolve(spec, plugins.get()[1])
+    algo = resolved.algo_cls(resolved.algo_config, resolved.make_env, 0)
+    venv = SharedPolicyVecEnv(resolved.make_env, n_envs=1)
+    algo.model = PPO("MlpPolicy", venv, policy_kwargs=algo._policy_kwargs(venv.envs[0]),
+                     seed=0, **algo._hyperparameters(venv.num_envs))
+    start = time.perf_counter()
+    result = evaluate(algo, resolved.make_env, episodes=episodes, seed=10_000, in_flight=in_flight)
+    seconds = time.perf_counter() - start
+    return seconds, int(sum(e["length"] for e in result.episodes))
+
+
 def env_rate(task: str, steps: int, config: dict | None = None) -> tuple[float, int]:
     """Env steps per second with uniform random actions (resets included), and the agent count."""
     from harness import plugins
@@ -118,13 +141,18 @@ def main() -> int:
 
     def row(what, value, unit, target=None):
         ratio = f"{value / target:.2f}" if (value is not None and target) else ""
-        shown = "not installed" if value is None else f"{value:,.0f}"
+        shown = "not installed" if value is None else (f"{value:,.0f}" if value >= 100 else f"{value:.1f}")
         rows.append((what, shown, unit, f"{target:,.0f}" if target else "", ratio))
         print(f"  {what}: {shown} {unit}", flush=True)
 
     print("measuring (one process, one line each)", flush=True)
     row("PPO end to end, key_to_door door_opening, Table 5.2", train_rate(
         "key_to_door", "door_opening", TABLE_5_2, 60_000), "agent-steps/s", 20_000)
+    for in_flight in (1, 20):
+        seconds, played = eval_seconds(in_flight)
+        row(f"evaluation, 20 key_to_door episodes (≤ 4000 steps, {played:,} env steps), "
+            f"{in_flight} in flight", seconds, "s", None)
+        rows[-1] = rows[-1][:3] + ("≤ 15", f"{seconds / 15:.2f}" if in_flight > 1 else "")
     row("PPO dense self-play, volleyball, Table 4.3", train_rate(
         "volleyball", None, TABLE_4_3, 30_000), "learner agent-steps/s", 10_000)
     for task, config, n_steps, target in (

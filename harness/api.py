@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar
+from typing import Any, Callable, ClassVar, Sequence
 
 import numpy as np
 from pettingzoo import ParallelEnv
@@ -109,11 +109,13 @@ class Task(ParallelEnv):
         """Observations of the live agents in the current state."""
         raise NotImplementedError
 
-    def _finish_step(self, reward, terminated: bool, truncated: bool):
-        """The end of every ``step``: observations (:meth:`_observe`) and the reward,
-        termination, truncation and info dicts of the live agents, ``reward`` holding one
-        value per agent in ``agents`` order; every agent leaves once the episode ends."""
-        obs = self._observe()
+    def _finish_step(self, reward, terminated: bool, truncated: bool, obs: dict | None = None):
+        """The end of every ``step``: observations (:meth:`_observe`, or ``obs`` when the
+        caller has them already) and the reward, termination, truncation and info dicts of
+        the live agents, ``reward`` holding one value per agent in ``agents`` order; every
+        agent leaves once the episode ends."""
+        if obs is None:
+            obs = self._observe()
         agents = self.agents
         rewards = {a: float(reward[i]) for i, a in enumerate(agents)}
         terms = dict.fromkeys(agents, terminated)
@@ -122,6 +124,23 @@ class Task(ParallelEnv):
         if terminated or truncated:
             self.agents = []
         return obs, rewards, terms, truncs, infos
+
+    # ---- copies stepped together -------------------------------------------------
+    @classmethod
+    def step_copies(cls, envs: Sequence[Task], actions: Sequence[dict]) -> list[tuple]:
+        """``envs[i].step(actions[i])`` for copies of this task (one class, one set of
+        options), in one call: what evaluation and the training vec env use. A task that
+        vectorises across copies (one sensor sweep, one observation array) overrides it;
+        each copy's results are exactly those of its own ``step``. The default steps the
+        copies one after another."""
+        return [env.step(a) for env, a in zip(envs, actions)]
+
+    step_arrays: ClassVar[Callable | None] = None
+    """Optional classmethod ``step_arrays(envs, actions) -> (observations, rewards,
+    terminated, truncated)`` of tasks whose agents all act every step and leave together:
+    ``actions`` (N, n_agents) in ``possible_agents`` order; observations (N, n_agents, ...),
+    rewards (N, n_agents), terminated and truncated (N,). The array form of
+    :meth:`step_copies`, without per-agent dicts (plugins/sb3/vec.py uses it)."""
 
     def close(self):
         # Backends holding an engine connection (pybullet) release it in close().
@@ -266,6 +285,12 @@ class Algorithm(abc.ABC):
     @abc.abstractmethod
     def act(self, env: Task, observations: dict[str, np.ndarray]) -> dict[str, Any]:
         """Actions for every live agent (deterministic where the policy allows)."""
+
+    def act_batch(self, envs: Sequence[Task], observations: Sequence[dict]) -> list[dict[str, Any]]:
+        """:meth:`act` for several copies of a task at once (evaluation steps its episodes
+        together): ``observations[i]`` belongs to ``envs[i]``. A network policy overrides it
+        with one batched forward pass; the default calls ``act`` copy by copy, in order."""
+        return [self.act(env, obs) for env, obs in zip(envs, observations)]
 
     def save(self, path: str) -> None:
         """Write everything needed to resume training or act later into directory ``path``,

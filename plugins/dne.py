@@ -361,23 +361,33 @@ class DNEAlgorithm(Algorithm):
 
     # -- acting --------------------------------------------------------------------
 
-    @torch.no_grad()
     def act(self, env: Task, observations: dict[str, np.ndarray]) -> dict[str, Any]:
-        agents = [a for a in env.agents if a in observations]
-        if not agents:
-            return {}
-        net = self._network(env)
+        return self.act_batch([env], [observations])[0]
+
+    @torch.no_grad()
+    def act_batch(self, envs, observations) -> list[dict[str, Any]]:
+        """The elite's actions for the live agents of every copy, in one forward pass."""
+        members = [(c, a) for c, (env, obs) in enumerate(zip(envs, observations))
+                   for a in env.agents if a in obs]
+        out: list[dict[str, Any]] = [{} for _ in envs]
+        if not members:
+            return out
+        net = self._network(envs[0])
         if not self._acting_ready:
             if self.fitness is None:
                 raise RuntimeError("dne: act() before learn() or load()")
             vector_to_parameters(torch.from_numpy(self.elite().copy()), net.parameters())
             self._acting_ready = True
-        scores = net(batch_observations(observations, agents, env.observation_space(agents[0])))
+        # Keys "c/agent" keep the copies' agents apart in one stacked batch.
+        flat = {f"{c}/{a}": observations[c][a] for c, a in members}
+        scores = net(batch_observations(flat, list(flat), envs[0].observation_space(members[0][1])))
         if self.config.sample_actions:
             actions = torch.multinomial(torch.softmax(scores, dim=1), 1)[:, 0]
         else:
             actions = scores.argmax(dim=1)
-        return dict(zip(agents, actions.tolist()))
+        for (c, a), u in zip(members, actions.tolist()):
+            out[c][a] = u
+        return out
 
     # -- checkpoints ---------------------------------------------------------------
 

@@ -57,7 +57,7 @@ from harness.config import ConfigError, option
 from harness.heuristic import lazy_policy
 from harness.hookspecs import hookimpl
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_ROBOT, HIT_WALL
-from harness.sim.physics import BodySpec, RobotSpec, ray_origins
+from harness.sim.physics import BodySpec, RobotSpec, ray_cast_worlds, ray_origins
 
 FORWARD, BACKWARD, LEFT, RIGHT, TURN_CW, TURN_CCW, STAY = range(7)
 # (forward, lateral, turn) unit commands of the seven actions
@@ -242,31 +242,80 @@ class KeyToDoor(Task):
         return obs, {a: {} for a in self.agents}
 
     def _observe(self):
-        c, w = self.cfg, self.world
-        pos, head, vel = w.robot_states()
-        o, ang, owner = ray_origins(pos, head, c.n_sensors, 2 * math.pi / c.n_sensors, c.robot_radius)
-        dist, cls, _ = w.ray_cast(o, ang, c.sensor_range, exclude_robot=owner, robot_positions=pos)
-        n, k = c.n_robots, c.n_sensors
-        cos, sin = np.cos(head), np.sin(head)
-        obs = np.empty((n, self._obs_space.shape[0]), np.float32)
-        obs[:, 0] = (cos * vel[:, 0] + sin * vel[:, 1]) / c.max_speed
-        obs[:, 1] = (-sin * vel[:, 0] + cos * vel[:, 1]) / c.max_speed
-        obs[:, 2] = sin
-        obs[:, 3] = cos
-        obs[:, 4:4 + k] = (dist / c.sensor_range).reshape(n, k)
-        if c.ray_tags:
-            obs[:, 4 + k:] = _TAG_ONEHOT[cls].reshape(n, k * N_TAGS)
-        np.clip(obs[:, :2], -1.0, 1.0, out=obs[:, :2])
+        obs = self._observe_copies([self])[0]
         return {a: obs[i] for i, a in enumerate(self.agents)}
 
-    def step(self, actions):
-        c, w = self.cfg, self.world
-        idx = np.fromiter((actions.get(a, STAY) for a in self.possible_agents), int, c.n_robots)
-        cmd = _ACTION_TABLE[idx]
-        w.set_robot_commands(cmd[:, 0] * c.max_speed, cmd[:, 1] * c.max_speed, cmd[:, 2] * c.max_turn_rate)
-        w.step()
-        self.steps += 1
+    @staticmethod
+    def _observe_copies(envs):
+        """Observations of every robot of every copy, (N, n_robots, n_obs) float32: one sensor
+        sweep over all copies (:func:`harness.sim.physics.ray_cast_worlds`), one array."""
+        c = envs[0].cfg
+        states = [e.world.robot_states() for e in envs]
+        pos = np.stack([s[0] for s in states])
+        head = np.stack([s[1] for s in states])
+        vel = np.stack([s[2] for s in states])
+        n_w, n, k = len(envs), c.n_robots, c.n_sensors
+        o, ang, owner = ray_origins(pos.reshape(-1, 2), head.reshape(-1), k, 2 * math.pi / k,
+                                    c.robot_radius)
+        dist, cls, _ = ray_cast_worlds([e.world for e in envs], o.reshape(n_w, n * k, 2),
+                                       ang.reshape(n_w, n * k), c.sensor_range,
+                                       exclude_robot=owner[:n * k], robot_positions=pos)
+        cos, sin = np.cos(head), np.sin(head)
+        obs = np.empty((n_w, n, envs[0]._obs_space.shape[0]), np.float32)
+        obs[..., 0] = (cos * vel[..., 0] + sin * vel[..., 1]) / c.max_speed
+        obs[..., 1] = (-sin * vel[..., 0] + cos * vel[..., 1]) / c.max_speed
+        obs[..., 2] = sin
+        obs[..., 3] = cos
+        obs[..., 4:4 + k] = (dist / c.sensor_range).reshape(n_w, n, k)
+        if c.ray_tags:
+            obs[..., 4 + k:] = _TAG_ONEHOT[cls].reshape(n_w, n, k * N_TAGS)
+        np.clip(obs[..., :2], -1.0, 1.0, out=obs[..., :2])
+        return obs
 
+    def step(self, actions):
+        return self.step_copies([self], [actions])[0]
+
+    @classmethod
+    def step_copies(cls, envs, actions):
+        idx = np.stack([np.fromiter((a.get(x, STAY) for x in e.possible_agents), int, e.cfg.n_robots)
+                        for e, a in zip(envs, actions)])
+        live = [e.agents for e in envs]
+        obs, reward, terminated, truncated = cls.step_arrays(envs, idx)
+        out = []
+        for i, e in enumerate(envs):
+            e.agents = live[i]  # _finish_step reports the agents of the step, then empties them
+            out.append(e._finish_step(reward[i], bool(terminated[i]), bool(truncated[i]),
+                                      obs={a: obs[i, j] for j, a in enumerate(live[i])}))
+        return out
+
+    @classmethod
+    def step_arrays(cls, envs, actions):
+        """Step copies of the task together; ``actions`` (N, n_robots) action indices. Returns
+        observations (N, n_robots, n_obs) float32, rewards (N, n_robots), terminated and
+        truncated (N,). Physics and the rules run per copy, the sensor sweep and the
+        observations once for all; each copy ends exactly where its own ``step`` would."""
+        if any(not e.agents for e in envs):
+            raise RuntimeError("step_arrays needs every copy mid-episode; reset the finished ones")
+        c = envs[0].cfg
+        cmd = _ACTION_TABLE[np.asarray(actions)]
+        n = len(envs)
+        reward = np.empty((n, c.n_robots))
+        terminated, truncated = np.zeros(n, bool), np.zeros(n, bool)
+        for i, env in enumerate(envs):
+            w = env.world
+            w.set_robot_commands(cmd[i, :, 0] * c.max_speed, cmd[i, :, 1] * c.max_speed,
+                                 cmd[i, :, 2] * c.max_turn_rate)
+            w.step()
+            env.steps += 1
+            reward[i], terminated[i], truncated[i] = env._rules()
+        obs = cls._observe_copies(envs)
+        for i in np.flatnonzero(terminated | truncated):
+            envs[i].agents = []
+        return obs, reward, terminated, truncated
+
+    def _rules(self):
+        """The door, deliveries and the reward after a physics step: (reward, done, truncated)."""
+        c, w = self.cfg, self.world
         pos = w.robot_positions()
         on_button = w.in_zone("button", pos)
         sparse = 0.0
@@ -293,7 +342,7 @@ class KeyToDoor(Task):
         else:
             done = bool(self.delivered.all())
         truncated = not done and self.steps >= c.max_steps
-        return self._finish_step(reward, done, truncated)
+        return reward, done, truncated
 
     def _reward(self, sparse, on_button, touching, food_pos, food_vel):
         mode = self.cfg.reward

@@ -173,3 +173,51 @@ def test_scalability_and_flexibility_settings(n_robots, n_food, shape):
     obs, _ = env.reset(seed=1)
     assert len(obs) == n_robots and len(env.world.body_specs) == n_food
     env.step({a: 0 for a in env.agents})
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("shape", ["disc", "box"])
+def test_copies_stepped_together_match_each_stepped_alone(backend, shape):
+    """step_copies (one sensor sweep for all copies) gives each copy exactly what its own
+    step gives, a copy with its door open among copies with theirs shut included."""
+    together = [make(backend, reward="dense", food_shape=shape) for _ in range(3)]
+    alone = [make(backend, reward="dense", food_shape=shape) for _ in range(3)]
+    for i in range(3):
+        together[i].reset(seed=i)
+        alone[i].reset(seed=i)
+    for env in (together[1], alone[1]):
+        env.world.set_barrier(env.door, False)
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        actions = [{a: int(rng.integers(7)) for a in env.agents} for env in alone]
+        batched = KeyToDoor.step_copies(together, actions)
+        for env, act, got in zip(alone, actions, batched):
+            want = env.step(act)
+            for k in want[0]:
+                np.testing.assert_array_equal(got[0][k], want[0][k])
+            assert got[1:] == want[1:]
+
+
+def test_sensor_sweep_over_worlds_matches_each_world():
+    """ray_cast_worlds is World.ray_cast for several worlds at once, bit for bit."""
+    from harness.sim.physics import ray_cast_worlds, ray_origins
+
+    envs = [make("pymunk", food_shape="pentagram") for _ in range(4)]
+    rng = np.random.default_rng(3)
+    for i, env in enumerate(envs):
+        env.reset(seed=i)
+        for _ in range(30):
+            env.step({a: int(rng.integers(7)) for a in env.agents})
+    envs[2].world.set_barrier(envs[2].door, False)
+    worlds = [e.world for e in envs]
+    pos = np.stack([w.robot_positions() for w in worlds])
+    head = np.stack([w.robot_headings() for w in worlds])
+    o, ang, owner = ray_origins(pos.reshape(-1, 2), head.reshape(-1), 12, np.pi / 6, 0.15)
+    m = 9 * 12
+    got = ray_cast_worlds(worlds, o.reshape(4, m, 2), ang.reshape(4, m), 4.0,
+                          exclude_robot=owner[:m], robot_positions=pos)
+    for i, w in enumerate(worlds):
+        want = w.ray_cast(o[i * m:(i + 1) * m], ang[i * m:(i + 1) * m], 4.0, exclude_robot=owner[:m])
+        for a, b in zip(got, want):
+            np.testing.assert_array_equal(a[i], b)
+    assert (got[1][2] != got[1][0]).any()  # the open door changes what some rays see

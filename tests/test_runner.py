@@ -281,9 +281,28 @@ def test_evaluate_is_seeded_and_stoppable(toy_plugins):
     assert a.seeds == [7, 8, 9] and a.episodes == b.episodes and a.complete
     assert set(a.mean()) >= {"length", "success", "return_mean"}
     calls = iter(range(1000))
-    stopped = runner.evaluate(policy, resolved.make_env, episodes=3, seed=7,
+    stopped = runner.evaluate(policy, resolved.make_env, episodes=3, seed=7, in_flight=1,
                               should_stop=lambda: next(calls) >= 15)
     assert not stopped.complete and len(stopped.episodes) == 1
+    # All three in flight (12 steps each): stopped before the 12th step, none has finished.
+    calls = iter(range(1000))
+    stopped = runner.evaluate(policy, resolved.make_env, episodes=3, seed=7,
+                              should_stop=lambda: next(calls) >= 11)
+    assert not stopped.complete and stopped.episodes == []
+
+
+def test_evaluate_batched_equals_one_after_another(toy_plugins):
+    """Episodes in flight together give each episode's summary, in order, as if played
+    alone, whether all fit at once or copies are reused for later episodes."""
+    resolved = resolve(spec(task="toy_walk", algo="toy_random"), toy_plugins[1])
+    policy = toy_task.ToyRandom(toy_task.ToyRandomConfig(forward_bias=0.3), resolved.make_env, seed=0)
+    alone = runner.evaluate(policy, resolved.make_env, episodes=7, seed=3, in_flight=1)
+    for k in (2, 7, 64):
+        batched = runner.evaluate(policy, resolved.make_env, episodes=7, seed=3, in_flight=k)
+        assert batched.seeds == alone.seeds == list(range(3, 10))
+        assert batched.episodes == alone.episodes
+    with pytest.raises(ValueError, match="in_flight"):
+        runner.evaluate(policy, resolved.make_env, episodes=1, seed=0, in_flight=0)
 
 
 # --- end to end on the real task, once it exists -----------------------------------------------

@@ -1,4 +1,17 @@
-"""Evaluation: episodes of a policy, summarised; reusable by every command that plays."""
+"""Evaluation: episodes of a policy, summarised; reusable by every command that plays.
+
+All episodes are in flight at once (up to ``in_flight`` of them): one copy of the
+task per episode, every copy stepped together (``Task.step_copies``: one sensor
+sweep for all of them where the task vectorises) and one policy call per step for
+every copy (``Algorithm.act_batch``: one batched forward pass for a network
+policy). Episode ``i`` is still reset with seed ``seed + i`` and summaries come
+back in episode order, so a policy whose actions depend only on its copy's
+observations (a trained network acting deterministically, a task's heuristic)
+gives exactly the results of playing the episodes one after another. A policy
+that draws from one generator for every copy (``random``) draws in another
+order when copies interleave: its results are as reproducible per seed, and
+``in_flight=1`` gives the one-after-another order.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +22,9 @@ from typing import Any, Callable
 import numpy as np
 
 from harness.api import Algorithm, Task
+
+IN_FLIGHT = 64
+"""Most evaluation episodes stepped together by default (each holds one world)."""
 
 
 @dataclass
@@ -39,28 +55,67 @@ def _aggregate(episodes: list[dict], fn) -> dict[str, float]:
 
 def evaluate(policy: Algorithm | Callable[[Task, dict], dict], make_env: Callable[[int], Task],
              *, episodes: int, seed: int,
-             should_stop: Callable[[], bool] | None = None) -> Evaluation:
+             should_stop: Callable[[], bool] | None = None,
+             in_flight: int = IN_FLIGHT) -> Evaluation:
     """Play ``episodes`` episodes (seeds ``seed``, ``seed+1``, ...) with ``policy``.
 
-    ``policy`` is an :class:`Algorithm` (its ``act``) or any ``act(env, observations)``.
-    Each episode runs until ``env.agents`` is empty; its ``env.episode_summary()``
-    is collected. ``should_stop`` is polled every step; when it turns true the
-    episodes finished so far come back with ``complete=False``.
+    ``policy`` is an :class:`Algorithm` (its ``act_batch``) or any ``act(env,
+    observations)``. Up to ``in_flight`` episodes run at once, each in its own copy of
+    the task, stepped together (see the module docstring); a copy whose episode ends
+    (``env.agents`` empty) starts the next episode not yet begun. Each episode's
+    ``env.episode_summary()`` is collected, in episode order. ``should_stop`` is polled
+    every step; when it turns true the episodes finished so far come back with
+    ``complete=False``.
     """
-    act = policy.act if hasattr(policy, "act") else policy
-    env = make_env(seed)
+    if in_flight < 1:
+        raise ValueError(f"in_flight must be at least 1, got {in_flight}")
+    if hasattr(policy, "act_batch"):
+        act_batch = policy.act_batch
+    else:
+        act = policy.act if hasattr(policy, "act") else policy
+
+        def act_batch(envs, observations):
+            return [act(env, obs) for env, obs in zip(envs, observations)]
+
+    envs: list[Task] = []
+    episode_of: list[int] = []       # the episode each copy plays
+    observations: list[dict] = []
+    finished: dict[int, dict] = {}
     out = Evaluation([], [])
     try:
-        for i in range(episodes):
-            observations, _ = env.reset(seed=seed + i)
-            while env.agents:
-                if should_stop is not None and should_stop():
-                    out.complete = False
-                    return out
-                observations, *_ = env.step(act(env, observations))
-            out.episodes.append(dict(env.episode_summary()))
-            out.seeds.append(seed + i)
+        for i in range(min(episodes, in_flight)):
+            envs.append(make_env(seed))
+            obs, _ = envs[i].reset(seed=seed + i)
+            episode_of.append(i)
+            observations.append(obs)
+        next_episode = len(envs)
+        live = list(range(len(envs)))
+        step_copies = type(envs[0]).step_copies if envs else None
+        while live:
+            if should_stop is not None and should_stop():
+                out.complete = False
+                break
+            playing = [envs[k] for k in live]
+            actions = act_batch(playing, [observations[k] for k in live])
+            results = step_copies(playing, actions)
+            still = []
+            for k, result in zip(live, results):
+                env = envs[k]
+                observations[k] = result[0]
+                if env.agents:
+                    still.append(k)
+                    continue
+                finished[episode_of[k]] = dict(env.episode_summary())
+                if next_episode < episodes:
+                    observations[k], _ = env.reset(seed=seed + next_episode)
+                    episode_of[k] = next_episode
+                    next_episode += 1
+                    still.append(k)
+            live = still
     finally:
-        env.close()
+        for env in envs:
+            env.close()
+    for i in sorted(finished):
+        out.episodes.append(finished[i])
+        out.seeds.append(seed + i)
     return out
-

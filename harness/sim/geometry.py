@@ -92,13 +92,16 @@ def ray_circles(o: np.ndarray, d: np.ndarray, centers: np.ndarray, radii: np.nda
     ``d`` holds unit directions. A ray that starts inside a circle reads 0.
     Written with matrix products instead of (m, c, 2) broadcasts: this is the
     sensor hot path, and the products are several times faster at these sizes.
+    Leading batch dimensions (one per world: o, d (N, m, 2), centers (N, c, 2),
+    radii (c,) or (N, c)) give (N, m, c), each world's block computed as alone.
     """
-    if len(centers) == 0:
-        return np.full((len(o), 0), np.inf)
-    ct = centers.T
+    if centers.shape[-2] == 0:
+        return np.full((*o.shape[:-1], 0), np.inf)
+    ct = np.swapaxes(centers, -1, -2)
     # b = (o - c)·d ; cc = |o - c|^2 - r^2
-    b = (o * d).sum(1)[:, None] - d @ ct
-    cc = (o * o).sum(1)[:, None] - 2.0 * (o @ ct) + ((centers * centers).sum(1) - radii * radii)
+    b = (o * d).sum(-1)[..., None] - d @ ct
+    cc = ((o * o).sum(-1)[..., None] - 2.0 * (o @ ct)
+          + ((centers * centers).sum(-1) - radii * radii)[..., None, :])
     disc = b * b - cc
     t = -b - np.sqrt(np.maximum(disc, 0.0))
     t = np.where((disc >= 0) & (t >= 0), t, np.inf)
@@ -112,17 +115,18 @@ def ray_segments(o: np.ndarray, d: np.ndarray, a: np.ndarray, b: np.ndarray) -> 
     With e = b - a and cross(u, v) = u_x v_y - u_y v_x, the hit is at
     t = cross(a - o, e) / cross(d, e) along the ray and
     u = cross(a - o, d) / cross(d, e) along the segment; each cross product
-    of a ray quantity with a segment quantity is one matrix product.
+    of a ray quantity with a segment quantity is one matrix product. Leading
+    batch dimensions (o, d (N, m, 2), a, b (N, s, 2)) give (N, m, s).
     """
-    if len(a) == 0:
-        return np.full((len(o), 0), np.inf)
+    if a.shape[-2] == 0:
+        return np.full((*o.shape[:-1], 0), np.inf)
     e = b - a
-    e_perp = np.stack([e[:, 1], -e[:, 0]])          # (2, s): cross(u, e) = u @ e_perp
+    e_perp = np.stack([e[..., 1], -e[..., 0]], axis=-2)   # (2, s): cross(u, e) = u @ e_perp
     denom = d @ e_perp
-    t_num = (a[:, 0] * e[:, 1] - a[:, 1] * e[:, 0])[None, :] - o @ e_perp
-    d_perp = np.stack([d[:, 1], -d[:, 0]], axis=1)  # (m, 2): cross(u, d) = u @ d_perp.T
-    u_num = a @ d_perp.T - (o[:, 0] * d[:, 1] - o[:, 1] * d[:, 0])[None, :]
-    u_num = u_num.T
+    t_num = (a[..., 0] * e[..., 1] - a[..., 1] * e[..., 0])[..., None, :] - o @ e_perp
+    d_perp = np.stack([d[..., 1], -d[..., 0]], axis=-1)  # (m, 2): cross(u, d) = u @ d_perp.T
+    u_num = a @ np.swapaxes(d_perp, -1, -2) - (o[..., 0] * d[..., 1] - o[..., 1] * d[..., 0])[..., None, :]
+    u_num = np.swapaxes(u_num, -1, -2)
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / denom
         t = t_num * inv
@@ -145,11 +149,14 @@ def ray_boxes(o: np.ndarray, d: np.ndarray, table) -> np.ndarray:
     ``table`` comes from :func:`box_table`. Slab test in each box's frame, both
     axes in one array: walls and doors are boxes, and one slab test per box is a
     fraction of the work of four segment tests. A ray starting inside reads 0.
+    Leading batch dimensions (o, d (N, m, 2) and a table of stacked parts,
+    uv (N, 2, 2b), c_uv and h (N, 2b)) give (N, m, b).
     """
     uv, c_uv, h = table
-    b = len(h) // 2
+    b = h.shape[-1] // 2
     if b == 0:
-        return np.full((len(o), 0), np.inf)
+        return np.full((*o.shape[:-1], 0), np.inf)
+    c_uv, h = c_uv[..., None, :], h[..., None, :]
     p = o @ uv - c_uv                      # ray origins in the box frames, (m, 2b)
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / (d @ uv)
@@ -158,8 +165,8 @@ def ray_boxes(o: np.ndarray, d: np.ndarray, table) -> np.ndarray:
     # nan (a ray along a slab's edge) compares false below: a miss.
     near = np.minimum(lo, hi)
     far = np.maximum(lo, hi)
-    t = np.maximum(np.maximum(near[:, :b], near[:, b:]), 0.0)
-    t_far = np.minimum(far[:, :b], far[:, b:])
+    t = np.maximum(np.maximum(near[..., :b], near[..., b:]), 0.0)
+    t_far = np.minimum(far[..., :b], far[..., b:])
     t[~(t_far >= t)] = np.inf
     return t
 

@@ -434,17 +434,18 @@ class World(abc.ABC):
         eb = g["edge_body"]
         return geometry.transform(g["edge_local"], pos[eb], ang[eb]), eb
 
-    def _box_table(self):
-        """Walls and present barriers as oriented boxes: (box table, class, id, top height)."""
-        key = tuple(self._barrier_present)
+    def _box_table(self, present: tuple[bool, ...] | None = None):
+        """Walls and present barriers as oriented boxes: (box table, class, id, top height);
+        ``present`` overrides which barriers count as present (default: as they are)."""
+        key = tuple(self._barrier_present) if present is None else tuple(present)
         cached = self._seg_cache.get(key)
         if cached is None:
             frames, cls, ids, tops = [], [], [], []
             for i, f in enumerate(self._wall_frames):
                 frames.append(f), cls.append(HIT_WALL), ids.append(i)
                 tops.append(np.inf if self.wall_heights[i] is None else self.wall_heights[i])
-            for i, present in enumerate(self._barrier_present):
-                if present:
+            for i, there in enumerate(key):
+                if there:
                     frames.append(self._barrier_frames[i]), cls.append(HIT_BARRIER), ids.append(i)
                     tops.append(np.inf)
             if frames:
@@ -456,6 +457,19 @@ class World(abc.ABC):
             cached = (table, np.array(cls, int), np.array(ids, int), np.array(tops, float))
             self._seg_cache[key] = cached
         return cached
+
+    def _circle_table(self):
+        """Robots, then disc bodies, as circles: (radii, class, id, top height), cached."""
+        g = self._bodies_geometry()
+        if "circles" not in g:
+            r = self.robot_spec.radius if self.n_robots else 0.0
+            h = self.robot_spec.height if self.n_robots else 0.0
+            g["circles"] = (np.concatenate([np.full(self.n_robots, r), g["disc_r"]]),
+                            np.concatenate([np.full(self.n_robots, HIT_ROBOT),
+                                            np.full(len(g["disc_ids"]), HIT_BODY)]).astype(int),
+                            np.concatenate([np.arange(self.n_robots), g["disc_ids"]]).astype(int),
+                            np.concatenate([np.full(self.n_robots, h), g["body_top"][g["disc_ids"]]]))
+        return g["circles"]
 
     def ray_hits(self, o: np.ndarray, d: np.ndarray, exclude_robot=None, robot_positions=None):
         """Every ray against every shape group, without reducing: a list of
@@ -485,15 +499,7 @@ class World(abc.ABC):
             exiting = ((d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0]) > 0) & np.isfinite(t[rows, j])
             t[rows[exiting], j[exiting]] = 0.0
             groups.append((t, np.full(len(eb), HIT_BODY), eb, g["body_top"][eb]))
-        if "circles" not in g:
-            r = self.robot_spec.radius if self.n_robots else 0.0
-            h = self.robot_spec.height if self.n_robots else 0.0
-            g["circles"] = (np.concatenate([np.full(self.n_robots, r), g["disc_r"]]),
-                            np.concatenate([np.full(self.n_robots, HIT_ROBOT),
-                                            np.full(len(g["disc_ids"]), HIT_BODY)]).astype(int),
-                            np.concatenate([np.arange(self.n_robots), g["disc_ids"]]).astype(int),
-                            np.concatenate([np.full(self.n_robots, h), g["body_top"][g["disc_ids"]]]))
-        radii, c_cls, c_ids, c_top = g["circles"]
+        radii, c_cls, c_ids, c_top = self._circle_table()
         if len(radii):
             rp = self.robot_positions() if robot_positions is None else robot_positions
             centers = np.concatenate([rp.reshape(-1, 2), bpos[g["disc_ids"]]]) if len(g["disc_ids"]) else rp
@@ -532,6 +538,14 @@ class World(abc.ABC):
             idx = np.where(hit, t_ids[j], idx)
         return best, cls, idx
 
+    def same_layout(self, other: World) -> bool:
+        """True when ``other`` has this world's robots, bodies, walls and barriers (where they
+        are may differ): then :func:`ray_cast_worlds` sweeps both in one set of array calls."""
+        return (type(other) is type(self) and other.n_robots == self.n_robots
+                and other.robot_spec == self.robot_spec and other.body_specs == self.body_specs
+                and len(other._wall_frames) == len(self._wall_frames)
+                and len(other._barrier_frames) == len(self._barrier_frames))
+
     def robot_cameras(self, camera=None, labels: bool = False):
         """Egocentric images of every robot in one call: (n, H, W, 3) uint8.
 
@@ -569,3 +583,87 @@ def ray_origins(positions: np.ndarray, headings: np.ndarray, n_rays: int, spread
     owner = np.repeat(np.arange(n), n_rays)
     o = positions[owner] + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
     return o, ang, owner
+
+
+def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=None,
+                    robot_positions=None):
+    """:meth:`World.ray_cast` for N worlds at once: one sensor sweep over all of them.
+
+    ``origins`` (N, m, 2) and ``angles`` (N, m), m rays per world; ``exclude_robot``
+    (m,), the same in every world (each robot's own rays skip its own disc);
+    ``robot_positions`` (N, n, 2) or None. Returns distance, hit class and hit index,
+    each (N, m), world ``i``'s rows exactly what ``worlds[i].ray_cast`` gives: every
+    intersection test runs over a leading world axis (batched matrix products), with
+    the barriers a world has removed masked out rather than dropped. Worlds of different
+    layouts (:meth:`World.same_layout`), or a backend with its own ray cast (pybullet's
+    engine queries), are cast one world at a time.
+    """
+    first = worlds[0]
+    o = np.asarray(origins, float).reshape(len(worlds), -1, 2)
+    ang = np.asarray(angles, float).reshape(len(worlds), -1)
+    if (type(first).ray_cast is not World.ray_cast
+            or not all(first.same_layout(w) for w in worlds[1:])):
+        rp = [None] * len(worlds) if robot_positions is None else robot_positions
+        out = [w.ray_cast(o[i], ang[i], max_range, exclude_robot, rp[i]) for i, w in enumerate(worlds)]
+        return tuple(np.stack(x) for x in zip(*out))
+    n_w, m = ang.shape
+    d = np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+    rows = np.arange(m)
+    best = np.full((n_w, m), float(max_range))
+    cls = np.full((n_w, m), HIT_NONE)
+    idx = np.full((n_w, m), -1)
+
+    def keep(t, t_cls, t_ids):
+        nonlocal best, cls, idx
+        j = np.argmin(t, axis=-1)
+        tj = np.take_along_axis(t, j[..., None], -1)[..., 0]
+        hit = tj < best
+        best = np.where(hit, tj, best)
+        cls = np.where(hit, t_cls[j], cls)
+        idx = np.where(hit, t_ids[j], idx)
+
+    # Walls and every barrier (the same boxes in every world of one layout), removed ones
+    # masked: a box that is not there is never the nearest.
+    n_barriers = len(first._barrier_frames)
+    tables = [w._box_table((True,) * n_barriers) for w in worlds]
+    b_cls, b_ids = tables[0][1], tables[0][2]
+    if len(b_cls):
+        stacked = tuple(np.stack([t[0][k] for t in tables]) for k in range(3))
+        t = geometry.ray_boxes(o, d, stacked)
+        if n_barriers:
+            absent = ~np.array([w._barrier_present for w in worlds])    # (N, barriers)
+            if absent.any():
+                cols = np.zeros((n_w, len(b_cls)), bool)
+                cols[:, len(b_cls) - n_barriers:] = absent
+                t = np.where(cols[:, None, :], np.inf, t)
+        keep(t, b_cls, b_ids)
+    g = first._bodies_geometry()
+    if first.body_specs:
+        bpos = np.stack([w.body_positions() for w in worlds])
+        bang = np.stack([w.body_angles() for w in worlds])
+    if len(g["edge_body"]):
+        eb = g["edge_body"]
+        edges = np.stack([geometry.transform(g["edge_local"], bpos[i][eb], bang[i][eb])
+                          for i in range(n_w)])                          # (N, e, 2, 2)
+        t = geometry.ray_segments(o, d, edges[:, :, 0], edges[:, :, 1])
+        j = np.argmin(t, axis=-1)
+        e = np.take_along_axis(edges, j[..., None, None], 1)            # (N, m, 2, 2)
+        e = e[..., 1, :] - e[..., 0, :]
+        tj = np.take_along_axis(t, j[..., None], -1)[..., 0]
+        exiting = ((d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]) > 0) & np.isfinite(tj)
+        w_i, r_i = np.nonzero(exiting)
+        t[w_i, r_i, j[w_i, r_i]] = 0.0
+        keep(t, np.full(len(eb), HIT_BODY), eb)
+    radii, c_cls, c_ids, _ = first._circle_table()
+    if len(radii):
+        rp = (np.stack([w.robot_positions() for w in worlds]) if robot_positions is None
+              else np.asarray(robot_positions, float).reshape(n_w, -1, 2))
+        centers = (np.concatenate([rp, bpos[:, g["disc_ids"]]], axis=1) if len(g["disc_ids"])
+                   else rp)
+        t = geometry.ray_circles(o, d, centers, radii)
+        if exclude_robot is not None and first.n_robots:
+            ex = np.asarray(exclude_robot).reshape(-1)
+            sel = ex >= 0
+            t[:, rows[sel], ex[sel]] = np.inf
+        keep(t, c_cls, c_ids)
+    return best, cls, idx

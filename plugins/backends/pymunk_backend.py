@@ -75,6 +75,14 @@ try:  # pymunk's property layer costs ~4x a direct Chipmunk call; state reads ar
     from pymunk._chipmunk import lib as _cp
 except ImportError:  # pragma: no cover - a pymunk without the cffi module
     _cp = None
+try:  # pymunk >= 7: every body's state in one C call (the same doubles the getters return)
+    import pymunk.batch as _batch
+
+    _BATCH_FIELDS = (_batch.BodyFields.BODY_ID | _batch.BodyFields.ANGLE
+                     | _batch.BodyFields.POSITION | _batch.BodyFields.VELOCITY)
+    _BATCH_LAYOUT = _batch.get_body_layout(_BATCH_FIELDS)
+except (ImportError, AttributeError):  # pragma: no cover - pymunk 6: one getter per body
+    _batch = None
 
 from harness.hookspecs import hookimpl
 from harness.sim import geometry
@@ -111,6 +119,8 @@ class PymunkWorld(World):
         self._shape_info: dict[pymunk.Shape, tuple[int, int]] = {}
         self._contacts = np.zeros((0, 0), dtype=np.int32)
         self._cache: dict[str, np.ndarray] = {}
+        self._batch_buf = None
+        self._batch_rows: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self._gravity: float | None = None       # None: the vertical axis is off
         self._robot_gravity: float | None = None  # jumping robots' g (set_gravity)
         self._z = np.zeros(0)                    # robot base heights
@@ -264,8 +274,38 @@ class PymunkWorld(World):
         self._cache.clear()
 
     # ---- state --------------------------------------------------------------
+    def _read_all_states(self) -> bool:
+        """Fill the state cache of robots and bodies from one ``pymunk.batch`` read; False
+        where pymunk has no batch module (then each state is read body by body)."""
+        if _batch is None:
+            return False
+        buf = self._batch_buf
+        if buf is None:
+            buf = self._batch_buf = _batch.Buffer()
+        buf.clear()
+        _batch.get_space_bodies(self.space, _BATCH_FIELDS, buf)
+        ids = bytes(buf.int_buf())
+        rows = self._batch_rows.get(ids)
+        if rows is None:  # the space's body order: looked up once per order
+            where = {int(b): k for k, b in enumerate(np.frombuffer(ids, np.uintp))}
+            rows = (np.array([where[b.id] for b in self._robots], int),
+                    np.array([where[b.id] for b in self._bodies], int))
+            self._batch_rows = {ids: rows}
+        rec = np.frombuffer(buf.float_buf(), float).reshape(-1, _BATCH_LAYOUT.float_stride)
+        ang = _BATCH_LAYOUT[_batch.BodyFields.ANGLE][0]
+        pos = _BATCH_LAYOUT[_batch.BodyFields.POSITION][0]
+        vel = _BATCH_LAYOUT[_batch.BodyFields.VELOCITY][0]
+        for who, r in zip(("robot", "body"), rows):
+            part = rec[r]
+            self._cache[f"{who}_ang"] = part[:, ang].copy()
+            self._cache[f"{who}_pos"] = part[:, pos:pos + 2].copy()
+            self._cache[f"{who}_vel"] = part[:, vel:vel + 2].copy()
+        return True
+
     def _state(self, key, bodies):
         out = self._cache.get(key)
+        if out is None and self._read_all_states():
+            return self._cache[key]
         if out is None:
             kind = key.rsplit("_", 1)[1]
             if _cp is not None:

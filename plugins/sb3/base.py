@@ -216,25 +216,32 @@ class SB3Algorithm(Algorithm):
     # -- acting ------------------------------------------------------------------------
 
     def act(self, env: Task, observations: dict[str, Any]) -> dict[str, Any]:
+        return self.act_batch([env], [observations])[0]
+
+    def act_batch(self, envs, observations) -> list[dict[str, Any]]:
+        """The live agents of every copy in one ``predict`` (deterministic)."""
         if self.model is None:
             if self._checkpoint is None:
                 raise RuntimeError(f"{self.name}: act() before learn() or load()")
             self.model = self.sb3_class.load(os.path.join(self._checkpoint, MODEL_FILE),
                                              device=self.config.device)
             use_fast_distribution(self.model.policy)
-        agents = [a for a in env.agents if a in observations]
-        if not agents:
-            return {}
+        members = [(c, a) for c, (env, obs) in enumerate(zip(envs, observations))
+                   for a in env.agents if a in obs]
+        out: list[dict[str, Any]] = [{} for _ in envs]
+        if not members:
+            return out
         space = self.model.observation_space
         if isinstance(space, spaces.Dict):  # stacked per key, as the vec env hands them over
-            batch = {k: np.stack([np.asarray(observations[a][k], dtype=s.dtype) for a in agents])
+            batch = {k: np.stack([np.asarray(observations[c][a][k], dtype=s.dtype) for c, a in members])
                      for k, s in space.spaces.items()}
         else:
-            batch = np.stack([np.asarray(observations[a], dtype=np.float32) for a in agents])
+            batch = np.stack([np.asarray(observations[c][a], dtype=np.float32) for c, a in members])
         actions, _ = self.model.predict(batch, deterministic=True)
-        if isinstance(self.model.action_space, spaces.Discrete):
-            return {a: int(u) for a, u in zip(agents, actions)}
-        return dict(zip(agents, actions))
+        discrete = isinstance(self.model.action_space, spaces.Discrete)
+        for (c, a), u in zip(members, actions.tolist() if discrete else actions):
+            out[c][a] = u
+        return out
 
     # -- checkpoints -------------------------------------------------------------------
 
