@@ -57,7 +57,8 @@ from harness.config import ConfigError, option
 from harness.heuristic import lazy_policy
 from harness.hookspecs import hookimpl
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_ROBOT, HIT_WALL
-from harness.sim.physics import BodySpec, RobotSpec, ray_cast_worlds, ray_origins
+from harness.sim.physics import (BodySpec, RobotSpec, in_zone_worlds, ray_cast_worlds, ray_origins,
+                                 set_robot_commands_worlds)
 
 FORWARD, BACKWARD, LEFT, RIGHT, TURN_CW, TURN_CCW, STAY = range(7)
 # (forward, lateral, turn) unit commands of the seven actions
@@ -251,9 +252,9 @@ class KeyToDoor(Task):
         sweep over all copies (:func:`harness.sim.physics.ray_cast_worlds`), one array."""
         c = envs[0].cfg
         states = [e.world.robot_states() for e in envs]
-        pos = np.stack([s[0] for s in states])
-        head = np.stack([s[1] for s in states])
-        vel = np.stack([s[2] for s in states])
+        pos = np.array([s[0] for s in states])
+        head = np.array([s[1] for s in states])
+        vel = np.array([s[2] for s in states])
         n_w, n, k = len(envs), c.n_robots, c.n_sensors
         o, ang, owner = ray_origins(pos.reshape(-1, 2), head.reshape(-1), k, 2 * math.pi / k,
                                     c.robot_radius)
@@ -292,72 +293,84 @@ class KeyToDoor(Task):
     def step_arrays(cls, envs, actions):
         """Step copies of the task together; ``actions`` (N, n_robots) action indices. Returns
         observations (N, n_robots, n_obs) float32, rewards (N, n_robots), terminated and
-        truncated (N,). Physics and the rules run per copy, the sensor sweep and the
-        observations once for all; each copy ends exactly where its own ``step`` would."""
+        truncated (N,). Physics runs per copy; the commands, the rules, the rewards, the
+        sensor sweep and the observations once for all copies, as arrays over copies; each
+        copy ends exactly where its own ``step`` would."""
         if any(not e.agents for e in envs):
             raise RuntimeError("step_arrays needs every copy mid-episode; reset the finished ones")
         c = envs[0].cfg
         cmd = _ACTION_TABLE[np.asarray(actions)]
-        n = len(envs)
-        reward = np.empty((n, c.n_robots))
-        terminated, truncated = np.zeros(n, bool), np.zeros(n, bool)
-        for i, env in enumerate(envs):
-            w = env.world
-            w.set_robot_commands(cmd[i, :, 0] * c.max_speed, cmd[i, :, 1] * c.max_speed,
-                                 cmd[i, :, 2] * c.max_turn_rate)
+        worlds = [e.world for e in envs]
+        set_robot_commands_worlds(worlds, cmd[..., 0] * c.max_speed, cmd[..., 1] * c.max_speed,
+                                  cmd[..., 2] * c.max_turn_rate)
+        for env, w in zip(envs, worlds):
             w.step()
             env.steps += 1
-            reward[i], terminated[i], truncated[i] = env._rules()
+        reward, terminated, truncated = cls._rules_copies(envs)
         obs = cls._observe_copies(envs)
         for i in np.flatnonzero(terminated | truncated):
             envs[i].agents = []
         return obs, reward, terminated, truncated
 
-    def _rules(self):
-        """The door, deliveries and the reward after a physics step: (reward, done, truncated)."""
-        c, w = self.cfg, self.world
-        pos = w.robot_positions()
-        on_button = w.in_zone("button", pos)
-        sparse = 0.0
-        if not self.door_open and on_button.sum() >= c.button_robots_needed:
-            self.door_open, self.door_open_step = True, self.steps
-            w.set_barrier(self.door, False)
-            sparse += 2.5
-        elif (self.door_open and not c.door_latch and self.variant == "full"
-              and on_button.sum() < c.button_robots_needed and self._doorway_clear()):
-            self.door_open = False
-            w.set_barrier(self.door, True)
-        food_pos, food_vel = w.body_positions(), w.body_velocities()
-        newly = w.in_zone("goal", food_pos) & ~self.delivered
-        sparse += 2.5 * newly.sum()
-        self.delivered |= newly
-
-        touching = w.robot_body_contacts()
-        self._touching = touching
-        reward = self._reward(sparse, on_button, touching, food_pos, food_vel)
-        self.returns += reward
-
-        if self.variant == "door_opening":
-            done = self.door_open
+    @staticmethod
+    def _rules_copies(envs):
+        """The door, deliveries and rewards of every copy after a physics step, as arrays
+        over copies: (reward (N, n_robots), done (N,), truncated (N,))."""
+        c = envs[0].cfg
+        worlds = [e.world for e in envs]
+        pos = np.array([w.robot_positions() for w in worlds])
+        on_button = in_zone_worlds(worlds, "button", pos)
+        crowd = on_button.sum(axis=1)
+        door_open = np.array([e.door_open for e in envs])
+        sparse = np.zeros(len(envs))
+        for i in np.flatnonzero(~door_open & (crowd >= c.button_robots_needed)):
+            env = envs[i]
+            env.door_open, env.door_open_step = True, env.steps
+            env.world.set_barrier(env.door, False)
+            sparse[i] += 2.5
+        if not c.door_latch and envs[0].variant == "full":
+            for i in np.flatnonzero(door_open & (crowd < c.button_robots_needed)):
+                if envs[i]._doorway_clear():
+                    envs[i].door_open = False
+                    envs[i].world.set_barrier(envs[i].door, True)
+        food_pos = np.array([w.body_positions() for w in worlds])
+        food_vel = np.array([w.body_velocities() for w in worlds])
+        delivered = np.array([e.delivered for e in envs])
+        newly = in_zone_worlds(worlds, "goal", food_pos) & ~delivered
+        sparse += 2.5 * newly.sum(axis=1)
+        delivered |= newly
+        touching = np.array([w.robot_body_contacts() for w in worlds])
+        reward = KeyToDoor._reward(c, sparse, on_button, touching, food_pos, food_vel)
+        for i, env in enumerate(envs):
+            env.delivered = delivered[i]
+            env._touching = touching[i]
+            env.returns += reward[i]
+        if envs[0].variant == "door_opening":
+            done = np.array([e.door_open for e in envs])
         else:
-            done = bool(self.delivered.all())
-        truncated = not done and self.steps >= c.max_steps
-        return reward, done, truncated
+            done = delivered.all(axis=1)
+        steps = np.array([e.steps for e in envs])
+        return reward, done, ~done & (steps >= c.max_steps)
 
-    def _reward(self, sparse, on_button, touching, food_pos, food_vel):
-        mode = self.cfg.reward
-        n = self.cfg.n_robots
+    @staticmethod
+    def _reward(c, sparse, on_button, touching, food_pos, food_vel):
+        """Rewards (N, n_robots) of N copies: ``sparse`` (N,), ``on_button`` (N, n),
+        ``touching`` (N, n, food), food positions and velocities (N, food, 2)."""
+        mode = c.reward
+        n_w, n = on_button.shape
         if mode == "sparse":
-            return np.full(n, sparse)
-        r = np.zeros(n)
+            return np.repeat(sparse[:, None], n, axis=1)
+        r = np.zeros((n_w, n))
         if mode in ("opendoor", "dense"):
             r += on_button
         if mode in ("transport", "dense"):
             to_goal = np.asarray(GOAL_CENTER) - food_pos
-            to_goal /= np.linalg.norm(to_goal, axis=1, keepdims=True) + 1e-9
-            progress = np.einsum("fk,fk->f", food_vel, to_goal)
-            moving = np.linalg.norm(food_vel, axis=1) > 1e-2
-            r += touching @ np.where(moving, progress, 0.0)
+            to_goal /= np.linalg.norm(to_goal, axis=-1, keepdims=True) + 1e-9
+            progress = np.einsum("...fk,...fk->...f", food_vel, to_goal)
+            moving = np.linalg.norm(food_vel, axis=-1) > 1e-2
+            push = np.where(moving, progress, 0.0)
+            # Copy by copy: the same matrix-vector product as one copy alone, bit for bit.
+            r += np.array([t @ p for t, p in zip(touching, push)])
         return r
 
     def _doorway_clear(self):

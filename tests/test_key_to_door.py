@@ -221,3 +221,33 @@ def test_sensor_sweep_over_worlds_matches_each_world():
         for a, b in zip(got, want):
             np.testing.assert_array_equal(a[i], b)
     assert (got[1][2] != got[1][0]).any()  # the open door changes what some rays see
+
+
+def test_vec_env_array_path_matches_the_dict_path():
+    """SharedPolicyVecEnv steps key_to_door's copies through step_arrays; the per-agent dict
+    path it replaces gives the same observations, rewards, dones and infos, resets included."""
+    from plugins.sb3.vec import SharedPolicyVecEnv
+
+    def make_env(seed):
+        env = make("pymunk", reward="dense", max_steps=25)
+        env.reset(seed=seed)
+        return env
+
+    fast, slow = SharedPolicyVecEnv(make_env, n_envs=3, seed=4), SharedPolicyVecEnv(make_env, n_envs=3, seed=4)
+    assert fast._step_arrays is not None
+    slow._step_arrays = None
+    np.testing.assert_array_equal(fast.reset(), slow.reset())
+    rng = np.random.default_rng(2)
+    for _ in range(60):
+        actions = rng.integers(0, 7, fast.num_envs)
+        a, b = fast.step(actions), slow.step(actions)
+        for x, y in zip(a[:3], b[:3]):
+            np.testing.assert_array_equal(x, y)
+        for ia, ib in zip(a[3], b[3]):
+            assert ia.keys() == ib.keys()
+            for k in ia:
+                if k == "terminal_observation":
+                    np.testing.assert_array_equal(ia[k], ib[k])
+                else:
+                    assert ia[k] == ib[k]
+    assert fast.episode_counts == slow.episode_counts == [3, 3, 3]

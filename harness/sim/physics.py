@@ -239,13 +239,17 @@ class World(abc.ABC):
         planar speed to ``max_speed``, keeping its direction; the turn rate to
         ``max_turn_rate``). A differential-drive robot ignores ``lateral``.
         """
-        spec = self.robot_spec
         f = np.asarray(forward, float).reshape(-1)
-        lat = np.zeros_like(f) if spec.drive == "differential" else np.asarray(lateral, float).reshape(-1)
+        lat = np.asarray(lateral, float).reshape(-1)
+        self._set_robot_commands(*self._clip_commands(f, lat, np.asarray(turn, float).reshape(-1)))
+
+    def _clip_commands(self, f, lat, turn):
+        """:meth:`set_robot_commands`'s limits, on arrays of any leading shape."""
+        spec = self.robot_spec
+        lat = np.zeros_like(f) if spec.drive == "differential" else lat
         speed = np.hypot(f, lat)
         scale = np.where(speed > spec.max_speed, spec.max_speed / np.maximum(speed, 1e-12), 1.0)
-        turn = np.clip(np.asarray(turn, float).reshape(-1), -spec.max_turn_rate, spec.max_turn_rate)
-        self._set_robot_commands(f * scale, lat * scale, turn)
+        return f * scale, lat * scale, np.clip(turn, -spec.max_turn_rate, spec.max_turn_rate)
 
     @abc.abstractmethod
     def _set_robot_commands(self, forward: np.ndarray, lateral: np.ndarray, turn: np.ndarray) -> None:
@@ -609,6 +613,7 @@ def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=Non
     n_w, m = ang.shape
     d = np.stack([np.cos(ang), np.sin(ang)], axis=-1)
     rows = np.arange(m)
+    w_at, r_at = np.arange(n_w)[:, None], rows[None, :]    # (world, ray) index grids
     best = np.full((n_w, m), float(max_range))
     cls = np.full((n_w, m), HIT_NONE)
     idx = np.full((n_w, m), -1)
@@ -616,7 +621,7 @@ def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=Non
     def keep(t, t_cls, t_ids):
         nonlocal best, cls, idx
         j = np.argmin(t, axis=-1)
-        tj = np.take_along_axis(t, j[..., None], -1)[..., 0]
+        tj = t[w_at, r_at, j]
         hit = tj < best
         best = np.where(hit, tj, best)
         cls = np.where(hit, t_cls[j], cls)
@@ -628,7 +633,7 @@ def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=Non
     tables = [w._box_table((True,) * n_barriers) for w in worlds]
     b_cls, b_ids = tables[0][1], tables[0][2]
     if len(b_cls):
-        stacked = tuple(np.stack([t[0][k] for t in tables]) for k in range(3))
+        stacked = tuple(np.array([t[0][k] for t in tables]) for k in range(3))
         t = geometry.ray_boxes(o, d, stacked)
         if n_barriers:
             absent = ~np.array([w._barrier_present for w in worlds])    # (N, barriers)
@@ -639,24 +644,24 @@ def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=Non
         keep(t, b_cls, b_ids)
     g = first._bodies_geometry()
     if first.body_specs:
-        bpos = np.stack([w.body_positions() for w in worlds])
-        bang = np.stack([w.body_angles() for w in worlds])
+        bpos = np.array([w.body_positions() for w in worlds])
+        bang = np.array([w.body_angles() for w in worlds])
     if len(g["edge_body"]):
         eb = g["edge_body"]
         edges = np.stack([geometry.transform(g["edge_local"], bpos[i][eb], bang[i][eb])
                           for i in range(n_w)])                          # (N, e, 2, 2)
         t = geometry.ray_segments(o, d, edges[:, :, 0], edges[:, :, 1])
         j = np.argmin(t, axis=-1)
-        e = np.take_along_axis(edges, j[..., None, None], 1)            # (N, m, 2, 2)
+        e = edges[w_at, j]                                              # (N, m, 2, 2)
         e = e[..., 1, :] - e[..., 0, :]
-        tj = np.take_along_axis(t, j[..., None], -1)[..., 0]
+        tj = t[w_at, r_at, j]
         exiting = ((d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]) > 0) & np.isfinite(tj)
         w_i, r_i = np.nonzero(exiting)
         t[w_i, r_i, j[w_i, r_i]] = 0.0
         keep(t, np.full(len(eb), HIT_BODY), eb)
     radii, c_cls, c_ids, _ = first._circle_table()
     if len(radii):
-        rp = (np.stack([w.robot_positions() for w in worlds]) if robot_positions is None
+        rp = (np.array([w.robot_positions() for w in worlds]) if robot_positions is None
               else np.asarray(robot_positions, float).reshape(n_w, -1, 2))
         centers = (np.concatenate([rp, bpos[:, g["disc_ids"]]], axis=1) if len(g["disc_ids"])
                    else rp)
@@ -667,3 +672,31 @@ def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=Non
             t[:, rows[sel], ex[sel]] = np.inf
         keep(t, c_cls, c_ids)
     return best, cls, idx
+
+
+def set_robot_commands_worlds(worlds, forward, lateral, turn) -> None:
+    """:meth:`World.set_robot_commands` for N worlds of one layout: ``forward``, ``lateral``
+    and ``turn`` are (N, n_robots); the limits are applied once for all of them."""
+    first = worlds[0]
+    if not all(first.same_layout(w) for w in worlds[1:]):
+        for i, w in enumerate(worlds):
+            w.set_robot_commands(forward[i], lateral[i], turn[i])
+        return
+    f, lat, w_turn = first._clip_commands(np.asarray(forward, float), np.asarray(lateral, float),
+                                          np.asarray(turn, float))
+    for i, w in enumerate(worlds):
+        w._set_robot_commands(f[i], lat[i], w_turn[i])
+
+
+def in_zone_worlds(worlds, name: str, points) -> np.ndarray:
+    """:meth:`World.in_zone` for N worlds at once: ``points`` (N, k, 2) -> (N, k) bool; zone
+    ``name`` of each world (the same kind, round or rectangular; centres may differ)."""
+    zones = [w.zones[name] for w in worlds]
+    round_ = zones[0].radius is not None
+    if any((z.radius is not None) != round_ for z in zones):
+        return np.array([z.contains(p) for z, p in zip(zones, points)])
+    d = np.asarray(points, float) - np.array([z.center for z in zones])[:, None, :]
+    if round_:
+        r2 = np.array([z.radius ** 2 for z in zones])[:, None]
+        return np.einsum("...k,...k->...", d, d) <= r2
+    return np.all(np.abs(d) <= np.array([z.half_extents for z in zones])[:, None, :], axis=-1)

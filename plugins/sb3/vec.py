@@ -106,6 +106,12 @@ class SharedPolicyVecEnv(VecEnv):
             raise ValueError(f"SharedPolicyVecEnv needs Box or Dict-of-Box observations, got {obs_space}")
         self._discrete = isinstance(act_space, spaces.Discrete)
         self._obs_shape = obs_space.shape
+        # The array path: a task that steps its copies as arrays (Task.step_arrays), every
+        # agent controlled here in possible_agents order, Box observations.
+        step_arrays = getattr(type(first), "step_arrays", None)
+        self._step_arrays = (step_arrays if step_arrays is not None and other_actions is None
+                             and self.agent_names == list(first.possible_agents)
+                             and self._dict_keys is None else None)
 
         super().__init__(n_envs * self.n_agents, obs_space, act_space)
         self.seed(seed)
@@ -166,6 +172,8 @@ class SharedPolicyVecEnv(VecEnv):
         self._actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:
+        if self._step_arrays is not None:
+            return self._step_wait_arrays()
         n = self.n_agents
         # A fresh array every step: SB3 keeps the previous one as ``_last_obs``.
         obs_out = self._zero_obs()
@@ -219,6 +227,32 @@ class SharedPolicyVecEnv(VecEnv):
             if episode_over:
                 infos[base]["episode_summary"] = env.episode_summary()
                 self._reset_copy(c, obs_out)
+        self._ep_returns += rewards
+        self._ep_returns[dones] = 0.0
+        return obs_out, rewards, dones, infos
+
+    def _step_wait_arrays(self) -> VecEnvStepReturn:
+        """:meth:`step_wait` through ``Task.step_arrays``: every copy stepped in one call,
+        observations and rewards as arrays; the same results, without per-agent dicts."""
+        n = self.n_agents
+        actions = np.asarray(self._actions).reshape(self.n_copies, n, *np.shape(self._actions)[1:])
+        obs, rew, terminated, truncated = self._step_arrays(self.envs, actions)
+        obs_out = np.asarray(obs, dtype=np.float32).reshape(self.num_envs, *self._obs_shape)
+        rewards = np.asarray(rew, dtype=np.float32).reshape(self.num_envs)
+        self._ep_lengths += 1
+        over = terminated | truncated
+        dones = np.repeat(over, n)
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        for c in np.flatnonzero(over).tolist():
+            base = c * n
+            time_limit = bool(truncated[c] and not terminated[c])
+            for i in range(base, base + n):
+                infos[i]["terminal_observation"] = obs_out[i].copy()
+                infos[i]["TimeLimit.truncated"] = time_limit
+                infos[i]["episode"] = {"r": float(self._ep_returns[i] + rewards[i]),
+                                       "l": int(self._ep_lengths[c])}
+            infos[base]["episode_summary"] = self.envs[c].episode_summary()
+            self._reset_copy(c, obs_out)
         self._ep_returns += rewards
         self._ep_returns[dones] = 0.0
         return obs_out, rewards, dones, infos
