@@ -133,3 +133,29 @@ def test_fast_multicategorical_is_sb3s_distribution_with_finite_gradients():
     assert drawn.shape == (20_000, 4) and (drawn < torch.tensor(dims)).all()
     freq = torch.stack([(drawn[:, 3] == k).float().mean() for k in range(2)])
     assert torch.allclose(freq, torch.softmax(logits[0, 9:].detach(), -1), atol=0.02)
+
+
+def test_fast_categorical_is_torchs_categorical_bit_for_bit():
+    """The Discrete distribution swapped in for speed computes what SB3's computes: the same
+    log-probabilities, entropies, modes, gradients and (from one generator state) samples."""
+    import torch
+    from stable_baselines3.common.distributions import CategoricalDistribution
+
+    from plugins.sb3.distributions import FastCategorical
+
+    torch.manual_seed(0)
+    logits = torch.randn(128, 7) * 3
+    a_in, b_in = logits.clone().requires_grad_(), logits.clone().requires_grad_()
+    sb3 = CategoricalDistribution(7).proba_distribution(a_in)
+    fast = FastCategorical(7).proba_distribution(b_in)
+    torch.manual_seed(1)
+    drawn_sb3 = sb3.sample()
+    torch.manual_seed(1)
+    drawn_fast = fast.sample()
+    assert torch.equal(drawn_sb3, drawn_fast) and drawn_fast.shape == (128,)
+    assert torch.equal(sb3.log_prob(drawn_sb3), fast.log_prob(drawn_sb3))
+    assert torch.equal(sb3.entropy(), fast.entropy())
+    assert torch.equal(sb3.mode(), fast.mode())
+    (sb3.log_prob(drawn_sb3).sum() + sb3.entropy().sum()).backward()
+    (fast.log_prob(drawn_sb3).sum() + fast.entropy().sum()).backward()
+    assert torch.equal(a_in.grad, b_in.grad)
