@@ -86,6 +86,10 @@ class Config:
                                     "entity_layout().")
     attention_units: int = option(64, "Width of the attention layer's entity embeddings and "
                                       "Query/Key/Value.", domain="at_least_one")
+    impl: str = option("sb3", "Implementation: sb3 (Stable-Baselines3, the reference) or lean "
+                              "(plugins/lean_ppo.py: the same PPO in plain torch, several times "
+                              "faster at batch 128; Discrete actions, no self-play, no cameras).",
+                       choices=("sb3", "lean"))
 
     def __post_init__(self):
         SelfPlayConfig.from_prefixed(self)  # a bad selfplay_* value is a ConfigError before training
@@ -117,7 +121,44 @@ class PPOAlgorithm(SB3Algorithm):
             why = (f"ppo.attention=true needs a task that splits its observation into entities "
                    f"(entity_layout()), and task {task_cls.name!r} does not; drop the option "
                    f"or pick a task that has one (volleyball)")
+        if why is None and config is not None and getattr(config, "impl", "sb3") == "lean":
+            from plugins.lean_ppo import refusal
+
+            why = refusal(task_cls, task_config, config)
         return why
+
+    # -- ppo.impl=lean: plugins/lean_ppo.py does the work; SB3's life cycle otherwise ------
+
+    def _lean(self):
+        if getattr(self.config, "impl", "sb3") != "lean":
+            return None
+        if getattr(self, "_lean_ppo", None) is None:
+            from plugins.lean_ppo import LeanPPO
+
+            self._lean_ppo = LeanPPO(self.config, self.make_env, self.seed)
+        return self._lean_ppo
+
+    def _learn(self, ctx) -> None:
+        lean = self._lean()
+        if lean is None:
+            return super()._learn(ctx)
+        lean.learn(ctx)
+        self.steps_done = lean.steps_done
+
+    def act_batch(self, envs, observations):
+        lean = self._lean()
+        return super().act_batch(envs, observations) if lean is None else lean.act_batch(envs, observations)
+
+    def save(self, path: str) -> None:
+        lean = self._lean()
+        return super().save(path) if lean is None else lean.save(path)
+
+    def load(self, path: str) -> None:
+        lean = self._lean()
+        if lean is None:
+            return super().load(path)
+        lean.load(path)
+        self.steps_done = lean.steps_done
 
     def _hyperparameters(self, num_envs: int) -> dict[str, Any]:
         c = self.config
