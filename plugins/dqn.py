@@ -32,6 +32,10 @@ Memory: SB3's Dict replay buffer keeps observation and next observation
 (``optimize_memory_usage`` is unsupported for Dict spaces), about
 2 × (12·H·W + 40) bytes per transition: 24.7 kB at 32×32 (the default
 50,000 transitions: 1.2 GB), 393 kB at the thesis's 128×128 (50,000: 19.7 GB).
+So by default (``dqn.compact_buffer``) the camera frames go into
+:class:`plugins.sb3.replay.CompactFrameReplayBuffer` instead: each frame once, one
+byte a pixel, about H·W + 150 bytes a transition (1.2 kB at 32×32, 16.5 kB at
+128×128: 100,000 transitions in 1.65 GB), with the same samples.
 Timeouts are bootstrapped (``handle_timeout_termination``): a 2000-step
 truncation is not a terminal state.
 """
@@ -53,6 +57,7 @@ from harness.config import option
 from harness.hookspecs import hookimpl
 from plugins.nets import CameraFeatures
 from plugins.sb3.base import RunCallback, SB3Algorithm
+from plugins.sb3.replay import CompactFrameReplayBuffer, image_keys
 from plugins.sb3.vec import SharedPolicyVecEnv
 
 
@@ -90,6 +95,11 @@ class Config:
                                 domain="at_least_one")
     save_replay_buffer: bool = option(False, "Checkpoints include the replay buffer (buffer_size x ~25 kB).")
     device: str = option("cpu", "Torch device: cpu, cuda or auto.", domain="torch_device")
+    compact_buffer: bool = option(
+        True, "On a task that stacks camera frames (frame_stack: collective_transport), the "
+              "replay buffer stores each frame once at one byte a pixel "
+              "(plugins/sb3/replay.py: 16 kB a transition at 128x128x4 frames instead of 393 kB; "
+              "the same samples bit for bit); false: SB3's DictReplayBuffer.")
 
 
 class EpsilonStepDQN(DQN):
@@ -162,12 +172,18 @@ class DQNAlgorithm(SB3Algorithm):
 
     def _model_kwargs(self) -> dict[str, Any]:
         # Timeouts are bootstrapped; Dict spaces cannot share observation and next observation.
-        return dict(replay_buffer_kwargs=dict(handle_timeout_termination=True), optimize_memory_usage=False)
+        kwargs = dict(replay_buffer_kwargs=dict(handle_timeout_termination=True), optimize_memory_usage=False)
+        if getattr(self, "_compact", False):  # camera frames: each stored once (plugins/sb3/replay.py)
+            kwargs["replay_buffer_class"] = CompactFrameReplayBuffer
+        return kwargs
 
     def _make_venv(self, task: Task, ctx: RunContext) -> SharedPolicyVecEnv:
         venv = super()._make_venv(task, ctx)
         venv.action_space.seed(self.seed)  # SB3's random warm-up actions
         _check_images(venv.observation_space)
+        # Only a task that says it stacks frames the way the buffer rebuilds them (frame_stack).
+        self._compact = (self.config.compact_buffer and getattr(type(task), "frame_stack", None) is not None
+                         and bool(image_keys(venv.observation_space)))
         return venv
 
     def _learn_kwargs(self, venv: SharedPolicyVecEnv) -> dict[str, Any]:

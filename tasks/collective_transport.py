@@ -242,6 +242,9 @@ class CollectiveTransport(Task):
                Metric("length", False, "episode length"))
     Config = CollectiveTransportConfig
     heuristic = lazy_policy("tasks.collective_transport_heuristic:CollectiveTransportHeuristic")
+    frame_stack = N_FRAMES
+    """Its "image" stacks this many RGB frames, oldest first, a reset repeating the first:
+    what plugins/sb3/replay.py's compact replay buffer relies on."""
     metadata = {"name": "collective_transport_v0", "render_modes": ["rgb_array"], "render_fps": 10,
                 "is_parallelizable": True}
 
