@@ -47,6 +47,73 @@ def train_rate(task: str, variant: str | None, sets: list[str], steps: int) -> f
     return steps / seconds
 
 
+def learn_rate(task: str, variant: str | None, sets: list[str], steps: int) -> float:
+    """Learner agent-steps per second of ``Algorithm.learn`` alone (no start-up, no evaluation)."""
+    from harness import plugins
+    from harness.api import RunContext
+    from harness.run import RunSpec, resolve
+
+    resolved = resolve(RunSpec.from_sources(task=task, algo="ppo", variant=variant, steps=steps, seed=0,
+                                            sets=sets), plugins.get()[1])
+
+    class Context(RunContext):
+        def __init__(self, tmp):
+            self.run_id, self.run_dir, self.checkpoint_dir = "bench", tmp, os.path.join(tmp, "ckpt")
+            self.seed, self.total_steps, self.n_envs, self.steps_done = 0, steps, resolved.run_config.n_envs, 0
+
+        def report(self, step, metrics): pass
+        def progress(self, step): pass
+        def should_stop(self): return False
+        def checkpoint_due(self, step): return False
+        def log(self, message): pass
+
+    algo = resolved.algo_cls(resolved.algo_config, resolved.make_env, 0)
+    with tempfile.TemporaryDirectory() as tmp:
+        seconds = _timed(algo.learn, Context(tmp))
+    return algo.steps_done / seconds
+
+
+def copies_rate(task: str, copies: int, steps: int) -> float | None:
+    """Agent-steps per second of ``copies`` copies stepped together with random actions
+    (``Task.step_arrays``; None where the task has no array step)."""
+    from harness import plugins
+
+    cls = plugins.get()[1].task(task)
+    if cls.step_arrays is None:
+        return None
+    envs = [cls(backend=plugins.get()[1].backends["pymunk"], config={}) for _ in range(copies)]
+    for i, env in enumerate(envs):
+        env.reset(seed=i)
+    n = len(envs[0].possible_agents)
+    actions = np.random.default_rng(0).integers(0, envs[0].action_space(envs[0].possible_agents[0]).n,
+                                                (steps, copies, n))
+
+    def loop():
+        for t in range(steps):
+            for i, env in enumerate(envs):
+                if not env.agents:
+                    env.reset(seed=copies + t * copies + i)
+            cls.step_arrays(envs, actions[t])
+
+    return steps * copies * n / _timed(loop)
+
+
+def replay_bytes() -> tuple[float, float]:
+    """Bytes of a 100,000-transition DQN replay buffer at the thesis's camera (4 × 128² RGB
+    frames and 14 sensors, 144 sub-envs): SB3's DictReplayBuffer (computed: it keeps both
+    observations whole) and the compact one (allocated; nothing resident until written)."""
+    from gymnasium import spaces
+
+    from plugins.sb3.replay import CompactFrameReplayBuffer
+
+    obs = spaces.Dict({"image": spaces.Box(0, 255, (12, 128, 128), np.uint8),
+                       "sensors": spaces.Box(0, 1, (14,), np.float32)})
+    per_env = 100_000 // 144
+    sb3 = per_env * 144 * 2 * (12 * 128 * 128 + 14 * 4) + per_env * 144 * (8 + 4 * 3)
+    compact = CompactFrameReplayBuffer(100_000, obs, spaces.Discrete(3), "cpu", n_envs=144)
+    return float(sb3), float(compact.nbytes())
+
+
 def eval_seconds(in_flight: int, episodes: int = 20) -> tuple[float, int]:
     """Seconds to evaluate an (untrained) PPO policy over ``episodes`` key_to_door
     door_opening episodes of up to 4000 steps, ``in_flight`` of them stepped together;
@@ -153,6 +220,12 @@ def main() -> int:
         row(f"evaluation, 20 key_to_door episodes (≤ 4000 steps, {played:,} env steps), "
             f"{in_flight} in flight", seconds, "s", None)
         rows[-1] = rows[-1][:3] + ("≤ 15", f"{seconds / 15:.2f}" if in_flight > 1 else "")
+    for impl in ("sb3", "lean"):
+        row(f"PPO training alone (learn), key_to_door door_opening, Table 5.2, ppo.impl={impl}",
+            learn_rate("key_to_door", "door_opening", TABLE_5_2 + [f"ppo.impl={impl}"], 40_000),
+            "agent-steps/s", 20_000)
+    row("PPO end to end, key_to_door door_opening, Table 5.2, ppo.impl=lean", train_rate(
+        "key_to_door", "door_opening", TABLE_5_2 + ["ppo.impl=lean"], 60_000), "agent-steps/s", 20_000)
     row("PPO dense self-play, volleyball, Table 4.3", train_rate(
         "volleyball", None, TABLE_4_3, 30_000), "learner agent-steps/s", 10_000)
     for task, config, n_steps, target in (
@@ -163,6 +236,14 @@ def main() -> int:
         row(label, rate * agents, "agent-steps/s", target)
         if task == "collective_transport":
             row(label.replace("1 copy", "36 robots, 32² cameras"), rate, "env-steps/s", 1000)
+    row("batched env, random actions, key_to_door (9 agents), 32 copies (step_arrays)",
+        copies_rate("key_to_door", 32, 2000 // k), "agent-steps/s", 150_000)
+    sb3_bytes, compact_bytes = replay_bytes()
+    row("DQN replay buffer, 100 k transitions, 4 × 128² frames: SB3's DictReplayBuffer",
+        sb3_bytes / 1e9, "GB")
+    row("DQN replay buffer, 100 k transitions, 4 × 128² frames: compact (dqn.compact_buffer)",
+        compact_bytes / 1e9, "GB")
+    rows[-1] = rows[-1][:3] + ("≤ 4", f"{compact_bytes / 4e9:.2f}")
     row("peer: VMAS transport, 1 env", vmas_rate(1, 2000 // k), "agent-steps/s")
     row("peer: VMAS transport, 32 batched envs", vmas_rate(32, 1000 // k), "agent-steps/s")
     row("peer: mpe2 simple_spread N=9", mpe2_rate(2000 // k), "agent-steps/s")
