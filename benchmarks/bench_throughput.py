@@ -203,6 +203,7 @@ def main() -> int:
     import torch
 
     torch.set_num_threads(args.threads)
+    torch.optim.Adam([torch.zeros(1, requires_grad=True)])  # torch's lazy imports, before any timing
     k = 10 if args.quick else 1
     rows = []
 
@@ -215,11 +216,12 @@ def main() -> int:
     print("measuring (one process, one line each)", flush=True)
     row("PPO end to end, key_to_door door_opening, Table 5.2", train_rate(
         "key_to_door", "door_opening", TABLE_5_2, 60_000), "agent-steps/s", 20_000)
-    for in_flight in (1, 20):
-        seconds, played = eval_seconds(in_flight)
-        row(f"evaluation, 20 key_to_door episodes (≤ 4000 steps, {played:,} env steps), "
-            f"{in_flight} in flight", seconds, "s", None)
-        rows[-1] = rows[-1][:3] + ("≤ 15", f"{seconds / 15:.2f}" if in_flight > 1 else "")
+    seconds, played = eval_seconds(1, episodes=2)
+    row(f"evaluation one episode at a time, key_to_door door_opening (untrained PPO, "
+        f"{played // 2:,} steps an episode): per episode", seconds / 2, "s", None)
+    seconds, played = eval_seconds(20)
+    row(f"evaluation, 20 key_to_door episodes in flight ({played:,} env steps)", seconds, "s", None)
+    rows[-1] = rows[-1][:3] + ("≤ 15", f"{seconds / 15:.2f}")
     for impl in ("sb3", "lean"):
         row(f"PPO training alone (learn), key_to_door door_opening, Table 5.2, ppo.impl={impl}",
             learn_rate("key_to_door", "door_opening", TABLE_5_2 + [f"ppo.impl={impl}"], 40_000),
