@@ -605,8 +605,8 @@ def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=Non
     first = worlds[0]
     o = np.asarray(origins, float).reshape(len(worlds), -1, 2)
     ang = np.asarray(angles, float).reshape(len(worlds), -1)
-    if (type(first).ray_cast is not World.ray_cast
-            or not all(first.same_layout(w) for w in worlds[1:])):
+    if (len(worlds) == 1 or type(first).ray_cast is not World.ray_cast
+            or not all(first.same_layout(w) for w in worlds[1:])):  # one world: its own, leaner
         rp = [None] * len(worlds) if robot_positions is None else robot_positions
         out = [w.ray_cast(o[i], ang[i], max_range, exclude_robot, rp[i]) for i, w in enumerate(worlds)]
         return tuple(np.stack(x) for x in zip(*out))
@@ -693,7 +693,7 @@ def in_zone_worlds(worlds, name: str, points) -> np.ndarray:
     ``name`` of each world (the same kind, round or rectangular; centres may differ)."""
     zones = [w.zones[name] for w in worlds]
     round_ = zones[0].radius is not None
-    if any((z.radius is not None) != round_ for z in zones):
+    if len(zones) == 1 or any((z.radius is not None) != round_ for z in zones):
         return np.array([z.contains(p) for z, p in zip(zones, points)])
     d = np.asarray(points, float) - np.array([z.center for z in zones])[:, None, :]
     if round_:
