@@ -305,6 +305,28 @@ def test_evaluate_batched_equals_one_after_another(toy_plugins):
         runner.evaluate(policy, resolved.make_env, episodes=1, seed=0, in_flight=0)
 
 
+def test_evaluate_honours_an_act_overridden_below_act_batch(toy_plugins):
+    """A subclass that changes ``act`` but inherits a batched ``act_batch`` is played
+    through its own ``act``."""
+    resolved = resolve(spec(task="toy_walk", algo="toy_random"), toy_plugins[1])
+
+    class Batched(toy_task.ToyRandom):
+        def act_batch(self, envs, observations):
+            return [{a: 0 for a in env.agents} for env in envs]
+
+    class Overrides(Batched):
+        calls = 0
+
+        def act(self, env, observations):
+            Overrides.calls += 1
+            return super().act(env, observations)
+
+    args = (toy_task.ToyRandomConfig(), resolved.make_env, 0)
+    runner.evaluate(Overrides(*args), resolved.make_env, episodes=2, seed=0)
+    assert Overrides.calls > 0
+    assert runner.evaluation._batch_is_current(Batched(*args))
+
+
 # --- end to end on the real task, once it exists -----------------------------------------------
 
 def _real_registry(*needed):

@@ -53,6 +53,16 @@ def _aggregate(episodes: list[dict], fn) -> dict[str, float]:
     return {k: float(fn(v)) if v else math.nan for k, v in values.items()}
 
 
+def _batch_is_current(policy) -> bool:
+    """False when a subclass overrides ``act`` below the class whose ``act_batch`` it
+    inherits (say, a plugin built on ppo that changes how it acts): then its ``act`` is
+    called copy by copy, so the batched path never bypasses it."""
+    mro = type(policy).__mro__
+    act_owner = next((c for c in mro if "act" in c.__dict__), None)
+    batch_owner = next((c for c in mro if "act_batch" in c.__dict__), None)
+    return act_owner is None or batch_owner is None or issubclass(batch_owner, act_owner)
+
+
 def evaluate(policy: Algorithm | Callable[[Task, dict], dict], make_env: Callable[[int], Task],
              *, episodes: int, seed: int,
              should_stop: Callable[[], bool] | None = None,
@@ -69,7 +79,7 @@ def evaluate(policy: Algorithm | Callable[[Task, dict], dict], make_env: Callabl
     """
     if in_flight < 1:
         raise ValueError(f"in_flight must be at least 1, got {in_flight}")
-    if hasattr(policy, "act_batch"):
+    if hasattr(policy, "act_batch") and _batch_is_current(policy):
         act_batch = policy.act_batch
     else:
         act = policy.act if hasattr(policy, "act") else policy
