@@ -223,7 +223,8 @@ class HRLAlgorithm(_Hierarchy, ppo_plugin.PPOAlgorithm):
 
     @classmethod
     def supports(cls, task_cls, task_config=None, config=None):
-        return super().supports(task_cls, task_config, config) or _refusal(cls, task_cls)
+        return (gail_plugin.lean_refusal(cls.name, config)
+                or super().supports(task_cls, task_config, config) or _refusal(cls, task_cls))
 
     def __init__(self, config, make_env, seed: int):
         super().__init__(config, make_env, seed)

@@ -103,7 +103,7 @@ class PPOGAILAlgorithm(ppo_plugin.PPOAlgorithm):
 
     @classmethod
     def supports(cls, task_cls, task_config=None, config=None):
-        why = super().supports(task_cls, task_config, config)
+        why = lean_refusal(cls.name, config) or super().supports(task_cls, task_config, config)
         if why is None and "camera_width" in _option_names(task_cls):
             why = (f"ppo_gail's discriminator takes vector observations, and task "
                    f"{task_cls.name!r} observes through cameras")
@@ -266,6 +266,14 @@ class PPOGAILAlgorithm(ppo_plugin.PPOAlgorithm):
             self._gail_state = torch.load(gail, weights_only=False)
         if state.get("demos") and os.path.exists(state["demos"]):
             self._demos = hdemos.load(state["demos"])
+
+
+def lean_refusal(name: str, config) -> str | None:
+    """Why ``name`` (built on SB3's PPO) cannot take ``ppo.impl=lean``; None if not asked."""
+    if config is not None and getattr(config, "impl", "sb3") == "lean":
+        return (f"algorithm {name!r} builds on Stable-Baselines3's PPO (its rollout buffer and "
+                f"life cycle); ppo.impl=lean is for ppo alone: drop the option")
+    return None
 
 
 def save_pipeline_state(algorithm: str, path: str) -> None:

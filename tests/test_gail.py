@@ -305,3 +305,11 @@ def test_ppo_gail_is_refused_on_camera_tasks():
     registry = plugins.get()[1]
     why = PPOGAILAlgorithm.supports(registry.task("collective_transport"))
     assert why and "cameras" in why
+
+
+@pytest.mark.parametrize("algo", ["ppo_gail", "hrl", "hil"])
+def test_the_lean_ppo_is_refused_by_the_sb3_pipelines(algo, capsys):
+    task = "volleyball" if algo == "ppo_gail" else "key_to_door"
+    assert main(["run", "--task", task, "--algo", algo, "--set", "ppo.impl=lean",
+                 "--results", "/nonexistent/never-written"]) == 2
+    assert "ppo.impl=lean is for ppo alone" in capsys.readouterr().err

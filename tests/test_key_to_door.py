@@ -173,3 +173,81 @@ def test_scalability_and_flexibility_settings(n_robots, n_food, shape):
     obs, _ = env.reset(seed=1)
     assert len(obs) == n_robots and len(env.world.body_specs) == n_food
     env.step({a: 0 for a in env.agents})
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("shape", ["disc", "box"])
+def test_copies_stepped_together_match_each_stepped_alone(backend, shape):
+    """step_copies (one sensor sweep for all copies) gives each copy exactly what its own
+    step gives, a copy with its door open among copies with theirs shut included."""
+    together = [make(backend, reward="dense", food_shape=shape) for _ in range(3)]
+    alone = [make(backend, reward="dense", food_shape=shape) for _ in range(3)]
+    for i in range(3):
+        together[i].reset(seed=i)
+        alone[i].reset(seed=i)
+    for env in (together[1], alone[1]):
+        env.world.set_barrier(env.door, False)
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        actions = [{a: int(rng.integers(7)) for a in env.agents} for env in alone]
+        batched = KeyToDoor.step_copies(together, actions)
+        for env, act, got in zip(alone, actions, batched):
+            want = env.step(act)
+            for k in want[0]:
+                np.testing.assert_array_equal(got[0][k], want[0][k])
+            assert got[1:] == want[1:]
+
+
+def test_sensor_sweep_over_worlds_matches_each_world():
+    """ray_cast_worlds is World.ray_cast for several worlds at once, bit for bit."""
+    from harness.sim.physics import ray_cast_worlds, ray_origins
+
+    envs = [make("pymunk", food_shape="pentagram") for _ in range(4)]
+    rng = np.random.default_rng(3)
+    for i, env in enumerate(envs):
+        env.reset(seed=i)
+        for _ in range(30):
+            env.step({a: int(rng.integers(7)) for a in env.agents})
+    envs[2].world.set_barrier(envs[2].door, False)
+    worlds = [e.world for e in envs]
+    pos = np.stack([w.robot_positions() for w in worlds])
+    head = np.stack([w.robot_headings() for w in worlds])
+    o, ang, owner = ray_origins(pos.reshape(-1, 2), head.reshape(-1), 12, np.pi / 6, 0.15)
+    m = 9 * 12
+    got = ray_cast_worlds(worlds, o.reshape(4, m, 2), ang.reshape(4, m), 4.0,
+                          exclude_robot=owner[:m], robot_positions=pos)
+    for i, w in enumerate(worlds):
+        want = w.ray_cast(o[i * m:(i + 1) * m], ang[i * m:(i + 1) * m], 4.0, exclude_robot=owner[:m])
+        for a, b in zip(got, want):
+            np.testing.assert_array_equal(a[i], b)
+    assert (got[1][2] != got[1][0]).any()  # the open door changes what some rays see
+
+
+def test_vec_env_array_path_matches_the_dict_path():
+    """SharedPolicyVecEnv steps key_to_door's copies through step_arrays; the per-agent dict
+    path it replaces gives the same observations, rewards, dones and infos, resets included."""
+    from plugins.sb3.vec import SharedPolicyVecEnv
+
+    def make_env(seed):
+        env = make("pymunk", reward="dense", max_steps=25)
+        env.reset(seed=seed)
+        return env
+
+    fast, slow = SharedPolicyVecEnv(make_env, n_envs=3, seed=4), SharedPolicyVecEnv(make_env, n_envs=3, seed=4)
+    assert fast._step_arrays is not None
+    slow._step_arrays = None
+    np.testing.assert_array_equal(fast.reset(), slow.reset())
+    rng = np.random.default_rng(2)
+    for _ in range(60):
+        actions = rng.integers(0, 7, fast.num_envs)
+        a, b = fast.step(actions), slow.step(actions)
+        for x, y in zip(a[:3], b[:3]):
+            np.testing.assert_array_equal(x, y)
+        for ia, ib in zip(a[3], b[3]):
+            assert ia.keys() == ib.keys()
+            for k in ia:
+                if k == "terminal_observation":
+                    np.testing.assert_array_equal(ia[k], ib[k])
+                else:
+                    assert ia[k] == ib[k]
+    assert fast.episode_counts == slow.episode_counts == [3, 3, 3]

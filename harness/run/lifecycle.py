@@ -31,7 +31,7 @@ from typing import Iterator
 
 from harness.api import Algorithm, RunContext, StageResult
 from harness.errors import UsageError
-from harness.run.evaluation import Evaluation, evaluate
+from harness.run.evaluation import IN_FLIGHT, Evaluation, evaluate
 from harness.run.progress import Progress
 from harness.run.results import (MANIFEST, NO_MANIFEST, check_writable, checkpoint_dir,
                                  drop_metrics_after, final_dir, load_run, lock_path,
@@ -561,7 +561,9 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
                     evaluation = evaluate(algorithm, _evaluation_envs(resolved, render_mode),
                                           episodes=resolved.run_config.eval_episodes,
                                           seed=resolved.run_config.eval_seed,
-                                          should_stop=stop.is_set, on_episode=bar.update)
+                                          should_stop=stop.is_set, on_episode=bar.update,
+                                          # one window, not one per episode in flight
+                                          in_flight=1 if render_mode == "human" else IN_FLIGHT)
             if stop.is_set():
                 if resolved.algo_cls.trains:
                     _rotate_checkpoints(run_dir)
