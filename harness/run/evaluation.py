@@ -102,7 +102,11 @@ def evaluate(policy: Algorithm | Callable[[Task, dict], dict], make_env: Callabl
             observations.append(obs)
         next_episode = len(envs)
         live = list(range(len(envs)))
-        step_copies = type(envs[0]).step_copies if envs else None
+        if len(envs) > 1:
+            step_copies = type(envs[0]).step_copies
+        else:  # one copy: its own step (a wrapper of it, such as render's, is honoured)
+            def step_copies(playing, actions):
+                return [playing[0].step(actions[0])]
         while live:
             if should_stop is not None and should_stop():
                 out.complete = False

@@ -115,8 +115,9 @@ def render_episodes(algorithm, resolved, target: Path, *, run_id: str, episodes:
 
     first = resolved.run_config.eval_seed if seed is None else int(seed)
     with Progress(episodes, "render", enabled=progress) as bar:
+        # one episode at a time: frames in order, through each copy's own (wrapped) step
         played = evaluate(algorithm, make_env, episodes=episodes, seed=first,
-                          on_episode=bar.update)
+                          on_episode=bar.update, in_flight=1)
     target.parent.mkdir(parents=True, exist_ok=True)
     fps = float(resolved.task_cls.metadata.get("render_fps", 10)) / stride
     iio.imwrite(target, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
