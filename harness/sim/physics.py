@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from harness.config import option
-from harness.sim import geometry
+from harness.sim import ballistic, geometry
 from harness.sim.camera import CameraSpec, render_raycast
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
 from harness.sim.render import draw_top
@@ -53,6 +53,11 @@ FEATURES = {
     "ball": "a ballistic 3D ball with floor bounces and robot/wall contacts (add_ball, ball_state, ...)",
     "camera_native": "the engine's own image renderer for robot cameras (besides the ray-cast fast path)",
 }
+
+CONTACT_TOLERANCE = 1e-3
+"""m: a robot and a body touch when their outlines overlap or are at most this far apart
+(:meth:`World.robot_body_contacts`); the same on every backend."""
+
 
 @dataclass(frozen=True)
 class RobotSpec:
@@ -284,9 +289,49 @@ class World(abc.ABC):
     def set_robot_poses(self, positions, headings=None) -> None:
         """Place robots at once (resets, tests, conformance checks); their velocities become zero."""
 
-    @abc.abstractmethod
     def robot_body_contacts(self) -> np.ndarray:
-        """(n_robots, n_bodies) bool: touching at the end of the last step, as the engine reports it."""
+        """(n_robots, n_bodies) bool: touching at the end of the last step.
+
+        One definition for every backend: a robot touches a body when their planar
+        outlines overlap or lie at most ``CONTACT_TOLERANCE`` apart (:meth:`robot_body_gaps`
+        ``<= CONTACT_TOLERANCE``). It is computed here from the state the backend reports,
+        not from an engine's contact list, whose thresholds differ (Chipmunk reports a pair
+        only once the shapes overlap, Bullet from its contact margin on), so a robot exactly
+        touching a body counts as contact on every backend.
+        """
+        return self.robot_body_gaps() <= CONTACT_TOLERANCE
+
+    def robot_body_gaps(self) -> np.ndarray:
+        """(n_robots, n_bodies) planar distance from each robot's disc to each body's outline,
+        m; negative where they overlap (by how much, along the closest outline point)."""
+        n, nb = self.n_robots, len(self.body_specs)
+        if not n or not nb:
+            return np.zeros((n, nb))
+        rp = self.robot_positions()
+        r = self.robot_spec.radius
+        g = self._bodies_geometry()
+        gaps = np.full((n, nb), np.inf)
+        bpos = self.body_positions()
+        if len(g["disc_ids"]):
+            d = np.linalg.norm(rp[:, None, :] - bpos[g["disc_ids"]][None], axis=-1)
+            gaps[:, g["disc_ids"]] = d - r - g["disc_r"][None]
+        if len(g["edge_body"]):
+            edges, eb = self.body_edges(bpos, self.body_angles())
+            a, e = edges[:, 0], edges[:, 1] - edges[:, 0]                      # (e, 2)
+            rel = rp[:, None, :] - a[None]                                     # (n, e, 2)
+            t = np.clip(np.einsum("nek,ek->ne", rel, e) / np.einsum("ek,ek->e", e, e), 0.0, 1.0)
+            dist = np.linalg.norm(rel - t[..., None] * e[None], axis=-1)      # (n, e)
+            # Inside or not by the even-odd rule (a ray toward +x), so a concave outline
+            # (a pentagram) is judged right; a body's edges are contiguous in ``eb``.
+            y, y1, y2 = rp[:, None, 1], a[None, :, 1], a[None, :, 1] + e[None, :, 1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                cross = ((y1 > y) != (y2 > y)) & (
+                    rp[:, None, 0] < a[None, :, 0] + e[None, :, 0] * (y - y1) / (y2 - y1))
+            starts = np.flatnonzero(np.r_[True, eb[1:] != eb[:-1]])
+            near = np.minimum.reduceat(dist, starts, axis=1)
+            inside = np.add.reduceat(cross.astype(int), starts, axis=1) % 2 == 1
+            gaps[:, eb[starts]] = np.where(inside, -near, near) - r
+        return gaps
 
     @abc.abstractmethod
     def ray_cast_engine(self, origins, angles, max_range: float, exclude_robot=None):
@@ -369,6 +414,46 @@ class World(abc.ABC):
     def _add_ball(self, radius: float, mass: float, restitution: float,
                   position: np.ndarray, velocity: np.ndarray) -> None:
         raise NotImplementedError
+
+    def ball_boxes(self):
+        """Walls and present barriers as the ball meets them: (box table, top height of each
+        box), None without any. Same boxes, same order as the ray casts; a wall's top is its
+        ``height`` (None: unbounded), a present barrier is unbounded."""
+        key = ("ball",) + tuple(self._barrier_present)
+        if key not in self._seg_cache:
+            table, cls, ids = self._box_table()[:3]
+            top = np.array([self.wall_heights[i] if c == HIT_WALL and self.wall_heights[i] is not None
+                            else np.inf for c, i in zip(cls.tolist(), ids.tolist())], float)
+            self._seg_cache[key] = (table, top) if len(top) else None
+        return self._seg_cache[key]
+
+    def ball_neighbours(self, position, velocity, radius: float, g: float, g_robots: float,
+                        robot_z, robot_vz):
+        """What a ball at ``position`` moving at ``velocity`` may reach during the next step:
+        (walls or None, robot speed bound or None). ``walls`` is :meth:`ball_boxes` where a
+        box lies within the ball's reach over the step; the bound is the fastest a robot
+        (planar and vertical, ``robot_z``/``robot_vz`` its base heights and speeds) may move
+        relative to the floor, where a robot cylinder lies within reach. (None, None): the
+        ball flies free of walls and robots for the whole step (bodies are not checked).
+
+        One vectorised distance test per step: a ball in open air costs one ballistic
+        update per substep.
+        """
+        dt = self.dt
+        travel = float(np.linalg.norm(velocity)) * dt + 0.5 * g * dt * dt + 1e-6
+        walls = self.ball_boxes()
+        if walls is not None and ballistic.box_gaps(walls, position)[-1].min() > (radius + travel) ** 2:
+            walls = None
+        if not self.n_robots:
+            return walls, None
+        spec = self.robot_spec
+        vel = self.robot_velocities()
+        robot_speed = (float(np.sqrt(np.einsum("nk,nk->n", vel, vel).max())) + spec.max_speed
+                       + float(np.abs(robot_vz).max()) + g_robots * dt)
+        gaps = ballistic.cylinder_gaps(self.robot_positions(), robot_z, spec.radius, spec.height, position)[-1]
+        if gaps.min() > (radius + travel + robot_speed * dt) ** 2:
+            robot_speed = None
+        return walls, robot_speed
 
     def _the_ball(self):
         """The backend's ball (``_ball``), or an error saying why there is none."""
@@ -553,8 +638,11 @@ class World(abc.ABC):
 
 
 def vec3(value, what: str) -> np.ndarray:
-    """A 3-vector (a ball's position or velocity), or a ValueError naming ``what``."""
-    a = np.asarray(value, float).reshape(-1)
+    """A 3-vector (a ball's position or velocity), or a ValueError naming ``what``.
+
+    Always a fresh array: a backend may keep it as its own state, and the caller's
+    array must never move with the world."""
+    a = np.array(value, dtype=float, copy=True).reshape(-1)
     if a.shape != (3,):
         raise ValueError(f"ball {what} must have 3 components (x, y, z), not {a.shape[0]}")
     return a

@@ -6,9 +6,9 @@ How the interface's physics maps onto Bullet:
 - World. Each world owns one ``p.connect(p.DIRECT)`` client; ``close()`` (and
   ``__del__``) disconnects it. Gravity is -9.81 along z. One ``step()`` is
   ``substeps`` calls of ``stepSimulation`` (pybullet's own ``numSubSteps`` would
-  scale every motor's force limit by the count); 6 at dt = 0.1 s is Bullet's
-  usual 1/60 s, enough because robots never rest on the floor and bodies stand
-  on feet (below). Floors are static boxes whose top is z = 0; walls and
+  scale every motor's force limit by the count); 10 at dt = 0.1 s, 0.01 s as on
+  pymunk, keeps a robot meeting a body under 1 mm deep (Bullet's usual 1/60 s
+  lets it 8 mm in at 0.6 m/s); bodies stand on feet (below). Floors are static boxes whose top is z = 0; walls and
   barriers static boxes 2 m high (the wall height of the interface only matters
   to the ball, which has boxes of its own: below).
 - Floor friction is Coulomb friction against the floor: a body resting under
@@ -66,8 +66,8 @@ How the interface's physics maps onto Bullet:
   tests/test_pybullet_backend compares both with the numpy geometry: walls and
   doors (boxes) agree to 1e-9; robots, cylinders and hulls, whose casts Bullet
   iterates, to 0.1 mm typically and 1 cm at grazing incidence.
-- Contacts: ``robot_body_contacts`` reads each body's contact points after the
-  step (one call per body) and counts those closer than 1 mm.
+- Contacts: ``robot_body_contacts`` is the interface's one definition (outlines
+  overlapping or at most ``CONTACT_TOLERANCE`` apart, World.robot_body_contacts).
 - The vertical axis (features "vertical" and "ball"), in 3D. Bullet's gravity stays
   -9.81 for the bodies' friction; ``set_gravity(g, robots)`` sets the g of the ball
   and of jumping robots (``robots``, default g).
@@ -121,6 +121,7 @@ import numpy as np
 from harness.config import Range, option
 from harness.hookspecs import hookimpl
 from harness.sim import geometry
+from harness.sim.ballistic import cylinder_gaps, fly_ball
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
 from harness.sim.physics import BackendConfig, BodySpec, RobotSpec, World
 
@@ -168,7 +169,9 @@ WALL_FRICTION = 0.5
 WALL_HEIGHT = 2.0
 BARRIER_AWAY = -10.0       # z of an opened barrier's centre
 HULL_MARGIN = 0.001        # pybullet's collision margin around convex hulls
-CONTACT_GAP = 1e-3         # contact points closer than this count as touching
+CONTACT_GAP = 1e-3         # the ball's contact points closer than this count as touching
+ROBOT_CONTACT_ERP = 0.8    # share of a robot contact's penetration removed per substep
+ROBOT_CONTACT_STIFFNESS = 1e9   # N/m: with the damping that gives ROBOT_CONTACT_ERP, a hard contact
 FOOT = 0.02                # radius of a body's feet, m
 FOOT_AT = 0.6              # feet sit this far out toward the outline's corners
 FOOT_LIFT = 0.005          # a body's prism starts this far above the floor, on its feet
@@ -195,8 +198,8 @@ _RAY_MASK = _WALL | _BARRIER | _ROBOT | _BODY
 class PybulletConfig(BackendConfig):
     """pybullet options (``--set backend.KEY=VALUE``)."""
 
-    substeps: int = option(6, "Physics steps per world step (6 at dt = 0.1 s: Bullet's usual 1/60 s; "
-                           "robots never rest on the floor, so contacts stay stiff at this step).",
+    substeps: int = option(10, "Physics steps per world step (10 at dt = 0.1 s: 0.01 s, as on pymunk; at "
+                           "Bullet's usual 1/60 s a robot meeting a body at 0.6 m/s runs 8 mm into it).",
                            domain="at_least_one")
     solver_iterations: int = option(20, "Constraint-solver iterations per physics step (fewer let static "
                                     "friction creep).", domain="at_least_one")
@@ -235,7 +238,6 @@ class PybulletWorld(World):
         self._robot_state: dict | None = None
         self._body_pose: tuple | None = None
         self._body_vel: np.ndarray | None = None
-        self._contacts: np.ndarray | None = None
         self._heading = np.zeros(0)
         self._v_cmd = np.zeros((0, 2))
         self._w_cmd = np.zeros(0)
@@ -289,7 +291,6 @@ class PybulletWorld(World):
         self._v_cmd = np.zeros((self.n_robots, 2))
         self._w_cmd = np.zeros(self.n_robots)
         self._robot_state = None
-        self._contacts = None
         self._apply_motors()
 
     def _build_robot(self, i, q, velocity=(0.0, 0.0)):
@@ -323,6 +324,13 @@ class PybulletWorld(World):
             p.changeDynamics(uid, link, jointDamping=0.0, lateralFriction=ROBOT_FRICTION, restitution=0.0,
                              rollingFriction=0.0, spinningFriction=0.0, anisotropicFriction=HORIZONTAL,
                              physicsClientId=cid)
+        # The robot's contacts (robots, walls, doors, bodies) remove ROBOT_CONTACT_ERP of their
+        # penetration per substep, so bodies stay under a millimetre apart (Bullet's global
+        # ERP 0.2 lets a robot run 7 mm into another). Only the robot's sphere: the floor's
+        # contacts with bodies keep 0.2, which holds a pushed body against creeping.
+        hk = self.dt / self._substeps * ROBOT_CONTACT_STIFFNESS
+        p.changeDynamics(uid, _ROBOT_LINK, contactStiffness=ROBOT_CONTACT_STIFFNESS,
+                         contactDamping=hk * (1.0 - ROBOT_CONTACT_ERP) / ROBOT_CONTACT_ERP, physicsClientId=cid)
         p.setCollisionFilterGroupMask(uid, _ROBOT_LINK, _ROBOT, _RAY | _WALL | _BARRIER | _ROBOT | _BODY,
                                       physicsClientId=cid)
         p.resetJointStatesMultiDof(uid, _JOINTS, [[q[0]], [q[1]]], targetVelocities=[[velocity[0]], [velocity[1]]],
@@ -397,7 +405,6 @@ class PybulletWorld(World):
                                           orn, physicsClientId=self._cid)
         if self._ball is not None:
             self._move_ball_barrier(barrier_id, present)
-        self._contacts = None
 
     def _floor_group(self, coefficient: float) -> int:
         """The collision group of the floor with this friction coefficient (built on first use)."""
@@ -478,7 +485,6 @@ class PybulletWorld(World):
         self._body_ids.append(uid)
         self._register(uid, HIT_BODY, body_id)
         self._body_pose = self._body_vel = None
-        self._contacts = None
 
     # ---- control and stepping ---------------------------------------------
     def _set_robot_commands(self, f, lat, w):
@@ -512,7 +518,6 @@ class PybulletWorld(World):
         self.time += self.dt
         self._robot_state = None
         self._body_pose = self._body_vel = None
-        self._contacts = None
 
     def _airborne(self):
         return (self._z > 0.0) | (self._vz != 0.0)
@@ -524,6 +529,10 @@ class PybulletWorld(World):
         g = self._robot_gravity or 0.0      # the z motors' free flight; the ball's g is its lift
         ball = self._ball
         floor_hit, robot_hit = False, np.zeros(self.n_robots, bool)
+        free = ball is not None and self._ball_flies_free()
+        if free:   # the analytic ballistic phase: Bullet's ball is put where the flight ends
+            bp, bv = self.ball_state()
+            g_ball, r, e = self._gravity or 0.0, ball["radius"], ball["restitution"]
         for _ in range(self._substeps):
             air = np.flatnonzero(self._airborne())
             for i in air.tolist():
@@ -534,7 +543,9 @@ class PybulletWorld(World):
                 p.setJointMotorControl2(self._robot_ids[i], _Z_JOINT, p.VELOCITY_CONTROL,
                                         targetVelocity=(z1 - z) / h, force=Z_FORCE, physicsClientId=cid)
                 self._z[i], self._vz[i] = z1, vz1
-            if ball is not None and ball["lift"]:
+            if free:
+                floor_hit |= fly_ball(bp, bv, h, g_ball, r, e)
+            elif ball is not None and ball["lift"]:
                 pos = self._get_pose(ball["uid"])[0]
                 p.applyExternalForce(ball["uid"], -1, [0.0, 0.0, ball["lift"]], pos, p.WORLD_FRAME,
                                      physicsClientId=cid)
@@ -544,7 +555,7 @@ class PybulletWorld(World):
                 p.resetJointState(self._robot_ids[i], _Z_JOINT, 0.0, 0.0, physicsClientId=cid)
                 p.setJointMotorControl2(self._robot_ids[i], _Z_JOINT, p.VELOCITY_CONTROL, targetVelocity=0.0,
                                         force=Z_FORCE, physicsClientId=cid)
-            if ball is not None:
+            if ball is not None and not free:
                 for c in p.getContactPoints(bodyA=ball["uid"], physicsClientId=cid):
                     if c[8] >= CONTACT_GAP and c[9] <= 0.0:   # neither touching nor pushed
                         continue
@@ -554,8 +565,38 @@ class PybulletWorld(World):
                         i = self._robot_of_uid.get(c[2])
                         if i is not None and c[4] == _Z_JOINT:
                             robot_hit[i] = True
+        if free:
+            self._set_ball_state(ball, bp, bv)
         if ball is not None:
             ball["floor_contact"], ball["robot_contacts"] = floor_hit, robot_hit
+
+    def _ball_flies_free(self) -> bool:
+        """Whether the ball can reach nothing but the floor during this step: no wall or
+        door (World.ball_neighbours), no robot cylinder, no body (bounded by the upright
+        cylinder round its outline, moving at most at its present speed plus 1 m/s)."""
+        ball = self._ball
+        pos, vel = self.ball_state()
+        g = self._gravity or 0.0
+        walls, robots = self.ball_neighbours(pos, vel, ball["radius"], g, self._robot_gravity or 0.0,
+                                             self._z, self._vz)
+        if walls is not None or robots is not None:
+            return False
+        if self._body_ids:
+            reach = ball["radius"] + (float(np.linalg.norm(vel)) + g * self.dt) * self.dt + 1e-6
+            speed = float(np.abs(self.body_velocities()).max()) + 1.0
+            gaps = cylinder_gaps(self.body_positions(), np.zeros(len(self._body_ids)), self._body_reach(),
+                                 np.array([b.height for b in self.body_specs]), pos)[-1]
+            if gaps.min() <= (reach + speed * self.dt) ** 2:
+                return False
+        return True
+
+    def _body_reach(self) -> np.ndarray:
+        """(n_bodies,) radius of the circle round each body's outline."""
+        out = []
+        for spec in self.body_specs:
+            v = geometry.outline(spec.shape, spec.size)
+            out.append(spec.size / 2 if v is None else float(np.linalg.norm(v, axis=1).max()))
+        return np.array(out)
 
     # ---- the vertical axis ---------------------------------------------------
     def _set_gravity(self, g: float) -> None:
@@ -571,7 +612,6 @@ class PybulletWorld(World):
                 self._hit_table = None
                 self._robot_ids[i] = self._build_robot(i, st["pos"][i].tolist(), st["vel"][i].tolist())
             self._robot_state = None
-            self._contacts = None
             self._apply_motors()
         self._vertical = True
 
@@ -601,9 +641,10 @@ class PybulletWorld(World):
                          spinningFriction=0.0, physicsClientId=cid)
         p.setCollisionFilterGroupMask(floor, -1, _BALL_STATIC, _BALL, physicsClientId=cid)
         # No Baumgarte position correction: it would turn the ball's penetration into bounce.
+        # (Robots' own contacts keep theirs: their contact stiffness, _build_robot.)
         p.setPhysicsEngineParameter(contactERP=0.0, physicsClientId=cid)
         g = 0.0 if self._gravity is None else self._gravity
-        self._ball = dict(uid=uid, floor=floor, mass=float(mass), radius=float(radius),
+        self._ball = dict(uid=uid, floor=floor, mass=float(mass), radius=float(radius), restitution=float(restitution),
                           lift=float(mass) * (G - g), floor_contact=False,
                           robot_contacts=np.zeros(self.n_robots, bool))
         for i in range(len(self._walls)):
@@ -699,19 +740,6 @@ class PybulletWorld(World):
         self._z[:] = 0.0
         self._vz[:] = 0.0
         self._robot_state = None
-        self._contacts = None
-
-    def robot_body_contacts(self):
-        if self._contacts is None:
-            out = np.zeros((self.n_robots, len(self._body_ids)), bool)
-            robot_of = {uid: i for i, uid in enumerate(self._robot_ids)}
-            for j, uid in enumerate(self._body_ids):
-                for c in p.getContactPoints(bodyA=uid, physicsClientId=self._cid):
-                    i = robot_of.get(c[2])
-                    if i is not None and c[8] < CONTACT_GAP:
-                        out[i, j] = True
-            self._contacts = out
-        return self._contacts
 
     # ---- rays -------------------------------------------------------------------
     def _hits(self):

@@ -76,8 +76,10 @@ try:  # pymunk's property layer costs ~4x a direct Chipmunk call; state reads ar
 except ImportError:  # pragma: no cover - a pymunk without the cffi module
     _cp = None
 
+from harness.config import Range, option
 from harness.hookspecs import hookimpl
-from harness.sim import geometry
+from harness.sim import ballistic, geometry
+from harness.sim.ballistic import cylinder_gaps, fly_ball
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
 from harness.sim.physics import BackendConfig, BodySpec, RobotSpec, World
 
@@ -92,6 +94,17 @@ MAX_BALL_STEPS = 64
 class PymunkConfig(BackendConfig):
     """pymunk options (``--set backend.KEY=VALUE``)."""
 
+    substeps: int = option(10, "Physics steps per world step. Chipmunk finds a contact only once the "
+                           "shapes overlap, by up to the relative speed times the step: 10 at dt = 0.1 s "
+                           "(0.01 s) keeps robots at 1 m/s under 5 mm deep.", domain="at_least_one")
+    collision_slop: float = option(1e-3, "Overlap, m, that Chipmunk leaves uncorrected between touching "
+                                   "shapes (pymunk's default 0.1 is meant for pixel units).",
+                                   domain="non_negative")
+    overlap_correction: float = option(0.3, "Share of a contact's overlap (beyond the slop) removed every "
+                                       "0.01 s (Chipmunk's collision_bias, which is per second; its default "
+                                       "0.1 per 1/60 s leaves a robot 6 mm deep in a wall at 1 m/s).",
+                                       domain=Range(0, 1, low_open=True, high_open=True))
+
 
 class PymunkWorld(World):
     name = "pymunk"
@@ -103,13 +116,15 @@ class PymunkWorld(World):
         super().__init__(bounds, dt, config)
         self.space = pymunk.Space()
         self.space.iterations = int(self.config.solver_iterations)
+        # SI units (module docstring): Chipmunk's default slop, 0.1, is meant for pixels.
+        self.space.collision_slop = float(self.config.collision_slop)
+        self.space.collision_bias = (1.0 - float(self.config.overlap_correction)) ** 100
         self.space.gravity = (0.0, 0.0)
         self._robots: list[pymunk.Body] = []
         self._controls: list[pymunk.Body] = []
         self._bodies: list[pymunk.Body] = []
         self._barrier_shapes: list[list[pymunk.Shape]] = []
         self._shape_info: dict[pymunk.Shape, tuple[int, int]] = {}
-        self._contacts = np.zeros((0, 0), dtype=np.int32)
         self._cache: dict[str, np.ndarray] = {}
         self._gravity: float | None = None       # None: the vertical axis is off
         self._robot_gravity: float | None = None  # jumping robots' g (set_gravity)
@@ -117,7 +132,6 @@ class PymunkWorld(World):
         self._vz = np.zeros(0)
         self._airborne = False                   # any robot in the air
         self._ball: _Ball | None = None
-        self.space.on_collision(_CT_ROBOT, _CT_BODY, begin=self._on_begin, separate=self._on_separate)
         self.space.on_collision(_CT_BODY, _CT_BODY, pre_solve=self._body_body)
 
     # ---- building -------------------------------------------------------
@@ -144,7 +158,6 @@ class PymunkWorld(World):
             self._robots.append(body)
             self._controls.append(control)
             self._shape_info[shape] = (HIT_ROBOT, i)
-        self._contacts = np.zeros((self.n_robots, len(self._bodies)), dtype=np.int32)
         self._z = np.zeros(self.n_robots)
         self._vz = np.zeros(self.n_robots)
         self._cache.clear()
@@ -206,37 +219,13 @@ class PymunkWorld(World):
         gear.max_force = spec.ground_friction * spec.size / 3.0
         self.space.add(body, *shapes, pivot, gear)
         self._bodies.append(body)
-        grown = np.zeros((self.n_robots, len(self._bodies)), dtype=np.int32)
-        grown[:, : self._contacts.shape[1]] = self._contacts
-        self._contacts = grown
         self._cache.clear()
 
     # ---- contacts ---------------------------------------------------------
-    def _pair(self, arbiter):
-        a, b = arbiter.shapes
-        ia, ib = self._shape_info.get(a), self._shape_info.get(b)
-        if ia is None or ib is None:
-            return None
-        if ia[0] == HIT_BODY:
-            ia, ib = ib, ia
-        return ia[1], ib[1]
-
-    def _on_begin(self, arbiter, space, data):
-        pair = self._pair(arbiter)
-        if pair:
-            self._contacts[pair] += 1
-
-    def _on_separate(self, arbiter, space, data):
-        pair = self._pair(arbiter)
-        if pair and self._contacts[pair] > 0:
-            self._contacts[pair] -= 1
-
+    # Robot-body contacts are the interface's one definition (World.robot_body_contacts).
     def _body_body(self, arbiter, space, data):
         # Movable bodies slide on one another (BODY_BODY_FRICTION) rather than lock.
         arbiter.friction = BODY_BODY_FRICTION
-
-    def robot_body_contacts(self):
-        return self._contacts > 0
 
     # ---- control and stepping ---------------------------------------------
     def _set_robot_commands(self, f, lat, w):
@@ -245,13 +234,15 @@ class PymunkWorld(World):
         vx = (c * f - s * lat).tolist()
         vy = (s * f + c * lat).tolist()
         if _cp is not None:
-            for ctl, x, y, wi in zip(self._controls, vx, vy, w.tolist()):
+            for ctl, body, x, y, wi in zip(self._controls, self._robots, vx, vy, w.tolist()):
                 _cp.cpBodySetVelocity(ctl._body, (x, y))
                 _cp.cpBodySetAngularVelocity(ctl._body, wi)
+                _cp.cpBodySetAngularVelocity(body._body, wi)
         else:
-            for ctl, x, y, wi in zip(self._controls, vx, vy, w.tolist()):
+            for ctl, body, x, y, wi in zip(self._controls, self._robots, vx, vy, w.tolist()):
                 ctl.velocity = (x, y)
                 ctl.angular_velocity = wi
+                body.angular_velocity = wi
 
     def step(self):
         h = self.dt / self.config.substeps
@@ -382,38 +373,10 @@ class PymunkWorld(World):
         self._z, self._vz = z, vz
         self._airborne = not landed.all()
 
-    def _ball_walls(self):
-        """Walls and present barriers for the ball: (box table, top height of each box)."""
-        key = ("ball",) + tuple(self._barrier_present)
-        if key not in self._seg_cache:
-            table, cls, ids = self._box_table()[:3]   # same boxes, same order as the ray casts
-            top = np.array([self.wall_heights[i] if c == HIT_WALL and self.wall_heights[i] is not None
-                            else np.inf for c, i in zip(cls.tolist(), ids.tolist())], float)
-            self._seg_cache[key] = (table, top) if len(top) else None
-        return self._seg_cache[key]
-
     def _ball_neighbours(self, g: float, g_robots: float):
-        """What the ball may reach during this step: (walls or None, robot speed bound or None).
-
-        One vectorised distance test per step, so a ball in open air costs one
-        ballistic update per substep.
-        """
+        """What the ball may reach during this step (World.ball_neighbours)."""
         ball = self._ball
-        dt = self.dt
-        travel = float(np.linalg.norm(ball.velocity)) * dt + 0.5 * g * dt * dt + 1e-6
-        walls = self._ball_walls()
-        if walls is not None and _box_gaps(walls, ball.position)[-1].min() > (ball.radius + travel) ** 2:
-            walls = None
-        if not self.n_robots:
-            return walls, None
-        spec = self.robot_spec
-        vel = self.robot_velocities()
-        robot_speed = (float(np.sqrt(np.einsum("nk,nk->n", vel, vel).max())) + spec.max_speed
-                       + float(np.abs(self._vz).max()) + g_robots * dt)
-        gaps = _cylinder_gaps(self.robot_positions(), self._z, spec, ball.position)[-1]
-        if gaps.min() > (ball.radius + travel + robot_speed * dt) ** 2:
-            robot_speed = None
-        return walls, robot_speed
+        return self.ball_neighbours(ball.position, ball.velocity, ball.radius, g, g_robots, self._z, self._vz)
 
     def _move_ball(self, ball: _Ball, h: float, g: float, walls, robots, robot_speed) -> None:
         """One substep of the ball, in steps short enough that it cannot pass through anything."""
@@ -424,7 +387,7 @@ class PymunkWorld(World):
             m = min(MAX_BALL_STEPS, max(1, math.ceil(speed * h / r)))
         tau = h / m
         for k in range(m):
-            if _fly_ball(p, v, tau, g, r, e):
+            if fly_ball(p, v, tau, g, r, e):
                 ball.floor_contact = True
             if walls is not None:
                 _bounce_off_boxes(walls, p, v, r, e)
@@ -466,52 +429,14 @@ class _Ball:
     floor_contact: bool = False
 
 
-def _fly_ball(p: np.ndarray, v: np.ndarray, tau: float, g: float, r: float, e: float) -> bool:
-    """Free flight of the ball for ``tau`` s in place, bouncing on the floor at the exact time
-    of impact. Returns whether it touched the floor."""
-    p[0] += v[0] * tau
-    p[1] += v[1] * tau
-    z0, vz0 = float(p[2]), float(v[2])
-    z1 = z0 + vz0 * tau - 0.5 * g * tau * tau
-    if z1 > r:
-        p[2], v[2] = z1, vz0 - g * tau
-        return False
-    if z0 <= r:
-        t = 0.0
-    elif g > 0:
-        t = (vz0 + math.sqrt(vz0 * vz0 + 2.0 * g * (z0 - r))) / g
-    else:
-        t = (z0 - r) / -vz0
-    t = min(max(t, 0.0), tau)
-    vz = vz0 - g * t
-    if vz < 0:
-        vz = -e * vz
-    rest = tau - t
-    z = r + vz * rest - 0.5 * g * rest * rest
-    # A bounce too small to leave the floor within the step: the ball rests (and rolls) on it.
-    p[2], v[2] = (z, vz - g * rest) if z >= r else (r, 0.0)
-    return True
-
-
 def _reflect(v: np.ndarray, n: np.ndarray, e: float) -> None:
     vn = float(v @ n)
     if vn < 0:
         v -= (1.0 + e) * vn * n
 
 
-def _box_gaps(walls, p: np.ndarray):
-    """The ball centre against every box: (local coordinates (2b,), offsets from the closest
-    point (2b,) and above the top (b,), squared distances (b,))."""
-    (uv, c_uv, half), top = walls
-    b = len(top)
-    local = p[:2] @ uv - c_uv
-    off = local - np.clip(local, -half, half)
-    above = np.maximum(p[2] - top, 0.0)
-    return local, off, above, off[:b] ** 2 + off[b:] ** 2 + above ** 2
-
-
 def _bounce_off_boxes(walls, p: np.ndarray, v: np.ndarray, r: float, e: float) -> None:
-    local, off, above, dist2 = _box_gaps(walls, p)
+    local, off, above, dist2 = ballistic.box_gaps(walls, p)
     (uv, _, half), top = walls
     b = len(top)
     for i in np.flatnonzero(dist2 < r * r).tolist():   # the boxes touched: almost always 0 or 1
@@ -533,20 +458,10 @@ def _bounce_off_boxes(walls, p: np.ndarray, v: np.ndarray, r: float, e: float) -
         _reflect(v, n, e)
 
 
-def _cylinder_gaps(pos: np.ndarray, z: np.ndarray, spec: RobotSpec, p: np.ndarray):
-    """The ball centre against every robot cylinder: (planar offsets (n, 2), their lengths,
-    distance outside the rim, vertical offset from the closest point, squared distances)."""
-    d = p[:2] - pos
-    rho = np.hypot(d[:, 0], d[:, 1])
-    out = np.maximum(rho - spec.radius, 0.0)
-    dz = p[2] - np.clip(p[2], z, z + spec.height)
-    return d, rho, out, dz, out * out + dz * dz
-
-
 def _bounce_off_robots(pos, z, vel, spec: RobotSpec, p, v, r: float, e: float) -> np.ndarray:
     """Push the ball out of the robots it overlaps and reflect its velocity relative to each
     (robots immovable); returns the robots touched."""
-    d, rho, out, dz, dist2 = _cylinder_gaps(pos, z, spec, p)
+    d, rho, out, dz, dist2 = cylinder_gaps(pos, z, spec.radius, spec.height, p)
     hits = np.flatnonzero(dist2 < r * r)
     for i in hits.tolist():   # the robots touched: almost always 0 or 1
         radial = d[i] / rho[i] if rho[i] > 1e-12 else np.array([1.0, 0.0])
