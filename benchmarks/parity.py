@@ -1,0 +1,157 @@
+"""Backend parity: every task's scripted heuristic on every backend, side by side (issue 10).
+
+    OMP_NUM_THREADS=1 nice python benchmarks/parity.py --jobs 3 > parity.md
+    python benchmarks/parity.py --episodes 5 --games 20 --tasks volleyball   # a quick look
+
+For each task, variant and backend that can run it, the task's heuristic plays
+``--episodes`` episodes (seeds 0, 1, ...; volleyball: ``--games`` games, the
+heuristic on both teams) on the task's defaults. The same seeds on every backend,
+so the rows differ by physics only. Printed: one markdown table row per task,
+variant and metric, each backend's mean with its 95 % interval, and a verdict:
+``overlap`` when the intervals share a point, ``DIFFER`` when they do not.
+
+Intervals: success (a 0/1 outcome) gets Wilson's score interval; every other
+metric the mean ± 1.96 standard errors (normal approximation over episodes). With
+few episodes both are wide: a verdict is only as strong as its episode count,
+which the table prints.
+
+Metrics: success, length, return_mean, and per task — collective_transport:
+food_nest_distance, food_in_nest; key_to_door: door_open_step (episodes where the
+door opened), food_delivered; volleyball: hits, passes, winner (+1 blue, -1 purple).
+Episodes run in ``--jobs`` processes, one per (task, variant, backend, chunk).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+TASKS = ("collective_transport", "key_to_door", "volleyball")
+METRICS = {
+    "collective_transport": ("success", "length", "return_mean", "food_nest_distance", "food_in_nest"),
+    "key_to_door": ("success", "length", "return_mean", "door_open_step", "food_delivered"),
+    "volleyball": ("length", "hits", "passes", "winner", "success"),
+}
+
+
+def _registry():
+    from harness import plugins
+    return plugins.build(entry_points=False)[1]
+
+
+def _play(job):
+    """Episodes ``seeds`` of the heuristic on (task, variant, backend): their summaries."""
+    task, variant, backend, seeds = job
+    reg = _registry()
+    env = reg.task(task)(backend=reg.backends[backend], variant=variant)
+    policy = env.heuristic(env)
+    out = []
+    for seed in seeds:
+        observations, _ = env.reset(seed=seed)
+        while env.agents:
+            observations, *_ = env.step(policy.act(env, observations))
+        out.append(dict(env.episode_summary()))
+    env.close()
+    return job, out
+
+
+def interval(values, binary=False):
+    """(mean, low, high) of the 95 % interval; NaNs dropped; (nan, nan, nan) without values."""
+    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], float)
+    n = len(x)
+    if not n:
+        return math.nan, math.nan, math.nan
+    m = float(x.mean())
+    if binary:   # Wilson score interval
+        z = 1.96
+        centre = (m + z * z / (2 * n)) / (1 + z * z / n)
+        half = z * math.sqrt(m * (1 - m) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+        return m, centre - half, centre + half
+    half = 1.96 * float(x.std(ddof=1)) / math.sqrt(n) if n > 1 else 0.0
+    return m, m - half, m + half
+
+
+def _cell(iv):
+    m, lo, hi = iv
+    if math.isnan(m):
+        return "–"
+    return f"{m:.3g} [{lo:.3g}, {hi:.3g}]"
+
+
+def table(results, backends) -> list[str]:
+    """Markdown rows: task, variant, metric, n, one cell per backend, verdict."""
+    lines = ["| task | variant | metric | n | " + " | ".join(backends) + " | verdict |",
+             "|---|---|---|---|" + "---|" * len(backends) + "---|"]
+    for (task, variant), by_backend in results.items():
+        for metric in METRICS[task]:
+            ivs, ns = [], []
+            for b in backends:
+                eps = by_backend.get(b, [])
+                vals = [e.get(metric) for e in eps]
+                if metric == "door_open_step":
+                    vals = [v for v, e in zip(vals, eps) if e.get("door_open")]
+                ivs.append(interval([float(v) for v in vals if v is not None], binary=metric == "success"))
+                ns.append(len(eps))
+            live = [iv for iv in ivs if not math.isnan(iv[0])]
+            if len(live) < 2:
+                verdict = "–"
+            else:
+                verdict = "overlap" if max(iv[1] for iv in live) <= min(iv[2] for iv in live) + 1e-12 else "DIFFER"
+            lines.append(f"| {task} | {variant} | {metric} | {min(ns)} | "
+                         + " | ".join(_cell(iv) for iv in ivs) + f" | {verdict} |")
+    return lines
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--episodes", type=int, default=100, help="episodes per row (cooperative tasks)")
+    ap.add_argument("--games", type=int, default=100, help="volleyball games per row")
+    ap.add_argument("--tasks", default=",".join(TASKS), help="comma-separated task names")
+    ap.add_argument("--backends", default="", help="comma-separated backends (default: every one registered)")
+    ap.add_argument("--jobs", type=int, default=1, help="processes")
+    ap.add_argument("--chunk", type=int, default=10, help="episodes per job")
+    args = ap.parse_args(argv)
+    reg = _registry()
+    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
+    for t in tasks:
+        if t not in TASKS:
+            ap.error(f"unknown task {t!r}; valid: {', '.join(TASKS)}")
+    backends = [b.strip() for b in args.backends.split(",") if b.strip()] or sorted(reg.backends)
+    jobs, results = [], {}
+    for t in tasks:
+        cls = reg.task(t)
+        n = args.games if t == "volleyball" else args.episodes
+        for variant in cls.variants:
+            results[(t, variant)] = {}
+            for b in backends:
+                if not cls.required_features <= set(reg.backends[b].features):
+                    continue
+                results[(t, variant)][b] = []
+                for start in range(0, n, args.chunk):
+                    jobs.append((t, variant, b, list(range(start, min(n, start + args.chunk)))))
+    t0 = time.time()
+    if args.jobs > 1:
+        with ProcessPoolExecutor(args.jobs) as pool:
+            done = list(pool.map(_play, jobs))
+    else:
+        done = [_play(j) for j in jobs]
+    for (t, variant, b, seeds), eps in sorted(done, key=lambda d: (d[0][:3], d[0][3][0])):
+        results[(t, variant)][b].extend(eps)
+    print(f"<!-- benchmarks/parity.py {' '.join(argv if argv is not None else sys.argv[1:])}: "
+          f"{time.time() - t0:.0f} s, {args.jobs} processes -->")
+    print("\n".join(table(results, backends)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
