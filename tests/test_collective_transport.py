@@ -158,7 +158,7 @@ def test_distance_reward_step_cost_and_touch(backend, touch_reward):
     f = w.body_positions()[0]
     u = (NEST_CENTER - f) / np.linalg.norm(NEST_CENTER - f)
     pos = _park_rest(w.robot_positions(), 1)
-    pos[0] = f + u * (REACH - 0.02)                         # on the nest side: touching, not pushing
+    pos[0] = f + u * (REACH - 0.0005)                       # on the nest side: touching (0.5 mm deep), not pushing
     w.set_robot_poses(pos, np.full(len(pos), math.atan2(-u[1], -u[0])))
     paid = []
     for _ in range(3):
