@@ -5,7 +5,8 @@
 
 For each task, variant and backend that can run it, the task's heuristic plays
 ``--episodes`` episodes (seeds 0, 1, ...; volleyball: ``--games`` games, the
-heuristic on both teams) on the task's defaults. The same seeds on every backend,
+heuristic on both teams) on the task's defaults (collective_transport with 8 × 8
+cameras: the heuristic does not look, and the physics is the same). The same seeds on every backend,
 so the rows differ by physics only. Printed: one markdown table row per task,
 variant and metric, each backend's mean with its 95 % interval, and a verdict:
 ``overlap`` when the intervals share a point, ``DIFFER`` when they do not.
@@ -42,6 +43,9 @@ METRICS = {
     "key_to_door": ("success", "length", "return_mean", "door_open_step", "food_delivered"),
     "volleyball": ("length", "hits", "passes", "winner", "success"),
 }
+# The heuristics read privileged state, not images: collective_transport's cameras are
+# shrunk to 8 × 8 (a quarter of the step's time otherwise), which changes no physics.
+CONFIG = {"collective_transport": {"camera_width": 8, "camera_height": 8}}
 
 
 def _registry():
@@ -53,7 +57,7 @@ def _play(job):
     """Episodes ``seeds`` of the heuristic on (task, variant, backend): their summaries."""
     task, variant, backend, seeds = job
     reg = _registry()
-    env = reg.task(task)(backend=reg.backends[backend], variant=variant)
+    env = reg.task(task)(backend=reg.backends[backend], variant=variant, config=CONFIG.get(task))
     policy = env.heuristic(env)
     out = []
     for seed in seeds:

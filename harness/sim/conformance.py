@@ -805,3 +805,55 @@ def test_parity_ball_off_an_agent(backend, reference):
         assert hit[first] and ref_hit[ref_first] and abs(first - ref_first) <= 1
         after = min(first, ref_first) + 2
         assert np.linalg.norm(vs[after] - ref_vs[after]) <= 0.1 * np.linalg.norm(ref_vs[after]) + 0.05
+
+
+def sideways_push(cls, angle_deg, seconds=2.0):
+    """key_to_door robots: B, touching A from behind (A holds still with its traction), drives
+    at ``angle_deg`` off the line of centres. Returns A's and B's displacements (2,) each."""
+    w = cls((0, 0, 20, 10), 0.1)
+    w.add_robots(ROBOT, [[5.0, 5.0], [5.0 - 2 * R, 5.0]], [0.0, 0.0])
+    a = math.radians(angle_deg)
+    run_scenario(w, lambda w, k: ([0.0, math.cos(a)], [0.0, math.sin(a)], [0.0, 0.0]),
+                 int(round(seconds / w.dt)), lambda w: None)
+    p = w.robot_positions()
+    return p[0] - [5.0, 5.0], p[1] - [5.0 - 2 * R, 5.0]
+
+
+@pytest.mark.parametrize("angle", [55, 70])
+def test_parity_a_robot_pushing_another_sideways(backend, reference, angle):
+    """Crowding (the button): a robot drives into a robot that holds still, 55° or 70° off
+    their line of centres, more than friction 1 holds (45°): it slides round the other.
+    Both robots end within 5 cm of where they end on the reference. (Closer to the line of
+    centres two equal tractions tie, and which robot gives way is the engine's rounding:
+    on Bullet, whose traction limits are per axis, the held robot creeps at 5 cm/s; that
+    case is not compared.)"""
+    a, b = sideways_push(backend, angle)
+    ra, rb = sideways_push(reference, angle)
+    assert np.linalg.norm(a - ra) < 0.05 and np.linalg.norm(b - rb) < 0.05, (a, ra, b, rb)
+
+
+@pytest.mark.parametrize("jump", [False, True])
+def test_parity_ball_off_an_agents_rim(backend, reference, jump):
+    """The heuristic's hit: the ball falls on a standing or jumping agent's top, from its
+    centre out past its rim. The rebound velocity agrees with the reference within 0.35 m/s
+    up to 0.15 m past the rim (a 3D cylinder in Bullet against the 2.5D model's closest-point
+    normal; further out, grazing contacts part): the bound behind volleyball's parity row."""
+    def rebound(cls, off):
+        _need(cls, "vertical", "ball")
+        w = cls((0, 0, 20, 10), 0.1)
+        w.add_robots(VB_AGENT, [[5.0, 5.0]], [0.0])
+        w.set_gravity(VB_G, robots=VB_G_AGENTS)
+        w.add_ball(VB_R, VB_M, VB_E, (5.0 + off, 5.0, 3.6 if jump else 2.2), (0.0, 0.0, -3.0))
+        if jump:
+            w.robot_jump(np.array([True]), math.sqrt(2 * VB_G_AGENTS * 2.0))
+        first = None
+        for k in range(25):
+            w.step()
+            if first is None and w.ball_robot_contacts().any():
+                first = k
+            if first is not None and k == first + 2:
+                return first, w.ball_state()[1]
+        raise AssertionError(f"{cls.name}: the ball never touched the agent (offset {off} m)")
+    for off in (0.0, 0.3, 0.55, 0.65):
+        (k, v), (rk, rv) = rebound(backend, off), rebound(reference, off)
+        assert abs(k - rk) <= 1 and np.linalg.norm(v - rv) <= 0.35, (off, k, v, rk, rv)

@@ -21,9 +21,8 @@ How the interface's physics maps onto Bullet:
   keep each body on its floor). Turning a body costs, on top, torsional friction
   (2/3) F R (Bullet's spinning friction; pymunk's gear joint uses the same
   value), and friction anchors with 20 solver iterations keep a body pushed with
-  less than its friction from creeping. Deviation: body-body friction is
-  contact_friction squared (1.0 by default) where pymunk lets food slide on food
-  (0.2); pybullet has no per-pair coefficient.
+  less than its friction from creeping. Body-body friction is contact_friction squared, as on pymunk
+  (both multiply the two coefficients).
 - A body is a compound: its prism (cylinder, box, or convex hulls, a pentagram
   the hulls of its convex pieces) standing on three to five small spheres. Its
   contacts with the floor are then points that Bullet keeps every step; a
@@ -41,7 +40,8 @@ How the interface's physics maps onto Bullet:
   robots in a row add their forces. The two motors are clamped separately; the
   limits F (e² + (1 - e²) u²)^½ per axis, with u the unit direction the robot is
   driven in, give the full F = ``max_force`` along u and never more than
-  F (1 + e²)^½ = 1.044 F (e = 0.3) in any direction. A differential robot's
+  F (1 + e²)^½ = 1.044 F (e = 0.3) in any direction; u is taken again every
+  ``motor_interval`` substeps, so the limit turns with the force. A differential robot's
   command has no lateral part, so its drive cancels sideways motion. Headings
   follow the commanded turn rate exactly (pymunk's gear joint turns robots with
   up to 4 F r, more than contacts ever put on them), so there is no yaw joint.
@@ -203,6 +203,9 @@ class PybulletConfig(BackendConfig):
                            domain="at_least_one")
     solver_iterations: int = option(20, "Constraint-solver iterations per physics step (fewer let static "
                                     "friction creep).", domain="at_least_one")
+    motor_interval: int = option(2, "Substeps between updates of the robots' traction limits (their "
+                                 "direction follows the force; 1: every substep, the most exact).",
+                                 domain="at_least_one")
     ray_bound_above: int = option(32, "Bound rays by the shared geometry first in worlds of more objects "
                                   "(robots, bodies, walls, doors) than this; -1: never, 0: always.",
                                   domain=Range(-1))
@@ -506,11 +509,19 @@ class PybulletWorld(World):
         for uid, target, force in zip(self._robot_ids, self._v_cmd.tolist(), limits.tolist()):
             motor(uid, _JOINTS, mode, targetVelocities=target, forces=force, physicsClientId=cid)
 
-    def step(self):
-        if self.n_robots:
+    def _drive(self, k: int):
+        """Before substep k: every ``motor_interval`` substeps, the motors' limits from the
+        robots' state now (module docstring), so the traction's direction follows the force
+        as it turns (set once a step, a robot held still against a push at 30° gave way 5x
+        further than on pymunk)."""
+        if self.n_robots and k % self.config.motor_interval == 0:
+            self._robot_state = None
             self._apply_motors()
+
+    def step(self):
         if self._ball is None and not self._airborne().any():
-            for _ in range(self._substeps):
+            for k in range(self._substeps):
+                self._drive(k)
                 self._step_sim()
         else:
             self._step_vertical()
@@ -533,7 +544,8 @@ class PybulletWorld(World):
         if free:   # the analytic ballistic phase: Bullet's ball is put where the flight ends
             bp, bv = self.ball_state()
             g_ball, r, e = self._gravity or 0.0, ball["radius"], ball["restitution"]
-        for _ in range(self._substeps):
+        for k in range(self._substeps):
+            self._drive(k)
             air = np.flatnonzero(self._airborne())
             for i in air.tolist():
                 z, vz = self._z[i], self._vz[i]

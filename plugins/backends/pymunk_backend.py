@@ -7,9 +7,18 @@ How the interface's physics maps onto pymunk:
   "tank" pattern of pymunk's examples): the joint cancels motion with up to
   that force, so a body moves only when pushed harder than its friction.
 - Each robot is driven by a kinematic control body whose velocity is the
-  commanded one, joined to the robot by a PivotJoint/GearJoint limited to the
-  robot's traction (``max_force``). A blocked robot pushes with at most that
-  force; robots in a row add their forces, as real robots do.
+  commanded one, joined to the robot by a PivotJoint limited to the robot's
+  traction (``max_force``). A blocked robot pushes with at most that force;
+  robots in a row add their forces, as real robots do. A robot's moment of
+  inertia is infinite and its angular velocity is the commanded turn rate, so
+  its heading follows the command exactly from the first substep (a gear joint
+  reached the rate one substep late: 5.85 rad instead of 6 in 20 steps at
+  3 rad/s) and contacts never turn it, as on pybullet.
+- Units are SI (``PymunkConfig``): ``collision_slop`` 1 mm (pymunk's default 0.1
+  is meant for pixels), ``overlap_correction`` 30 % of an overlap removed every
+  0.01 s, and 10 substeps at dt = 0.1 s. Chipmunk finds a contact only once two
+  shapes overlap, by up to their relative speed times the substep; with these
+  no two bodies overlap by more than 5 mm in the conformance scenarios.
 - Walls and doors are static boxes; a door is removed from the space to open.
 - Ray casts use the shared numpy implementation (``World.ray_cast``);
   ``ray_cast_engine`` runs pymunk's own ``segment_query_first`` per ray and is
@@ -85,7 +94,6 @@ from harness.sim.physics import BackendConfig, BodySpec, RobotSpec, World
 
 _CAT_WALL, _CAT_BARRIER, _CAT_ROBOT, _CAT_BODY = 1, 2, 4, 8
 _CT_ROBOT, _CT_BODY = 1, 2
-BODY_BODY_FRICTION = 0.2
 MAX_BALL_STEPS = 64
 """Most ball steps per physics substep (a ball faster than 64 radii per substep may tunnel)."""
 
@@ -132,12 +140,13 @@ class PymunkWorld(World):
         self._vz = np.zeros(0)
         self._airborne = False                   # any robot in the air
         self._ball: _Ball | None = None
-        self.space.on_collision(_CT_BODY, _CT_BODY, pre_solve=self._body_body)
 
     # ---- building -------------------------------------------------------
     def _add_robots(self, spec: RobotSpec, positions, headings):
         for i, (p, h) in enumerate(zip(positions, headings)):
-            body = pymunk.Body(spec.mass, pymunk.moment_for_circle(spec.mass, 0, spec.radius))
+            # Infinite moment: contacts never turn a robot; its heading follows the commanded
+            # turn rate exactly (set as its angular velocity), as on pybullet.
+            body = pymunk.Body(spec.mass, float("inf"))
             body.position = (float(p[0]), float(p[1]))
             body.angle = float(h)
             shape = pymunk.Circle(body, spec.radius)
@@ -151,10 +160,7 @@ class PymunkWorld(World):
             pivot = pymunk.PivotJoint(control, body, (0, 0), (0, 0))
             pivot.max_bias = 0.0
             pivot.max_force = spec.max_force
-            gear = pymunk.GearJoint(control, body, 0.0, 1.0)
-            gear.max_bias = 0.0
-            gear.max_force = spec.max_force * spec.radius * 4.0
-            self.space.add(body, shape, control, pivot, gear)
+            self.space.add(body, shape, control, pivot)
             self._robots.append(body)
             self._controls.append(control)
             self._shape_info[shape] = (HIT_ROBOT, i)
@@ -223,9 +229,8 @@ class PymunkWorld(World):
 
     # ---- contacts ---------------------------------------------------------
     # Robot-body contacts are the interface's one definition (World.robot_body_contacts).
-    def _body_body(self, arbiter, space, data):
-        # Movable bodies slide on one another (BODY_BODY_FRICTION) rather than lock.
-        arbiter.friction = BODY_BODY_FRICTION
+    # Friction between two shapes is the product of their coefficients (Chipmunk's rule and
+    # Bullet's): food on food is contact_friction squared on both backends.
 
     # ---- control and stepping ---------------------------------------------
     def _set_robot_commands(self, f, lat, w):
