@@ -857,3 +857,38 @@ def test_parity_ball_off_an_agents_rim(backend, reference, jump):
     for off in (0.0, 0.3, 0.55, 0.65):
         (k, v), (rk, rv) = rebound(backend, off), rebound(reference, off)
         assert abs(k - rk) <= 1 and np.linalg.norm(v - rv) <= 0.35, (off, k, v, rk, rv)
+
+
+def test_the_callers_ball_vectors_never_move(backend):
+    """add_ball and set_ball_state copy their arguments: the caller's arrays stay as they were
+    while the ball flies (the interface copies at its boundary, harness.sim.physics.vec3)."""
+    w = vertical_world(backend, "vertical", "ball")
+    p0, v0 = np.array([5.0, 5.0, 2.0]), np.array([1.0, 0.0, 3.0])
+    w.add_ball(BALL_R, BALL_MASS, E, p0, v0)
+    fly(w, 0.5)
+    assert p0.tolist() == [5.0, 5.0, 2.0] and v0.tolist() == [1.0, 0.0, 3.0]
+    p1, v1 = np.array([7.0, 3.0, 1.5]), np.array([0.0, 2.0, 0.0])
+    w.set_ball_state(p1, v1)
+    fly(w, 0.5)
+    assert p1.tolist() == [7.0, 3.0, 1.5] and v1.tolist() == [0.0, 2.0, 0.0]
+    assert w.ball_state()[0].tolist() != p1.tolist()
+
+
+@pytest.mark.parametrize("shape", geometry.SHAPES)
+def test_contact_is_an_overlap_or_a_gap_within_the_tolerance(backend, shape):
+    """One contact definition on every backend (harness.sim.physics.CONTACT_TOLERANCE, 1 mm):
+    a robot placed exactly touching a body, or 0.5 mm from it, touches it; 3 mm away it
+    does not."""
+    from harness.sim.physics import CONTACT_TOLERANCE
+    for gap, touching in ((0.0, True), (0.5e-3, True), (3e-3, False)):
+        w = backend((0, 0, 10, 5), 0.1)
+        v = geometry.outline(shape, 0.6)
+        # Straight left of the outline's leftmost point (the body's centre is at (3, 2.5)).
+        left = 0.3 if v is None else float(-v[:, 0].min())
+        y = 2.5 if v is None else 2.5 + float(v[np.argmin(v[:, 0]), 1])
+        w.add_robots(ROBOT, [[3.0 - left - R - gap, y]], [0.0])
+        w.add_body(food_spec(shape), (3.0, 2.5))
+        g = w.robot_body_gaps()[0, 0]
+        assert g == pytest.approx(gap, abs=1e-9), (shape, gap, g)
+        assert bool(w.robot_body_contacts()[0, 0]) is touching
+        assert bool(g <= CONTACT_TOLERANCE) is touching
