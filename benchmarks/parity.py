@@ -121,6 +121,7 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=100, help="episodes per row (cooperative tasks)")
     ap.add_argument("--games", type=int, default=100, help="volleyball games per row")
     ap.add_argument("--tasks", default=",".join(TASKS), help="comma-separated task names")
+    ap.add_argument("--variants", default="", help="comma-separated variants (default: every one)")
     ap.add_argument("--backends", default="", help="comma-separated backends (default: every one registered)")
     ap.add_argument("--jobs", type=int, default=1, help="processes")
     ap.add_argument("--chunk", type=int, default=10, help="episodes per job")
@@ -135,7 +136,10 @@ def main(argv=None) -> int:
     for t in tasks:
         cls = reg.task(t)
         n = args.games if t == "volleyball" else args.episodes
+        wanted = [v.strip() for v in args.variants.split(",") if v.strip()]
         for variant in cls.variants:
+            if wanted and variant not in wanted:
+                continue
             results[(t, variant)] = {}
             for b in backends:
                 if not cls.required_features <= set(reg.backends[b].features):
@@ -148,7 +152,10 @@ def main(argv=None) -> int:
         with ProcessPoolExecutor(args.jobs) as pool:
             done = list(pool.map(_play, jobs))
     else:
-        done = [_play(j) for j in jobs]
+        done = []
+        for j in jobs:
+            done.append(_play(j))
+            print(f"{j[:3]} seeds {j[3][0]}-{j[3][-1]}: {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
     for (t, variant, b, seeds), eps in sorted(done, key=lambda d: (d[0][:3], d[0][3][0])):
         results[(t, variant)][b].extend(eps)
     print(f"<!-- benchmarks/parity.py {' '.join(argv if argv is not None else sys.argv[1:])}: "
