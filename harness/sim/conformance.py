@@ -21,6 +21,20 @@ tops and sides, over a low net and against walls of unbounded height and
 doors. A backend lacking a feature is skipped for that check, by name; one check
 makes sure a featureless copy of the backend refuses those calls by name.
 
+The parity part (``test_parity_*``) runs scripted scenarios from each built-in task
+on the backend under test and on the reference backend, pymunk, and compares them
+within the tolerances each check states: k robots pushing collective_transport's
+and key_to_door's food (its displacement, who touches it), nine robots crowding the
+button (the count on it), robots and agents driven into walls, borders and the net
+(where they stop), a robot pushing another sideways (both end positions), turning
+at 3 rad/s (the angle), and volleyball's ball: flights (every step's position
+against exact ballistics, the peak, the step the point ends), a drop's bounce
+(restitution 0.8 and its apex), rebounds off the net and the walls, off an agent's
+top, side and rim (the step of the touch, the rebound velocity). In every one of
+these no two bodies overlap by more than ``MAX_OVERLAP`` (5 mm) on either backend.
+The contact definition (an overlap or a gap of at most 1 mm) and the copies at the
+interface (the caller's ball vectors never move) are checked on every backend.
+
 Every check here is about a backend. Backend-free geometry and camera maths is
 tested in the repository's ``tests/`` (``test_geometry.py``, ``test_camera.py``).
 """
