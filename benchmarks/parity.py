@@ -25,6 +25,7 @@ Episodes run in ``--jobs`` processes, one per (task, variant, backend, chunk).
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -125,7 +126,20 @@ def main(argv=None) -> int:
     ap.add_argument("--backends", default="", help="comma-separated backends (default: every one registered)")
     ap.add_argument("--jobs", type=int, default=1, help="processes")
     ap.add_argument("--chunk", type=int, default=10, help="episodes per job")
+    ap.add_argument("--json", default="", help="also write the episodes' summaries to this file")
+    ap.add_argument("--merge", nargs="+", default=[], help="print one table from files written by --json "
+                    "(runs split by task, variant or backend); plays nothing")
     args = ap.parse_args(argv)
+    if args.merge:
+        results, backends = {}, set()
+        for path in args.merge:
+            for row in json.loads(Path(path).read_text()):
+                results.setdefault((row["task"], row["variant"]), {}).setdefault(row["backend"], []).extend(
+                    row["episodes"])
+                backends.add(row["backend"])
+        print(f"<!-- benchmarks/parity.py --merge {' '.join(args.merge)} -->")
+        print("\n".join(table(results, sorted(backends))))
+        return 0
     reg = _registry()
     tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
     for t in tasks:
@@ -158,6 +172,9 @@ def main(argv=None) -> int:
             print(f"{j[:3]} seeds {j[3][0]}-{j[3][-1]}: {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
     for (t, variant, b, seeds), eps in sorted(done, key=lambda d: (d[0][:3], d[0][3][0])):
         results[(t, variant)][b].extend(eps)
+    if args.json:
+        Path(args.json).write_text(json.dumps([dict(task=t, variant=v, backend=b, episodes=eps)
+                                               for (t, v), by in results.items() for b, eps in by.items()]))
     print(f"<!-- benchmarks/parity.py {' '.join(argv if argv is not None else sys.argv[1:])}: "
           f"{time.time() - t0:.0f} s, {args.jobs} processes -->")
     print("\n".join(table(results, backends)))
