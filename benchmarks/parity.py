@@ -94,7 +94,8 @@ def _cell(iv):
 
 
 def table(results, backends) -> list[str]:
-    """Markdown rows: task, variant, metric, n, one cell per backend, verdict."""
+    """Markdown rows: task, variant, metric, n (episodes; per backend where they differ), one
+    cell per backend, verdict."""
     lines = ["| task | variant | metric | n | " + " | ".join(backends) + " | verdict |",
              "|---|---|---|---|" + "---|" * len(backends) + "---|"]
     for (task, variant), by_backend in results.items():
@@ -112,7 +113,8 @@ def table(results, backends) -> list[str]:
                 verdict = "–"
             else:
                 verdict = "overlap" if max(iv[1] for iv in live) <= min(iv[2] for iv in live) + 1e-12 else "DIFFER"
-            lines.append(f"| {task} | {variant} | {metric} | {min(ns)} | "
+            n_text = str(ns[0]) if len(set(ns)) == 1 else "/".join(map(str, ns))
+            lines.append(f"| {task} | {variant} | {metric} | {n_text} | "
                          + " | ".join(_cell(iv) for iv in ivs) + f" | {verdict} |")
     return lines
 
@@ -126,6 +128,7 @@ def main(argv=None) -> int:
     ap.add_argument("--backends", default="", help="comma-separated backends (default: every one registered)")
     ap.add_argument("--jobs", type=int, default=1, help="processes")
     ap.add_argument("--chunk", type=int, default=10, help="episodes per job")
+    ap.add_argument("--first-seed", type=int, default=0, help="seed of the first episode")
     ap.add_argument("--json", default="", help="also write the episodes' summaries to this file")
     ap.add_argument("--merge", nargs="+", default=[], help="print one table from files written by --json "
                     "(runs split by task, variant or backend); plays nothing")
@@ -160,7 +163,8 @@ def main(argv=None) -> int:
                     continue
                 results[(t, variant)][b] = []
                 for start in range(0, n, args.chunk):
-                    jobs.append((t, variant, b, list(range(start, min(n, start + args.chunk)))))
+                    seeds = range(args.first_seed + start, args.first_seed + min(n, start + args.chunk))
+                    jobs.append((t, variant, b, list(seeds)))
     t0 = time.time()
     if args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as pool:
