@@ -9,14 +9,16 @@ import an engine.
 - :mod:`~harness.sim.geometry` — backend-free 2D geometry: outlines, convex
   pieces, batched ray-shape intersections.
 - :mod:`~harness.sim.hits` — the hit classes a ray reports.
+- :mod:`~harness.sim.ballistic` — the ball's exact free flight and floor bounce,
+  and its distances to walls and robots (pymunk's ball; pybullet's free phase).
 - :mod:`~harness.sim.camera` — robot cameras: the ray-cast renderer and labels.
 - :mod:`~harness.sim.render` — the top-view drawing of any world.
 - :mod:`~harness.sim.conformance` — the suite every backend must pass
   (``harness conformance NAME``).
 
 Imports run one way, so none of these modules imports another lazily:
-``hits`` and ``geometry`` import nothing of the package; ``camera`` imports
-``hits``; ``render`` imports ``geometry``; ``physics`` imports all four; the
+``hits``, ``geometry`` and ``ballistic`` import nothing of the package; ``camera`` imports
+``hits``; ``render`` imports ``geometry``; ``physics`` imports all five; the
 conformance suite imports ``physics`` and what it checks. Nothing is
 re-exported here: import from the module that defines a name.
 """
