@@ -84,6 +84,10 @@ def _unknown_key_toml(tmp: Path, results: Path) -> None:
     (tmp / "typo.toml").write_text("[run]\neval_episode = 3\n")
 
 
+def _truncated_demos(tmp: Path, results: Path) -> None:
+    (tmp / "demos.npz").write_bytes(b"PK\x03\x04 half of a zip")
+
+
 CASES = [
     Case("unknown command", ("train",), results=False),
     Case("unknown task", ("run", "--task", "nope", "--algo", "toy_random")),
@@ -168,6 +172,15 @@ CASES = [
                                                          "task.teams=a=agent_0")),
     Case("PettingZoo env: another backend", ("run", "--task", SPREAD, "--algo", "toy_random",
                                              "--backend", "toy_flat")),
+    Case("built-in: a truncated demonstration file", ("demo", "show", "{tmp}/demos.npz"),
+         setup=_truncated_demos, builtin=True, results=False),
+    Case("built-in: ppo_gail on a demonstration file that is not there",
+         ("run", "--task", "volleyball", "--algo", "ppo_gail", "--set",
+          "gail.demos={tmp}/missing.npz"), builtin=True),
+    Case("built-in: hrl on a task without sub-tasks",
+         ("run", "--task", "collective_transport", "--algo", "hrl"), builtin=True),
+    Case("built-in: demonstrations of a fixed policy without --task",
+         ("demo", "record", "heuristic"), builtin=True, results=False),
     Case("built-in: PettingZoo env whose agents differ, for a shared network",
          ("run", "--task", "pettingzoo:mpe2.simple_tag_v3:parallel_env", "--algo", "ppo"),
          builtin=True),
