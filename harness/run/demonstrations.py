@@ -15,7 +15,7 @@ from pathlib import Path
 from harness import demos as hdemos
 from harness.errors import UsageError
 from harness.run.matches import FIXED_PLAYERS, run_policy
-from harness.run.results import check_writable, open_store, results_dir, store_path
+from harness.run.results import check_writable, open_store, results_dir, store_of_run
 from harness.run.spec import RunSpec, resolve
 
 DEMO_DIR = "demos"
@@ -42,10 +42,9 @@ def record_demos(source: str, *, episodes: int, task: str | None = None,
 
         registry = plugins.get()[1]
     root = results_dir(results)
-    if source not in FIXED_PLAYERS and not store_path(root).exists():
-        raise UsageError(f"no run {source!r} in {store_path(root)}: the file does not exist "
-                         f"(pass --results DIR where the run was recorded; a source is a run "
-                         f"id or one of {', '.join(FIXED_PLAYERS)})")
+    if source not in FIXED_PLAYERS:
+        store_of_run(results, source, note=f"; a source is a run id or one of "
+                                           f"{', '.join(FIXED_PLAYERS)}")
     check_writable(root)
     with open_store(root) as store:
         extra = RunSpec.from_sources(sets=sets)

@@ -146,18 +146,14 @@ def evaluate_run(run_id: str, *, results=None, registry=None, episodes: int | No
     ``run.eval_episodes``) from ``seed`` (default its ``run.eval_seed``), drawn in
     ``render_mode`` (``"human"``: a live window). Returns (the run's resolved spec, the
     :class:`Evaluation`); nothing is recorded: the run's own evaluation stays."""
-    from harness.errors import UsageError
     from harness.run.lifecycle import check_render_mode
-    from harness.run.results import load_run, open_store, results_dir, store_path
+    from harness.run.results import load_run, open_store, store_of_run
 
     if registry is None:
         from harness import plugins
 
         registry = plugins.get()[1]
-    root = results_dir(results)
-    if not store_path(root).exists():
-        raise UsageError(f"no results store at {store_path(root)}; nothing to evaluate "
-                         "(pass --results DIR where the run was recorded)")
+    root = store_of_run(results, run_id)
     with open_store(root) as store:
         stored = load_run(store, run_id, root)
     from harness.run.matches import policy_of_run_dir

@@ -12,7 +12,7 @@ from harness.errors import UsageError
 from harness.run.progress import Progress
 from harness.registry import config_class
 from harness.run.results import (check_writable, checkpoint_dir, final_dir, load_run, open_store,
-                                 results_dir, store_path)
+                                 results_dir, store_of_run)
 from harness.run.spec import Resolved, RunSpec, resolve
 from harness.selfplay import learner_score
 
@@ -85,10 +85,9 @@ def match(player_a: str, player_b: str, *, games: int, seed: int = 0, task: str 
         registry = plugins.get()[1]
     root = results_dir(results)
     named = [n for n in (player_a, player_b) if n not in FIXED_PLAYERS]
-    if named and not store_path(root).exists():  # and no store is made for a run that is not there
-        raise UsageError(f"no run {named[0]!r} in {store_path(root)}: the file does not exist "
-                         f"(pass --results DIR where the run was recorded; a player is a run id "
-                         f"or one of {', '.join(FIXED_PLAYERS)})")
+    if named:
+        store_of_run(results, named[0], note=f"; a player is a run id or one of "
+                                             f"{', '.join(FIXED_PLAYERS)}")
     check_writable(root)
 
     with open_store(root) as store:

@@ -40,8 +40,8 @@ from pathlib import Path
 from harness.errors import UsageError
 from harness.run.evaluation import Evaluation, evaluate
 from harness.run.progress import Progress
-from harness.run.results import (check_writable, load_run, open_store, plain, results_dir,
-                                 store_path, write_json)
+from harness.run.results import (check_writable, load_run, open_store, plain, store_of_run,
+                                 write_json)
 from harness.run.spec import RunSpec, resolve
 
 PROTOCOLS = {
@@ -153,10 +153,7 @@ def run_protocol(run_id: str, protocol: str, *, trials: int = DEFAULT_TRIALS,
         from harness import plugins
 
         registry = plugins.get()[1]
-    root = results_dir(results)
-    if not store_path(root).exists():
-        raise UsageError(f"no run {run_id!r} in {store_path(root)}: the file does not exist "
-                         "(pass --results DIR where the run was recorded)")
+    root = store_of_run(results, run_id)
     check_writable(root)
     with open_store(root) as store:
         algorithm, resolved, stored = load_policy(store, run_id, registry, root)

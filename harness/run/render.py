@@ -24,7 +24,7 @@ import numpy as np
 
 from harness.errors import UsageError
 from harness.run.progress import Progress
-from harness.run.results import open_store, results_dir, store_path, write_json
+from harness.run.results import open_store, store_of_run, write_json
 
 FRAMES_PER_EPISODE = 150
 GIF_NAME = "episode.gif"
@@ -57,10 +57,7 @@ def render_run(run_id: str, *, out: str | os.PathLike | None = None, episodes: i
         from harness import plugins
 
         registry = plugins.get()[1]
-    root = results_dir(results)
-    if not store_path(root).exists():
-        raise UsageError(f"no run {run_id!r} in {store_path(root)}: the file does not exist "
-                         "(pass --results DIR where the run was recorded)")
+    root = store_of_run(results, run_id)
     with open_store(root) as store:
         algorithm, resolved, stored = load_policy(store, run_id, registry, root)
     target = Path(out) if out is not None else stored.run_dir / GIF_NAME

@@ -226,6 +226,17 @@ class StoredRun:
     config: dict
 
 
+def store_of_run(results: str | os.PathLike | None, run_id: str, *, note: str = "") -> Path:
+    """The results directory that should hold run ``run_id``; a UsageError when it has no
+    store (none is made for a run that is not there). ``note`` ends the sentence's
+    parenthesis (what else the caller would accept)."""
+    root = results_dir(results)
+    if not store_path(root).exists():
+        raise UsageError(f"no run {run_id!r} in {store_path(root)}: the file does not exist "
+                         f"(pass --results DIR where the run was recorded{note})")
+    return root
+
+
 def load_run(store, run_id: str, root: Path, *, note: str = "") -> StoredRun:
     """The recorded run ``run_id``; a UsageError naming the latest runs when there is none
     (``note`` is added to that sentence, e.g. what else the caller would accept)."""
