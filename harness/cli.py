@@ -123,6 +123,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="backends to check (default: every registered backend)")
     p.add_argument("-k", dest="select", metavar="EXPR", help="only checks matching EXPR (pytest -k)")
     _add_report_parsers(sub)
+    _add_sweep_parser(sub)
     return parser
 
 
@@ -627,9 +628,45 @@ def _cmd_eval(args, pm, registry) -> int:
     return 0
 
 
+def _add_sweep_parser(sub) -> None:
+    p = sub.add_parser(
+        "sweep", help="run an experiment suite: a grid of runs, then evals, matches, a report",
+        description="Run every point of SUITE.toml (tasks x variants x algorithms x seeds x "
+                    "override sets; format in harness/sweep.py and the README), skipping "
+                    "finished runs and resuming interrupted or failed ones, then its "
+                    "follow-ups. Exit 0 all finished, 1 a run failed, 2 a bad suite, "
+                    "130 interrupted.")
+    p.add_argument("suite", metavar="SUITE.toml")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="runs at a time, each in a process of its own (default 1; 0: all in "
+                        "this process)")
+    p.add_argument("--preset", help="a [preset.NAME] of the suite, e.g. full")
+    p.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default $HARNESS_RESULTS or ./results); with --ray on a cluster, a path "
+                   "every node sees")
+    p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="each run a Ray task: on a local Ray instance, or the cluster at "
+                        "ADDRESS (needs the 'ray' extra)")
+    p.add_argument("--no-follow-ups", dest="follow_ups", action="store_false",
+                   help="only the grid of runs, no eval/match/report")
+    p.add_argument("--progress-every", type=float, default=30.0, metavar="SECONDS",
+                   help="seconds between progress lines (default 30)")
+
+
+def _cmd_sweep(args, pm, registry) -> int:
+    from harness.sweep import sweep
+
+    result = sweep(args.suite, workers=args.workers, results=args.results,
+                   ray=args.ray is not None, ray_address=args.ray or None, preset=args.preset,
+                   pm=pm, registry=registry, progress_every=args.progress_every,
+                   follow_ups=args.follow_ups)
+    return result.exit_code
+
+
 COMMANDS = {"list": _cmd_list, "options": _cmd_options, "run": _cmd_run, "match": _cmd_match,
             "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance,
-            "report": _cmd_report, "eval": _cmd_eval, "render": _cmd_render, "demo": _cmd_demo}
+            "report": _cmd_report, "eval": _cmd_eval, "render": _cmd_render, "demo": _cmd_demo,
+            "sweep": _cmd_sweep}
 
 
 def main(argv: list[str] | None = None, *, plugins: tuple | None = None) -> int:

@@ -718,3 +718,13 @@ def corridor_plugins():
     return plugins.build(builtin=("plugins.random_policy", "plugins.ppo", "plugins.ppo_gail",
                                   "plugins.hierarchical"), entry_points=False,
                          extra=[("toy", sys.modules[__name__]), ("corridor", CorridorPlugin)])
+
+
+def toy_plugins():
+    """Plugin manager and registry with only this module's toy plugins (a picklable factory
+    for worker processes, e.g. of ``harness.sweep``)."""
+    import sys
+
+    from harness import plugins
+
+    return plugins.build(builtin=(), entry_points=False, extra=[("toy", sys.modules[__name__])])
