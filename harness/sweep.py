@@ -72,10 +72,11 @@ path must be a shared filesystem (NFS and the like) mounted at the same place on
 every node, with harness and its plugins installed there too. Nothing is shipped
 back: the store is the result.
 
-The follow-ups run in this process after the grid: ``[[eval]]`` and ``[[match]]``
-skip what the store already holds (an evaluation of that protocol; that many games
-between the pair), so a re-run sweep adds only what is missing; ``[report]`` is
-rewritten each time.
+The follow-ups run in this process after the grid: an ``[[eval]]`` of a run is
+skipped when ``sweep.jsonl`` says it completed (protocol and trials alike; the run's
+own final evaluation is a ``standard`` one too, so the store cannot tell), a
+``[[match]]`` pair plays only the games that the store lacks, so a re-run sweep adds
+only what is missing; ``[report]`` is rewritten each time.
 """
 
 from __future__ import annotations
@@ -562,6 +563,19 @@ def _log(root: Path, entry: dict) -> None:
         f.write(json.dumps({"time": time.time(), **entry}) + "\n")
 
 
+def _read_log(root: Path) -> list[dict]:
+    path = root / LOG_NAME
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:  # a line torn by a kill
+            continue
+    return out
+
+
 def _say(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
@@ -739,18 +753,24 @@ def _follow_ups(suite: Suite, root: Path, pm, registry) -> None:
     from harness import run as runner
     from harness.run.protocols import DEFAULT_TRIALS, run_protocol
 
+    logged = [{k: e.get(k) for k in ("action", "run_id", "protocol", "trials")}
+              for e in _read_log(root) if e.get("action") == "eval"]
     for e in suite.evals:
         tasks = e.get("tasks")
         algos = e.get("algos")
+        trials = e.get("trials", DEFAULT_TRIALS)
         for record in _suite_runs(suite, root, tasks=tasks, algos=algos):
-            with runner.open_store(root) as store:
-                if store.evaluations(record["run_id"], protocol=e["protocol"]):
-                    continue
+            done = {"action": "eval", "run_id": record["run_id"], "protocol": e["protocol"],
+                    "trials": trials}
+            if done in logged:
+                continue
             _say(f"sweep {suite.name}: eval {record['run_id']} --protocol {e['protocol']}")
             try:
-                run_protocol(record["run_id"], e["protocol"],
-                             trials=e.get("trials", DEFAULT_TRIALS), seed=e.get("seed"),
-                             results=root, registry=registry, progress=False)
+                result = run_protocol(record["run_id"], e["protocol"], trials=trials,
+                                      seed=e.get("seed"), results=root, registry=registry,
+                                      progress=False)
+                if result.complete:
+                    _log(root, {"suite": suite.name, **done})
             except (UsageError, ConfigError) as exc:
                 _say(f"sweep {suite.name}: eval {record['run_id']} skipped: {exc}")
     for m in suite.matches:
