@@ -25,7 +25,7 @@ A **suite** is a TOML file::
     [[eval]]                      # follow-up: an evaluation protocol on finished runs
     protocol = "scalability"
     trials = 20                   # optional (default: the protocol's)
-    tasks = ["collective_transport"]  # optional filters: tasks, algos
+    tasks = ["collective_transport"]  # optional filters: tasks, variants, algos
     algos = ["ppo"]
 
     [[match]]                     # follow-up: a round-robin tournament on a competitive task
@@ -43,6 +43,9 @@ A **suite** is a TOML file::
     steps = {ppo = 10_000_000}
     [preset.full.grid.transport]  # and keys replacing those of grid block "transport"
     overrides = {base = []}
+    [[preset.full.match]]         # [[eval]], [[match]], [report] of a preset replace the
+    task = "volleyball"           # suite's whole
+    games = 100
 
 The points of the grid are tasks × variants × algorithms × seeds × override sets;
 each becomes a :class:`~harness.run.RunSpec` and is resolved (the same gate as
@@ -101,7 +104,7 @@ from harness.errors import UsageError
 SUITE_KEYS = {"name", "description", "seeds", "steps", "backend", "sets"}
 GRID_KEYS = {"name", "tasks", "variants", "algos", "seeds", "steps", "backend", "sets",
              "algo_sets", "overrides"}
-EVAL_KEYS = {"protocol", "trials", "tasks", "algos", "seed"}
+EVAL_KEYS = {"protocol", "trials", "tasks", "variants", "algos", "seed"}
 MATCH_KEYS = {"task", "games", "players", "algos", "seed"}
 REPORT_KEYS = {"out", "tasks", "bootstrap"}
 TOP_KEYS = {"suite", "grid", "eval", "match", "report", "preset"}
@@ -247,6 +250,9 @@ def load_suite(path: str | os.PathLike, *, preset: str | None = None) -> Suite:
                              f"{', '.join(presets) or '(none)'}")
         patch = dict(presets[preset])
         grid_patches = patch.pop("grid", {})
+        for key in ("eval", "match", "report"):  # follow-ups: replaced whole
+            if key in patch:
+                data = {**data, key: patch.pop(key)}
         _unknown(f"{where} [preset.{preset}]", patch, SUITE_KEYS - {"name"})
         suite = _patch(suite, patch)
         names = [b.get("name") for b in grid]
@@ -734,7 +740,10 @@ def _run_points(suite, pending, counts, runs, root: Path, *, workers, ray, ray_a
 
 # --- follow-ups ---------------------------------------------------------------------------
 
-def _suite_runs(suite: Suite, root: Path, *, tasks=None, algos=None) -> list[dict]:
+def _suite_runs(suite: Suite, root: Path, *, tasks=None, algos=None,
+                variants=None) -> list[dict]:
+    """The finished runs of the suite's points, optionally only of some tasks, algorithms
+    and variants (a point without a variant is the task's first, as its run says)."""
     from harness import run as runner
 
     keys = {p.key: p for p in suite.points
@@ -744,7 +753,7 @@ def _suite_runs(suite: Suite, root: Path, *, tasks=None, algos=None) -> list[dic
     out = []
     for key in keys:
         finished = [r for r in found.get(key, []) if r["status"] == "finished"]
-        if finished:
+        if finished and (variants is None or finished[-1]["variant"] in variants):
             out.append(finished[-1])
     return out
 
@@ -759,7 +768,8 @@ def _follow_ups(suite: Suite, root: Path, pm, registry) -> None:
         tasks = e.get("tasks")
         algos = e.get("algos")
         trials = e.get("trials", DEFAULT_TRIALS)
-        for record in _suite_runs(suite, root, tasks=tasks, algos=algos):
+        for record in _suite_runs(suite, root, tasks=tasks, algos=algos,
+                                  variants=e.get("variants")):
             done = {"action": "eval", "run_id": record["run_id"], "protocol": e["protocol"],
                     "trials": trials}
             if done in logged:

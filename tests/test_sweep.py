@@ -273,3 +273,20 @@ def test_a_suite_on_a_local_ray_instance(tmp_path, monkeypatch):
     finally:
         if ray.is_initialized():
             ray.shutdown()
+
+
+@pytest.mark.parametrize("chapter", [3, 4, 5])
+@pytest.mark.parametrize("preset", [None, "full"])
+def test_the_chapter_suites_resolve(chapter, preset):
+    """Every point of the thesis suites, at both budgets, passes the run gate."""
+    from harness import plugins
+
+    suite = load_suite(REPO / "suites" / f"chapter{chapter}.toml", preset=preset)
+    validate(suite, plugins.get()[1])
+    assert suite.name == f"chapter{chapter}" and suite.report is not None
+    steps = {p.steps for p in suite.points}
+    if preset == "full":
+        assert min(steps) >= 50_000_000
+        assert {p.seed for p in suite.points} == {0, 1, 2}
+    else:
+        assert max(steps) <= 2_000_000
