@@ -290,3 +290,17 @@ def test_the_chapter_suites_resolve(chapter, preset):
         assert {p.seed for p in suite.points} == {0, 1, 2}
     else:
         assert max(steps) <= 2_000_000
+
+
+def test_the_readme_suite_resolves(tmp_path):
+    import re
+
+    from harness import plugins
+
+    text = (REPO / "README.md").read_text()
+    section = text[text.index("## Sweeps"):]
+    block = re.search(r"```toml\n(.*?)```", section, re.S).group(1)
+    for preset in (None, "full"):
+        suite = load_suite(_write(tmp_path, block), preset=preset)
+        validate(suite, plugins.get()[1])
+        assert len(suite.points) == (2 * 2 * 3 if preset is None else 2 * 2 * 10)
