@@ -609,6 +609,12 @@ def sweep(path: str | os.PathLike, *, workers: int = 1, results: str | os.PathLi
             pm, registry = plugins.get()
     if isinstance(workers, bool) or workers < 0:
         raise UsageError(f"--workers must be 0 or more, got {workers}")
+    if ray:
+        try:
+            import ray as _ray  # noqa: F401
+        except ImportError:
+            raise UsageError("--ray needs Ray: pip install 'harness[ray]' (or pip install "
+                             "'ray>=2.9')") from None
     suite = load_suite(path, preset=preset)
     validate(suite, registry)
     root = runner.results_dir(results)
