@@ -211,7 +211,7 @@ def switch(env, policies, choice: dict[str, int], observations: dict) -> dict:
     return out
 
 
-class HRLAlgorithm(_Hierarchy, ppo_plugin.PPOAlgorithm):
+class HRLAlgorithm(_Hierarchy, gail_plugin.StagedCheckpoints, ppo_plugin.PPOAlgorithm):
     name = "hrl"
     description = ("hierarchical RL (thesis ch. 5): PPO on the sparse reward chooses which frozen "
                    "sub-controller acts; sub-controllers trained first as stage runs.")
@@ -263,18 +263,7 @@ class HRLAlgorithm(_Hierarchy, ppo_plugin.PPOAlgorithm):
     def _save_extra(self, path: str) -> dict[str, Any]:
         return {**super()._save_extra(path), "subcontrollers": self._subcontrollers}
 
-    def save(self, path: str) -> None:
-        if self.model is not None:
-            super().save(path)
-            return
-        gail_plugin.save_pipeline_state(self.name, path)
-
-    def load(self, path: str) -> None:
-        state = gail_plugin.read_state(path)
-        if gail_plugin.pipeline_only(state, path):
-            self.steps_done = 0
-            return
-        super().load(path)
+    def _load_extra(self, path: str, state: dict) -> None:
         if state.get("subcontrollers"):
             self._subcontrollers = [tuple(s) for s in state["subcontrollers"]]
             self._policies = None

@@ -92,7 +92,36 @@ class GAILCallback(ppo_plugin.PPOCallback):
     """PPO's callback; the GAIL metrics are reported by the buffer at each rollout's end."""
 
 
-class PPOGAILAlgorithm(ppo_plugin.PPOAlgorithm):
+class StagedCheckpoints:
+    """``save`` and ``load`` of an SB3 pipeline (``ppo_gail``, ``hrl``, ``hil``) that may be
+    stopped in one of its stages, before its own model exists: its checkpoint is then a
+    ``state.json`` saying so, and a resume finds the stages in the store. After a model's
+    checkpoint is loaded, ``_load_extra(path, state)`` restores what ``_save_extra`` wrote."""
+
+    def save(self, path: str) -> None:
+        if self.model is not None:
+            super().save(path)
+            return
+        from harness.run.results import write_json
+
+        os.makedirs(path, exist_ok=True)
+        write_json(Path(path) / STATE_FILE, {"algorithm": self.name, "steps_done": 0,
+                                             PIPELINE_ONLY: True})
+
+    def load(self, path: str) -> None:
+        with open(os.path.join(path, STATE_FILE)) as f:
+            state = json.load(f)
+        if state.get(PIPELINE_ONLY) and not os.path.exists(os.path.join(path, MODEL_FILE)):
+            self.steps_done = 0  # stopped in a stage: learn() finds the stages in the store
+            return
+        super().load(path)
+        self._load_extra(path, state)
+
+    def _load_extra(self, path: str, state: dict) -> None:
+        pass
+
+
+class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
     name = "ppo_gail"
     description = ("PPO + GAIL (ML-Agents' reward signal) on the sparse reward, imitating a PPO-dense "
                    "expert trained first (thesis ch. 4).")
@@ -247,20 +276,7 @@ class PPOGAILAlgorithm(ppo_plugin.PPOAlgorithm):
             extra["demos"] = self._demos.path
         return extra
 
-    # -- checkpoints: one may be saved before the imitation stage has a model --------------
-
-    def save(self, path: str) -> None:
-        if self.model is not None:
-            super().save(path)
-            return
-        save_pipeline_state(self.name, path)
-
-    def load(self, path: str) -> None:
-        state = read_state(path)
-        if pipeline_only(state, path):
-            self.steps_done = 0  # stopped in a stage: learn() finds the stages in the store
-            return
-        super().load(path)
+    def _load_extra(self, path: str, state: dict) -> None:
         gail = os.path.join(path, GAIL_FILE)
         if os.path.exists(gail):
             self._gail_state = torch.load(gail, weights_only=False)
@@ -274,25 +290,6 @@ def lean_refusal(name: str, config) -> str | None:
         return (f"algorithm {name!r} builds on Stable-Baselines3's PPO (its rollout buffer and "
                 f"life cycle); ppo.impl=lean is for ppo alone: drop the option")
     return None
-
-
-def save_pipeline_state(algorithm: str, path: str) -> None:
-    """The checkpoint of a pipeline stopped before its own model exists (in a stage)."""
-    from harness.run.results import write_json
-
-    os.makedirs(path, exist_ok=True)
-    write_json(Path(path) / STATE_FILE, {"algorithm": algorithm, "steps_done": 0,
-                                         PIPELINE_ONLY: True})
-
-
-def read_state(path: str) -> dict:
-    with open(os.path.join(path, STATE_FILE)) as f:
-        return json.load(f)
-
-
-def pipeline_only(state: dict, path: str) -> bool:
-    """Whether checkpoint ``path`` (its ``state.json`` is ``state``) holds no model yet."""
-    return bool(state.get(PIPELINE_ONLY)) and not os.path.exists(os.path.join(path, MODEL_FILE))
 
 
 def _fields(task_cls) -> dict:

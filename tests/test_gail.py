@@ -313,3 +313,26 @@ def test_the_lean_ppo_is_refused_by_the_sb3_pipelines(algo, capsys):
     assert main(["run", "--task", task, "--algo", algo, "--set", "ppo.impl=lean",
                  "--results", "/nonexistent/never-written"]) == 2
     assert "ppo.impl=lean is for ppo alone" in capsys.readouterr().err
+
+
+def test_a_pipeline_stopped_in_a_stage_saves_and_loads_a_checkpoint_without_a_model(tmp_path):
+    """Stopped while a stage runs, ppo_gail / hrl / hil have no model yet: the checkpoint
+    says so, and loading it leaves nothing trained, so a resume runs the stages again
+    (finished ones are found in the store)."""
+    import json as _json
+
+    from harness import plugins as hplugins
+    from harness.run import resolve as _resolve
+
+    registry = hplugins.get()[1]
+    for algo, task in (("ppo_gail", "volleyball"), ("hrl", "key_to_door"), ("hil", "key_to_door")):
+        resolved = _resolve(RunSpec(task=task, algo=algo), registry)
+        algorithm = resolved.algo_cls(resolved.algo_config, resolved.make_env, 0)
+        path = tmp_path / algo
+        algorithm.save(str(path))
+        state = _json.loads((path / "state.json").read_text())
+        assert state == {"algorithm": algo, "steps_done": 0, "pipeline_only": True}
+        again = resolved.algo_cls(resolved.algo_config, resolved.make_env, 0)
+        again.steps_done = 7
+        again.load(str(path))
+        assert again.steps_done == 0 and again.model is None
