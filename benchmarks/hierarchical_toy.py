@@ -32,6 +32,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--results", default="results-hierarchical-toy")
+    parser.add_argument("--hil-set", dest="hil_sets", action="append", default=[],
+                        metavar="KEY=VALUE", help="one more --set for hil (e.g. "
+                        "gail.use_actions=false: the state-only discriminator); repeatable")
     args = parser.parse_args()
     pm, registry = toy_task.corridor_plugins()
     rows = []
@@ -50,7 +53,7 @@ def main() -> None:
         with open_store(args.results) as store:
             subs = ",".join(s["run_id"] for s in store.stages(hrl.run_id))
         go("hil", 40_000, [f"hier.subcontrollers={subs}", "gail.demo_episodes=10",
-                           "gail.learning_rate=1e-3", "gail.use_actions=true"])
+                           "gail.learning_rate=1e-3", "gail.use_actions=true", *args.hil_sets])
         go("ppo", 60_000, [])
     print("\n| method | seed | high-level agent-steps | success (20 episodes) | episode length | seconds |")
     print("|---|---|---|---|---|---|")
