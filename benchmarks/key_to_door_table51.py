@@ -1,0 +1,82 @@
+"""Thesis Table 5.1 (SPEC ch. 5) at a stated budget: the six key-to-door experiments.
+
+    OMP_NUM_THREADS=1 python benchmarks/key_to_door_table51.py --sub-steps 500000 \
+        --steps 500000 --results /tmp/t51
+
+1. PPO, R_sparse; 2. PPO, R_dense; 3. HRL; 4. HIL (fixed button); 5. HRL and
+6. HIL with ``task.button=random`` for the high-level controller. The two
+sub-controllers (opendoor on door_opening, transport on transport, fixed button)
+are trained once, as the stages of experiment 3, and passed to 4-6 with
+``hier.subcontrollers``. Every run uses Table 5.2's PPO settings (the key_to_door
+preset). Prints per experiment: evaluation success and mean episode length (the
+thesis's measure: 4000 = the limit, PPO fails; ≈500 HRL/HIL; ≈1500 HIL and ≈3500
+HRL with the random button), and the mean length of the first and last 10 % of
+training episodes, as a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from harness.run import RunSpec, open_store, run
+
+THESIS = {"ppo sparse": "fails (4000)", "ppo dense": "fails, camps on the button (4000)",
+          "hrl": "≈500", "hil": "≈500", "hrl, random button": "≈3500",
+          "hil, random button": "≈1500"}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--sub-steps", type=int, default=500_000)
+    parser.add_argument("--steps", type=int, default=500_000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--results", default="results-table51")
+    args = parser.parse_args()
+    common = [f"run.eval_episodes={args.eval_episodes}", "run.progress=false"]
+    out = {}
+
+    def go(label, algo, sets):
+        t = time.time()
+        r = run(RunSpec.from_sources(task="key_to_door", algo=algo, steps=args.steps, seed=args.seed,
+                                     sets=common + sets), results=args.results)
+        out[label] = (r, time.time() - t)
+        print(f"{label}: {r.run_id} {r.status} in {time.time() - t:.0f} s", flush=True)
+        return r
+
+    hrl = go("hrl", "hrl", [f"hier.subcontroller_steps={args.sub_steps}"])
+    with open_store(args.results) as store:
+        stages = store.stages(hrl.run_id)
+    subs = ",".join(s["run_id"] for s in stages)
+    go("hil", "hil", [f"hier.subcontrollers={subs}"])
+    go("hrl, random button", "hrl", [f"hier.subcontrollers={subs}", "task.button=random"])
+    go("hil, random button", "hil", [f"hier.subcontrollers={subs}", "task.button=random"])
+    go("ppo sparse", "ppo", ["task.reward=sparse"])
+    go("ppo dense", "ppo", ["task.reward=dense"])
+    print(f"\nkey_to_door Table 5.1, seed {args.seed}: sub-controllers {args.sub_steps:,} agent-steps "
+          f"each, high level / flat {args.steps:,}\n")
+    print("| experiment | evaluation success | evaluation length | training length first → last 10 % "
+          "| thesis (length) |")
+    print("|---|---|---|---|---|")
+    with open_store(args.results) as store:
+        for stage in stages:
+            ev = store.latest_evaluation(stage["run_id"])
+            succ = np.mean([e.get("success", np.nan) for e in ev["episodes"]]) if ev else np.nan
+            print(f"| sub-controller {stage['stage']} ({stage['variant']}) | {succ:.2f} | "
+                  f"{np.mean([e.get('length', np.nan) for e in ev['episodes']]) if ev else np.nan:.0f} "
+                  f"| | |")
+        for label, (r, _) in out.items():
+            lengths = [v for _, v in store.metric_series(r.run_id, "length")]
+            k = max(1, len(lengths) // 10)
+            means = r.evaluation.mean() if r.evaluation else {}
+            first = np.mean(lengths[:k]) if lengths else np.nan
+            last = np.mean(lengths[-k:]) if lengths else np.nan
+            print(f"| {label} | {means.get('success', np.nan):.2f} | {means.get('length', np.nan):.0f} "
+                  f"| {first:.0f} → {last:.0f} ({len(lengths)} episodes) | {THESIS[label]} |")
+
+
+if __name__ == "__main__":
+    main()
