@@ -2,6 +2,9 @@
 
     OMP_NUM_THREADS=1 python benchmarks/key_to_door_table51.py --sub-steps 500000 \
         --steps 500000 --results /tmp/t51
+    # sub-controllers (and flat PPO runs) already recorded in --results: pass their ids
+    OMP_NUM_THREADS=1 python benchmarks/key_to_door_table51.py --steps 600000 --results /tmp/t51 \
+        --subcontrollers OPENDOOR_RUN,TRANSPORT_RUN --flat SPARSE_RUN,DENSE_RUN
 
 1. PPO, R_sparse; 2. PPO, R_dense; 3. HRL; 4. HIL (fixed button); 5. HRL and
 6. HIL with ``task.button=random`` for the high-level controller. The two
@@ -35,6 +38,11 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-episodes", type=int, default=10)
     parser.add_argument("--results", default="results-table51")
+    parser.add_argument("--subcontrollers", default="",
+                        help="recorded opendoor,transport runs to use instead of training them")
+    parser.add_argument("--flat", default="",
+                        help="recorded PPO sparse,dense runs (the same --steps) to report instead "
+                             "of training them")
     args = parser.parse_args()
     common = [f"run.eval_episodes={args.eval_episodes}", "run.progress=false"]
     out = {}
@@ -47,17 +55,32 @@ def main() -> None:
         print(f"{label}: {r.run_id} {r.status} in {time.time() - t:.0f} s", flush=True)
         return r
 
-    hrl = go("hrl", "hrl", [f"hier.subcontroller_steps={args.sub_steps}"])
-    with open_store(args.results) as store:
-        stages = store.stages(hrl.run_id)
-    subs = ",".join(s["run_id"] for s in stages)
+    if args.subcontrollers:
+        subs = args.subcontrollers
+        with open_store(args.results) as store:
+            stages = [{**store.get_run(r), "stage": name}
+                      for name, r in zip(("opendoor", "transport"), subs.split(","))]
+        go("hrl", "hrl", [f"hier.subcontrollers={subs}"])
+    else:
+        hrl = go("hrl", "hrl", [f"hier.subcontroller_steps={args.sub_steps}"])
+        with open_store(args.results) as store:
+            stages = store.stages(hrl.run_id)
+        subs = ",".join(s["run_id"] for s in stages)
     go("hil", "hil", [f"hier.subcontrollers={subs}"])
     go("hrl, random button", "hrl", [f"hier.subcontrollers={subs}", "task.button=random"])
     go("hil, random button", "hil", [f"hier.subcontrollers={subs}", "task.button=random"])
-    go("ppo sparse", "ppo", ["task.reward=sparse"])
-    go("ppo dense", "ppo", ["task.reward=dense"])
-    print(f"\nkey_to_door Table 5.1, seed {args.seed}: sub-controllers {args.sub_steps:,} agent-steps "
-          f"each, high level / flat {args.steps:,}\n")
+    if args.flat:
+        from types import SimpleNamespace
+
+        for label, r in zip(("ppo sparse", "ppo dense"), args.flat.split(",")):
+            out[label] = (SimpleNamespace(run_id=r), 0.0)
+    else:
+        go("ppo sparse", "ppo", ["task.reward=sparse"])
+        go("ppo dense", "ppo", ["task.reward=dense"])
+    subs_text = ("given (their rows)" if args.subcontrollers
+                 else f"{args.sub_steps:,} agent-steps each")
+    print(f"\nkey_to_door Table 5.1, seed {args.seed}: sub-controllers {subs_text}, high level / "
+          f"flat {args.steps:,} agent-steps\n")
     print("| experiment | evaluation success | evaluation length | training length first → last 10 % "
           "| thesis (length) |")
     print("|---|---|---|---|---|")
@@ -65,13 +88,16 @@ def main() -> None:
         for stage in stages:
             ev = store.latest_evaluation(stage["run_id"])
             succ = np.mean([e.get("success", np.nan) for e in ev["episodes"]]) if ev else np.nan
-            print(f"| sub-controller {stage['stage']} ({stage['variant']}) | {succ:.2f} | "
+            print(f"| sub-controller {stage['stage']} ({stage['variant']}, "
+                  f"{stage.get('steps_done', 0):,} agent-steps) | {succ:.2f} | "
                   f"{np.mean([e.get('length', np.nan) for e in ev['episodes']]) if ev else np.nan:.0f} "
                   f"| | |")
         for label, (r, _) in out.items():
             lengths = [v for _, v in store.metric_series(r.run_id, "length")]
             k = max(1, len(lengths) // 10)
-            means = r.evaluation.mean() if r.evaluation else {}
+            ev = store.latest_evaluation(r.run_id)
+            means = ({k: np.mean([e.get(k, np.nan) for e in ev["episodes"]]) for k in ("success", "length")}
+                     if ev else {})
             first = np.mean(lengths[:k]) if lengths else np.nan
             last = np.mean(lengths[-k:]) if lengths else np.nan
             print(f"| {label} | {means.get('success', np.nan):.2f} | {means.get('length', np.nan):.0f} "
