@@ -460,6 +460,12 @@ def _add_report_parsers(sub) -> None:
                    "(default: $HARNESS_RESULTS, else ./results)")
     p.add_argument("--bootstrap", type=int, default=2000, metavar="N",
                    help="bootstrap resamples per interval (default 2000)")
+    p.add_argument("--claims", action="append", metavar="SUITE.toml",
+                   help="add a 'Thesis claims' section: the suite's [[claim]] blocks checked "
+                        "on the results (repeatable, one table per suite)")
+    p.add_argument("--format", choices=("html", "md"), default="html",
+                   help="html (default): write the report; md: only print the claims tables "
+                        "of --claims as Markdown to stdout, writing nothing")
 
     from harness.run.protocols import DEFAULT_TRIALS, PROTOCOLS
 
@@ -507,13 +513,14 @@ def task_info(registry, name: str):
                                      "-" if reward is None else str(reward)))
 
 
-def _write_report(store, registry, tasks: list[str], out, *, reps: int = 2000) -> None:
+def _write_report(store, registry, tasks: list[str], out, *, reps: int = 2000,
+                  claims: list | None = None) -> None:
     from harness.run.progress import Progress
     from leaderboard.page import build_report
 
     infos = [task_info(registry, t) for t in tasks]
     with Progress(len(infos), "report", unit="task") as bar:
-        paths = build_report(store, infos, out, reps=reps,
+        paths = build_report(store, infos, out, reps=reps, claims=claims,
                              progress=lambda done, total, what: bar.update(done, what))
     _err(f"harness: report written to {paths['html']} (Markdown: {paths['markdown']})")
 
@@ -529,8 +536,25 @@ def _cmd_report(args, pm, registry) -> int:
                          "(`harness run --task TASK --algo ALGO`) or pass --results DIR")
     if args.task:
         registry.task(args.task)  # unknown name -> UsageError listing the valid ones
+    if args.format == "md" and not args.claims:
+        raise UsageError("--format md prints the claims tables: pass --claims SUITE.toml")
+    suites = []
+    for path in args.claims or []:
+        from harness.sweep import load_suite, validate_suite_claims
+
+        suite = load_suite(path)
+        if not suite.claims:
+            raise UsageError(f"suite {path!r} has no [[claim]] blocks")
+        validate_suite_claims(suite, registry)
+        suites.append(suite)
     out = args.out or runner.results_dir(args.results) / "report"
     with runner.open_store(args.results) as store:
+        from harness.claims import check_claims, markdown
+
+        claims = [(s.name, s.description, check_claims(store, s.claims)) for s in suites]
+        if args.format == "md":
+            print(markdown(claims), end="")
+            return 0
         if args.task:
             tasks = [args.task]
         else:
@@ -540,7 +564,7 @@ def _cmd_report(args, pm, registry) -> int:
                 if task not in registry.tasks:
                     _err(f"harness: skipping task {task!r}: no plugin registers it now")
             tasks = [t for t in found if t in registry.tasks]
-        _write_report(store, registry, tasks, out, reps=args.bootstrap)
+        _write_report(store, registry, tasks, out, reps=args.bootstrap, claims=claims or None)
     return 0
 
 

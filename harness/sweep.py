@@ -107,7 +107,7 @@ GRID_KEYS = {"name", "tasks", "variants", "algos", "seeds", "steps", "backend", 
 EVAL_KEYS = {"protocol", "trials", "tasks", "variants", "algos", "seed"}
 MATCH_KEYS = {"task", "games", "players", "algos", "seed"}
 REPORT_KEYS = {"out", "tasks", "bootstrap"}
-TOP_KEYS = {"suite", "grid", "eval", "match", "report", "preset"}
+TOP_KEYS = {"suite", "grid", "eval", "match", "report", "preset", "claim"}
 LOG_NAME = "sweep.jsonl"
 KEY_DIGITS = 16
 
@@ -151,6 +151,8 @@ class Suite:
     matches: list[dict] = field(default_factory=list)
     report: dict | None = None
     description: str = ""
+    claims: list = field(default_factory=list)
+    """The suite's ``[[claim]]`` blocks (:mod:`harness.claims`)."""
 
 
 # --- reading and validating a suite ------------------------------------------------------
@@ -318,8 +320,14 @@ def load_suite(path: str | os.PathLike, *, preset: str | None = None) -> Suite:
     report = data.get("report")
     if report is not None:
         _unknown(f"{where} [report]", report, REPORT_KEYS)
+    from harness.claims import ClaimError, parse_claims
+
+    try:
+        claims = parse_claims(where, data.get("claim", []))
+    except ClaimError as exc:
+        raise SuiteError(str(exc)) from None
     return Suite(name=name, path=path, points=points, evals=evals, matches=matches,
-                 report=report, description=suite.get("description", ""))
+                 report=report, description=suite.get("description", ""), claims=claims)
 
 
 def validate(suite: Suite, registry) -> None:
@@ -364,6 +372,17 @@ def validate(suite: Suite, registry) -> None:
         games = m.get("games", 10)
         if isinstance(games, bool) or not isinstance(games, int) or games < 1:
             raise SuiteError(f"{where}: games must be a positive int")
+    validate_suite_claims(suite, registry)
+
+
+def validate_suite_claims(suite: Suite, registry) -> None:
+    """The suite's claims checked against the plugins (SuiteError naming the claim)."""
+    from harness.claims import ClaimError, validate_claims
+
+    try:
+        validate_claims(str(suite.path), suite.claims, registry)
+    except ClaimError as exc:
+        raise SuiteError(str(exc)) from None
 
 
 # --- which points need what --------------------------------------------------------------
@@ -810,5 +829,11 @@ def _follow_ups(suite: Suite, root: Path, pm, registry) -> None:
         with runner.open_store(root) as store:
             tasks = suite.report.get("tasks") or list(dict.fromkeys(
                 [*(p.task for p in suite.points), *(m["task"] for m in suite.matches)]))
-            _write_report(store, registry, tasks, out, reps=suite.report.get("bootstrap", 2000))
+            claims = None
+            if suite.claims:
+                from harness.claims import check_claims
+
+                claims = [(suite.name, suite.description, check_claims(store, suite.claims))]
+            _write_report(store, registry, tasks, out, reps=suite.report.get("bootstrap", 2000),
+                          claims=claims)
         _say(f"sweep {suite.name}: report in {out}")

@@ -788,12 +788,43 @@ def task_blocks(builder: _Builder, doc: Doc, task: TaskInfo) -> dict:
     return {"task": task.name, "settings": settings}
 
 
+def claims_blocks(doc: Doc, claims: list[tuple[str, str, list[dict]]]) -> None:
+    """The "Thesis claims" section: per suite (chapter) one line per claim, the thesis's
+    number next to the measured one with its verdict, n and budget, then the selected
+    runs' numbers. ``claims``: (suite name, description, results of
+    ``harness.claims.check_claims``)."""
+    from harness.claims import VERDICTS, runs_table, summary_table
+
+    doc.heading(2, "Thesis claims", anchor="claims")
+    doc.para("Each claim selects finished runs by task, algorithm, variant and stored "
+             "options, at the largest budget the store holds for it, and checks the "
+             "direction of the thesis's number: reproduced, not reproduced, or not measured "
+             "(no finished, evaluated run or no game).", "small")
+    colour = {"reproduced": "background:#e3f4e1", "not reproduced": "background:#f8e0e0",
+              "not measured": "background:#eeeeee"}
+    for name, description, results in claims:
+        doc.heading(3, f"Suite {name}")
+        if description:
+            doc.para(description, "small")
+        doc.para(", ".join(f"{sum(r['verdict'] == v for r in results)} {v}" for v in VERDICTS))
+        header, rows = summary_table(results)
+        styles = [[""] * (len(header) - 1) + [colour[r["verdict"]]] for r in results]
+        doc.table(header, rows, cell_styles=styles)
+        header, rows = runs_table(results)
+        doc.para("The selected runs, with the thesis's numbers of the claims that use them:",
+                 "small")
+        doc.table(header, rows)
+
+
 def build_report(store: Store, tasks: list[TaskInfo], out_dir: str | os.PathLike, *,
                  reps: int = stats.DEFAULT_REPS, title: str = "harness report",
-                 progress=None) -> dict[str, Path]:
+                 progress=None, claims: list | None = None) -> dict[str, Path]:
     """Write ``index.html`` (self-contained), ``report.md`` (pictures in ``img/``) and
     ``report.json`` (the numbers) into ``out_dir``; returns their paths.
-    ``progress(done, total, what)`` is called after each task when given."""
+    ``progress(done, total, what)`` is called after each task when given. ``claims``
+    (see :func:`claims_blocks`) adds the "Thesis claims" section before the tasks, and
+    to ``report.json``, after the tasks' entries, one entry ``{"thesis_claims": [{"suite",
+    "description", "claims"}]}``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     # Pictures of an earlier report in this folder would linger in the Markdown's folder.
@@ -804,13 +835,18 @@ def build_report(store: Store, tasks: list[TaskInfo], out_dir: str | os.PathLike
     doc = Doc(title)
     doc.para(f"Built from {store.path}. Every number comes from the store's recorded runs, "
              "evaluations and matches; `harness report` rebuilds this page.", "small")
-    data = []
+    data: list = []
+    if claims:
+        claims_blocks(doc, claims)
     for i, task in enumerate(tasks):
         data.append(task_blocks(builder, doc, task))
         if progress is not None:
             progress(i + 1, len(tasks), task.name)
     if not tasks:
         doc.para("No task has recorded runs or matches yet.", "note")
+    if claims:
+        data.append({"thesis_claims": [{"suite": n, "description": d, "claims": r}
+                                       for n, d, r in claims]})
     paths = {"html": out / "index.html", "markdown": out / "report.md",
              "json": out / "report.json"}
     paths["html"].write_text(doc.html(out), encoding="utf-8")

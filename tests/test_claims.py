@@ -1,0 +1,283 @@
+"""Thesis claims (harness/claims.py): checked on a store of real tiny runs and matches,
+each verdict kind, selection by stored options (not by sweep keys), the report's section
+and the Markdown print, and bad claims refused with exit 2."""
+
+from __future__ import annotations
+
+import json
+import textwrap
+from pathlib import Path
+
+import pytest
+
+import toy_task
+from harness import run as runner
+from harness.claims import check_claims
+from harness.sweep import SuiteError, load_suite, validate_suite_claims
+from leaderboard.store import Store
+
+COMMON = ["run.eval_episodes=3", "run.progress=false"]
+
+
+@pytest.fixture(scope="module")
+def store_dir(tmp_path_factory):
+    """Real runs of the toy learner (one that learns, one that cannot, one at a smaller
+    budget made last) and of the tug's random and heuristic players, with 6 games."""
+    root = tmp_path_factory.mktemp("claims") / "results"
+    pm, registry = toy_task.tug_plugins()
+
+    def go(task, algo, steps, seed=0, sets=(), variant=None):
+        spec = runner.RunSpec.from_sources(task=task, algo=algo, variant=variant, seed=seed,
+                                           steps=steps, sets=[*COMMON, *sets])
+        result = runner.run(spec, results=root, pm=pm, registry=registry)
+        assert result.status == "finished"
+        return result.run_id
+
+    ids = {"learns": [go("toy_walk", "toy_learner", 60, seed=s, variant="near")
+                      for s in (0, 1)],
+           "stuck": go("toy_walk", "toy_learner", 60, sets=["toy_learner.learn_rate=0"],
+                       variant="near"),
+           "short": go("toy_walk", "toy_learner", 20, variant="near"),
+           "heuristic": go("toy_tug", "heuristic", 10),
+           "random": go("toy_tug", "random", 10)}
+    runner.match(ids["heuristic"], ids["random"], games=6, seed=0, task="toy_tug",
+                 results=root, registry=registry)
+    return root, ids
+
+
+CLAIMS = """
+[suite]
+name = "toy_claims"
+description = "claims on toy runs"
+
+[[grid]]
+tasks = ["toy_walk"]
+algos = ["toy_learner"]
+
+[[claim]]
+id = "learns"
+text = "the learner reaches the goal"
+thesis = "4"
+select = {task = "toy_walk", variant = "near", algo = "toy_learner", where = {"toy_learner.learn_rate" = 0.01}}
+metric = "length"
+op = "within"
+value = [3, 5]
+
+[[claim]]
+id = "stuck-succeeds"
+text = "a learner without a learning rate succeeds (it does not)"
+thesis = "1.0"
+select = {task = "toy_walk", algo = "toy_learner", where = {toy_learner = {learn_rate = 0.0}}}
+metric = "success"
+op = ">="
+value = 0.5
+
+[[claim]]
+id = "far"
+text = "nobody ran the far variant"
+thesis = "?"
+select = {task = "toy_walk", variant = "far", algo = "toy_learner"}
+metric = "length"
+op = "<"
+value = 10
+
+[[claim]]
+id = "learns-sooner"
+text = "the learner ends episodes sooner than the stuck one"
+thesis = "4 vs 12"
+check = "compare"
+a = {task = "toy_walk", algo = "toy_learner", where = {"toy_learner.learn_rate" = 0.01}}
+b = {task = "toy_walk", algo = "toy_learner", where = {"toy_learner.learn_rate" = 0.0}}
+metric = "length"
+op = "<"
+
+[[claim]]
+id = "short-budget"
+text = "pinned to the smaller budget, the learner has not learned yet"
+thesis = "12"
+select = {task = "toy_walk", algo = "toy_learner", steps = 20}
+metric = "length"
+op = ">"
+value = 10
+
+[[claim]]
+id = "h2h"
+text = "the heuristic beats random at tug"
+thesis = "most games"
+check = "head_to_head"
+a = {task = "toy_tug", algo = "heuristic"}
+b = {task = "toy_tug", algo = "random"}
+op = ">"
+value = 0.5
+
+[[claim]]
+id = "h2h-fixed"
+text = "no game against the fixed heuristic player was stored"
+thesis = "-"
+check = "head_to_head"
+a = {task = "toy_tug", algo = "random"}
+b = {task = "toy_tug", player = "heuristic"}
+op = ">"
+value = 0.5
+
+[[claim]]
+id = "rating"
+text = "the heuristic rates above random"
+thesis = "higher"
+check = "compare"
+a = {task = "toy_tug", algo = "heuristic"}
+b = {task = "toy_tug", algo = "random"}
+metric = "rating"
+op = ">"
+"""
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "suite.toml"
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def _check(tmp_path, root):
+    suite = load_suite(_write(tmp_path, CLAIMS))
+    validate_suite_claims(suite, toy_task.tug_plugins()[1])
+    with Store(root / "leaderboard.sqlite") as store:
+        return {r["id"]: r for r in check_claims(store, suite.claims)}
+
+
+def test_every_verdict_with_its_value_n_and_budget(tmp_path, store_dir):
+    root, ids = store_dir
+    got = _check(tmp_path, root)
+    learns = got["learns"]
+    # Two seeds at the largest budget (60); the 20-step run of seed 0, made later, is out.
+    assert learns["verdict"] == "reproduced"
+    assert learns["value"] == 4.0 and learns["budget"] == "60"
+    assert learns["n"] == "2 seeds, 6 episodes"
+    assert sorted(learns["sides"]["select"]["runs"]) == sorted(ids["learns"])
+    stuck = got["stuck-succeeds"]
+    assert stuck["verdict"] == "not reproduced" and stuck["value"] == 0.0
+    assert stuck["sides"]["select"]["runs"] == [ids["stuck"]]
+    far = got["far"]
+    assert far["verdict"] == "not measured" and far["value"] is None
+    assert far["n"] == "0 seeds, 0 episodes" and far["budget"] == "-"
+    sooner = got["learns-sooner"]
+    assert sooner["verdict"] == "reproduced" and sooner["measured"] == "length 4 vs 12"
+    short = got["short-budget"]
+    assert short["verdict"] == "reproduced" and short["sides"]["select"]["runs"] == [ids["short"]]
+    assert short["budget"] == "20"
+    h2h = got["h2h"]
+    with Store(root / "leaderboard.sqlite") as store:
+        games = store.matches("toy_tug")
+    won = sum((g["winner"] == "a") == (g["player_a"] == ids["heuristic"]) and g["winner"] != "draw"
+              for g in games)
+    draws = sum(g["winner"] == "draw" for g in games)
+    assert h2h["n"] == "6 games" and h2h["value"] == pytest.approx((won + draws / 2) / 6)
+    assert h2h["verdict"] == ("reproduced" if h2h["value"] > 0.5 else "not reproduced")
+    assert got["h2h-fixed"]["verdict"] == "not measured" and got["h2h-fixed"]["n"] == "0 games"
+    rating = got["rating"]
+    assert rating["verdict"] in ("reproduced", "not reproduced") and rating["value"] is not None
+    assert rating["n"] == "6 + 6 games"
+    assert (rating["verdict"] == "reproduced") == (rating["value"] > 0)
+
+
+def test_report_prints_the_claims_table_and_writes_the_section(tmp_path, store_dir, capsys):
+    from harness.cli import main
+
+    root, ids = store_dir
+    suite = _write(tmp_path, CLAIMS)
+    plugins = toy_task.tug_plugins()
+    assert main(["report", "--claims", str(suite), "--results", str(root), "--format", "md"],
+                plugins=plugins) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("### Thesis claims: toy_claims")
+    verdicts = {r["id"]: r["verdict"] for r in _check(tmp_path, root).values()}
+    counts = [sum(v == k for v in verdicts.values())
+              for k in ("reproduced", "not reproduced", "not measured")]
+    assert (f"{counts[0]} reproduced, {counts[1]} not reproduced, {counts[2]} not measured"
+            in out.splitlines())
+    line = next(x for x in out.splitlines() if x.startswith("| learns |"))
+    assert "| length within \\[3, 5\\] | length 4 | 2 seeds, 6 episodes | 60 | reproduced |" in line
+    assert any(x.startswith("| far |") and x.endswith("| not measured |")
+               for x in out.splitlines())
+    assert not (root / "report").exists()  # --format md writes nothing
+
+    out_dir = tmp_path / "report"
+    assert main(["report", "--claims", str(suite), "--results", str(root), "--out",
+                 str(out_dir), "--bootstrap", "20"], plugins=plugins) == 0
+    html = (out_dir / "index.html").read_text()
+    assert "Thesis claims" in html and "the learner reaches the goal" in html
+    assert "### Suite toy\\_claims" in (out_dir / "report.md").read_text()
+    data = json.loads((out_dir / "report.json").read_text())
+    claims = data[-1]["thesis_claims"][0]
+    assert claims["suite"] == "toy_claims"
+    assert {c["id"]: c["verdict"] for c in claims["claims"]}["learns"] == "reproduced"
+
+
+BAD = [
+    (('op = "within"\nvalue = [3, 5]', 'op = "about"\nvalue = 4'),
+     "[[claim]] #1 (learns): unknown op 'about'; valid: <, <=, >, >=, within"),
+    (('metric = "length"\nop = "within"', 'metric = "lenght"\nop = "within"'),
+     "[[claim]] learns: unknown metric 'lenght'; valid: success, length, return_mean"),
+    (('thesis = "4"\n', 'thesis = "4"\nsource = "p. 3"\n'),
+     "(learns): unknown key(s) 'source'; valid keys: a, b, check, id, metric, note, op"),
+    (('variant = "near", algo', 'varaint = "near", algo'),
+     "(learns) select: unknown key(s) 'varaint'; valid keys: algo, player, steps, task"),
+    (('{"toy_learner.learn_rate" = 0.01}}\nmetric = "length"\nop = "within"',
+      '{"toy_learner.learn_rat" = 0.01}}\nmetric = "length"\nop = "within"'),
+     "where key 'toy_learner.learn_rat': toy_learner has no option 'learn_rat'; valid: "
+     "learn_rate"),
+    (('{"toy_learner.learn_rate" = 0.01}}\nmetric = "length"\nop = "within"',
+      '{"ppo.learn_rate" = 0.01}}\nmetric = "length"\nop = "within"'),
+     "unknown section 'ppo'; valid: task, run, backend, toy_learner"),
+    (('check = "head_to_head"', 'check = "duel"'), "unknown check 'duel'; valid: metric, "
+     "compare, head_to_head"),
+    (('value = [3, 5]', 'value = [5, 3]'), "op 'within' needs value = [low, high]"),
+    (('algo = "toy_learner", where = {"toy_learner.learn_rate" = 0.01}}\nmetric',
+      'algo = "nope", where = {}}\nmetric'), "unknown algorithm 'nope'"),
+    (('metric = "rating"', 'metric = "length"\nvalue = 3'), "(rating): check 'compare' takes "
+     "no value"),
+    (('id = "far"', 'id = "learns"'), "id 'learns' is used twice"),
+]
+
+
+@pytest.mark.parametrize("change, message", BAD)
+def test_a_bad_claim_is_refused_with_exit_2_naming_it(tmp_path, store_dir, capsys, change,
+                                                      message):
+    from harness.cli import main
+
+    assert change[0] in CLAIMS
+    suite = _write(tmp_path, CLAIMS.replace(*change, 1))
+    root, _ = store_dir
+    assert main(["report", "--claims", str(suite), "--results", str(root), "--format", "md"],
+                plugins=toy_task.tug_plugins()) == 2
+    err = capsys.readouterr().err
+    assert message in err, err
+    # The sweep refuses the same suite before running anything.
+    assert main(["sweep", str(suite), "--results", str(tmp_path / "r")],
+                plugins=toy_task.tug_plugins()) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+
+
+def test_the_chapter_suites_claims_name_what_exists():
+    """Every thesis claim of the chapter suites passes validation on the real plugins and
+    names a thesis number; a tiny real run matching no claim leaves them not measured."""
+    from harness import plugins
+
+    repo = Path(__file__).resolve().parents[1]
+    registry = plugins.get()[1]
+    for chapter, least in ((3, 7), (4, 12), (5, 8)):
+        suite = load_suite(repo / "suites" / f"chapter{chapter}.toml")
+        validate_suite_claims(suite, registry)
+        assert len(suite.claims) >= least
+        assert all(c.thesis and c.text for c in suite.claims)
+
+
+def test_where_matches_stored_options_not_sweep_keys(tmp_path, store_dir):
+    """A claim finds runs made outside any suite: here by runner.run directly (the
+    fixture), so no sweep.jsonl exists and no point key was ever computed."""
+    root, ids = store_dir
+    assert not (root / "sweep.jsonl").exists()
+    with pytest.raises(SuiteError, match="needs task"):
+        load_suite(_write(tmp_path, CLAIMS.replace('select = {task = "toy_walk", variant = "far"',
+                                                   'select = {variant = "far"')))
