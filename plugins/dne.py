@@ -42,6 +42,19 @@ own env from the runner's ``make_env`` (it must pickle; if it does not, the
 run logs why and evaluates in this process). ``workers=1`` evaluates here.
 Results do not depend on the number of workers.
 
+``executor=ray`` evaluates each individual as a Ray task (one CPU each, no
+retries) instead: on the Ray instance this process already uses (DNE running
+inside a ``harness sweep --ray`` task uses the sweep's cluster), else on the
+cluster at ``ray_address``, else at ``$RAY_ADDRESS``, else on a new local
+instance of ``workers`` CPUs (0: all cores) that the run shuts down at its end.
+Each Ray worker process builds the env once per run and reuses it; a blocked
+``ray.wait`` gives its CPU back, so a DNE inside a Ray task does not starve its
+own evaluations (checked on a 2-CPU instance, tests/test_dne.py). On a cluster,
+every node needs harness, its plugins and whatever ``make_env`` imports. The
+fitnesses and the elite are those of ``executor=processes`` for the same seed.
+Without Ray installed, the run is refused before it starts (``pip install
+'harness[ray]'``).
+
 Checkpoints (every generation, to ``<run_dir>/checkpoints/latest``): one
 ``population.npz`` (the last evaluated population, its fitnesses and the state
 as JSON: generation, steps, mutation RNG, best fitness, stall count) written
@@ -92,6 +105,11 @@ class Config:
     conv_channels: int = option(64, "Channels of each of the 4 conv layers (thesis: 64).",
                                 domain="at_least_one")
     progress: bool = option(True, "Show a bar over each generation's individuals (on a terminal only).")
+    executor: str = option("processes", "Where the population is evaluated: processes (dne.workers local "
+                           "processes) or ray (one Ray task per individual; needs pip install 'harness[ray]').",
+                           choices=("processes", "ray"))
+    ray_address: str = option("", "Ray cluster for executor=ray when this process has none yet "
+                              "('': $RAY_ADDRESS, else a new local instance).")
     init: str = option("lecun", "Initial weights of generation 0: lecun (weights ~ N(0, 1/fan_in), biases 0: "
                        "Chainer's defaults, the thesis's framework) or torch (PyTorch's defaults).",
                        choices=("lecun", "torch"))
@@ -153,6 +171,79 @@ def _worker_play(task: tuple[np.ndarray, list[int]]) -> dict:
     return play(_WORKER["env"], _WORKER["net"], params, seeds, _WORKER["sample"])
 
 
+_RAY_ENVS: dict[str, tuple[Task, CameraNet]] = {}
+"""In a Ray worker process: run token -> (env, net), built on the run's first task there."""
+
+
+def _ray_play(token: str, make_env: Callable[[int], Task], seed: int, config: Config,
+              params: np.ndarray, seeds: list[int]) -> dict:
+    """One individual's episodes, as a Ray task."""
+    if token not in _RAY_ENVS:
+        torch.set_num_threads(1)
+        for old_env, _ in _RAY_ENVS.values():  # a finished run's env: let it go
+            old_env.close()
+        _RAY_ENVS.clear()
+        env = make_env(seed)
+        _RAY_ENVS[token] = (env, build_net(env, config))
+    env, net = _RAY_ENVS[token]
+    return play(env, net, params, seeds, config.sample_actions)
+
+
+RAY_MISSING = ("dne.executor=ray needs Ray, which is not installed: pip install 'harness[ray]' "
+               "(or pip install 'ray>=2.9'), or use dne.executor=processes")
+
+
+class RayEvaluator:
+    """The population's evaluations as Ray tasks (see the module docstring)."""
+
+    def __init__(self, make_env, seed: int, config: Config, cpus: int):
+        import uuid
+
+        import ray
+
+        self.ray, self.owns = ray, False
+        if not ray.is_initialized():
+            address = config.ray_address or os.environ.get("RAY_ADDRESS") or None
+            env = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+            kwargs: dict[str, Any] = dict(address=address, include_dashboard=False,
+                                          log_to_driver=False)
+            if address is None:  # a local instance: its workers import what this process does
+                env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p and os.path.isdir(p))
+                kwargs["num_cpus"] = cpus
+            ray.init(runtime_env={"env_vars": env}, **kwargs)
+            self.owns = True
+        self.remote = ray.remote(num_cpus=1, max_retries=0)(_ray_play)
+        self.token = uuid.uuid4().hex
+        self.make_env = ray.put(make_env)
+        self.seed, self.config = seed, config
+
+    def submit(self, tasks: list[tuple[np.ndarray, list[int]]]) -> list:
+        return [self.remote.remote(self.token, self.make_env, self.seed, self.config, p, s)
+                for p, s in tasks]
+
+    def results(self, refs: list, should_stop: Callable[[], bool]):
+        """Yields each result in order, or stops early (the rest cancelled) when asked."""
+        pending = list(refs)
+        for ref in refs:
+            while True:
+                ready, _ = self.ray.wait([ref], timeout=0.5)
+                if ready:
+                    break
+                if should_stop():
+                    self.cancel(pending)
+                    return
+            pending.remove(ref)
+            yield self.ray.get(ref)
+
+    def cancel(self, refs: list) -> None:
+        for ref in refs:
+            self.ray.cancel(ref, force=False)
+
+    def close(self) -> None:
+        if self.owns:
+            self.ray.shutdown()
+
+
 # -- the genetic algorithm ------------------------------------------------------------
 
 def next_generation(population: np.ndarray, fitness: np.ndarray, rng: np.random.Generator,
@@ -202,6 +293,15 @@ class DNEAlgorithm(Algorithm):
         return (super().supports(task_cls, task_config, config)
                 or shared_policy_refusal(cls.name, task_cls)
                 or camera_refusal(cls.name, task_cls, task_config))
+
+    @classmethod
+    def check_run(cls, resolved) -> str | None:
+        if resolved.algo_config.executor == "ray":
+            try:
+                import ray  # noqa: F401
+            except ImportError:
+                return RAY_MISSING
+        return None
 
     def __init__(self, config: Config, make_env, seed: int):
         super().__init__(config, make_env, seed)
@@ -288,21 +388,23 @@ class DNEAlgorithm(Algorithm):
                 self._acting_ready = False
                 self._record(ctx, results)
         finally:
-            if pool is not None:
+            if isinstance(pool, RayEvaluator):
+                pool.close()
+            elif pool is not None:
                 pool.terminate()
                 pool.join()
             self._env.close()
             self._env = None
 
     def worker_processes(self) -> int:
-        if self.config.workers == 1:
+        if self.config.workers == 1 or self.config.executor == "ray":
             return 1
         return min(self.config.workers or len(os.sched_getaffinity(0)), self.config.population_size)
 
     def _start_workers(self, ctx: RunContext):
         workers = self.config.workers or len(os.sched_getaffinity(0))
         workers = min(workers, self.config.population_size)
-        if workers <= 1:
+        if workers <= 1 and self.config.executor != "ray":
             return None
         try:
             pickle.dumps(self.make_env)
@@ -310,6 +412,11 @@ class DNEAlgorithm(Algorithm):
             ctx.log(f"dne: make_env cannot be sent to worker processes ({type(exc).__name__}: {exc}); "
                     "evaluating in this process")
             return None
+        if self.config.executor == "ray":
+            evaluator = RayEvaluator(self.make_env, self.seed, self.config, cpus=max(1, workers))
+            ctx.log(f"dne: evaluating on Ray ({'a new local instance' if evaluator.owns else 'the running instance'}"
+                    f", {int(evaluator.ray.cluster_resources().get('CPU', 0))} CPUs)")
+            return evaluator
         # spawn, not fork: a forked torch (or pymunk) process can deadlock.
         return multiprocessing.get_context("spawn").Pool(
             workers, initializer=_worker_init, initargs=(self.make_env, self.seed, self.config))
@@ -319,6 +426,9 @@ class DNEAlgorithm(Algorithm):
         if pool is None:
             net = self._network(self._env)
             results_iter = (play(self._env, net, p, s, self.config.sample_actions) for p, s in tasks)
+        elif isinstance(pool, RayEvaluator):
+            refs = pool.submit(tasks)
+            results_iter = pool.results(refs, ctx.should_stop)
         else:
             results_iter = pool.imap(_worker_play, tasks)
         bar = None
@@ -336,10 +446,14 @@ class DNEAlgorithm(Algorithm):
                     bar.set_postfix(best=f"{max(fit):.4g}", mean=f"{np.mean(fit):.4g}")
                     bar.update()
                 if len(results) < len(tasks) and ctx.should_stop():
+                    if isinstance(pool, RayEvaluator):
+                        pool.cancel(refs[len(results):])
                     return None
         finally:
             if bar is not None:
                 bar.close()
+        if len(results) < len(tasks):  # Ray: stopped while waiting, the rest cancelled
+            return None
         return results
 
     def _record(self, ctx: RunContext, results: list[dict]) -> None:

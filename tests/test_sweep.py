@@ -255,24 +255,7 @@ def test_follow_ups_run_once_eval_match_and_report(tmp_path):
         assert len(store.evaluations(ids["heuristic"], protocol="standard")) == len(evals)
 
 
-def test_a_suite_on_a_local_ray_instance(tmp_path, monkeypatch):
-    ray = pytest.importorskip("ray", reason="Ray is an optional extra: pip install 'harness[ray]'")
-    # The Ray workers import the toy plugins: they must find tests/ and the worktree.
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), str(REPO)]))
-    suite, results = _write(tmp_path, TINY.replace("seeds = [0, 1]", "seeds = [0]")), \
-        tmp_path / "results"
-    try:
-        first = sweep(suite, workers=2, results=results, ray=True,
-                      plugins_factory=toy_task.toy_plugins)
-        assert first.exit_code == 0 and first.counts["finished"] == 2
-        assert not ray.is_initialized()  # the sweep's own instance is shut down
-        again = sweep(suite, workers=2, results=results, ray=True,
-                      plugins_factory=toy_task.toy_plugins)
-        assert again.counts["skipped"] == 2 and again.counts["started"] == 0
-        assert len(_runs(results)) == 2
-    finally:
-        if ray.is_initialized():
-            ray.shutdown()
+# On a local Ray instance: tests/test_ray.py (the same suites, twice, and a killed worker).
 
 
 @pytest.mark.parametrize("chapter", [3, 4, 5])
