@@ -15,7 +15,13 @@ py=.venv/bin/python
 if ! "$py" -c 'import sys, torch; sys.exit(torch.__version__.split("+")[0] != "2.13.0")' 2>/dev/null; then
   "$py" -m pip install --disable-pip-version-check -q torch==2.13.0
 fi
-"$py" -m pip install --disable-pip-version-check -q -e ".[test]"
+# The test extras, and Ray (the optional extra `ray`) for tests/test_ray.py: about 70 MB of
+# wheels, under a minute where the network is fast. Where Ray cannot be installed (no
+# network, no wheel for this platform), the rest is installed and tests/test_ray.py skips.
+if ! "$py" -m pip install --disable-pip-version-check -q -e ".[test,ray]"; then
+  echo "setup: could not install the 'ray' extra; tests/test_ray.py will skip"
+  "$py" -m pip install --disable-pip-version-check -q -e ".[test]"
+fi
 
 # Headless Chromium for the report's browser test (tests/test_report.py), from Debian's
 # packages; only where it is missing and apt can be used (as root, or by sudo without a

@@ -261,3 +261,28 @@ def test_runs_on_key_to_door_through_the_runner(tmp_path):
     assert [r["generation"] for r in rows] == [1] and rows[0]["step"] == 3 * 10 * 4
     assert (result.run_dir / "final" / "population.npz").exists()
     assert result.evaluation.episodes[0]["length"] == 10
+
+
+def test_executor_ray_without_ray_is_refused_before_the_run(tmp_path, monkeypatch, capsys):
+    import sys
+
+    from harness import run as runner
+    from harness.cli import main
+    from harness.errors import UsageError
+
+    plugins = build_plugins(builtin=("plugins.backends.pymunk_backend", "tasks.key_to_door", "plugins.dne"),
+                            entry_points=False)
+    spec = runner.RunSpec(task="key_to_door", algo="dne", steps=1, sections={
+        "dne": {"executor": "ray", "population_size": 3}})
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    with pytest.raises(UsageError, match=r"pip install 'harness\[ray\]'"):
+        runner.resolve(spec, plugins[1])
+    assert main(["run", "--task", "key_to_door", "--algo", "dne", "--set", "dne.executor=ray",
+                 "--results", str(tmp_path)], plugins=plugins) == 2
+    assert "dne.executor=ray needs Ray" in capsys.readouterr().err
+    assert not list(tmp_path.glob("runs/*"))  # nothing started
+    from harness.config import ConfigError
+
+    with pytest.raises(ConfigError, match="'dne.executor': 'dask'; expected one of 'processes', 'ray'"):
+        runner.resolve(runner.RunSpec(task="key_to_door", algo="dne", sections={
+            "dne": {"executor": "dask"}}), plugins[1])
