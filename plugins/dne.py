@@ -49,7 +49,7 @@ cluster at ``ray_address``, else at ``$RAY_ADDRESS``, else on a new local
 instance of ``workers`` CPUs (0: all cores) that the run shuts down at its end.
 Each Ray worker process builds the env once per run and reuses it; a blocked
 ``ray.wait`` gives its CPU back, so a DNE inside a Ray task does not starve its
-own evaluations (checked on a 2-CPU instance, tests/test_dne.py). On a cluster,
+own evaluations (checked on a 2-CPU instance, tests/test_ray.py). On a cluster,
 every node needs harness, its plugins and whatever ``make_env`` imports. The
 fitnesses and the elite are those of ``executor=processes`` for the same seed.
 Without Ray installed, the run is refused before it starts (``pip install
@@ -78,7 +78,7 @@ import torch
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from harness.api import Algorithm, RunContext, Task, shared_policy_refusal
-from harness.config import option
+from harness.config import Pattern, option
 from harness.hookspecs import hookimpl
 from plugins.nets import CameraNet, batch_observations, camera_refusal
 
@@ -109,7 +109,9 @@ class Config:
                            "processes) or ray (one Ray task per individual; needs pip install 'harness[ray]').",
                            choices=("processes", "ray"))
     ray_address: str = option("", "Ray cluster for executor=ray when this process has none yet "
-                              "('': $RAY_ADDRESS, else a new local instance).")
+                              "('': $RAY_ADDRESS, else a new local instance).",
+                              domain=Pattern(r"|auto|(ray://)?[A-Za-z0-9_.-]+:[0-9]+",
+                                             "'' (none), auto, HOST:PORT or ray://HOST:PORT"))
     init: str = option("lecun", "Initial weights of generation 0: lecun (weights ~ N(0, 1/fan_in), biases 0: "
                        "Chainer's defaults, the thesis's framework) or torch (PyTorch's defaults).",
                        choices=("lecun", "torch"))
