@@ -33,8 +33,10 @@ def store_dir(tmp_path_factory):
         assert result.status == "finished"
         return result.run_id
 
-    ids = {"learns": [go("toy_walk", "toy_learner", 60, seed=s, variant="near")
-                      for s in (0, 1)],
+    # Seed 1 also sets an option no claim names (as benchmarks/key_to_door_table51.py's
+    # hier runs pass hier.subcontrollers): another sweep key, the same selection.
+    ids = {"learns": [go("toy_walk", "toy_learner", 60, seed=s, variant="near", sets=sets)
+                      for s, sets in ((0, ()), (1, ["toy_learner.step_sleep=0.0001"]))],
            "stuck": go("toy_walk", "toy_learner", 60, sets=["toy_learner.learn_rate=0"],
                        variant="near"),
            "short": go("toy_walk", "toy_learner", 20, variant="near"),
@@ -281,3 +283,43 @@ def test_where_matches_stored_options_not_sweep_keys(tmp_path, store_dir):
     with pytest.raises(SuiteError, match="needs task"):
         load_suite(_write(tmp_path, CLAIMS.replace('select = {task = "toy_walk", variant = "far"',
                                                    'select = {variant = "far"')))
+
+
+def test_the_sweeps_report_follow_up_has_the_claims(tmp_path):
+    from harness.sweep import sweep
+
+    suite = _write(tmp_path, """
+        [suite]
+        name = "tug_claims"
+        sets = ["run.eval_episodes=2", "run.progress=false"]
+
+        [[grid]]
+        tasks = ["toy_tug"]
+        algos = ["random", "heuristic"]
+
+        [[match]]
+        task = "toy_tug"
+        games = 4
+
+        [report]
+        out = "report/tug"
+        bootstrap = 20
+
+        [[claim]]
+        id = "tug-h2h"
+        text = "the heuristic beats random"
+        thesis = "most"
+        check = "head_to_head"
+        a = {task = "toy_tug", algo = "heuristic"}
+        b = {task = "toy_tug", algo = "random"}
+        op = ">"
+        value = 0.5
+        """)
+    pm, registry = toy_task.tug_plugins()
+    results = tmp_path / "results"
+    assert sweep(suite, workers=0, results=results, pm=pm, registry=registry).exit_code == 0
+    data = json.loads((results / "report" / "tug" / "report.json").read_text())
+    (claim,) = data[-1]["thesis_claims"][0]["claims"]
+    assert claim["id"] == "tug-h2h" and claim["n"] == "4 games"
+    assert claim["verdict"] in ("reproduced", "not reproduced")
+    assert "Thesis claims" in (results / "report" / "tug" / "index.html").read_text()
