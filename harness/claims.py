@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -402,7 +403,8 @@ def check_claim(store, claim: Claim, *, _ratings: dict | None = None) -> dict:
         m = _metric_of(store, claim.selections["select"], claim.metric)
         value = m["value"]
         out.update(sides={"select": m}, value=value, budget=m["budget"],
-                   n=f"{m['seeds']} seed{'s' * (m['seeds'] != 1)}, {m['episodes']} episodes",
+                   n=f"{m['seeds']} seed{'s' * (m['seeds'] != 1)}, "
+                          f"{m['episodes']} episode{'s' * (m['episodes'] != 1)}",
                    measured=f"{claim.metric} {fmt(value)}")
         holds = None if value is None else _holds(value, claim.op, claim.value)
     elif claim.check == "compare":
@@ -527,11 +529,16 @@ def runs_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
     return header, out
 
 
+def _md(text) -> str:
+    """A table cell's text for Markdown that stays readable as plain text: ``|``, ``\\``,
+    backticks and ``*`` escaped, ``<`` escaped only where it could open an HTML tag."""
+    text = re.sub(r"([|\\`*])", r"\\\1", str(text)).replace("\n", " ")
+    return re.sub(r"<(?=[A-Za-z/!?])", "&lt;", text)
+
+
 def markdown(suites: list[tuple[str, str, list[dict]]]) -> str:
     """The claims tables of each suite as Markdown (what ``harness report --claims ...
     --format md`` prints)."""
-    from leaderboard.page import _md
-
     out = []
     for name, description, results in suites:
         counts = {v: sum(r["verdict"] == v for r in results) for v in VERDICTS}

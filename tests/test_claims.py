@@ -198,7 +198,7 @@ def test_report_prints_the_claims_table_and_writes_the_section(tmp_path, store_d
     assert (f"{counts[0]} reproduced, {counts[1]} not reproduced, {counts[2]} not measured"
             in out.splitlines())
     line = next(x for x in out.splitlines() if x.startswith("| learns |"))
-    assert "| length within \\[3, 5\\] | length 4 | 2 seeds, 6 episodes | 60 | reproduced |" in line
+    assert "| length within [3, 5] | length 4 | 2 seeds, 6 episodes | 60 | reproduced |" in line
     assert any(x.startswith("| far |") and x.endswith("| not measured |")
                for x in out.splitlines())
     assert not (root / "report").exists()  # --format md writes nothing
