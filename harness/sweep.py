@@ -38,6 +38,15 @@ A **suite** is a TOML file::
     out = "report/chapter3"       # relative to the results directory
     tasks = ["collective_transport"]  # optional
 
+    [[claim]]                     # a thesis claim checked on the results (harness/claims.py)
+    id = "5.1-exp3"
+    text = "HRL solves; episode length about 500"
+    thesis = "≈500"
+    select = {task = "key_to_door", algo = "hrl", where = {"task.button" = "fixed"}}
+    metric = "length"
+    op = "<="
+    value = 1000
+
     [preset.full]                 # `--preset full`: keys replacing [suite] keys
     seeds = 10
     steps = {ppo = 10_000_000}
@@ -79,7 +88,9 @@ The follow-ups run in this process after the grid: an ``[[eval]]`` of a run is
 skipped when ``sweep.jsonl`` says it completed (protocol and trials alike; the run's
 own final evaluation is a ``standard`` one too, so the store cannot tell), a
 ``[[match]]`` pair plays only the games that the store lacks, so a re-run sweep adds
-only what is missing; ``[report]`` is rewritten each time.
+only what is missing; ``[report]`` is rewritten each time, with a "Thesis claims" section when the suite has
+``[[claim]]`` blocks (checked on the whole store, not only on this sweep's runs; a preset
+keeps the suite's claims).
 """
 
 from __future__ import annotations
