@@ -38,6 +38,15 @@ A **suite** is a TOML file::
     out = "report/chapter3"       # relative to the results directory
     tasks = ["collective_transport"]  # optional
 
+    [[claim]]                     # a thesis claim checked on the results (harness/claims.py)
+    id = "5.1-exp3"
+    text = "HRL solves; episode length about 500"
+    thesis = "≈500"
+    select = {task = "key_to_door", algo = "hrl", where = {"task.button" = "fixed"}}
+    metric = "length"
+    op = "<="
+    value = 1000
+
     [preset.full]                 # `--preset full`: keys replacing [suite] keys
     seeds = 10
     steps = {ppo = 10_000_000}
@@ -79,7 +88,9 @@ The follow-ups run in this process after the grid: an ``[[eval]]`` of a run is
 skipped when ``sweep.jsonl`` says it completed (protocol and trials alike; the run's
 own final evaluation is a ``standard`` one too, so the store cannot tell), a
 ``[[match]]`` pair plays only the games that the store lacks, so a re-run sweep adds
-only what is missing; ``[report]`` is rewritten each time.
+only what is missing; ``[report]`` is rewritten each time, with a "Thesis claims" section when the suite has
+``[[claim]]`` blocks (checked on the whole store, not only on this sweep's runs; a preset
+keeps the suite's claims).
 """
 
 from __future__ import annotations
@@ -107,7 +118,7 @@ GRID_KEYS = {"name", "tasks", "variants", "algos", "seeds", "steps", "backend", 
 EVAL_KEYS = {"protocol", "trials", "tasks", "variants", "algos", "seed"}
 MATCH_KEYS = {"task", "games", "players", "algos", "seed"}
 REPORT_KEYS = {"out", "tasks", "bootstrap"}
-TOP_KEYS = {"suite", "grid", "eval", "match", "report", "preset"}
+TOP_KEYS = {"suite", "grid", "eval", "match", "report", "preset", "claim"}
 LOG_NAME = "sweep.jsonl"
 KEY_DIGITS = 16
 
@@ -151,6 +162,8 @@ class Suite:
     matches: list[dict] = field(default_factory=list)
     report: dict | None = None
     description: str = ""
+    claims: list = field(default_factory=list)
+    """The suite's ``[[claim]]`` blocks (:mod:`harness.claims`)."""
 
 
 # --- reading and validating a suite ------------------------------------------------------
@@ -318,8 +331,14 @@ def load_suite(path: str | os.PathLike, *, preset: str | None = None) -> Suite:
     report = data.get("report")
     if report is not None:
         _unknown(f"{where} [report]", report, REPORT_KEYS)
+    from harness.claims import ClaimError, parse_claims
+
+    try:
+        claims = parse_claims(where, data.get("claim", []))
+    except ClaimError as exc:
+        raise SuiteError(str(exc)) from None
     return Suite(name=name, path=path, points=points, evals=evals, matches=matches,
-                 report=report, description=suite.get("description", ""))
+                 report=report, description=suite.get("description", ""), claims=claims)
 
 
 def validate(suite: Suite, registry) -> None:
@@ -364,6 +383,17 @@ def validate(suite: Suite, registry) -> None:
         games = m.get("games", 10)
         if isinstance(games, bool) or not isinstance(games, int) or games < 1:
             raise SuiteError(f"{where}: games must be a positive int")
+    validate_suite_claims(suite, registry)
+
+
+def validate_suite_claims(suite: Suite, registry) -> None:
+    """The suite's claims checked against the plugins (SuiteError naming the claim)."""
+    from harness.claims import ClaimError, validate_claims
+
+    try:
+        validate_claims(str(suite.path), suite.claims, registry)
+    except ClaimError as exc:
+        raise SuiteError(str(exc)) from None
 
 
 # --- which points need what --------------------------------------------------------------
@@ -810,5 +840,11 @@ def _follow_ups(suite: Suite, root: Path, pm, registry) -> None:
         with runner.open_store(root) as store:
             tasks = suite.report.get("tasks") or list(dict.fromkeys(
                 [*(p.task for p in suite.points), *(m["task"] for m in suite.matches)]))
-            _write_report(store, registry, tasks, out, reps=suite.report.get("bootstrap", 2000))
+            claims = None
+            if suite.claims:
+                from harness.claims import check_claims
+
+                claims = [(suite.name, suite.description, check_claims(store, suite.claims))]
+            _write_report(store, registry, tasks, out, reps=suite.report.get("bootstrap", 2000),
+                          claims=claims)
         _say(f"sweep {suite.name}: report in {out}")
