@@ -8,29 +8,39 @@ How the interface's physics maps onto Bullet:
   ``substeps`` calls of ``stepSimulation`` (pybullet's own ``numSubSteps`` would
   scale every motor's force limit by the count); 10 at dt = 0.1 s, 0.01 s as on
   pymunk, keeps a robot meeting a body under 1 mm deep (Bullet's usual 1/60 s
-  lets it 8 mm in at 0.6 m/s); bodies stand on feet (below). Floors are static boxes whose top is z = 0; walls and
-  barriers static boxes 2 m high (the wall height of the interface only matters
+  lets it 8 mm in at 0.6 m/s). Walls and barriers are static boxes 2 m high (the wall height of the interface only matters
   to the ball, which has boxes of its own: below).
-- Floor friction is Coulomb friction against the floor: a body resting under
-  gravity with coefficient mu = ground_friction / (mass g) resists with exactly
-  ``ground_friction`` newtons, in any direction. Bullet multiplies the two
-  objects' coefficients, so the floor carries mu / contact_friction and the body
-  contact_friction: body-floor = mu, robot (1.0) - body = contact_friction,
-  robot-robot 1, robot-wall 0.5, body-wall 0.5 contact_friction, all as on
-  pymunk. Bodies whose ratio differs get floors of their own (collision groups
-  keep each body on its floor). Turning a body costs, on top, torsional friction
-  (2/3) F R (Bullet's spinning friction; pymunk's gear joint uses the same
-  value), and friction anchors with 20 solver iterations keep a body pushed with
-  less than its friction from creeping. Body-body friction is contact_friction squared, as on pymunk
-  (both multiply the two coefficients).
-- A body is a compound: its prism (cylinder, box, or convex hulls, a pentagram
-  the hulls of its convex pieces) standing on three to five small spheres. Its
-  contacts with the floor are then points that Bullet keeps every step; a
-  cylinder or hull standing on the floor itself keeps one or two, and a pushed
-  body tips into the floor. Hulls get Bullet's 1 mm margin outside, so their
-  outlines are inset by it; pybullet takes the hulls of a compound only from mesh
-  files, written once per distinct piece to a folder of the process's own that is
-  removed at exit. A body's yaw inertia is the planar one pymunk uses.
+- Bodies live in the plane by construction, as robots do (below), and touch no
+  floor: each is a multibody whose fixed base carries two light carriages on
+  prismatic x and y joints and the body itself on a revolute z joint. Floor
+  friction is pymunk's model: velocity motors toward rest on the three joints,
+  the x and y motors limited to ``ground_friction`` F together (per axis
+  F |u_x|, F |u_y|, u the direction the body slides in, re-aimed every
+  ``motor_interval`` substeps, so a sliding body's friction is F against its
+  velocity, as Coulomb's and pymunk's pivot joint; a body at rest keeps
+  ``TRACTION_FLOOR`` of F across the force that holds it), the yaw motor to the
+  torque (2/3) F R (uniform Coulomb friction over a disc, pymunk's gear joint),
+  independent of the sliding. A body standing on the floor under gravity got
+  neither: Bullet's spinning friction of the floor (1) times the body's lateral
+  friction held a turning body with about 1 m times its weight (49 N m for
+  key_to_door's food, 7 N m on pymunk) on top of its feet's friction, so food
+  pushed off centre never turned (key_to_door's swarm jammed it where pymunk's
+  turns it free), and its feet coupled turning to sliding. Bullet multiplies two
+  objects' coefficients, so the body carries contact_friction: robot (1.0) -
+  body = contact_friction, robot-robot 1, robot-wall 0.5, body-wall 0.5
+  contact_friction, body-body contact_friction squared, all as on pymunk.
+- A body's shape is its prism (cylinder, box, or convex hulls, a pentagram the
+  hulls of its convex pieces) from the floor to its height. Hulls get Bullet's
+  1 mm margin outside, so their outlines are inset by it; pybullet takes the
+  hulls of a compound only from mesh files, written once per distinct piece to
+  a folder of the process's own that is removed at exit. A body's yaw inertia is
+  the planar one pymunk uses.
+- Friction between two objects is the pyramid (``enableConeFriction`` 0): each
+  contact's two friction directions are clamped to mu N each. Everything moves in
+  the plane, so at a contact with a horizontal normal one direction is horizontal
+  and the other vertical, and the vertical one moves nothing; Bullet's default cone
+  clamps the two together, and its vertical row (no joint can move along it) took
+  the whole mu N: robots and food slid on one another without friction.
 - Robots never touch the floor (collision groups) and live in the plane by
   construction: each is a multibody whose fixed base carries a light carriage
   on a prismatic x joint and the robot on a prismatic y joint. Velocity motors
@@ -48,9 +58,6 @@ How the interface's physics maps onto Bullet:
 - Robots are spheres of the robot's radius centred at that height: their section
   at sensor height is exactly the robot's disc, sphere contacts are analytic, and
   rays cost a sixth of what Bullet's cylinders cost (its convex casts iterate).
-  Their friction is horizontal only (anisotropic friction 1, 1, 0):
-  robots are held at their height, so vertical friction would let them carry
-  the food they push and unload it from the floor.
 - Barriers open by moving 10 m below the floor, where nothing collides with them
   and no ray reaches them, and close by moving back (no shape is rebuilt).
 - Rays: ``ray_cast`` is one ``rayTestBatch`` for all rays, at the robot radius
@@ -172,12 +179,9 @@ HULL_MARGIN = 0.001        # pybullet's collision margin around convex hulls
 CONTACT_GAP = 1e-3         # the ball's contact points closer than this count as touching
 ROBOT_CONTACT_ERP = 0.8    # share of a robot contact's penetration removed per substep
 ROBOT_CONTACT_STIFFNESS = 1e9   # N/m: with the damping that gives ROBOT_CONTACT_ERP, a hard contact
-FOOT = 0.02                # radius of a body's feet, m
-FOOT_AT = 0.6              # feet sit this far out toward the outline's corners
-FOOT_LIFT = 0.005          # a body's prism starts this far above the floor, on its feet
+SLIDING = 0.02             # m/s: a body this fast slides, and its floor friction opposes its velocity
 CARRIAGE_MASS = 1e-3       # a robot's x carriage, per kg of robot
 TRACTION_FLOOR = 0.3       # e: the share of its traction each axis keeps in any drive direction
-HORIZONTAL = [1.0, 1.0, 0.0]   # robots' anisotropic friction: none along z
 RAY_SLACK = 0.02           # m past the shared geometry's first hit that Bullet is asked about
 _JOINTS = [0, 1]           # a robot's x and y joints
 _ROBOT_LINK = 1
@@ -187,8 +191,9 @@ BALL_WALL_TOP = 50.0       # m: the ball's box of a wall of unbounded height (or
 # Collision groups. A ray hits an object when the object's group is in the ray's
 # mask and the object's mask has bit 1 (the ray's own group), so _RAY is in the
 # mask of everything rays see and in no object's group.
-_RAY, _WALL, _BARRIER, _ROBOT, _BODY, _FLOOR0 = 1, 2, 4, 8, 16, 32
-_MAX_FLOORS = 23
+_RAY, _WALL, _BARRIER, _ROBOT, _BODY = 1, 2, 4, 8, 16
+_BODY_JOINTS = [0, 1, 2]   # a body's x and y joints and its yaw joint, whose link is the body
+_BODY_LINK = 2
 # The ball's own world (module docstring): it collides with these and bodies only.
 _BALL, _ROBOT_TOP, _BALL_STATIC = 1 << 28, 1 << 29, 1 << 30
 _RAY_MASK = _WALL | _BARRIER | _ROBOT | _BODY
@@ -213,7 +218,7 @@ class PybulletConfig(BackendConfig):
 
 class PybulletWorld(World):
     name = "pybullet"
-    description = "3D rigid bodies (Bullet via pybullet, headless); Coulomb floor friction, motor-driven robots"
+    description = "3D rigid bodies (Bullet via pybullet, headless); planar bodies and robots on motor-driven joints"
     Config = PybulletConfig
     features = frozenset({"3d", "vertical", "ball"})
 
@@ -224,7 +229,8 @@ class PybulletWorld(World):
         self._substeps = int(self.config.substeps)
         p.setPhysicsEngineParameter(fixedTimeStep=self.dt / self._substeps,
                                     numSolverIterations=int(self.config.solver_iterations),
-                                    deterministicOverlappingPairs=1, enableFileCaching=0, physicsClientId=cid)
+                                    deterministicOverlappingPairs=1, enableFileCaching=0, enableConeFriction=0,
+                                    physicsClientId=cid)
         call = functools.partial
         self._step_sim = call(p.stepSimulation, physicsClientId=cid)
         self._get_joints = call(p.getJointStates, physicsClientId=cid)
@@ -234,13 +240,12 @@ class PybulletWorld(World):
         self._body_ids: list[int] = []
         self._barrier_ids: list[int] = []
         self._barrier_poses: list[tuple] = []
-        self._floors: dict[float, int] = {}     # floor coefficient -> collision group bit
         self._shapes: dict[tuple, int] = {}
         self._hit_of_uid: dict[int, tuple[int, int]] = {}
         self._hit_table: tuple[np.ndarray, np.ndarray] | None = None
         self._robot_state: dict | None = None
-        self._body_pose: tuple | None = None
-        self._body_vel: np.ndarray | None = None
+        self._body_state: dict | None = None
+        self._body_limits: list[tuple[float, float]] = []   # (floor friction F, torque) per body
         self._heading = np.zeros(0)
         self._v_cmd = np.zeros((0, 2))
         self._w_cmd = np.zeros(0)
@@ -325,7 +330,7 @@ class PybulletWorld(World):
         p.changeDynamics(uid, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=cid)
         for link in _JOINTS:
             p.changeDynamics(uid, link, jointDamping=0.0, lateralFriction=ROBOT_FRICTION, restitution=0.0,
-                             rollingFriction=0.0, spinningFriction=0.0, anisotropicFriction=HORIZONTAL,
+                             rollingFriction=0.0, spinningFriction=0.0,
                              physicsClientId=cid)
         # The robot's contacts (robots, walls, doors, bodies) remove ROBOT_CONTACT_ERP of their
         # penetration per substep, so bodies stay under a millimetre apart (Bullet's global
@@ -409,34 +414,9 @@ class PybulletWorld(World):
         if self._ball is not None:
             self._move_ball_barrier(barrier_id, present)
 
-    def _floor_group(self, coefficient: float) -> int:
-        """The collision group of the floor with this friction coefficient (built on first use)."""
-        key = round(coefficient, 12)
-        group = self._floors.get(key)
-        if group is None:
-            if len(self._floors) == _MAX_FLOORS:
-                raise ValueError(f"backend 'pybullet' supports at most {_MAX_FLOORS} distinct ratios "
-                                 "ground_friction / (mass * contact_friction) in one world")
-            group = _FLOOR0 << len(self._floors)
-            x0, y0, x1, y1 = self.bounds
-            half = [(x1 - x0) / 2 + 5.0, (y1 - y0) / 2 + 5.0, 0.5]
-            shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=self._cid)
-            uid = p.createMultiBody(0, shape, -1, [(x0 + x1) / 2, (y0 + y1) / 2, -0.5], physicsClientId=self._cid)
-            p.changeDynamics(uid, -1, lateralFriction=coefficient, spinningFriction=1.0, restitution=0.0,
-                             physicsClientId=self._cid)
-            p.setCollisionFilterGroupMask(uid, -1, group, group, physicsClientId=self._cid)
-            self._floors[key] = group
-        return group
-
     def _body_shape(self, spec: BodySpec) -> int:
-        """The compound of the module docstring: prism on feet."""
+        """The body's prism (module docstring), centred on its link's frame."""
         h = spec.height
-        corners = geometry.outline(spec.shape, spec.size)
-        if corners is None:
-            a = np.pi / 2 + np.arange(3) * 2 * np.pi / 3
-            corners = spec.size / 2 * np.stack([np.cos(a), np.sin(a)], axis=1)
-        elif spec.shape == "pentagram":
-            corners = corners[::2]                           # its five points
         types, kw = [], dict(radii=[], lengths=[], halfExtents=[], fileNames=[], collisionFramePositions=[])
 
         def child(kind, radius=0.0, length=0.0, half=(0.0, 0.0, 0.0), file="", at=(0.0, 0.0, 0.0)):
@@ -444,19 +424,17 @@ class PybulletWorld(World):
             for key, value in zip(kw, (radius, length, list(half), file, list(at))):
                 kw[key].append(value)
 
-        r, prism_h = spec.size / 2, h - FOOT_LIFT
+        r = spec.size / 2
         if spec.shape == "disc":
-            child(p.GEOM_CYLINDER, radius=r, length=prism_h, at=(0.0, 0.0, FOOT_LIFT / 2))
+            child(p.GEOM_CYLINDER, radius=r, length=h)
         elif spec.shape == "box":
-            child(p.GEOM_BOX, half=(r, r, prism_h / 2), at=(0.0, 0.0, FOOT_LIFT / 2))
+            child(p.GEOM_BOX, half=(r, r, h / 2))
         else:
             for piece in geometry.convex_pieces(spec.shape, spec.size):
                 # pybullet builds a hull from vertices only as a lone shape; in a compound
                 # each hull comes from a mesh file.
                 child(p.GEOM_MESH, file=_mesh_file(_obj_prism(
-                    _inset(piece, HULL_MARGIN), -h / 2 + FOOT_LIFT + HULL_MARGIN, h / 2 - HULL_MARGIN)))
-        for x, y in (FOOT_AT * corners).tolist():
-            child(p.GEOM_SPHERE, radius=FOOT, at=(x, y, -h / 2 + FOOT))
+                    _inset(piece, HULL_MARGIN), -h / 2 + HULL_MARGIN, h / 2 - HULL_MARGIN)))
         return p.createCollisionShapeArray(types, physicsClientId=self._cid, **kw)
 
     @staticmethod
@@ -470,24 +448,33 @@ class PybulletWorld(World):
             self._check_visible(spec, self.robot_spec)
         cid = self._cid
         shape = self._shape(("body", spec.shape, spec.size, spec.height), lambda: self._body_shape(spec))
-        mu = spec.ground_friction / (spec.mass * G)
-        own = max(spec.contact_friction, mu / 10.0)      # Bullet caps a combined coefficient at 10
-        floor = self._floor_group(mu / own)
-        uid = p.createMultiBody(spec.mass, shape, -1, [float(position[0]), float(position[1]), spec.height / 2],
-                                p.getQuaternionFromEuler([0, 0, angle]), useMaximalCoordinates=True,
-                                physicsClientId=cid)
-        # Roll and pitch keep Bullet's inertia: a large one to lock them makes Bullet's
-        # gyroscopic term tip bodies over, and the feet keep them upright anyway.
-        ixx, iyy, _ = p.getDynamicsInfo(uid, -1, physicsClientId=cid)[2]
-        p.changeDynamics(uid, -1, mass=spec.mass, lateralFriction=own, restitution=0.0, rollingFriction=0.0,
-                         spinningFriction=mu * spec.size / 3.0, frictionAnchor=1, linearDamping=0.0,
-                         angularDamping=0.0, localInertiaDiagonal=[ixx, iyy, _yaw_inertia(spec)],
-                         activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=cid)
-        p.setCollisionFilterGroupMask(uid, -1, _BODY | floor,
-                                      _RAY | _WALL | _BARRIER | _ROBOT | _BODY | _BALL | floor, physicsClientId=cid)
+        m = spec.mass
+        links = dict(linkMasses=[CARRIAGE_MASS * m, CARRIAGE_MASS * m, m], linkCollisionShapeIndices=[-1, -1, shape],
+                     linkVisualShapeIndices=[-1] * 3, linkPositions=[[0, 0, 0]] * 3,
+                     linkOrientations=[[0, 0, 0, 1]] * 3, linkInertialFramePositions=[[0, 0, 0]] * 3,
+                     linkInertialFrameOrientations=[[0, 0, 0, 1]] * 3, linkParentIndices=[0, 1, 2],
+                     linkJointTypes=[p.JOINT_PRISMATIC, p.JOINT_PRISMATIC, p.JOINT_REVOLUTE],
+                     linkJointAxis=[[1, 0, 0], [0, 1, 0], [0, 0, 1]])
+        uid = p.createMultiBody(0, -1, -1, [0.0, 0.0, spec.height / 2], [0, 0, 0, 1], physicsClientId=cid, **links)
+        p.changeDynamics(uid, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=cid)
+        for link in _BODY_JOINTS:
+            p.changeDynamics(uid, link, jointDamping=0.0, physicsClientId=cid)
+        # Bullet multiplies two objects' coefficients: robots (1) and walls (0.5) get contact_friction
+        # times theirs, another body contact_friction squared, all as on pymunk.
+        p.changeDynamics(uid, _BODY_LINK, lateralFriction=spec.contact_friction, restitution=0.0,
+                         rollingFriction=0.0, spinningFriction=0.0, localInertiaDiagonal=[1.0, 1.0, _yaw_inertia(spec)],
+                         physicsClientId=cid)
+        p.setCollisionFilterGroupMask(uid, _BODY_LINK, _BODY, _RAY | _WALL | _BARRIER | _ROBOT | _BODY | _BALL,
+                                      physicsClientId=cid)
+        p.resetJointStatesMultiDof(uid, _BODY_JOINTS, [[float(position[0])], [float(position[1])], [float(angle)]],
+                                   targetVelocities=[[0.0]] * 3, physicsClientId=cid)
+        # Floor friction: velocity motors toward rest, limited to the friction force and torque
+        # (pymunk's pivot and gear joints; torque of uniform Coulomb friction over a disc, (2/3) F R).
+        self._body_limits.append((float(spec.ground_friction), float(spec.ground_friction * spec.size / 3.0)))
         self._body_ids.append(uid)
         self._register(uid, HIT_BODY, body_id)
-        self._body_pose = self._body_vel = None
+        self._body_state = None
+        self._apply_body_friction()
 
     # ---- control and stepping ---------------------------------------------
     def _set_robot_commands(self, f, lat, w):
@@ -509,14 +496,38 @@ class PybulletWorld(World):
         for uid, target, force in zip(self._robot_ids, self._v_cmd.tolist(), limits.tolist()):
             motor(uid, _JOINTS, mode, targetVelocities=target, forces=force, physicsClientId=cid)
 
+    def _apply_body_friction(self):
+        """Set each body's floor friction: its x and y motors' limits (module docstring) and
+        its yaw motor's, all toward rest."""
+        if not self._body_ids:
+            return
+        st = self._body_states_full()
+        # u: opposite the velocity of a sliding body (Coulomb: the friction opposes the slip);
+        # at rest, the direction of the friction force now, with TRACTION_FLOOR held across it.
+        vel, force = st["vel"], st["force"]
+        sliding = np.hypot(vel[:, 0], vel[:, 1]) > SLIDING
+        u = np.where(sliding[:, None], vel, force)
+        norm = np.hypot(u[:, 0], u[:, 1])
+        u = np.where((norm > 1e-9)[:, None], u / np.maximum(norm, 1e-12)[:, None], math.sqrt(0.5))
+        floor = np.where(sliding, 0.0, TRACTION_FLOOR)[:, None]
+        limits = np.sqrt(floor ** 2 + (1 - floor ** 2) * u * u)
+        motor, cid, mode = p.setJointMotorControlArray, self._cid, p.VELOCITY_CONTROL
+        for uid, lim, (f, torque) in zip(self._body_ids, limits.tolist(), self._body_limits):
+            motor(uid, _BODY_JOINTS, mode, targetVelocities=[0.0, 0.0, 0.0],
+                  forces=[f * lim[0], f * lim[1], torque], physicsClientId=cid)
+
     def _drive(self, k: int):
         """Before substep k: every ``motor_interval`` substeps, the motors' limits from the
         robots' state now (module docstring), so the traction's direction follows the force
         as it turns (set once a step, a robot held still against a push at 30° gave way 5x
         further than on pymunk)."""
-        if self.n_robots and k % self.config.motor_interval == 0:
-            self._robot_state = None
-            self._apply_motors()
+        if k % self.config.motor_interval == 0:
+            if self.n_robots:
+                self._robot_state = None
+                self._apply_motors()
+            if self._body_ids:
+                self._body_state = None
+                self._apply_body_friction()
 
     def step(self):
         if self._ball is None and not self._airborne().any():
@@ -528,7 +539,7 @@ class PybulletWorld(World):
         self._heading = self._heading + self._w_cmd * self.dt
         self.time += self.dt
         self._robot_state = None
-        self._body_pose = self._body_vel = None
+        self._body_state = None
 
     def _airborne(self):
         return (self._z > 0.0) | (self._vz != 0.0)
@@ -709,34 +720,34 @@ class PybulletWorld(World):
         return np.array([p.getLinkState(uid, _ROBOT_LINK, physicsClientId=self._cid)[0][2]
                          for uid in self._robot_ids], float) + self.robot_heights()
 
-    def _body_poses(self):
-        if self._body_pose is None:
-            poses = [self._get_pose(uid) for uid in self._body_ids]
-            xyz = np.array([q[0] for q in poses], float).reshape(-1, 3)
-            quat = np.array([q[1] for q in poses], float).reshape(-1, 4)
-            self._body_pose = (xyz[:, :2], _yaw(quat), xyz[:, 2], quat)
-        return self._body_pose
+    def _body_states_full(self):
+        """Positions, yaws, velocities and friction forces of all bodies: one call per body."""
+        st = self._body_state
+        if st is None:
+            get = self._get_joints
+            j = np.array([[s[:2] + (s[3],) for s in get(uid, _BODY_JOINTS)] for uid in self._body_ids],
+                         float).reshape(-1, 3, 3)
+            st = self._body_state = dict(pos=j[:, :2, 0], ang=j[:, 2, 0], vel=j[:, :2, 1], force=j[:, :2, 2])
+        return st
 
     def body_positions(self):
-        return self._body_poses()[0]
+        return self._body_states_full()["pos"]
 
     def body_angles(self):
-        return self._body_poses()[1]
+        return self._body_states_full()["ang"]
 
     def body_elevations(self):
-        """(n_bodies,) height of each body's centre above the floor (half its height at rest)."""
-        return self._body_poses()[2]
+        """(n_bodies,) height of each body's centre above the floor (half its height: bodies stay
+        on the floor by construction)."""
+        return np.array([b.height / 2 for b in self.body_specs], float)
 
     def body_tilts(self):
-        """(n_bodies,) angle between each body's axis and the vertical, radians."""
-        x, y, _, _ = self._body_poses()[3].T
-        return np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))
+        """(n_bodies,) angle between each body's axis and the vertical, radians (0: bodies turn
+        about the vertical only)."""
+        return np.zeros(len(self._body_ids))
 
     def body_velocities(self):
-        if self._body_vel is None:
-            vels = [self._get_vel(uid)[0] for uid in self._body_ids]
-            self._body_vel = np.array(vels, float).reshape(-1, 3)[:, :2]
-        return self._body_vel
+        return self._body_states_full()["vel"]
 
     def set_robot_poses(self, positions, headings=None):
         positions = np.asarray(positions, float).reshape(-1, 2)
@@ -834,12 +845,6 @@ class PybulletWorld(World):
                     for a, b in zip(start, end)]
 
         return self._cast(cast, origins, angles, max_range, exclude_robot, bounded)
-
-
-def _yaw(quat: np.ndarray) -> np.ndarray:
-    """Heading (rotation about z) of (n, 4) quaternions x, y, z, w."""
-    x, y, z, w = quat.T
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def _inset(v: np.ndarray, d: float) -> np.ndarray:
