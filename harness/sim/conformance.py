@@ -27,7 +27,9 @@ within the tolerances each check states: k robots pushing collective_transport's
 and key_to_door's food (its displacement, who touches it), nine robots crowding the
 button (the count on it), robots and agents driven into walls, borders and the net
 (where they stop), a robot pushing another sideways (both end positions), turning
-at 3 rad/s (the angle), and volleyball's ball: flights (every step's position
+at 3 rad/s (the angle), food pushed off centre (its path and turn), a friction couple
+on food (its turn), food pushed into food or a wall, a robot sliding along moving food
+(where food and robot end), and volleyball's ball: flights (every step's position
 against exact ballistics, the peak, the step the point ends), a drop's bounce
 (restitution 0.8 and its apex), rebounds off the net and the walls, off an agent's
 top, side and rim (the step of the touch, the rebound velocity). In every one of
@@ -871,6 +873,141 @@ def test_parity_ball_off_an_agents_rim(backend, reference, jump):
     for off in (0.0, 0.3, 0.55, 0.65):
         (k, v), (rk, rv) = rebound(backend, off), rebound(reference, off)
         assert abs(k - rk) <= 1 and np.linalg.norm(v - rv) <= 0.35, (off, k, v, rk, rv)
+
+
+def push_off_centre(cls, k, at_deg, seconds=5.0):
+    """key_to_door: k robots in a column drive +x into a food item, the first touching it
+    ``at_deg`` round from straight behind. Returns the food's displacement (2,), its turn,
+    robots touching it per step and the deepest overlap."""
+    robot = RobotSpec(radius=R, mass=1.0, max_speed=1.0, max_turn_rate=2.0, max_force=F, height=2 * R)
+    w = cls((0, 0, 30, 20), 0.1)
+    c, reach = np.array([10.0, 10.0]), KD_FOOD.size / 2 + R + 0.002
+    a = math.radians(at_deg)
+    first = c + reach * np.array([-math.cos(a), math.sin(a)])
+    w.add_robots(robot, [first - [(2 * R + 0.002) * j, 0.0] for j in range(k)], np.zeros(k))
+    w.add_body(KD_FOOD, c)
+    go = (np.ones(k), np.zeros(k), np.zeros(k))
+    touching, worst = run_scenario(w, lambda w, i: go, int(round(seconds / w.dt)),
+                                   lambda w: int(w.robot_body_contacts()[:, 0].sum()))
+    return w.body_positions()[0] - c, float(w.body_angles()[0]), np.array(touching), worst
+
+
+def couple_on_food(cls, inward_deg=45.0, seconds=2.0):
+    """collective_transport: two robots on opposite sides of a food item drive opposite ways
+    along its rim, pressing in at ``inward_deg``: a couple that only friction passes on.
+    Returns the food's turn and displacement and the deepest overlap."""
+    w = cls((0, 0, 40, 40), 0.1)
+    c, reach = np.array([20.0, 20.0]), CT_FOOD.size / 2 + CT_ROBOT.radius + 0.005
+    a = math.radians(inward_deg)
+    w.add_robots(CT_ROBOT, [c + [0.0, reach], c - [0.0, reach]], [-a, math.pi - a])
+    w.add_body(CT_FOOD, c)
+    go = (np.ones(2), np.zeros(2), np.zeros(2))
+    _, worst = run_scenario(w, lambda w, i: go, int(round(seconds / w.dt)), lambda w: None)
+    return float(w.body_angles()[0]), w.body_positions()[0] - c, worst
+
+
+def food_into_obstacle(cls, obstacle, offset, seconds=5.0):
+    """key_to_door: six robots in a column drive a food item +x into a second food item
+    (``obstacle`` "food", its centre ``offset`` m off the line) or into a wall at 45° across
+    the way (``obstacle`` "wall"). Returns the pushed food's and the other food's
+    displacements, the pushed one's turn and the deepest overlap."""
+    robot = RobotSpec(radius=R, mass=1.0, max_speed=1.0, max_turn_rate=2.0, max_force=F, height=2 * R)
+    w = cls((0, 0, 30, 20), 0.1)
+    c = np.array([10.0, 10.0])
+    half = KD_FOOD.size / 2
+    if obstacle == "wall":
+        w.add_wall((c[0] + 0.6, c[1] - 2.0), (c[0] + 4.6, c[1] + 2.0), 0.1)
+    k = 6
+    w.add_robots(robot, [c - [half + R + 0.002 + (2 * R + 0.002) * j, 0.0] for j in range(k)], np.zeros(k))
+    w.add_body(KD_FOOD, c)
+    other = c + [KD_FOOD.size + 0.6, offset]
+    if obstacle == "food":
+        w.add_body(KD_FOOD, other)
+    go = (np.ones(k), np.zeros(k), np.zeros(k))
+    _, worst = run_scenario(w, lambda w, i: go, int(round(seconds / w.dt)), lambda w: None)
+    p = w.body_positions()
+    moved_other = p[1] - other if obstacle == "food" else np.zeros(2)
+    return p[0] - c, moved_other, float(w.body_angles()[0]), worst
+
+
+def robot_along_moving_food(cls, at_deg, toward_deg, seconds=8.0):
+    """collective_transport's crowd: two robots push a food item +x from behind; a third,
+    touching it ``at_deg`` round from straight behind, drives at ``toward_deg`` into it
+    from the push's direction, so it presses on the moving food off centre and slides
+    along it. Returns the food's displacement, the third robot's, the steps it touches the
+    food and the deepest overlap."""
+    w = cls((0, 0, 60, 30), 0.1)
+    r = CT_ROBOT.radius
+    c, reach = np.array([15.0, 15.0]), CT_FOOD.size / 2 + r + 0.01
+    a = math.radians(at_deg)
+    side = c + reach * np.array([-math.cos(a), math.sin(a)])
+    w.add_robots(CT_ROBOT, [c + [-reach, r + 0.01], c + [-reach, -r - 0.01], side],
+                 [0.0, 0.0, -math.radians(toward_deg)])
+    w.add_body(CT_FOOD, c)
+    go = (np.ones(3), np.zeros(3), np.zeros(3))
+    touching, worst = run_scenario(w, lambda w, i: go, int(round(seconds / w.dt)),
+                                   lambda w: bool(w.robot_body_contacts()[2, 0]))
+    return w.body_positions()[0] - c, w.robot_positions()[2] - side, int(np.sum(touching)), worst
+
+
+@pytest.mark.parametrize("k, at", [(6, 20), (6, 40), (4, 40)])
+def test_parity_food_pushed_off_centre(backend, reference, k, at):
+    """key_to_door's swarm pushing food off centre (a column of k robots, the first touching
+    it ``at``° round from behind). At 20° the food goes straight (within 5 % + 5 cm, turned
+    under 0.05 rad); at 40° the friction torque turns it by more than its floor friction's
+    (2/3) F R, it rolls away from under the column and stops (under 1.5 m, turned 0.4 rad or
+    more, within 0.35 rad of the reference). Before bodies had pymunk's floor friction on
+    pybullet (its floor's spinning friction held a turning body with about 1 m times its
+    weight) food there never turned and went 4.8 m."""
+    d, turn, touching, worst = push_off_centre(backend, k, at)
+    ref, ref_turn, ref_touching, ref_worst = push_off_centre(reference, k, at)
+    assert worst <= MAX_OVERLAP and ref_worst <= MAX_OVERLAP, (worst, ref_worst)
+    if at <= 20:
+        assert ref[0] > 3.0 and abs(d[0] - ref[0]) <= 0.05 * ref[0] + 0.05, (d, ref)
+        assert abs(turn) < 0.05 and abs(ref_turn) < 0.05, (turn, ref_turn)
+    else:
+        assert abs(d[0]) < 1.5 and abs(ref[0]) < 1.5, (d, ref)
+        assert abs(turn) >= 0.4 and abs(ref_turn) >= 0.4 and abs(turn - ref_turn) <= 0.35, (turn, ref_turn)
+
+
+@pytest.mark.parametrize("inward", [30, 45])
+def test_parity_friction_couple_turns_food(backend, reference, inward):
+    """Friction of food on the floor while it turns: two robots on opposite sides of a
+    collective_transport food item drive opposite ways pressing in at ``inward``°, a couple
+    that only robot-food friction passes on. The food turns as on the reference (within 0.1
+    rad after 2 s; the reference turns more than 0.2) and does not move (under 1 cm)."""
+    turn, d, worst = couple_on_food(backend, inward)
+    ref_turn, ref_d, ref_worst = couple_on_food(reference, inward)
+    assert worst <= MAX_OVERLAP and ref_worst <= MAX_OVERLAP, (worst, ref_worst)
+    assert abs(ref_turn) > 0.2 and abs(turn - ref_turn) <= 0.1, (turn, ref_turn)
+    assert np.abs(d).max() < 0.01 and np.abs(ref_d).max() < 0.01, (d, ref_d)
+
+
+@pytest.mark.parametrize("obstacle, offset", [("food", 0.0), ("food", 0.4), ("wall", 0.0)])
+def test_parity_food_pushed_into_food_or_a_wall(backend, reference, obstacle, offset):
+    """key_to_door's jams: six robots push a food item into a second one (centred or 0.4 m
+    off the line; food-food friction is contact_friction squared on both) or into a wall
+    at 45°, along which it slides. Both items end within 5 cm + 5 % of where they end on
+    the reference, the pushed one turned within 0.03 rad of it."""
+    d, other, turn, worst = food_into_obstacle(backend, obstacle, offset)
+    ref, ref_other, ref_turn, ref_worst = food_into_obstacle(reference, obstacle, offset)
+    assert worst <= MAX_OVERLAP and ref_worst <= MAX_OVERLAP, (worst, ref_worst)
+    assert np.linalg.norm(d - ref) <= 0.05 * np.linalg.norm(ref) + 0.05, (d, ref)
+    assert np.linalg.norm(other - ref_other) <= 0.05 * np.linalg.norm(ref_other) + 0.05, (other, ref_other)
+    assert abs(turn - ref_turn) <= 0.03, (turn, ref_turn)
+
+
+@pytest.mark.parametrize("at, toward", [(70, 30), (80, 30)])
+def test_parity_a_robot_sliding_along_moving_food(backend, reference, at, toward):
+    """collective_transport's crowd round the food: a robot pressing on moving food off
+    centre slides along it. The food ends within 5 % of the reference's displacement, the
+    sliding robot within 0.35 m of where it ends there, touching on as many steps (within 5)."""
+    d, robot, touching, worst = robot_along_moving_food(backend, at, toward)
+    ref, ref_robot, ref_touching, ref_worst = robot_along_moving_food(reference, at, toward)
+    assert worst <= MAX_OVERLAP and ref_worst <= MAX_OVERLAP, (worst, ref_worst)
+    assert ref[0] > 5.0 and abs(d[0] - ref[0]) <= 0.05 * ref[0], (d, ref)
+    assert np.linalg.norm(robot - ref_robot) <= 0.35, (robot, ref_robot)
+    assert abs(touching - ref_touching) <= 5, (touching, ref_touching)
 
 
 def test_the_callers_ball_vectors_never_move(backend):
