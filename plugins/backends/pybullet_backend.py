@@ -184,8 +184,11 @@ CARRIAGE_MASS = 1e-3       # a robot's x carriage, per kg of robot
 TRACTION_FLOOR = 0.3       # e: the share of its traction each axis keeps in any drive direction
 RAY_SLACK = 0.02           # m past the shared geometry's first hit that Bullet is asked about
 _JOINTS = [0, 1]           # a robot's x and y joints
-_ROBOT_LINK = 1
-_Z_JOINT = 2               # a vertical robot's z joint: its link carries the ball-only cylinder
+_DRIVE = [0, 1, 2]         # its x, y and yaw joints (the yaw link is the robot's sphere)
+_ROBOT_LINK = 2
+_Z_JOINT = 3               # a vertical robot's z joint: its link carries the ball-only cylinder
+YAW_INERTIA = 1e9          # kg m^2: a robot's moment about z (pymunk's infinite one: contacts never turn it)
+_YAW_JOINT = 2
 Z_FORCE = 1e6              # N: the z motor's force limit (robots move vertically as commanded)
 BALL_WALL_TOP = 50.0       # m: the ball's box of a wall of unbounded height (or a present door)
 # Collision groups. A ray hits an object when the object's group is in the ray's
@@ -308,15 +311,16 @@ class PybulletWorld(World):
         m, r = spec.mass, spec.radius
         shape = self._shape(("robot", r), lambda: p.createCollisionShape(
             p.GEOM_SPHERE, radius=r, physicsClientId=cid))
-        n = 3 if self._vertical else 2
-        masses, shapes = [CARRIAGE_MASS * m, m], [-1, shape]
-        types, axes = [p.JOINT_PRISMATIC] * 2, [[1, 0, 0], [0, 1, 0]]
+        n = 4 if self._vertical else 3
+        masses, shapes = [CARRIAGE_MASS * m, CARRIAGE_MASS * m, m], [-1, -1, shape]
+        types = [p.JOINT_PRISMATIC, p.JOINT_PRISMATIC, p.JOINT_REVOLUTE]
+        axes = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
         if self._vertical:
             h = spec.height
             top = self._shape(("robot_top", r, h), lambda: p.createCollisionShape(
                 p.GEOM_CYLINDER, radius=r, height=h, collisionFramePosition=[0, 0, h / 2 - r],
                 physicsClientId=cid))
-            masses[1] = CARRIAGE_MASS * m        # the robot's mass rides on its z link
+            masses[2] = CARRIAGE_MASS * m        # the robot's mass rides on its z link
             masses.append(m)
             shapes.append(top)
             types.append(p.JOINT_PRISMATIC)
@@ -328,7 +332,7 @@ class PybulletWorld(World):
                      linkJointTypes=types, linkJointAxis=axes)
         uid = p.createMultiBody(0, -1, -1, [0.0, 0.0, r], [0, 0, 0, 1], physicsClientId=cid, **links)
         p.changeDynamics(uid, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=cid)
-        for link in _JOINTS:
+        for link in _DRIVE:
             p.changeDynamics(uid, link, jointDamping=0.0, lateralFriction=ROBOT_FRICTION, restitution=0.0,
                              rollingFriction=0.0, spinningFriction=0.0,
                              physicsClientId=cid)
@@ -341,6 +345,10 @@ class PybulletWorld(World):
                          contactDamping=hk * (1.0 - ROBOT_CONTACT_ERP) / ROBOT_CONTACT_ERP, physicsClientId=cid)
         p.setCollisionFilterGroupMask(uid, _ROBOT_LINK, _ROBOT, _RAY | _WALL | _BARRIER | _ROBOT | _BODY,
                                       physicsClientId=cid)
+        # The sphere turns at the commanded rate (step), so its rim moves against what it touches
+        # as a turning robot's does (and pymunk's, whose robots turn at that rate); its moment is
+        # so large that no contact changes the rate.
+        p.changeDynamics(uid, _ROBOT_LINK, localInertiaDiagonal=[YAW_INERTIA] * 3, physicsClientId=cid)
         p.resetJointStatesMultiDof(uid, _JOINTS, [[q[0]], [q[1]]], targetVelocities=[[velocity[0]], [velocity[1]]],
                                    physicsClientId=cid)
         if self._vertical:
@@ -488,13 +496,18 @@ class PybulletWorld(World):
         st = self._robot_states_full()
         # u: the velocity error where there is one, else the force the robot applies.
         err = self._v_cmd - st["vel"]
-        u = np.where((np.hypot(err[:, 0], err[:, 1]) > 0.05)[:, None], err, st["force"])
+        moving = np.hypot(err[:, 0], err[:, 1]) > 0.05
+        u = np.where(moving[:, None], err, st["force"])
         norm = np.hypot(u[:, 0], u[:, 1])
         u = np.where((norm > 1e-9)[:, None], u / np.maximum(norm, 1e-12)[:, None], math.sqrt(0.5))
-        limits = self.robot_spec.max_force * np.sqrt(TRACTION_FLOOR ** 2 + (1 - TRACTION_FLOOR ** 2) * u * u)
+        # Off its command the drive is pymunk's circle, F along the error (a floor would add up to
+        # 0.3 F across it: a robot dragged along moving food resisted 5 % harder than on pymunk).
+        floor = np.where(moving, 0.0, TRACTION_FLOOR)[:, None]
+        limits = self.robot_spec.max_force * np.sqrt(floor ** 2 + (1 - floor ** 2) * u * u)
         motor, cid, mode = p.setJointMotorControlArray, self._cid, p.VELOCITY_CONTROL
-        for uid, target, force in zip(self._robot_ids, self._v_cmd.tolist(), limits.tolist()):
-            motor(uid, _JOINTS, mode, targetVelocities=target, forces=force, physicsClientId=cid)
+        for uid, (vx, vy), (fx, fy), w in zip(self._robot_ids, self._v_cmd.tolist(), limits.tolist(),
+                                              self._w_cmd.tolist()):
+            motor(uid, _DRIVE, mode, targetVelocities=[vx, vy, w], forces=[fx, fy, 0.0], physicsClientId=cid)
 
     def _apply_body_friction(self):
         """Set each body's floor friction: its x and y motors' limits (module docstring) and
@@ -530,6 +543,8 @@ class PybulletWorld(World):
                 self._apply_body_friction()
 
     def step(self):
+        for uid, h, w in zip(self._robot_ids, self._heading.tolist(), self._w_cmd.tolist()):
+            p.resetJointState(uid, _YAW_JOINT, h, w, physicsClientId=self._cid)
         if self._ball is None and not self._airborne().any():
             for k in range(self._substeps):
                 self._drive(k)
