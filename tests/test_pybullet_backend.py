@@ -176,13 +176,13 @@ def test_robots_get_their_z_joint_only_with_gravity_and_keep_their_place():
     w = PybulletWorld((0, 0, 20, 10), 0.05)
     w.add_wall((10, 0), (10, 10), 0.1, height=0.3)
     w.add_robots(AGENT, [[3.0, 5.0], [6.0, 5.0]], [0.0, 0.0])
-    assert _n_joints(w) == [2, 2]                  # the planar robot of the tasks without gravity
+    assert _n_joints(w) == [3, 3]                  # x, y, yaw: the planar robot of the tasks without gravity
     w.set_robot_commands([1.0, 0.0], [0.0, 0.0], [0.0, 0.0])
     for _ in range(5):
         w.step()
     pos, vel = w.robot_positions().copy(), w.robot_velocities().copy()
     w.set_gravity(9.81)
-    assert _n_joints(w) == [3, 3]
+    assert _n_joints(w) == [4, 4]
     assert np.allclose(w.robot_positions(), pos) and np.allclose(w.robot_velocities(), vel)
     # Rays still see the rebuilt robots, at their index.
     _, cls, idx = w.ray_cast([[1.0, 5.0]], [0.0], 10.0)

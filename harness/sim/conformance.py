@@ -29,7 +29,8 @@ button (the count on it), robots and agents driven into walls, borders and the n
 (where they stop), a robot pushing another sideways (both end positions), turning
 at 3 rad/s (the angle), food pushed off centre (its path and turn), a friction couple
 on food (its turn), food pushed into food or a wall, a robot sliding along moving food
-(where food and robot end), and volleyball's ball: flights (every step's position
+(where food and robot end), a robot turning in place pushed by another (where both
+end), and volleyball's ball: flights (every step's position
 against exact ballistics, the peak, the step the point ends), a drop's bounce
 (restitution 0.8 and its apex), rebounds off the net and the walls, off an agent's
 top, side and rim (the step of the touch, the rebound velocity). In every one of
@@ -997,17 +998,50 @@ def test_parity_food_pushed_into_food_or_a_wall(backend, reference, obstacle, of
     assert abs(turn - ref_turn) <= 0.03, (turn, ref_turn)
 
 
-@pytest.mark.parametrize("at, toward", [(70, 30), (80, 30)])
+@pytest.mark.parametrize("at, toward", [(70, 30), (60, 45), (80, 80)])
 def test_parity_a_robot_sliding_along_moving_food(backend, reference, at, toward):
     """collective_transport's crowd round the food: a robot pressing on moving food off
-    centre slides along it. The food ends within 5 % of the reference's displacement, the
-    sliding robot within 0.35 m of where it ends there, touching on as many steps (within 5)."""
+    centre (heading ``toward``° below the push, 80°: at the food's centre) is dragged along
+    it and slides. The food ends within 2 % + 5 cm of the reference's displacement, the
+    sliding robot within 10 cm of where it ends there, touching on as many steps (within 5).
+    (While a robot's drive kept 0.3 F across its velocity error on pybullet, the food went
+    7 % less far at 70°/70° and the crowd stayed on it longer.)"""
     d, robot, touching, worst = robot_along_moving_food(backend, at, toward)
     ref, ref_robot, ref_touching, ref_worst = robot_along_moving_food(reference, at, toward)
     assert worst <= MAX_OVERLAP and ref_worst <= MAX_OVERLAP, (worst, ref_worst)
-    assert ref[0] > 5.0 and abs(d[0] - ref[0]) <= 0.05 * ref[0], (d, ref)
-    assert np.linalg.norm(robot - ref_robot) <= 0.35, (robot, ref_robot)
+    assert ref[0] > 3.0 and np.linalg.norm(d - ref) <= 0.02 * np.linalg.norm(ref) + 0.05, (d, ref)
+    assert np.linalg.norm(robot - ref_robot) <= 0.1, (robot, ref_robot)
     assert abs(touching - ref_touching) <= 5, (touching, ref_touching)
+
+
+def push_a_turning_robot(cls, angle_deg, turn, seconds=1.5):
+    """collective_transport robots: B, touching A, drives at it ``angle_deg`` off their line
+    of centres while A holds its place (forward 0) turning at ``turn`` rad/s. Returns A's and
+    B's displacements and the deepest overlap."""
+    w = cls((0, 0, 20, 10), 0.1)
+    r = CT_ROBOT.radius
+    a = math.radians(angle_deg)
+    pa = np.array([5.0, 5.0])
+    pb = pa - (2 * r + 0.001) * np.array([math.cos(a), math.sin(a)])
+    w.add_robots(CT_ROBOT, [pa, pb], [0.3, 0.0])
+    cmd = (np.array([0.0, 1.0]), np.zeros(2), np.array([turn, 0.0]))
+    _, worst = run_scenario(w, lambda w, k: cmd, int(round(seconds / w.dt)), lambda w: None)
+    p = w.robot_positions()
+    return p[0] - pa, p[1] - pb, worst
+
+
+@pytest.mark.parametrize("angle, turn", [(0, -1.5), (20, -1.5), (32, -1.5), (60, 0.0)])
+def test_parity_a_turning_robot_pushed_by_another(backend, reference, angle, turn):
+    """collective_transport's nest and crowd: a robot turning in place while another drives
+    into it. A turning robot's rim moves at its turn rate times its radius and rubs on what
+    it touches (pymunk's robots turn at the commanded rate, with an infinite moment), so it
+    gives way where a robot that only held its place would not, and at 60° off the line of
+    centres the pusher slides round it. Both end within 5 cm of where they end on the
+    reference. (With robots whose sphere did not turn, pybullet's turning robot held.)"""
+    a, b, worst = push_a_turning_robot(backend, angle, turn)
+    ra, rb, ref_worst = push_a_turning_robot(reference, angle, turn)
+    assert worst <= MAX_OVERLAP and ref_worst <= MAX_OVERLAP, (worst, ref_worst)
+    assert np.linalg.norm(a - ra) <= 0.05 and np.linalg.norm(b - rb) <= 0.05, (a, ra, b, rb)
 
 
 def test_the_callers_ball_vectors_never_move(backend):

@@ -42,19 +42,29 @@ How the interface's physics maps onto Bullet:
   clamps the two together, and its vertical row (no joint can move along it) took
   the whole mu N: robots and food slid on one another without friction.
 - Robots never touch the floor (collision groups) and live in the plane by
-  construction: each is a multibody whose fixed base carries a light carriage
-  on a prismatic x joint and the robot on a prismatic y joint. Velocity motors
-  on the two joints drive it toward the commanded world velocity with force
-  limits: motors are constraints, stiff within a physics step as pymunk's
+  construction: each is a multibody whose fixed base carries light carriages on
+  prismatic x and y joints and the robot's sphere on a revolute z joint. Velocity
+  motors on the x and y joints drive it toward the commanded world velocity with
+  force limits: motors are constraints, stiff within a physics step as pymunk's
   force-limited pivot joint is, so a blocked robot pushes with its traction and
-  robots in a row add their forces. The two motors are clamped separately; the
-  limits F (e² + (1 - e²) u²)^½ per axis, with u the unit direction the robot is
-  driven in, give the full F = ``max_force`` along u and never more than
-  F (1 + e²)^½ = 1.044 F (e = 0.3) in any direction; u is taken again every
-  ``motor_interval`` substeps, so the limit turns with the force. A differential robot's
-  command has no lateral part, so its drive cancels sideways motion. Headings
-  follow the commanded turn rate exactly (pymunk's gear joint turns robots with
-  up to 4 F r, more than contacts ever put on them), so there is no yaw joint.
+  robots in a row add their forces. The two motors are clamped separately, to
+  F |u_x| and F |u_y| with u the unit velocity error while the robot is off its
+  command (more than 0.05 m/s): the full F = ``max_force`` along the error, as
+  pymunk's pivot clamps its force to a circle; at its command u is the direction
+  of the force it applies and each axis keeps ``TRACTION_FLOOR`` e of F (limits
+  F (e² + (1 - e²) u²)^½, never more than 1.044 F), so a robot holding still
+  does not creep. u is taken again every ``motor_interval`` substeps, so the
+  limit turns with the force. (With the floor e off its command too, a robot
+  dragged along moving food pushed up to 0.3 F across its error and the crowd
+  round collective_transport's food stayed on it longer than on pymunk.) A
+  differential robot's command has no lateral part, so its drive cancels
+  sideways motion. Headings follow the commanded turn rate exactly (integrated
+  here); the sphere turns at that rate too (its yaw joint is set to the heading
+  and the rate every step, and its moment, ``YAW_INERTIA``, is so large that no
+  contact changes it: pymunk's robots have an infinite moment and turn at the
+  commanded rate), so a turning robot's rim rubs against what it touches, with
+  the friction that comes with it, as on pymunk (a robot turning in place while
+  another pushes it gives way as there; with a sphere that did not turn it held).
 - Robots are spheres of the robot's radius centred at that height: their section
   at sensor height is exactly the robot's disc, sphere contacts are analytic, and
   rays cost a sixth of what Bullet's cylinders cost (its convex casts iterate).
@@ -181,7 +191,7 @@ ROBOT_CONTACT_ERP = 0.8    # share of a robot contact's penetration removed per 
 ROBOT_CONTACT_STIFFNESS = 1e9   # N/m: with the damping that gives ROBOT_CONTACT_ERP, a hard contact
 SLIDING = 0.02             # m/s: a body this fast slides, and its floor friction opposes its velocity
 CARRIAGE_MASS = 1e-3       # a robot's x carriage, per kg of robot
-TRACTION_FLOOR = 0.3       # e: the share of its traction each axis keeps in any drive direction
+TRACTION_FLOOR = 0.3       # e: the share of its traction each axis keeps at its command
 RAY_SLACK = 0.02           # m past the shared geometry's first hit that Bullet is asked about
 _JOINTS = [0, 1]           # a robot's x and y joints
 _DRIVE = [0, 1, 2]         # its x, y and yaw joints (the yaw link is the robot's sphere)
