@@ -47,18 +47,22 @@ How the interface's physics maps onto Bullet:
   motors on the x and y joints drive it toward the commanded world velocity with
   force limits: motors are constraints, stiff within a physics step as pymunk's
   force-limited pivot joint is, so a blocked robot pushes with its traction and
-  robots in a row add their forces. The two motors are clamped separately, to
-  F |u_x| and F |u_y| with u the unit velocity error while the robot is off its
-  command (more than 0.05 m/s): the full F = ``max_force`` along the error, as
-  pymunk's pivot clamps its force to a circle; at its command u is the direction
-  of the force it applies and each axis keeps ``TRACTION_FLOOR`` e of F (limits
-  F (e² + (1 - e²) u²)^½, never more than 1.044 F), so a robot holding still
-  does not creep. u is taken again every ``motor_interval`` substeps, so the
-  limit turns with the force. (With the floor e off its command too, a robot
-  dragged along moving food pushed up to 0.3 F across its error and the crowd
-  round collective_transport's food stayed on it longer than on pymunk.) A
-  differential robot's command has no lateral part, so its drive cancels
-  sideways motion. Headings follow the commanded turn rate exactly (integrated
+  robots in a row add their forces. The two motors are clamped separately; the
+  limits F (e² + (1 - e²) u²)^½ per axis, with u the unit direction the robot is
+  driven in (its velocity error, or at its command the force it applies), give
+  the full F = ``max_force`` along u; u is taken again every ``motor_interval``
+  substeps, so the limit turns with the force. A moving robot (faster than
+  0.05 m/s) has e = 0: F |u_x|, F |u_y|, F along its velocity error, as pymunk's
+  pivot clamps its force to a circle of F. A robot at rest (held, or blocked
+  pushing) keeps e = ``TRACTION_FLOOR`` 0.3 of F on each axis (never more than
+  F (1 + e²)^½ = 1.044 F in any direction), so it does not creep sideways under
+  a small push across its drive. (With e = 0.3 for moving robots too, a robot
+  dragged along moving food pushed up to 0.3 F across its error: the food went
+  14 % less far in ``test_parity_a_robot_sliding_along_moving_food`` and a
+  pusher did not slide round a robot 60° off their line of centres; with e = 0
+  for blocked robots too, key_to_door's jammed swarm gave way sideways and its
+  heuristic's episodes grew 1.8x.) A differential robot's command has no lateral
+  part, so its drive cancels sideways motion. Headings follow the commanded turn rate exactly (integrated
   here); the sphere turns at that rate too (its yaw joint is set to the heading
   and the rate every step, and its moment, ``YAW_INERTIA``, is so large that no
   contact changes it: pymunk's robots have an infinite moment and turn at the
@@ -191,7 +195,7 @@ ROBOT_CONTACT_ERP = 0.8    # share of a robot contact's penetration removed per 
 ROBOT_CONTACT_STIFFNESS = 1e9   # N/m: with the damping that gives ROBOT_CONTACT_ERP, a hard contact
 SLIDING = 0.02             # m/s: a body this fast slides, and its floor friction opposes its velocity
 CARRIAGE_MASS = 1e-3       # a robot's x carriage, per kg of robot
-TRACTION_FLOOR = 0.3       # e: the share of its traction each axis keeps at its command
+TRACTION_FLOOR = 0.3       # e: the share of its traction each axis keeps in any drive direction
 RAY_SLACK = 0.02           # m past the shared geometry's first hit that Bullet is asked about
 _JOINTS = [0, 1]           # a robot's x and y joints
 _DRIVE = [0, 1, 2]         # its x, y and yaw joints (the yaw link is the robot's sphere)
@@ -506,12 +510,10 @@ class PybulletWorld(World):
         st = self._robot_states_full()
         # u: the velocity error where there is one, else the force the robot applies.
         err = self._v_cmd - st["vel"]
-        moving = np.hypot(err[:, 0], err[:, 1]) > 0.05
-        u = np.where(moving[:, None], err, st["force"])
+        u = np.where((np.hypot(err[:, 0], err[:, 1]) > 0.05)[:, None], err, st["force"])
         norm = np.hypot(u[:, 0], u[:, 1])
         u = np.where((norm > 1e-9)[:, None], u / np.maximum(norm, 1e-12)[:, None], math.sqrt(0.5))
-        # Off its command the drive is pymunk's circle, F along the error (a floor would add up to
-        # 0.3 F across it: a robot dragged along moving food resisted 5 % harder than on pymunk).
+        moving = np.hypot(st["vel"][:, 0], st["vel"][:, 1]) > 0.05
         floor = np.where(moving, 0.0, TRACTION_FLOOR)[:, None]
         limits = self.robot_spec.max_force * np.sqrt(floor ** 2 + (1 - floor ** 2) * u * u)
         motor, cid, mode = p.setJointMotorControlArray, self._cid, p.VELOCITY_CONTROL
