@@ -50,20 +50,22 @@ How the interface's physics maps onto Bullet:
   robots in a row add their forces. The two motors are clamped separately; the
   limits F (e² + (1 - e²) u²)^½ per axis, with u the unit direction the robot is
   driven in (its velocity error, or at its command the force it applies), give
-  the full F = ``max_force`` along u; u is taken again every ``motor_interval``
-  substeps, so the limit turns with the force. A moving robot (faster than
-  0.05 m/s) has e = 0: F |u_x|, F |u_y|, F along its velocity error, as pymunk's
-  pivot clamps its force to a circle of F. A robot at rest (held, or blocked
-  pushing) keeps e = ``TRACTION_FLOOR`` 0.3 of F on each axis (never more than
-  F (1 + e²)^½ = 1.044 F in any direction), so it does not creep sideways under
-  a small push across its drive. (With e = 0.3 for moving robots too, a robot
-  dragged along moving food pushed up to 0.3 F across its error: the food went
-  14 % less far in ``test_parity_a_robot_sliding_along_moving_food`` and a
-  pusher did not slide round a robot 60° off their line of centres; with e = 0
-  for blocked robots too, key_to_door's jammed swarm gave way sideways and its
-  heuristic's episodes grew 1.8x.) A differential robot's command has no lateral
-  part, so its drive cancels sideways motion. Headings follow the commanded turn rate exactly (integrated
-  here); the sphere turns at that rate too (its yaw joint is set to the heading
+  the full F = ``max_force`` along u and never more than F (1 + e²)^½ = 1.044 F
+  (e = ``TRACTION_FLOOR`` 0.3) in any direction; u is taken again every
+  ``motor_interval`` substeps, so the limit turns with the force. A
+  differential-drive robot off its command (velocity error over 0.05 m/s) has
+  e = 0 instead: F |u_x|, F |u_y|, F along its error, as pymunk's pivot clamps
+  its force to a circle of F. With e = 0.3 a collective_transport robot dragged
+  along moving food pushed up to 0.3 F across its error (the food went 14 % less
+  far in ``test_parity_a_robot_sliding_along_moving_food``, the sliding robot
+  ended 0.6 m off) and a robot driving into another 60° off their line of
+  centres pushed it along instead of sliding round it. Holonomic robots
+  (key_to_door) keep e: with e = 0 they gave way sideways in the heuristic's
+  jams (its full-variant episodes, seeds 0-5, grew from 1700 to 3030 steps,
+  pymunk's 1710); the sideways pushes of key_to_door's robots agree with e
+  (``test_parity_a_robot_pushing_another_sideways``). A differential robot's
+  command has no lateral part, so its drive cancels sideways motion. Headings
+  follow the commanded turn rate exactly (integrated here); the sphere turns at that rate too (its yaw joint is set to the heading
   and the rate every step, and its moment, ``YAW_INERTIA``, is so large that no
   contact changes it: pymunk's robots have an infinite moment and turn at the
   commanded rate), so a turning robot's rim rubs against what it touches, with
@@ -510,11 +512,13 @@ class PybulletWorld(World):
         st = self._robot_states_full()
         # u: the velocity error where there is one, else the force the robot applies.
         err = self._v_cmd - st["vel"]
-        u = np.where((np.hypot(err[:, 0], err[:, 1]) > 0.05)[:, None], err, st["force"])
+        off = np.hypot(err[:, 0], err[:, 1]) > 0.05
+        u = np.where(off[:, None], err, st["force"])
         norm = np.hypot(u[:, 0], u[:, 1])
         u = np.where((norm > 1e-9)[:, None], u / np.maximum(norm, 1e-12)[:, None], math.sqrt(0.5))
-        moving = np.hypot(st["vel"][:, 0], st["vel"][:, 1]) > 0.05
-        floor = np.where(moving, 0.0, TRACTION_FLOOR)[:, None]
+        # A differential robot off its command: pymunk's circle, F along the error (module docstring).
+        circle = off & (self.robot_spec.drive == "differential")
+        floor = np.where(circle, 0.0, TRACTION_FLOOR)[:, None]
         limits = self.robot_spec.max_force * np.sqrt(floor ** 2 + (1 - floor ** 2) * u * u)
         motor, cid, mode = p.setJointMotorControlArray, self._cid, p.VELOCITY_CONTROL
         for uid, (vx, vy), (fx, fy), w in zip(self._robot_ids, self._v_cmd.tolist(), limits.tolist(),
