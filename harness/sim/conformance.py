@@ -1004,8 +1004,8 @@ def test_parity_a_robot_sliding_along_moving_food(backend, reference, at, toward
     centre (heading ``toward``° below the push, 80°: at the food's centre) is dragged along
     it and slides. The food ends within 2 % + 5 cm of the reference's displacement, the
     sliding robot within 10 cm of where it ends there, touching on as many steps (within 5).
-    (While a robot's drive kept 0.3 F across its velocity error on pybullet, the food went
-    7 % less far at 70°/70° and the crowd stayed on it longer.)"""
+    (While a differential robot's drive kept 0.3 F across its velocity error on pybullet,
+    the food went 14 % less far at 80°/80° and the sliding robot ended 0.6 m off.)"""
     d, robot, touching, worst = robot_along_moving_food(backend, at, toward)
     ref, ref_robot, ref_touching, ref_worst = robot_along_moving_food(reference, at, toward)
     assert worst <= MAX_OVERLAP and ref_worst <= MAX_OVERLAP, (worst, ref_worst)
