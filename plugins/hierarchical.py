@@ -293,11 +293,19 @@ class HILAlgorithm(_Hierarchy, gail_plugin.PPOGAILAlgorithm):
 
         parts = []
         for name, run_id, _ in subs:
+            out = os.path.join(ctx.run_dir, f"demos-{name}.npz")
+            kept = _recorded_part(out, run_id, c.gail_demo_episodes)
+            if kept is not None:  # recorded before an interruption: resume from it
+                ctx.log(f"sub-controller {name}: its {kept.episodes} demonstration episodes "
+                        f"were recorded before ({out})")
+                parts.append(kept)
+                continue
+            if ctx.should_stop():
+                return None  # stopped between two sub-controllers: resumable from here
             ctx.log(f"recording {c.gail_demo_episodes} episodes of sub-controller {name} ({run_id}) "
                     "on its sub-task")
             parts.append(record_demos(run_id, episodes=c.gail_demo_episodes, seed=self.seed,
-                                      out=os.path.join(ctx.run_dir, f"demos-{name}.npz"),
-                                      results=ctx.results_dir, registry=_registry(ctx),
+                                      out=out, results=ctx.results_dir, registry=_registry(ctx),
                                       log=ctx.log))
         gathered = hdemos.concatenate(parts, source="hil", meta={"subcontrollers": [
             {"subtask": n, "run": r} for n, r, _ in subs]})
@@ -308,6 +316,20 @@ class HILAlgorithm(_Hierarchy, gail_plugin.PPOGAILAlgorithm):
                             source="hil", source_run=ctx.run_id, episodes=gathered.episodes,
                             agent_steps=len(gathered), sha256=gathered.meta["sha256"])
         return path
+
+
+def _recorded_part(path: str, run_id: str, episodes: int):
+    """A sub-controller's demonstrations already written at ``path`` by this run (the
+    same source run and episode count, intact), else None."""
+    if not os.path.exists(path):
+        return None
+    try:
+        part = hdemos.load(path)
+    except hdemos.DemoError:
+        return None
+    if part.meta.get("source_run") != run_id or part.episodes != episodes:
+        return None
+    return part
 
 
 @hookimpl

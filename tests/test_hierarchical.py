@@ -118,3 +118,39 @@ def test_tasks_without_subtasks_are_refused():
     why = HRLAlgorithm.supports(registry.task("collective_transport"))
     assert why and "declares its sub-tasks" in why
     assert "no self-play" in HILAlgorithm.supports(registry.task("volleyball"))
+
+
+class StopAfterFirstRecording(FakeContext):
+    """Asked to stop once the first sub-controller's demonstrations are written."""
+
+    def __init__(self, run_dir, results_dir, registry, stop=True):
+        super().__init__(run_dir, total_steps=100)
+        self.results_dir, self.registry, self.stop = str(results_dir), registry, stop
+
+    def log(self, message):
+        self.messages.append(message)
+
+    def should_stop(self):
+        return self.stop and any("recording" in m for m in self.messages)
+
+
+def test_hil_stopped_between_its_recordings_resumes_from_the_recorded_part(corridor, tmp_path):
+    registry = corridor_plugins()[1]
+    subs = ",".join(s["run_id"] for s in corridor["stages"])
+    resolved = resolve(RunSpec.from_sources(task="key_corridor", algo="hil", sets=SMALL + [
+        f"hier.subcontrollers={subs}", "gail.demo_episodes=3"]), registry)
+    hil = resolved.algo_cls(resolved.algo_config, resolved.make_env, 0)
+    gathered = str(tmp_path / "demos.npz")
+    ctx = StopAfterFirstRecording(tmp_path, corridor["results"], registry)
+    assert hil._record_demos(ctx, gathered) is None  # stopped before the second sub-controller
+    first = tmp_path / "demos-key.npz"
+    assert first.exists() and not (tmp_path / "demos-door.npz").exists()
+    stamp = first.stat().st_mtime_ns
+    ctx = StopAfterFirstRecording(tmp_path, corridor["results"], registry, stop=False)
+    assert hil._record_demos(ctx, gathered) == gathered
+    assert first.stat().st_mtime_ns == stamp  # kept, not recorded again
+    assert any("were recorded before" in m for m in ctx.messages)
+    assert sum("recording 3 episodes of sub-controller" in m for m in ctx.messages) == 1
+    from harness import demos as hdemos
+
+    assert hdemos.load(gathered).episodes == 6
