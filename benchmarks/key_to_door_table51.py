@@ -82,8 +82,9 @@ def main() -> None:
     print(f"\nkey_to_door Table 5.1, seed {args.seed}: sub-controllers {subs_text}, high level / "
           f"flat {args.steps:,} agent-steps\n")
     print("| experiment | evaluation success | evaluation length | training length first → last 10 % "
+          "| training: door opened, first → last 10 % | training: food delivered, first → last 10 % "
           "| thesis (length) |")
-    print("|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     with open_store(args.results) as store:
         for stage in stages:
             ev = store.latest_evaluation(stage["run_id"])
@@ -91,7 +92,7 @@ def main() -> None:
             print(f"| sub-controller {stage['stage']} ({stage['variant']}, "
                   f"{stage.get('steps_done', 0):,} agent-steps) | {succ:.2f} | "
                   f"{np.mean([e.get('length', np.nan) for e in ev['episodes']]) if ev else np.nan:.0f} "
-                  f"| | |")
+                  f"| | | | |")
         for label, (r, _) in out.items():
             lengths = [v for _, v in store.metric_series(r.run_id, "length")]
             k = max(1, len(lengths) // 10)
@@ -100,8 +101,13 @@ def main() -> None:
                      if ev else {})
             first = np.mean(lengths[:k]) if lengths else np.nan
             last = np.mean(lengths[-k:]) if lengths else np.nan
+            ends = []
+            for key in ("door_open", "food_delivered"):
+                v = [x for _, x in store.metric_series(r.run_id, key)]
+                ends.append(f"{np.mean(v[:k]):.2f} → {np.mean(v[-k:]):.2f}" if v else "–")
             print(f"| {label} | {means.get('success', np.nan):.2f} | {means.get('length', np.nan):.0f} "
-                  f"| {first:.0f} → {last:.0f} ({len(lengths)} episodes) | {THESIS[label]} |")
+                  f"| {first:.0f} → {last:.0f} ({len(lengths)} episodes) | {ends[0]} | {ends[1]} "
+                  f"| {THESIS[label]} |")
 
 
 if __name__ == "__main__":
