@@ -40,6 +40,9 @@ def main() -> None:
     parser.add_argument("--results", default="results-table51")
     parser.add_argument("--subcontrollers", default="",
                         help="recorded opendoor,transport runs to use instead of training them")
+    parser.add_argument("--table-only", action="store_true",
+                        help="train nothing: print the table of the newest finished runs in "
+                             "--results that match each experiment (with --subcontrollers)")
     parser.add_argument("--flat", default="",
                         help="recorded PPO sparse,dense runs (the same --steps) to report instead "
                              "of training them")
@@ -55,7 +58,27 @@ def main() -> None:
         print(f"{label}: {r.run_id} {r.status} in {time.time() - t:.0f} s", flush=True)
         return r
 
-    if args.subcontrollers:
+    if args.table_only:
+        from types import SimpleNamespace
+
+        want = {"hrl": ("hrl", "fixed", "sparse"), "hil": ("hil", "fixed", "sparse"),
+                "hrl, random button": ("hrl", "random", "sparse"),
+                "hil, random button": ("hil", "random", "sparse"),
+                "ppo sparse": ("ppo", "fixed", "sparse"), "ppo dense": ("ppo", "fixed", "dense")}
+        with open_store(args.results) as store:
+            runs = [r for r in store.runs(task="key_to_door", status="finished")
+                    if not r.get("parent_run") and r["variant"] == "full"
+                    and r["steps_budget"] == args.steps]
+            for label, (algo, button, reward) in want.items():
+                match = [r for r in runs if r["algo"] == algo
+                         and r["config"]["sections"]["task"].get("button", "fixed") == button
+                         and r["config"]["sections"]["task"].get("reward", "sparse") == reward]
+                if match:
+                    out[label] = (SimpleNamespace(run_id=match[-1]["run_id"]), 0.0)
+            stages = [{**store.get_run(r), "stage": name} for name, r in
+                      zip(("opendoor", "transport"), args.subcontrollers.split(","))
+                      ] if args.subcontrollers else []
+    elif args.subcontrollers:
         subs = args.subcontrollers
         with open_store(args.results) as store:
             stages = [{**store.get_run(r), "stage": name}
@@ -66,10 +89,13 @@ def main() -> None:
         with open_store(args.results) as store:
             stages = store.stages(hrl.run_id)
         subs = ",".join(s["run_id"] for s in stages)
-    go("hil", "hil", [f"hier.subcontrollers={subs}"])
-    go("hrl, random button", "hrl", [f"hier.subcontrollers={subs}", "task.button=random"])
-    go("hil, random button", "hil", [f"hier.subcontrollers={subs}", "task.button=random"])
-    if args.flat:
+    if not args.table_only:
+        go("hil", "hil", [f"hier.subcontrollers={subs}"])
+        go("hrl, random button", "hrl", [f"hier.subcontrollers={subs}", "task.button=random"])
+        go("hil, random button", "hil", [f"hier.subcontrollers={subs}", "task.button=random"])
+    if args.table_only:
+        pass
+    elif args.flat:
         from types import SimpleNamespace
 
         for label, r in zip(("ppo sparse", "ppo dense"), args.flat.split(",")):
