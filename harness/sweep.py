@@ -651,7 +651,8 @@ def sweep(path: str | os.PathLike, *, workers: int = 1, results: str | os.PathLi
     root.mkdir(parents=True, exist_ok=True)
     with runner.open_store(root) as store:
         todo = plan(suite, store, root)
-    counts = dict.fromkeys(("skipped", "started", "resumed", "finished", "failed", "live"), 0)
+    counts = dict.fromkeys(("skipped", "started", "resumed", "finished", "failed", "interrupted",
+                            "live"), 0)
     runs: dict[str, str | None] = {}
     for point, action, run_id in todo:
         runs[point.key] = run_id
@@ -684,9 +685,10 @@ def sweep(path: str | os.PathLike, *, workers: int = 1, results: str | os.PathLi
 
 def _progress_line(name: str, total: int, counts: dict, running: int) -> str:
     done = counts["skipped"] + counts["finished"]
-    waiting = total - done - counts["failed"] - running - counts["live"]
+    waiting = total - done - counts["failed"] - counts["interrupted"] - running - counts["live"]
+    stopped = f", {counts['interrupted']} interrupted" if counts["interrupted"] else ""
     return (f"sweep {name}: {done}/{total} done ({counts['skipped']} skipped), {running} "
-            f"running, {counts['failed']} failed, {waiting} waiting")
+            f"running, {counts['failed']} failed{stopped}, {waiting} waiting")
 
 
 def _record_of(store, point: Point, run_id: str | None) -> dict | None:
@@ -714,7 +716,7 @@ def _run_points(suite, pending, counts, runs, root: Path, *, workers, ray, ray_a
         if status == "finished":
             counts["finished"] += 1
         else:
-            counts["failed"] += 1
+            counts["interrupted" if status == "interrupted" else "failed"] += 1
             why = (record or {}).get("error") or f"worker exit code {code}"
             _say(f"sweep {suite.name}: {point.label} {status}: {why}")
         runs[point.key] = record["run_id"] if record else None
@@ -752,7 +754,7 @@ def _run_points(suite, pending, counts, runs, root: Path, *, workers, ray, ray_a
                 pool.submit(point.key, action,
                             run_id if action == "resume" else point.spec_dict())
             for tag, code in pool.done(timeout=min(1.0, progress_every)):
-                point, action = by_tag[tag]
+                point, action = by_tag.pop(tag)
                 if code == runner.EXIT_INTERRUPTED:
                     interrupted = True
                 finish(point, action, code)
@@ -769,6 +771,8 @@ def _run_points(suite, pending, counts, runs, root: Path, *, workers, ray, ray_a
             pool.close()
         except KeyboardInterrupt:
             pass
+        for point, action in by_tag.values():  # what was running when the signal came
+            finish(point, action, runner.EXIT_INTERRUPTED)
         return True
     pool.close()
     return interrupted

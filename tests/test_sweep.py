@@ -287,3 +287,34 @@ def test_the_readme_suite_resolves(tmp_path):
         suite = load_suite(_write(tmp_path, block), preset=preset)
         validate(suite, plugins.get()[1])
         assert len(suite.points) == (2 * 2 * 3 if preset is None else 2 * 2 * 10)
+
+
+def test_ctrl_c_leaves_the_running_point_interrupted_and_the_next_sweep_resumes_it(tmp_path):
+    """SIGINT to the sweep and its worker (a terminal's Ctrl-C): the point is counted as
+    interrupted, not failed, the sweep exits 130, and the next sweep resumes the run."""
+    suite, results = _write(tmp_path, KILLED), tmp_path / "results"
+    driver = tmp_path / "driver.py"
+    driver.write_text(DRIVER)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, str(driver), str(suite), str(results)], cwd=tmp_path,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not list(results.glob("runs/*/checkpoints/latest/toy.json")):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "no checkpoint in 60 s"
+            time.sleep(0.02)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 130, err
+    assert "0 failed, 1 interrupted" in err, err
+    runs = _runs(results)
+    assert [r["status"] for r in runs] == ["interrupted"]
+    again = sweep(suite, workers=1, results=results, plugins_factory=toy_task.toy_plugins)
+    assert again.exit_code == 0 and again.counts["resumed"] == 1
+    assert [r["status"] for r in _runs(results)].count("finished") == 2
