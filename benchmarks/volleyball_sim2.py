@@ -33,6 +33,22 @@ THESIS = {"ir6": "6 IR, no attention", "ir20": "20 IR: lower than 6 without atte
           "ir20_att": "20 IR: attention raises Elo", "ir100_att": "100 IR: attention raises Elo"}
 
 
+def _finished(results, n_rays, attention, steps):
+    """The newest finished ppo_gail run in ``results`` with these sensors, attention, steps."""
+    import os
+
+    if not os.path.exists(os.path.join(results, "leaderboard.sqlite")):
+        return None
+    with open_store(results) as store:
+        for r in reversed(store.runs(task="volleyball", status="finished")):
+            sections = r["config"]["sections"]
+            if (r["algo"] == "ppo_gail" and not r.get("parent_run") and r["steps_budget"] == steps
+                    and sections["task"].get("n_rays") == n_rays
+                    and bool(sections.get("ppo_gail", {}).get("attention")) == attention):
+                return r["run_id"]
+    return None
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=200_000)
@@ -41,14 +57,28 @@ def main() -> None:
     parser.add_argument("--rays", default="6,20,100")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--results", default="results-volleyball-sim2")
+    parser.add_argument("--only", default="",
+                        help="comma-separated configurations to train (e.g. ir6,ir6_att; default all)")
+    parser.add_argument("--reuse", action="store_true",
+                        help="use a finished run of a configuration (same rays, attention and "
+                             "steps) already in --results instead of training it again")
     args = parser.parse_args()
     common = ["run.eval_episodes=20", "run.progress=false", "task.reward=sparse",
               "gail.expert=heuristic"]
     runs: dict[str, str] = {}
     started = time.time()
+    only = {x for x in args.only.split(",") if x}
     for n in [int(x) for x in args.rays.split(",")]:
         for attention in (False, True):
             label = f"ir{n}" + ("_att" if attention else "")
+            if only and label not in only:
+                continue
+            if args.reuse:
+                found = _finished(args.results, n, attention, args.steps)
+                if found:
+                    runs[label] = found
+                    print(json.dumps({"label": label, "run": found, "status": "reused"}), flush=True)
+                    continue
             t = time.time()
             result = run(RunSpec.from_sources(
                 task="volleyball", algo="ppo_gail", steps=args.steps, seed=args.seed,
@@ -61,21 +91,22 @@ def main() -> None:
     for label, run_id in runs.items():
         games = match(run_id, "random", games=args.random_games, seed=args.seed, results=args.results)
         rows[label] = {"run": run_id, "vs_random": games.count("a") / len(games.games)}
-    if "ir100" in runs and "ir100_att" in runs:
-        head = match(runs["ir100_att"], runs["ir100"], games=args.games, seed=args.seed,
-                     results=args.results)
-        rows["ir100_att"]["vs_ir100"] = head.count("a") / len(head.games)
-        rows["ir100_att"]["vs_ir100_games"] = len(head.games)
+    for label in list(rows):  # with attention against without, the same sensors
+        if label.endswith("_att") and label[:-4] in runs:
+            head = match(runs[label], runs[label[:-4]], games=args.games, seed=args.seed,
+                         results=args.results)
+            rows[label]["vs_plain"] = head.count("a") / len(head.games)
+            rows[label]["vs_plain_games"] = len(head.games)
     with open_store(args.results) as store:
         for label, row in rows.items():
             row.update(_describe(store, row["run"]))
     print(f"\nvolleyball Simulation 2, PPO-GAIL (heuristic expert), {args.steps:,} agent-steps per "
           f"run, seed {args.seed}; {time.time() - started:.0f} s\n")
     print("| configuration | Elo at end | episode length first → last 10 % | win rate vs random "
-          f"({args.random_games} games) | 100 IR with vs without attention | thesis |")
+          f"({args.random_games} games) | with attention vs without (same sensors) | thesis |")
     print("|---|---|---|---|---|---|")
     for label, r in rows.items():
-        head = (f"{r['vs_ir100']:.1%} of {r['vs_ir100_games']}" if "vs_ir100" in r else "")
+        head = (f"{r['vs_plain']:.1%} of {r['vs_plain_games']}" if "vs_plain" in r else "")
         print(f"| {label} | {r['elo_end']:.0f} | {r['length_first']:.1f} → {r['length_last']:.1f} "
               f"({r['episodes']} episodes) | {r['vs_random']:.1%} | {head} | {THESIS.get(label, '')} |")
     print(json.dumps(rows, indent=1, default=str))
