@@ -71,6 +71,7 @@ N_TAGS = 4
 ROOM = (0.0, 0.0, 10.0, 5.0)
 INNER_WALL_X = 7.0
 DOOR_Y, DOOR_WIDTH = 3.0, 1.5
+FOOD_LAYOUT_TRIES = 50
 GOAL_CENTER, GOAL_HALF = (8.75, 3.0), (1.25, 1.5)
 NEST_CENTER, NEST_RADIUS = (1.2, 2.5), 1.0
 BUTTON_FIXED, BUTTON_RADIUS = (5.5, 1.5), 0.5
@@ -159,24 +160,32 @@ class KeyToDoor(Task):
 
     # ---- scene --------------------------------------------------------------
     def _place_food(self, button):
+        """Food positions drawn one by one, each clear of the button, the nest and the
+        food before it. Random sequential placement can fill the room before the last
+        item fits (8 items of 0.6 m do on some seeds), so a layout that gets stuck is
+        drawn again from the start; the first draw, when it succeeds, is unchanged."""
         c, rng = self.cfg, self._rng
         half = c.food_size / 2
-        placed = []
-        for _ in range(c.n_food):
-            for _attempt in range(1000):
-                p = np.array([rng.uniform(2.6 + half, INNER_WALL_X - 0.5 - half),
-                              rng.uniform(0.5 + half, ROOM[3] - 0.5 - half)])
-                if np.linalg.norm(p - button) < BUTTON_RADIUS + half + 0.3:
-                    continue
-                if np.linalg.norm(p - NEST_CENTER) < NEST_RADIUS + half + 0.2:
-                    continue
-                if all(np.linalg.norm(p - q) > c.food_size + 0.3 for q in placed):
-                    placed.append(p)
-                    break
-            else:
-                raise ValueError(f"cannot place {c.n_food} food items of size {c.food_size} m "
-                                 f"in the room; lower task.n_food or task.food_size")
-        return placed
+        for _layout in range(FOOD_LAYOUT_TRIES):
+            placed = []
+            for _ in range(c.n_food):
+                for _attempt in range(1000):
+                    p = np.array([rng.uniform(2.6 + half, INNER_WALL_X - 0.5 - half),
+                                  rng.uniform(0.5 + half, ROOM[3] - 0.5 - half)])
+                    if np.linalg.norm(p - button) < BUTTON_RADIUS + half + 0.3:
+                        continue
+                    if np.linalg.norm(p - NEST_CENTER) < NEST_RADIUS + half + 0.2:
+                        continue
+                    if all(np.linalg.norm(p - q) > c.food_size + 0.3 for q in placed):
+                        placed.append(p)
+                        break
+                else:
+                    break  # stuck: draw the layout again
+            if len(placed) == c.n_food:
+                return placed
+        raise ValueError(f"cannot place {c.n_food} food items of size {c.food_size} m "
+                         f"in the room ({FOOD_LAYOUT_TRIES} layouts tried); lower task.n_food "
+                         f"or task.food_size")
 
     def _nest_positions(self, n):
         """n robot positions: the points of a randomly shifted hexagonal lattice nearest the

@@ -251,3 +251,27 @@ def test_vec_env_array_path_matches_the_dict_path():
                 else:
                     assert ia[k] == ib[k]
     assert fast.episode_counts == slow.episode_counts == [3, 3, 3]
+
+
+def test_eight_food_items_are_placed_on_every_seed_of_the_flexibility_protocol():
+    """Random sequential placement of 8 items of 0.6 m can get stuck before the last one
+    fits (seed 10000 + k of the flexibility protocol's n_food=8 did); a stuck layout is
+    drawn again, and every item is clear of the others, the button and the nest."""
+    from tasks.key_to_door import BUTTON_RADIUS, NEST_CENTER, NEST_RADIUS
+
+    env = make("pymunk", n_food=8)
+    for seed in range(10000, 10100):
+        env.reset(seed=seed)
+        food = env.world.body_positions()
+        assert len(food) == 8
+        gaps = np.linalg.norm(food[:, None] - food[None], axis=-1) + np.eye(8) * 9
+        assert gaps.min() > 0.6 + 0.3 - 1e-3
+        assert (np.linalg.norm(food - np.asarray(BUTTON_FIXED), axis=1) >= BUTTON_RADIUS + 0.6).all()
+        assert (np.linalg.norm(food - np.asarray(NEST_CENTER), axis=1) >= NEST_RADIUS + 0.5).all()
+    env.close()
+
+
+def test_food_that_cannot_fit_is_refused_with_a_sentence():
+    env = make("pymunk", n_food=40)
+    with pytest.raises(ValueError, match="cannot place 40 food items"):
+        env.reset(seed=0)
