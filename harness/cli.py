@@ -484,6 +484,9 @@ def _add_report_parsers(sub) -> None:
                         "the run's run.eval_episodes)")
     p.add_argument("--seed", type=int, help="seed of the first episode of each setting "
                    "(default: the run's run.eval_seed)")
+    p.add_argument("--setting", action="append", metavar="KEY=VALUE", default=None,
+                   help="play only the protocol's settings that change KEY to VALUE "
+                        "(repeatable; e.g. --setting n_food=8 --setting button=random)")
     p.add_argument("--render", nargs="?", const="gif", choices=("gif", *RENDER_MODES),
                    metavar="MODE", help="gif (the default when MODE is left out): also write "
                    "one episode of each setting as a GIF into RUN_DIR/eval_PROTOCOL/; human: "
@@ -626,7 +629,8 @@ def _cmd_eval(args, pm, registry) -> int:
         return _cmd_watch(args, registry)
     trials = DEFAULT_TRIALS if args.trials is None else args.trials
     result = run_protocol(args.run_id, args.protocol, trials=trials, seed=args.seed,
-                          results=args.results, registry=registry, render=args.render == "gif")
+                          results=args.results, registry=registry, render=args.render == "gif",
+                          only=args.setting)
     ranking = registry.tasks[result.task].ranking if result.task in registry.tasks else ()
     keys = [m.key for m in ranking] or ["success", "length"]
     print(f"{result.task}: run {result.run_id}, protocol {result.protocol}, {result.trials} "

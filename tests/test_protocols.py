@@ -113,3 +113,21 @@ def test_progress_prints_a_status_line_off_a_terminal_and_never_passes_its_total
     with Progress(5, "match", stream=quiet, tty=False, enabled=False) as bar:
         bar.update(5)
     assert quiet.getvalue() == ""
+
+
+def test_setting_plays_only_the_named_settings_and_a_bad_one_lists_the_valid(tmp_path, capsys):
+    results = str(tmp_path / "results")
+    assert main(["run", "--task", "key_to_door", "--algo", "heuristic", "--variant",
+                 "door_opening", "--set", "task.max_steps=100", "--set", "run.eval_episodes=1",
+                 "--results", results]) == 0
+    run_id = re.search(r"^(\S+): finished", capsys.readouterr().out, re.M).group(1)
+    assert main(["eval", run_id, "--protocol", "scalability", "--trials", "1", "--setting",
+                 "n_robots=9", "--setting", "n_robots=4", "--results", results]) == 0
+    with Store(tmp_path / "results" / "leaderboard.sqlite") as store:
+        evals = store.evaluations(run_id, protocol="scalability")
+        assert [e["setting"] for e in evals] == [{"n_robots": 4}, {"n_robots": 9}]
+    capsys.readouterr()
+    assert main(["eval", run_id, "--protocol", "scalability", "--setting", "n_robots=7",
+                 "--results", results]) == 2
+    err = capsys.readouterr().err
+    assert "--setting 'n_robots=7' is not a setting" in err and "n_robots=36" in err

@@ -138,13 +138,26 @@ def _spaces(env) -> tuple:
     return env.observation_space(agent), env.action_space(agent)
 
 
+def _only(settings: list[Setting], only: list[str], protocol: str) -> list[Setting]:
+    """The settings that change any of ``only``'s ``KEY=VALUE`` pairs, in protocol order."""
+    valid = [f"{k}={v}" for st in settings for k, v in st.changes.items()]
+    for pair in only:
+        if pair not in valid:
+            raise UsageError(f"--setting {pair!r} is not a setting of protocol {protocol!r} here; "
+                             f"valid: {', '.join(valid) or 'none'}")
+    return [st for st in settings if any(f"{k}={v}" in only for k, v in st.changes.items())]
+
+
 def run_protocol(run_id: str, protocol: str, *, trials: int = DEFAULT_TRIALS,
                  seed: int | None = None, results: str | os.PathLike | None = None,
-                 registry=None, progress: bool = True, render: bool = False) -> ProtocolResult:
+                 registry=None, progress: bool = True, render: bool = False,
+                 only: list[str] | None = None) -> ProtocolResult:
     """Evaluate run ``run_id`` under ``protocol`` (see the module docstring) and record
     each setting's episodes. ``seed`` defaults to the run's ``run.eval_seed``. A Ctrl-C
     keeps the settings finished so far (``complete=False``). ``render``: also one
-    episode of each setting as a GIF, ``<run_dir>/eval_<protocol>/<setting>.gif``."""
+    episode of each setting as a GIF, ``<run_dir>/eval_<protocol>/<setting>.gif``.
+    ``only``: ``KEY=VALUE`` strings (``n_food=8``); just the settings that change one of
+    them are played (to finish a protocol that was stopped, or to look at one case)."""
     if trials < 1:
         raise UsageError(f"--trials must be at least 1, got {trials}")
     if protocol not in PROTOCOLS:
@@ -159,6 +172,8 @@ def run_protocol(run_id: str, protocol: str, *, trials: int = DEFAULT_TRIALS,
         algorithm, resolved, stored = load_policy(store, run_id, registry, root)
         run_dir = Path(stored.run_dir)
         settings = settings_for(protocol, resolved.task, resolved.task_config, resolved.variant)
+        if only:
+            settings = _only(settings, only, protocol)
         first_seed = resolved.run_config.eval_seed if seed is None else int(seed)
         env = resolved.make_env()
         try:
