@@ -48,8 +48,11 @@ Bradley-Terry rating, Elo scale, from every recorded match of the task, as the r
 ratings). ``head_to_head``: A's win share of the stored games between a player of A and
 a player of B (draws count half) against ``op value``.
 
-**Verdicts**: ``reproduced`` (the check holds), ``not reproduced`` (it does not), ``not
-measured`` (no finished run with an evaluation, or no game, in a selection); every
+**Verdicts**: ``reproduced`` (the check holds), ``not reproduced`` (it does not),
+``inconclusive`` (the games cannot tell: a head-to-head whose win share's 95 % Wilson
+interval holds the bound, or two ratings whose 95 % bootstrap intervals overlap —
+direction alone, from a coin toss, is not a reproduction), ``not measured`` (no
+finished run with an evaluation, or no game, in a selection); every
 verdict comes with the measured value, ``n`` (seeds and episodes, or games) and the
 budget (agent-steps) of the runs used.
 """
@@ -76,7 +79,7 @@ CHECKS = {
 OPS = ("<", "<=", ">", ">=", "within")
 BASE_METRICS = ("success", "length", "return_mean")
 RATING = "rating"
-VERDICTS = ("reproduced", "not reproduced", "not measured")
+VERDICTS = ("reproduced", "not reproduced", "inconclusive", "not measured")
 FIXED_SECTIONS = ("task", "backend", "run")
 
 
@@ -387,10 +390,29 @@ def _rating_of(store, sel: Selection, ratings: dict) -> dict:
     players, runs = _players(store, sel)
     rated = [p for p in players if p in ratings]
     value = (sum(ratings[p]["rating"] for p in rated) / len(rated)) if rated else None
-    return {"value": value, "seeds": len(rated) if not sel.player else 0,
+
+    def mean_of(key):
+        vals = [ratings[p].get(key) for p in rated]
+        vals = [v for v in vals if v is not None and math.isfinite(v)]
+        return sum(vals) / len(vals) if vals and len(vals) == len(rated) else None
+
+    return {"value": value, "ci": (mean_of("ci_low"), mean_of("ci_high")),
+            "seeds": len(rated) if not sel.player else 0,
             "games": sum(ratings[p]["games"] for p in rated), "runs": rated,
             "budget": _budget_text([r for r in runs if r["run_id"] in rated]),
             "selection": sel.describe()}
+
+
+INCONCLUSIVE = object()
+RATING_BOOTSTRAP = 200
+"""Resamples of the games for the ratings' 95 % intervals in rating comparisons."""
+
+
+def _overlap(a: tuple, b: tuple) -> bool:
+    """Whether two intervals overlap (unknown bounds: they do, nothing is shown)."""
+    if None in a or None in b:
+        return True
+    return a[0] <= b[1] and b[0] <= a[1]
 
 
 def check_claim(store, claim: Claim, *, _ratings: dict | None = None) -> dict:
@@ -413,7 +435,8 @@ def check_claim(store, claim: Claim, *, _ratings: dict | None = None) -> dict:
                 from leaderboard.report import rating_rows
 
                 _ratings = {r["player"]: r for r in
-                            rating_rows(store, claim.selections["a"].task, bootstrap=0)}
+                            rating_rows(store, claim.selections["a"].task,
+                                        bootstrap=RATING_BOOTSTRAP)}
             a, b = (_rating_of(store, claim.selections[k], _ratings) for k in ("a", "b"))
             n = f"{a['games']} + {b['games']} games"
         else:
@@ -425,6 +448,9 @@ def check_claim(store, claim: Claim, *, _ratings: dict | None = None) -> dict:
                    budget=f"{a['budget']} vs {b['budget']}",
                    measured=f"{claim.metric} {fmt(a['value'])} vs {fmt(b['value'])}")
         holds = None if value is None else _holds(a["value"], claim.op, b["value"])
+        if holds is not None and claim.metric == RATING and _overlap(a["ci"], b["ci"]):
+            holds = INCONCLUSIVE  # the two ratings' 95 % intervals overlap
+            out["note"] = (out.get("note") or "") + " 95 % rating intervals overlap."
     else:
         pa, ra = _players(store, claim.selections["a"])
         pb, rb = _players(store, claim.selections["b"])
@@ -454,7 +480,19 @@ def check_claim(store, claim: Claim, *, _ratings: dict | None = None) -> dict:
                    measured=(f"A won {wins}, drew {draws}, lost {games - wins - draws} "
                              f"({fmt(100 * value)} % share)" if games else "no game"))
         holds = None if value is None else _holds(value, claim.op, claim.value)
-    out["verdict"] = VERDICTS[2] if holds is None else VERDICTS[0 if holds else 1]
+        if holds is not None and claim.op != "within":
+            from leaderboard.ratings import wilson_interval
+
+            lo, hi = wilson_interval(wins + 0.5 * draws, games)
+            out["interval"] = (lo, hi)
+            if lo <= claim.value <= hi:
+                holds = INCONCLUSIVE  # the win share's 95 % interval holds the bound
+    if holds is None:
+        out["verdict"] = "not measured"
+    elif holds is INCONCLUSIVE:
+        out["verdict"] = "inconclusive"
+    else:
+        out["verdict"] = "reproduced" if holds else "not reproduced"
     out["expect"] = expectation(claim)
     return out
 

@@ -798,10 +798,11 @@ def claims_blocks(doc: Doc, claims: list[tuple[str, str, list[dict]]]) -> None:
     doc.heading(2, "Thesis claims", anchor="claims")
     doc.para("Each claim selects finished runs by task, algorithm, variant and stored "
              "options, at the largest budget the store holds for it, and checks the "
-             "direction of the thesis's number: reproduced, not reproduced, or not measured "
-             "(no finished, evaluated run or no game).", "small")
+             "direction of the thesis's number: reproduced, not reproduced, inconclusive "
+             "(games that cannot tell: the 95 % intervals hold the bound or overlap) or not "
+             "measured (no finished, evaluated run or no game).", "small")
     colour = {"reproduced": "background:#e3f4e1", "not reproduced": "background:#f8e0e0",
-              "not measured": "background:#eeeeee"}
+              "inconclusive": "background:#fdf3d0", "not measured": "background:#eeeeee"}
     for name, description, results in claims:
         doc.heading(3, f"Suite {name}")
         if description:

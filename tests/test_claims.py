@@ -174,12 +174,18 @@ def test_every_verdict_with_its_value_n_and_budget(tmp_path, store_dir):
               for g in games)
     draws = sum(g["winner"] == "draw" for g in games)
     assert h2h["n"] == "6 games" and h2h["value"] == pytest.approx((won + draws / 2) / 6)
-    assert h2h["verdict"] == ("reproduced" if h2h["value"] > 0.5 else "not reproduced")
+    lo, hi = h2h["interval"]  # 6 games: a 95 % Wilson interval that holds 0.5 (inconclusive)
+    assert lo < h2h["value"] < hi or h2h["value"] in (0.0, 1.0)
+    assert h2h["verdict"] == ("inconclusive" if lo <= 0.5 <= hi else
+                              "reproduced" if h2h["value"] > 0.5 else "not reproduced")
     assert got["h2h-fixed"]["verdict"] == "not measured" and got["h2h-fixed"]["n"] == "0 games"
     rating = got["rating"]
-    assert rating["verdict"] in ("reproduced", "not reproduced") and rating["value"] is not None
-    assert rating["n"] == "6 + 6 games"
-    assert (rating["verdict"] == "reproduced") == (rating["value"] > 0)
+    assert rating["value"] is not None and rating["n"] == "6 + 6 games"
+    (a_lo, a_hi), (b_lo, b_hi) = rating["sides"]["a"]["ci"], rating["sides"]["b"]["ci"]
+    known = None not in (a_lo, a_hi, b_lo, b_hi)
+    overlap = not known or (a_lo <= b_hi and b_lo <= a_hi)
+    assert rating["verdict"] == ("inconclusive" if overlap else
+                                 "reproduced" if rating["value"] > 0 else "not reproduced")
 
 
 def test_report_prints_the_claims_table_and_writes_the_section(tmp_path, store_dir, capsys):
@@ -194,9 +200,9 @@ def test_report_prints_the_claims_table_and_writes_the_section(tmp_path, store_d
     assert out.startswith("### Thesis claims: toy_claims")
     verdicts = {r["id"]: r["verdict"] for r in _check(tmp_path, root).values()}
     counts = [sum(v == k for v in verdicts.values())
-              for k in ("reproduced", "not reproduced", "not measured")]
-    assert (f"{counts[0]} reproduced, {counts[1]} not reproduced, {counts[2]} not measured"
-            in out.splitlines())
+              for k in ("reproduced", "not reproduced", "inconclusive", "not measured")]
+    assert (f"{counts[0]} reproduced, {counts[1]} not reproduced, {counts[2]} inconclusive, "
+            f"{counts[3]} not measured" in out.splitlines())
     line = next(x for x in out.splitlines() if x.startswith("| learns |"))
     assert "| length within [3, 5] | length 4 | 2 seeds, 6 episodes | 60 | reproduced |" in line
     assert any(x.startswith("| far |") and x.endswith("| not measured |")
@@ -323,3 +329,17 @@ def test_the_sweeps_report_follow_up_has_the_claims(tmp_path):
     assert claim["id"] == "tug-h2h" and claim["n"] == "4 games"
     assert claim["verdict"] in ("reproduced", "not reproduced")
     assert "Thesis claims" in (results / "report" / "tug" / "index.html").read_text()
+
+
+def test_a_coin_toss_is_inconclusive_and_a_clear_win_is_reproduced():
+    """Direction alone is no reproduction: 52 of 100 games won is inside the Wilson
+    interval of 0.5, 80 of 100 is not; two ratings whose intervals overlap tell nothing."""
+    from harness.claims import _overlap
+    from leaderboard.ratings import wilson_interval
+
+    lo, hi = wilson_interval(52, 100)
+    assert lo < 0.5 < hi
+    lo, hi = wilson_interval(80, 100)
+    assert lo > 0.5
+    assert _overlap((1190, 1230), (1200, 1240)) and not _overlap((1100, 1150), (1200, 1240))
+    assert _overlap((None, 1230), (1300, 1340))  # unknown bounds show nothing
