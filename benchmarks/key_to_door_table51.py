@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -58,9 +59,13 @@ def main() -> None:
         print(f"{label}: {r.run_id} {r.status} in {time.time() - t:.0f} s", flush=True)
         return r
 
-    if args.table_only:
-        from types import SimpleNamespace
+    def given_stages():
+        with open_store(args.results) as store:
+            return [{**store.get_run(r), "stage": name} for name, r in
+                    zip(("opendoor", "transport"), args.subcontrollers.split(","))]
 
+    stages = given_stages() if args.subcontrollers else []
+    if args.table_only:  # the newest finished run of each experiment at --steps
         want = {"hrl": ("hrl", "fixed", "sparse"), "hil": ("hil", "fixed", "sparse"),
                 "hrl, random button": ("hrl", "random", "sparse"),
                 "hil, random button": ("hil", "random", "sparse"),
@@ -69,40 +74,30 @@ def main() -> None:
             runs = [r for r in store.runs(task="key_to_door", status="finished")
                     if not r.get("parent_run") and r["variant"] == "full"
                     and r["steps_budget"] == args.steps]
-            for label, (algo, button, reward) in want.items():
-                match = [r for r in runs if r["algo"] == algo
-                         and r["config"]["sections"]["task"].get("button", "fixed") == button
-                         and r["config"]["sections"]["task"].get("reward", "sparse") == reward]
-                if match:
-                    out[label] = (SimpleNamespace(run_id=match[-1]["run_id"]), 0.0)
-            stages = [{**store.get_run(r), "stage": name} for name, r in
-                      zip(("opendoor", "transport"), args.subcontrollers.split(","))
-                      ] if args.subcontrollers else []
-    elif args.subcontrollers:
-        subs = args.subcontrollers
-        with open_store(args.results) as store:
-            stages = [{**store.get_run(r), "stage": name}
-                      for name, r in zip(("opendoor", "transport"), subs.split(","))]
-        go("hrl", "hrl", [f"hier.subcontrollers={subs}"])
+        for label, (algo, button, reward) in want.items():
+            match = [r for r in runs if r["algo"] == algo
+                     and r["config"]["sections"]["task"].get("button", "fixed") == button
+                     and r["config"]["sections"]["task"].get("reward", "sparse") == reward]
+            if match:
+                out[label] = (SimpleNamespace(run_id=match[-1]["run_id"]), 0.0)
     else:
-        hrl = go("hrl", "hrl", [f"hier.subcontroller_steps={args.sub_steps}"])
-        with open_store(args.results) as store:
-            stages = store.stages(hrl.run_id)
-        subs = ",".join(s["run_id"] for s in stages)
-    if not args.table_only:
+        if args.subcontrollers:
+            subs = args.subcontrollers
+            go("hrl", "hrl", [f"hier.subcontrollers={subs}"])
+        else:
+            hrl = go("hrl", "hrl", [f"hier.subcontroller_steps={args.sub_steps}"])
+            with open_store(args.results) as store:
+                stages = store.stages(hrl.run_id)
+            subs = ",".join(s["run_id"] for s in stages)
         go("hil", "hil", [f"hier.subcontrollers={subs}"])
         go("hrl, random button", "hrl", [f"hier.subcontrollers={subs}", "task.button=random"])
         go("hil, random button", "hil", [f"hier.subcontrollers={subs}", "task.button=random"])
-    if args.table_only:
-        pass
-    elif args.flat:
-        from types import SimpleNamespace
-
-        for label, r in zip(("ppo sparse", "ppo dense"), args.flat.split(",")):
-            out[label] = (SimpleNamespace(run_id=r), 0.0)
-    else:
-        go("ppo sparse", "ppo", ["task.reward=sparse"])
-        go("ppo dense", "ppo", ["task.reward=dense"])
+        if args.flat:
+            for label, r in zip(("ppo sparse", "ppo dense"), args.flat.split(",")):
+                out[label] = (SimpleNamespace(run_id=r), 0.0)
+        else:
+            go("ppo sparse", "ppo", ["task.reward=sparse"])
+            go("ppo dense", "ppo", ["task.reward=dense"])
     subs_text = ("given (their rows)" if args.subcontrollers
                  else f"{args.sub_steps:,} agent-steps each")
     print(f"\nkey_to_door Table 5.1, seed {args.seed}: sub-controllers {subs_text}, high level / "

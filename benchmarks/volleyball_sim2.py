@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 from benchmarks.volleyball_gail import _describe
@@ -35,8 +36,6 @@ THESIS = {"ir6": "6 IR, no attention", "ir20": "20 IR: lower than 6 without atte
 
 def _finished(results, n_rays, attention, steps):
     """The newest finished ppo_gail run in ``results`` with these sensors, attention, steps."""
-    import os
-
     if not os.path.exists(os.path.join(results, "leaderboard.sqlite")):
         return None
     with open_store(results) as store:

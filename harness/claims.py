@@ -450,7 +450,7 @@ def check_claim(store, claim: Claim, *, _ratings: dict | None = None) -> dict:
         holds = None if value is None else _holds(a["value"], claim.op, b["value"])
         if holds is not None and claim.metric == RATING and _overlap(a["ci"], b["ci"]):
             holds = INCONCLUSIVE  # the two ratings' 95 % intervals overlap
-            out["note"] = (out.get("note") or "") + " 95 % rating intervals overlap."
+            out["note"] = " ".join(x for x in (out["note"], "95 % rating intervals overlap.") if x)
     else:
         pa, ra = _players(store, claim.selections["a"])
         pb, rb = _players(store, claim.selections["b"])

@@ -19,6 +19,7 @@ import dataclasses
 import difflib
 import math
 import re
+import tomllib
 import types
 import typing
 from dataclasses import dataclass
@@ -27,6 +28,18 @@ from typing import Any, Mapping
 
 class ConfigError(ValueError):
     """A configuration value or key is wrong; the message says which and why."""
+
+
+def read_toml(path, kind: str, *, missing: type[Exception], invalid: type[Exception]) -> dict:
+    """The table of TOML file ``path``; a missing file raises ``missing``, a file that is
+    not TOML ``invalid``, each with a sentence naming the ``kind`` of file ("suite file")."""
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise missing(f"{kind} {str(path)!r} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise invalid(f"{kind} {str(path)!r} is not valid TOML: {exc}") from None
 
 
 @dataclass(frozen=True)

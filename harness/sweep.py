@@ -104,12 +104,11 @@ import os
 import re
 import sys
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from harness.config import ConfigError
+from harness.config import ConfigError, read_toml
 from harness.errors import UsageError
 
 SUITE_KEYS = {"name", "description", "seeds", "steps", "backend", "sets"}
@@ -241,13 +240,7 @@ def _patch(base: dict, patch: dict) -> dict:
 def load_suite(path: str | os.PathLike, *, preset: str | None = None) -> Suite:
     """Read a suite file into its points (not yet resolved: see :func:`validate`)."""
     path = Path(path)
-    try:
-        with path.open("rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError:
-        raise SuiteError(f"suite file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SuiteError(f"suite file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "suite file", missing=SuiteError, invalid=SuiteError)
     where = str(path)
     _unknown(where, data, TOP_KEYS)
     suite = data.get("suite")

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,7 +21,7 @@ from typing import Any
 import harness
 from harness import config as hconfig
 from harness.api import Algorithm, RunConfig, Task
-from harness.config import ConfigError
+from harness.config import ConfigError, read_toml
 from harness.errors import UsageError
 from harness.registry import backend_supports, config_class
 
@@ -82,13 +81,7 @@ class RunSpec:
 def load_config_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, dict]]:
     """Read a TOML run file into (top-level run keys, sections)."""
     path = Path(path)
-    try:
-        with path.open("rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError:
-        raise UsageError(f"config file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "config file", missing=UsageError, invalid=ConfigError)
     top, sections = {}, {}
     for key, value in data.items():
         if isinstance(value, dict):
