@@ -25,6 +25,8 @@ Probes, in this script only (the task is unchanged):
 ``--serve onto``: the ball always drops on blue's side, onto a blue agent (within 0.4 m of its
 centre, the thesis's 6–8 m drop height): a smaller version of the task that PPO must solve —
 stand, then jump as the ball comes down.
+``--serve mix``: a curriculum by mixing: each point is served onto a blue agent with probability
+``--onto-share`` (0.5), else normally; the table's last column reads the normal serves alone.
 ``--dist-scale S``: the ball's relative position (observations 7–9) divided by S metres
 instead of the task's 20 m.
 ``--hp``: ``table43`` (buffer 20480, batch 2048, lr 2e-4, 3 epochs, clip 0.15) or ``small``
@@ -60,10 +62,14 @@ class ProbeVolleyball(vb.Volleyball):
     """The volleyball task with the probes' serve and observation scale (this script only)."""
 
     serve_mode = "normal"
+    onto_share = 0.5
+    """With ``serve_mode="mix"``: the share of points served onto a blue agent."""
     dist_scale = vb.DIST_SCALE
 
     def _build_world(self):
-        if self.serve_mode == "normal":
+        self.served_onto = self.serve_mode == "onto" or (
+            self.serve_mode == "mix" and self._rng.uniform() < self.onto_share)
+        if not self.served_onto:
             return super()._build_world()
         c, rng = self.cfg, self._rng
         w = self.backend_cls(vb.COURT, c.dt, self.backend_config)
@@ -111,13 +117,14 @@ class ProbeVolleyball(vb.Volleyball):
         s["hits_blue"] = float(self.hits[:2].sum())
         s["over_blue"] = float(self.attacks[:2].sum())
         s["return_blue"] = float(self.returns[:2].mean())
+        s["served_onto"] = float(self.served_onto)
         return s
 
 
-def make_env_fn(serve: str, dist_scale: float, backend: str = "pymunk"):
+def make_env_fn(serve: str, dist_scale: float, backend: str = "pymunk", onto_share: float = 0.5):
     def make(seed: int):
         env = make_task(ProbeVolleyball, backend=backend, config={"reward": "dense"})
-        env.serve_mode, env.dist_scale = serve, dist_scale
+        env.serve_mode, env.dist_scale, env.onto_share = serve, dist_scale, onto_share
         return env
     return make
 
@@ -236,7 +243,8 @@ def cmd_train(args) -> int:
     def random_purple(envs, observations):
         return [{a: rng.integers([3, 3, 3, 2]) for a in env.agents if a in PURPLE} for env in envs]
 
-    venv = SharedPolicyVecEnv(make_env_fn(args.serve, args.dist_scale), n_envs=args.n_envs, seed=args.seed,
+    venv = SharedPolicyVecEnv(make_env_fn(args.serve, args.dist_scale, onto_share=args.onto_share),
+                              n_envs=args.n_envs, seed=args.seed,
                               agents=list(BLUE), other_actions=random_purple)
     hp = dict(HP[args.hp])
     n_steps = max(1, hp.pop("n_buffer") // venv.num_envs)
@@ -267,15 +275,21 @@ def cmd_train(args) -> int:
         return 1
     edges = np.linspace(0, done, args.windows + 1)
     print("| learner agent-steps | episodes | mean length | blue touches / ep | blue over the net / ep "
-          "| dense reward / blue agent / ep | blue won |")
-    print("|---|---|---|---|---|---|---|")
+          "| dense reward / blue agent / ep | blue won | normal serves: episodes, over / ep, won |")
+    print("|---|---|---|---|---|---|---|---|")
     for lo, hi in zip(edges[:-1], edges[1:]):
         win = [s for step, s in episodes if lo < step <= hi]
         if not win:
             continue
         m = lambda k: np.mean([s[k] for s in win])  # noqa: E731
+        normal = [s for s in win if not s["served_onto"]]
+        tail = (f"{len(normal)}, {np.mean([s['over_blue'] for s in normal]):.3f}, "
+                f"{100 * np.mean([s['success'] for s in normal]):.0f} %" if normal else "–")
         print(f"| {int(lo):,}–{int(hi):,} | {len(win)} | {m('length'):.1f} | {m('hits_blue'):.3f} | "
-              f"{m('over_blue'):.3f} | {m('return_blue'):.3f} | {100 * m('success'):.0f} % |")
+              f"{m('over_blue'):.3f} | {m('return_blue'):.3f} | {100 * m('success'):.0f} % | {tail} |")
+    if args.save:
+        model.save(args.save)
+        print(f"saved the policy to {args.save}")
     return 0
 
 
@@ -295,7 +309,10 @@ def main() -> int:
     b.add_argument("--seed", type=int, default=0)
     t = sub.add_parser("train", help="PPO (dense reward) for blue against random purple")
     t.add_argument("--opponent", choices=("random",), default="random")
-    t.add_argument("--serve", choices=("normal", "onto"), default="normal")
+    t.add_argument("--serve", choices=("normal", "onto", "mix"), default="normal")
+    t.add_argument("--onto-share", type=float, default=0.5,
+                   help="with --serve mix: the share of points served onto a blue agent")
+    t.add_argument("--save", default="", help="save the trained SB3 model here (a .zip)")
     t.add_argument("--hp", choices=tuple(HP), default="table43")
     t.add_argument("--gamma", type=float, default=0.96)
     t.add_argument("--lam", type=float, default=0.95, help="GAE lambda")

@@ -37,6 +37,20 @@ start layouts, so their fitnesses differ by their weights, not by luck. The
 mutation noise comes from one ``numpy`` Generator seeded with the run seed;
 its state is checkpointed, so an interrupted run resumes on the same stream.
 
+Arithmetic: ``precision=float32`` (default) or ``bfloat16``: the forward passes under
+torch's CPU autocast, camera images channels-last (oneDNN's layout for bfloat16
+convolutions). On a CPU with AVX-512 BF16 or AMX that halves the forward pass of the
+thesis's CameraNet (36 robots, 32×32×12 images: 8.8 → 4.5 ms a step here), which is most
+of a thesis-size generation (``benchmarks/dne_generation.py``). The scores are float32's
+rounded (about 3 significant digits), so a genome's greedy actions, and so its fitness,
+can differ from float32's; selection and the elite's acting both use the run's precision.
+
+Not batched over genomes: one forward pass per individual and step (all its robots in
+one batch). Stacking all genomes' networks into one call (``torch.func.vmap`` over
+``functional_call``) was measured slower here: 8 CameraNets on 36 robots 118 ms a step
+against 50 ms one after another (the convolutions are compute-bound, the batching rule
+adds copies), and 0.59 against 0.51 ms for 8 of key_to_door's MLPs (docs/RESULTS.md).
+
 Individuals are evaluated by ``workers`` processes (``spawn``), each with its
 own env from the runner's ``make_env`` (it must pickle; if it does not, the
 run logs why and evaluates in this process). ``workers=1`` evaluates here.
@@ -112,6 +126,10 @@ class Config:
                               "('': $RAY_ADDRESS, else a new local instance).",
                               domain=Pattern(r"|auto|(ray://)?[A-Za-z0-9_.-]+:[0-9]+",
                                              "'' (none), auto, HOST:PORT or ray://HOST:PORT"))
+    precision: str = option("float32", "Arithmetic of the networks' forward passes: float32, or bfloat16 "
+                            "(torch autocast, camera images channels-last: about 2x faster on CPUs with "
+                            "AVX-512 BF16 or AMX; fitnesses are those of the bfloat16 network).",
+                            choices=("float32", "bfloat16"))
     init: str = option("lecun", "Initial weights of generation 0: lecun (weights ~ N(0, 1/fan_in), biases 0: "
                        "Chainer's defaults, the thesis's framework) or torch (PyTorch's defaults).",
                        choices=("lecun", "torch"))
@@ -129,8 +147,23 @@ def build_net(env: Task, config: Config) -> CameraNet:
                      hidden_units=config.hidden_units, conv_channels=config.conv_channels)
 
 
+def action_scores(net: CameraNet, x, precision: str = "float32") -> torch.Tensor:
+    """``net(x)`` in ``precision`` (:attr:`Config.precision`), as float32 scores."""
+    if precision == "float32":
+        return net(x)
+    # bfloat16: autocast; images channels-last, the layout oneDNN's bfloat16 convolutions
+    # want (measured on this project's CameraNet: 4.9 -> 3.5 ms for 36 robots at 32x32).
+    if isinstance(x, dict):
+        x = {k: v.contiguous(memory_format=torch.channels_last) if v.dim() == 4 else v for k, v in x.items()}
+    elif x.dim() == 4:
+        x = x.contiguous(memory_format=torch.channels_last)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        return net(x).float()
+
+
 @torch.no_grad()
-def play(env: Task, net: CameraNet, params: np.ndarray, seeds: list[int], sample_actions: bool) -> dict:
+def play(env: Task, net: CameraNet, params: np.ndarray, seeds: list[int], sample_actions: bool,
+         precision: str = "float32") -> dict:
     """Fitness (mean over the episodes of the reward summed over robots), mean summary, agent-steps."""
     vector_to_parameters(torch.from_numpy(params), net.parameters())
     agent = env.possible_agents[0]
@@ -142,7 +175,7 @@ def play(env: Task, net: CameraNet, params: np.ndarray, seeds: list[int], sample
         total = 0.0
         while env.agents:
             agents = [a for a in env.agents if a in observations]
-            scores = net(batch_observations(observations, agents, space))
+            scores = action_scores(net, batch_observations(observations, agents, space), precision)
             if sample_actions:
                 actions = torch.multinomial(torch.softmax(scores, dim=1), 1, generator=generator)[:, 0]
             else:
@@ -165,12 +198,13 @@ def _worker_init(make_env: Callable[[int], Task], seed: int, config: Config) -> 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     torch.set_num_threads(1)  # one core per worker
     env = make_env(seed)
-    _WORKER.update(env=env, net=build_net(env, config), sample=config.sample_actions)
+    _WORKER.update(env=env, net=build_net(env, config), sample=config.sample_actions,
+                   precision=config.precision)
 
 
 def _worker_play(task: tuple[np.ndarray, list[int]]) -> dict:
     params, seeds = task
-    return play(_WORKER["env"], _WORKER["net"], params, seeds, _WORKER["sample"])
+    return play(_WORKER["env"], _WORKER["net"], params, seeds, _WORKER["sample"], _WORKER["precision"])
 
 
 _RAY_ENVS: dict[str, tuple[Task, CameraNet]] = {}
@@ -188,7 +222,7 @@ def _ray_play(token: str, make_env: Callable[[int], Task], seed: int, config: Co
         env = make_env(seed)
         _RAY_ENVS[token] = (env, build_net(env, config))
     env, net = _RAY_ENVS[token]
-    return play(env, net, params, seeds, config.sample_actions)
+    return play(env, net, params, seeds, config.sample_actions, config.precision)
 
 
 RAY_MISSING = ("dne.executor=ray needs Ray, which is not installed: pip install 'harness[ray]' "
@@ -427,7 +461,8 @@ class DNEAlgorithm(Algorithm):
         tasks = [(params, self._seeds(self.generation, i)) for i, params in enumerate(candidates)]
         if pool is None:
             net = self._network(self._env)
-            results_iter = (play(self._env, net, p, s, self.config.sample_actions) for p, s in tasks)
+            results_iter = (play(self._env, net, p, s, self.config.sample_actions, self.config.precision)
+                            for p, s in tasks)
         elif isinstance(pool, RayEvaluator):
             refs = pool.submit(tasks)
             results_iter = pool.results(refs, ctx.should_stop)
@@ -497,7 +532,8 @@ class DNEAlgorithm(Algorithm):
             self._acting_ready = True
         # Keys "c/agent" keep the copies' agents apart in one stacked batch.
         flat = {f"{c}/{a}": observations[c][a] for c, a in members}
-        scores = net(batch_observations(flat, list(flat), envs[0].observation_space(members[0][1])))
+        scores = action_scores(net, batch_observations(flat, list(flat), envs[0].observation_space(members[0][1])),
+                               self.config.precision)
         if self.config.sample_actions:
             actions = torch.multinomial(torch.softmax(scores, dim=1), 1)[:, 0]
         else:

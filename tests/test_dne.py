@@ -286,3 +286,43 @@ def test_executor_ray_without_ray_is_refused_before_the_run(tmp_path, monkeypatc
     with pytest.raises(ConfigError, match="'dne.executor': 'dask'; expected one of 'processes', 'ray'"):
         runner.resolve(runner.RunSpec(task="key_to_door", algo="dne", sections={
             "dne": {"executor": "dask"}}), plugins[1])
+
+
+def test_bfloat16_scores_are_float32_ones_rounded_and_runs_agree_across_workers(tmp_path):
+    from plugins.dne import action_scores
+
+    env = make_env()
+    net = build_net(env, Config(**SMALL))
+    obs, _ = env.reset(seed=3)
+    x = batch_observations(obs, list(obs), env.observation_space("robot_0"))
+    with torch.no_grad():
+        exact, fast = action_scores(net, x), action_scores(net, x, "bfloat16")
+    assert fast.dtype == torch.float32 and fast.shape == exact.shape
+    assert not torch.equal(fast, exact)  # it is another arithmetic
+    np.testing.assert_allclose(fast.numpy(), exact.numpy(), atol=0.05 * float(exact.abs().max()) + 1e-3)
+
+    config = dict(SMALL, population_size=4, precision="bfloat16")
+    inline = DNEAlgorithm(Config(**config), make_env, seed=5)
+    inline.learn(FakeContext(tmp_path / "one", total_steps=1))
+    parallel = DNEAlgorithm(Config(**{**config, "workers": 2}), make_env, seed=5)
+    parallel.learn(FakeContext(tmp_path / "two", total_steps=1))
+    np.testing.assert_array_equal(parallel.fitness, inline.fitness)
+    # the elite acts with the arithmetic it was selected with
+    replay = make_env()
+    obs, _ = replay.reset(seed=11)
+    net = build_net(replay, Config(**config))
+    torch.nn.utils.vector_to_parameters(torch.from_numpy(inline.elite().copy()), net.parameters())
+    with torch.no_grad():
+        want = action_scores(net, batch_observations(obs, list(obs), replay.observation_space("robot_0")),
+                             "bfloat16").argmax(1).tolist()
+    assert list(inline.act(replay, obs).values()) == want
+
+
+def test_learns_the_toy_task_in_bfloat16(tmp_path):
+    config = dict(SMALL, population_size=12, sigma=0.1, episodes_per_individual=2, precision="bfloat16")
+    algo = DNEAlgorithm(Config(**config, max_generations=6), make_env, seed=0)
+    algo.learn(FakeContext(tmp_path / "6", total_steps=10 ** 9))
+    rng = np.random.default_rng(0)
+    random = mean_distance(lambda env, obs: {a: int(rng.integers(3)) for a in obs})
+    after = mean_distance(algo.act)
+    assert after < min(2.5, random - 1.0), (random, after)
