@@ -9,6 +9,7 @@
     python benchmarks/volleyball_diagnose.py train --serve onto --hp small --steps 1000000 \
         --gamma 0.99 --lam 0.98
     python benchmarks/volleyball_diagnose.py train --hp small --steps 1200000
+    python benchmarks/volleyball_diagnose.py train --serve mix --hp small --steps 3000000 --minutes 50
 
 ``obs``: statistics of the 11 base observation values over random play (are they of order 1?),
 and what each action branch does to a blue and a purple agent (does "forward" lead to the net
