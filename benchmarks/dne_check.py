@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import subprocess
 import sys
 import time
@@ -73,15 +74,19 @@ def main() -> int:
         print(f"the run did not finish (exit {done.returncode})", file=sys.stderr)
         return 1
     rows = [r for r in read_metrics(Path(args.out) / "runs" / run_id) if "generation" in r]
+    # Wall seconds per generation: from the run's log (not the metrics, which stay byte-identical
+    # for a seed).
+    log = (Path(args.out) / "runs" / run_id / "log.txt").read_text()
+    seconds = {int(g): float(t) for g, t in re.findall(r"dne: generation (\d+):.*evaluated in ([0-9.]+) s", log)}
     print(f"\n{time.perf_counter() - t0:.0f} s; {len(rows)} generations of {population}; "
           f"{robots} robots, {steps} steps; seed {args.seed}\n")
     print("| generation | fitness best | fitness mean | distance: elite | population mean | population best |"
-          " elite: food in the nest |")
-    print("|---|---|---|---|---|---|---|")
+          " elite: food in the nest | evaluated in (s) |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['generation']} | {r['fitness_best']:.0f} | {r['fitness_mean']:.0f} | {r[METRIC]:.2f} | "
               f"{r[f'population_mean_{METRIC}']:.2f} | {r.get(f'population_min_{METRIC}', math.nan):.2f} | "
-              f"{r.get('food_in_nest', math.nan):.0f} |")
+              f"{r.get('food_in_nest', math.nan):.0f} | {seconds.get(r['generation'], math.nan):.0f} |")
     return 0
 
 

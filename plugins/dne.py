@@ -84,6 +84,7 @@ import os
 import pickle
 import signal
 import sys
+import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -412,6 +413,7 @@ class DNEAlgorithm(Algorithm):
                 rng.bit_generator.state = self.rng.bit_generator.state
                 candidates = (self._initial_population(self._env) if self.population is None else
                               next_generation(self.population, self.fitness, rng, c.parents, c.sigma))
+                started = time.perf_counter()
                 results = self._evaluate(candidates, pool, ctx)
                 if results is None:  # stopped mid-generation: the checkpoint has the last whole one
                     break
@@ -422,7 +424,7 @@ class DNEAlgorithm(Algorithm):
                 self.generation += 1
                 self.steps_done += sum(r["agent_steps"] for r in results)
                 self._acting_ready = False
-                self._record(ctx, results)
+                self._record(ctx, results, seconds=time.perf_counter() - started)
         finally:
             if isinstance(pool, RayEvaluator):
                 pool.close()
@@ -493,7 +495,7 @@ class DNEAlgorithm(Algorithm):
             return None
         return results
 
-    def _record(self, ctx: RunContext, results: list[dict]) -> None:
+    def _record(self, ctx: RunContext, results: list[dict], seconds: float) -> None:
         best = float(self.fitness.max())
         if best > self.best_fitness:
             self.best_fitness, self.stall = best, 0
@@ -507,7 +509,7 @@ class DNEAlgorithm(Algorithm):
             "fitness_std": float(self.fitness.std()), "fitness_best_ever": self.best_fitness,
             **elite, **population})
         ctx.log(f"dne: generation {self.generation}: fitness best {best:.4g}, mean "
-                f"{self.fitness.mean():.4g}; {self.steps_done:,} agent-steps")
+                f"{self.fitness.mean():.4g}; {self.steps_done:,} agent-steps; evaluated in {seconds:.1f} s")
         ctx.progress(self.steps_done)
         self.save(ctx.checkpoint_dir)
 
