@@ -9,7 +9,11 @@ heuristic on both teams) on the task's defaults (collective_transport with 8 × 
 cameras: the heuristic does not look, and the physics is the same). The same seeds on every backend,
 so the rows differ by physics only. Printed: one markdown table row per task,
 variant and metric, each backend's mean with its 95 % interval, and a verdict:
-``overlap`` when the intervals share a point, ``DIFFER`` when they do not.
+``overlap`` when the intervals share a point, ``DIFFER`` when they do not (the issue's
+criterion), and, for two backends, the two-sided p of a two-sample test of "same mean"
+(two proportions, pooled, for success; the normal approximation of Welch's test
+otherwise; episodes taken as independent). Two 95 % intervals can overlap while p < 0.05:
+overlap is the weaker check, so the p column says how close a row is to differing.
 
 Intervals: success (a 0/1 outcome) gets Wilson's score interval; every other
 metric the mean ± 1.96 standard errors (normal approximation over episodes). With
@@ -86,6 +90,30 @@ def interval(values, binary=False):
     return m, m - half, m + half
 
 
+def _values(eps, metric):
+    vals = [e.get(metric) for e in eps]
+    if metric == "door_open_step":
+        vals = [v for v, e in zip(vals, eps) if e.get("door_open")]
+    return [float(v) for v in vals if v is not None and math.isfinite(float(v))]
+
+
+def two_sample_p(a, b, binary=False) -> float:
+    """Two-sided p of "the same mean" for two samples (see the module docstring)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    n1, n2 = len(a), len(b)
+    if n1 < 2 or n2 < 2:
+        return math.nan
+    d = float(a.mean() - b.mean())
+    if binary:
+        pooled = (a.sum() + b.sum()) / (n1 + n2)
+        se = math.sqrt(pooled * (1 - pooled) * (1 / n1 + 1 / n2))
+    else:
+        se = math.sqrt(float(a.var(ddof=1)) / n1 + float(b.var(ddof=1)) / n2)
+    if se == 0:
+        return 1.0 if d == 0 else 0.0
+    return math.erfc(abs(d) / se / math.sqrt(2))
+
+
 def _cell(iv):
     m, lo, hi = iv
     if math.isnan(m):
@@ -96,17 +124,16 @@ def _cell(iv):
 def table(results, backends) -> list[str]:
     """Markdown rows: task, variant, metric, n (episodes; per backend where they differ), one
     cell per backend, verdict."""
-    lines = ["| task | variant | metric | n | " + " | ".join(backends) + " | verdict |",
-             "|---|---|---|---|" + "---|" * len(backends) + "---|"]
+    two = len(backends) == 2
+    lines = ["| task | variant | metric | n | " + " | ".join(backends) + " | verdict |" + (" p |" if two else ""),
+             "|---|---|---|---|" + "---|" * len(backends) + "---|" + ("---|" if two else "")]
     for (task, variant), by_backend in results.items():
         for metric in METRICS[task]:
-            ivs, ns = [], []
+            ivs, ns, samples = [], [], []
             for b in backends:
                 eps = by_backend.get(b, [])
-                vals = [e.get(metric) for e in eps]
-                if metric == "door_open_step":
-                    vals = [v for v, e in zip(vals, eps) if e.get("door_open")]
-                ivs.append(interval([float(v) for v in vals if v is not None], binary=metric == "success"))
+                samples.append(_values(eps, metric))
+                ivs.append(interval(samples[-1], binary=metric == "success"))
                 ns.append(len(eps))
             live = [iv for iv in ivs if not math.isnan(iv[0])]
             if len(live) < 2:
@@ -114,8 +141,12 @@ def table(results, backends) -> list[str]:
             else:
                 verdict = "overlap" if max(iv[1] for iv in live) <= min(iv[2] for iv in live) + 1e-12 else "DIFFER"
             n_text = str(ns[0]) if len(set(ns)) == 1 else "/".join(map(str, ns))
+            p_text = ""
+            if two:
+                p = two_sample_p(*samples, binary=metric == "success")
+                p_text = " – |" if math.isnan(p) else f" {p:.2g} |"
             lines.append(f"| {task} | {variant} | {metric} | {n_text} | "
-                         + " | ".join(_cell(iv) for iv in ivs) + f" | {verdict} |")
+                         + " | ".join(_cell(iv) for iv in ivs) + f" | {verdict} |" + p_text)
     return lines
 
 
