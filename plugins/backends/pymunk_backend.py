@@ -392,6 +392,9 @@ class PymunkWorld(World):
         ball.robot_contacts = np.zeros(self.n_robots, bool)
         ball.floor_contact = False
         walls, robot_speed = self._ball_neighbours(g, g_robots)
+        if walls is None and robot_speed is None:
+            self._step_free(ball, h, g, g_robots)
+            return
         near_robots = robot_speed is not None
         if near_robots:
             pos0 = self.robot_positions()
@@ -408,6 +411,33 @@ class PymunkWorld(World):
                 robots = (pos0, pos1 - pos0, z0, self._z - z0, np.column_stack([vel1, self._vz]))
                 pos0 = pos1
             self._move_ball(ball, h, g, walls, robots, robot_speed)
+
+    def _step_free(self, ball: _Ball, h: float, g: float, g_robots: float) -> None:
+        """``_step_vertical`` for a ball that flies free of walls and robots all step long
+        (``ball_neighbours`` said so): the planar substeps as ever, then the airborne robots'
+        flight and the ball's, each in one exact update over the whole step.
+
+        The exact constant-gravity update over dt is the composition of the substeps' (the same
+        parabola), so this differs from flying substep by substep only by floating-point
+        rounding. A robot lands (z = 0, vz = 0) where the update ends at z <= 0: its height is a
+        concave parabola, so it is below the floor at the step's end exactly when it reached the
+        floor at some substep's end. A ball that would reach the floor within the step is flown
+        substep by substep, as elsewhere, so its bounce (and a bounce too small to leave the
+        floor, which rests the ball until the substep's end) is the substeps' to the bit."""
+        for _ in range(self.config.substeps):
+            self.space.step(h)
+        dt = self.dt
+        if self._airborne:
+            self._fly_robots(dt, g_robots)
+        p, v, r, e = ball.position, ball.velocity, ball.radius, ball.restitution
+        # Concave in time: above the floor at both ends, above it all step (a margin of a
+        # nanometre leaves a ball ending at the floor, give or take rounding, to the substeps).
+        if p[2] > r and p[2] + v[2] * dt - 0.5 * g * dt * dt > r + 1e-9:
+            fly_ball(p, v, dt, g, r, e)
+            return
+        for _ in range(self.config.substeps):
+            if fly_ball(p, v, h, g, r, e):
+                ball.floor_contact = True
 
     def _fly_robots(self, h: float, g: float) -> None:
         z = self._z + self._vz * h - 0.5 * g * h * h
