@@ -216,6 +216,14 @@ def test_ppo_trains_with_self_play_reports_elo_and_resumes_with_snapshots(tmp_pa
     assert not any(k.startswith("value_net") for k in s.weights)  # snapshots hold the actor only
     assert all(torch.equal(frozen[k], v) for k, v in s.weights.items())
     assert not torch.equal(frozen["action_net.weight"], learner["action_net.weight"])
+    # act skips predict's sugar, not its numbers: the same actions from the same generator state
+    obs = np.random.default_rng(0).uniform(-1, 1, (64, 8)).astype(np.float32)
+    torch.manual_seed(5)
+    fast = algo.selfplay.policies.act(opponent, obs)
+    torch.manual_seed(5)
+    slow, _ = algo.selfplay.policies._frozen[opponent.key].predict(obs, deterministic=False)
+    assert fast.shape == slow.shape == (64, 2) and fast.dtype == slow.dtype
+    assert np.array_equal(fast, slow) and len(np.unique(fast, axis=0)) > 1
 
     latest = tmp_path / "checkpoints" / "latest"
     assert (latest / "selfplay.json").exists() and (latest / "selfplay_snapshots.pt").exists()

@@ -93,6 +93,11 @@ try:  # pymunk >= 7: every body's state in one C call (the same doubles the gett
 except (ImportError, AttributeError):  # pragma: no cover - pymunk 6: one getter per body
     _batch = None
 
+_DIRECT_STEP = all(hasattr(pymunk.Space(), a) for a in (
+    "_space", "_locked", "_bodies_to_check", "_add_later", "_remove_later", "_post_step_callbacks",
+    "_removed_shapes", "threaded"))
+"""Whether ``Space.step``'s bookkeeping is the one ``PymunkWorld._space_steps`` knows (pymunk 7's)."""
+
 from harness.config import Range, option
 from harness.hookspecs import hookimpl
 from harness.sim import ballistic, geometry
@@ -259,11 +264,30 @@ class PymunkWorld(World):
                 ctl.angular_velocity = wi
                 body.angular_velocity = wi
 
+    def _space_steps(self, h: float, n: int = 1) -> None:
+        """``space.step(h)`` ``n`` times. Where nothing waits for pymunk's Python side of a step
+        (no body added since the last step, no deferred add or remove, no post-step callback,
+        not threaded: every step of these worlds once built), straight into Chipmunk's
+        ``cpSpaceStep``, which is all that ``Space.step`` then does, without its per-call work."""
+        space = self.space
+        if _cp is None or not _DIRECT_STEP or space.threaded or space._bodies_to_check or \
+                space._add_later or space._remove_later or space._post_step_callbacks:
+            for _ in range(n):
+                space.step(h)
+            return
+        ptr = space._space
+        space._locked = True
+        try:
+            for _ in range(n):
+                _cp.cpSpaceStep(ptr, h)
+            space._removed_shapes.clear()
+        finally:
+            space._locked = False
+
     def step(self):
         h = self.dt / self.config.substeps
         if self._ball is None and not self._airborne:
-            for _ in range(self.config.substeps):
-                self.space.step(h)
+            self._space_steps(h, self.config.substeps)
         else:
             self._step_vertical(h)
         self.time += self.dt
@@ -386,7 +410,7 @@ class PymunkWorld(World):
         ball = self._ball
         if ball is None:
             for _ in range(self.config.substeps):
-                self.space.step(h)
+                self._space_steps(h)
                 self._fly_robots(h, g_robots)
             return
         ball.robot_contacts = np.zeros(self.n_robots, bool)
@@ -399,7 +423,7 @@ class PymunkWorld(World):
         if near_robots:
             pos0 = self.robot_positions()
         for _ in range(self.config.substeps):
-            self.space.step(h)
+            self._space_steps(h)
             z0 = self._z
             if self._airborne:
                 self._fly_robots(h, g_robots)
@@ -424,8 +448,7 @@ class PymunkWorld(World):
         floor at some substep's end. A ball that would reach the floor within the step is flown
         substep by substep, as elsewhere, so its bounce (and a bounce too small to leave the
         floor, which rests the ball until the substep's end) is the substeps' to the bit."""
-        for _ in range(self.config.substeps):
-            self.space.step(h)
+        self._space_steps(h, self.config.substeps)
         dt = self.dt
         if self._airborne:
             self._fly_robots(dt, g_robots)

@@ -18,6 +18,8 @@ from typing import Any, Callable
 
 import numpy as np
 import torch
+from gymnasium import spaces
+from stable_baselines3.common.preprocessing import is_image_space
 
 from harness.selfplay import LEARNER, Opponent, SelfPlayConfig, SelfPlayEnv, SelfPlaySchedule
 
@@ -26,6 +28,13 @@ WEIGHTS_FILE = "selfplay_snapshots.pt"
 
 _CRITIC_KEYS = ("value_net.", "mlp_extractor.value_net.", "vf_features_extractor.")
 """State-dict prefixes of an SB3 actor-critic's critic: an opponent never needs them."""
+
+
+def _plain(policy) -> bool:
+    """Whether ``policy`` takes a flat Box observation (no dict, no image) and acts in a
+    discrete space: then :meth:`SB3Policies.act` may skip ``predict``'s conversions."""
+    return (isinstance(policy.observation_space, spaces.Box) and not is_image_space(policy.observation_space)
+            and isinstance(policy.action_space, (spaces.Discrete, spaces.MultiDiscrete)))
 
 
 class SB3Policies:
@@ -52,8 +61,16 @@ class SB3Policies:
                                  f"{missing}, unexpected {unexpected}")
             policy.set_training_mode(False)
             self._frozen[opponent.key] = policy
-        actions, _ = policy.predict(observations, deterministic=False)
-        return actions
+        if not _plain(policy):
+            actions, _ = policy.predict(observations, deterministic=False)
+            return actions
+        # SB3's predict less its per-call sugar (eval mode set on every module, input checks):
+        # the same forward pass and the same draw from torch's generator, so the same actions.
+        with torch.no_grad():
+            obs = torch.as_tensor(np.asarray(observations).reshape(-1, *policy.observation_space.shape),
+                                  device=policy.device)
+            actions = policy._predict(obs, deterministic=False)
+        return actions.cpu().numpy().reshape(-1, *policy.action_space.shape)
 
     def keep_only(self, keys: set[str]) -> None:
         for key in [k for k in self._frozen if k not in keys]:
