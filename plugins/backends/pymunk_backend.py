@@ -90,6 +90,10 @@ try:  # pymunk >= 7: every body's state in one C call (the same doubles the gett
     _BATCH_FIELDS = (_batch.BodyFields.BODY_ID | _batch.BodyFields.ANGLE
                      | _batch.BodyFields.POSITION | _batch.BodyFields.VELOCITY)
     _BATCH_LAYOUT = _batch.get_body_layout(_BATCH_FIELDS)
+    # Looked up once: the layout's lookups hash enums on every call (a per-step cost).
+    _BATCH_STRIDE = _BATCH_LAYOUT.float_stride
+    _BATCH_ANG, _BATCH_POS, _BATCH_VEL = (_BATCH_LAYOUT[f][0] for f in (
+        _batch.BodyFields.ANGLE, _batch.BodyFields.POSITION, _batch.BodyFields.VELOCITY))
 except (ImportError, AttributeError):  # pragma: no cover - pymunk 6: one getter per body
     _batch = None
 
@@ -311,10 +315,8 @@ class PymunkWorld(World):
             rows = (np.array([where[b.id] for b in self._robots], int),
                     np.array([where[b.id] for b in self._bodies], int))
             self._batch_rows = {ids: rows}
-        rec = np.frombuffer(buf.float_buf(), float).reshape(-1, _BATCH_LAYOUT.float_stride)
-        ang = _BATCH_LAYOUT[_batch.BodyFields.ANGLE][0]
-        pos = _BATCH_LAYOUT[_batch.BodyFields.POSITION][0]
-        vel = _BATCH_LAYOUT[_batch.BodyFields.VELOCITY][0]
+        rec = np.frombuffer(buf.float_buf(), float).reshape(-1, _BATCH_STRIDE)
+        ang, pos, vel = _BATCH_ANG, _BATCH_POS, _BATCH_VEL
         for who, r in zip(("robot", "body"), rows):
             part = rec[r]
             self._cache[f"{who}_ang"] = part[:, ang].copy()
