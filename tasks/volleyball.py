@@ -398,7 +398,7 @@ class Volleyball(Task):
         obs[:, 10] = self.touched
         if c.n_rays:
             obs[:, N_BASE:] = self._ir(pos, head, bp)
-        np.clip(obs, -1.0, 1.0, out=obs)
+        np.minimum(np.maximum(obs, -1.0, out=obs), 1.0, out=obs)   # np.clip, less its wrapper
         return {a: obs[i] for i, a in enumerate(self.agents)}
 
     def _ir(self, pos, head, bp):

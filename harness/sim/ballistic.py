@@ -48,7 +48,7 @@ def box_gaps(walls, p: np.ndarray):
     (uv, c_uv, half), top = walls
     b = len(top)
     local = p[:2] @ uv - c_uv
-    off = local - np.clip(local, -half, half)
+    off = local - np.minimum(np.maximum(local, -half), half)   # np.clip's numbers, less its wrapper
     above = np.maximum(p[2] - top, 0.0)
     return local, off, above, off[:b] ** 2 + off[b:] ** 2 + above ** 2
 
@@ -60,5 +60,5 @@ def cylinder_gaps(pos: np.ndarray, z: np.ndarray, radius, height, p: np.ndarray)
     d = p[:2] - pos
     rho = np.hypot(d[:, 0], d[:, 1])
     out = np.maximum(rho - radius, 0.0)
-    dz = p[2] - np.clip(p[2], z, z + height)
+    dz = p[2] - np.minimum(np.maximum(p[2], z), z + height)
     return d, rho, out, dz, out * out + dz * dz

@@ -29,6 +29,7 @@ says "food needs more than three robots".
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -254,7 +255,7 @@ class World(abc.ABC):
         lat = np.zeros_like(f) if spec.drive == "differential" else lat
         speed = np.hypot(f, lat)
         scale = np.where(speed > spec.max_speed, spec.max_speed / np.maximum(speed, 1e-12), 1.0)
-        return f * scale, lat * scale, np.clip(turn, -spec.max_turn_rate, spec.max_turn_rate)
+        return f * scale, lat * scale, np.minimum(np.maximum(turn, -spec.max_turn_rate), spec.max_turn_rate)
 
     @abc.abstractmethod
     def _set_robot_commands(self, forward: np.ndarray, lateral: np.ndarray, turn: np.ndarray) -> None:
@@ -444,7 +445,8 @@ class World(abc.ABC):
         update per substep.
         """
         dt = self.dt
-        travel = float(np.linalg.norm(velocity)) * dt + 0.5 * g * dt * dt + 1e-6
+        velocity = np.asarray(velocity, float)
+        travel = math.sqrt(float(velocity @ velocity)) * dt + 0.5 * g * dt * dt + 1e-6  # = its norm, to the bit
         walls = self.ball_boxes()
         if walls is not None and ballistic.box_gaps(walls, position)[-1].min() > (radius + travel) ** 2:
             walls = None

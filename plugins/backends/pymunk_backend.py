@@ -483,7 +483,7 @@ class PymunkWorld(World):
         r, e, p, v = ball.radius, ball.restitution, ball.position, ball.velocity
         m = 1
         if walls is not None or robots is not None:
-            speed = float(np.linalg.norm(v)) + g * h + (robot_speed if robots is not None else 0.0)
+            speed = math.sqrt(float(v @ v)) + g * h + (robot_speed if robots is not None else 0.0)
             m = min(MAX_BALL_STEPS, max(1, math.ceil(speed * h / r)))
         tau = h / m
         for k in range(m):
@@ -529,6 +529,10 @@ class _Ball:
     floor_contact: bool = False
 
 
+_NO_HITS = np.zeros(0, int)
+"""``_bounce_off_robots``'s answer when the ball touches no robot (read only)."""
+
+
 def _reflect(v: np.ndarray, n: np.ndarray, e: float) -> None:
     vn = float(v @ n)
     if vn < 0:
@@ -539,7 +543,10 @@ def _bounce_off_boxes(walls, p: np.ndarray, v: np.ndarray, r: float, e: float) -
     local, off, above, dist2 = ballistic.box_gaps(walls, p)
     (uv, _, half), top = walls
     b = len(top)
-    for i in np.flatnonzero(dist2 < r * r).tolist():   # the boxes touched: almost always 0 or 1
+    touching = dist2 < r * r
+    if not touching.any():
+        return
+    for i in np.flatnonzero(touching).tolist():   # the boxes touched: almost always 0 or 1
         u, w = uv[:, i], uv[:, b + i]
         if dist2[i] > 1e-18:
             dist = math.sqrt(dist2[i])
@@ -562,7 +569,10 @@ def _bounce_off_robots(pos, z, vel, spec: RobotSpec, p, v, r: float, e: float) -
     """Push the ball out of the robots it overlaps and reflect its velocity relative to each
     (robots immovable); returns the robots touched."""
     d, rho, out, dz, dist2 = cylinder_gaps(pos, z, spec.radius, spec.height, p)
-    hits = np.flatnonzero(dist2 < r * r)
+    touching = dist2 < r * r
+    if not touching.any():
+        return _NO_HITS
+    hits = np.flatnonzero(touching)
     for i in hits.tolist():   # the robots touched: almost always 0 or 1
         radial = d[i] / rho[i] if rho[i] > 1e-12 else np.array([1.0, 0.0])
         if dist2[i] > 1e-18:
