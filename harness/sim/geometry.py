@@ -62,9 +62,24 @@ def area(shape: str, size: float) -> float:
     return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
 
+_RECT_EDGES: dict[tuple, np.ndarray] = {}
+"""rect_edges' answers by argument: a task builds the same walls every episode."""
+
+
 def rect_edges(start, end, thickness: float) -> np.ndarray:
-    """The four edges (4, 2, 2) of a wall of ``thickness`` centred on start→end."""
-    a, b = np.asarray(start, float), np.asarray(end, float)
+    """The four edges (4, 2, 2) of a wall of ``thickness`` centred on start→end (a new array
+    each call; the arithmetic is done once per distinct wall)."""
+    a, b = np.asarray(start, float).reshape(2), np.asarray(end, float).reshape(2)
+    key = (a.tobytes(), b.tobytes(), float(thickness))   # bytes: -0.0 and 0.0 stay apart
+    edges = _RECT_EDGES.get(key)
+    if edges is None:
+        if len(_RECT_EDGES) >= 4096:  # bounded: a generator of random walls cannot fill memory
+            _RECT_EDGES.clear()
+        edges = _RECT_EDGES[key] = _rect_edges(a, b, thickness)
+    return edges.copy()
+
+
+def _rect_edges(a: np.ndarray, b: np.ndarray, thickness: float) -> np.ndarray:
     d = b - a
     n = np.array([-d[1], d[0]]) / (np.linalg.norm(d) + 1e-12) * thickness / 2
     c = np.array([a + n, b + n, b - n, a - n])
