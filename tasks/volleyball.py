@@ -219,6 +219,7 @@ class Volleyball(Task):
         self.agents = []
         self.team_of = np.array([0, 0, 1, 1])            # 0 blue, 1 purple
         self.side = np.array([1.0, 1.0, -1.0, -1.0])     # attack direction along x
+        self._home_heading = np.where(self.side > 0, 0.0, math.pi)   # facing the net
         self.jump_speed = math.sqrt(2.0 * c.agent_gravity * c.jump_height)
         self.robot_spec = RobotSpec(radius=AGENT_RADIUS, mass=AGENT_MASS, max_speed=c.agent_speed,
                                     max_turn_rate=TURN_RATE, max_force=AGENT_FORCE,
@@ -383,8 +384,7 @@ class Volleyball(Task):
         bp, bv = w.ball_state()
         cos, sin = np.cos(head), np.sin(head)
         obs = np.empty((4, self._obs_space.shape[0]), np.float32)
-        base = np.where(self.side > 0, 0.0, math.pi)
-        obs[:, 0] = _wrap(head - base) / math.pi
+        obs[:, 0] = _wrap(head - self._home_heading) / math.pi
         obs[:, 1] = (cos * vel[:, 0] + sin * vel[:, 1]) / c.agent_speed
         obs[:, 2] = (-sin * vel[:, 0] + cos * vel[:, 1]) / c.agent_speed
         obs[:, 3] = self._vz / self.jump_speed

@@ -110,6 +110,7 @@ from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WAL
 from harness.sim.physics import BackendConfig, BodySpec, RobotSpec, World
 
 _CAT_WALL, _CAT_BARRIER, _CAT_ROBOT, _CAT_BODY = 1, 2, 4, 8
+_STATE_KEYS = (("robot_ang", "robot_pos", "robot_vel"), ("body_ang", "body_pos", "body_vel"))
 _CT_ROBOT, _CT_BODY = 1, 2
 MAX_BALL_STEPS = 64
 """Most ball steps per physics substep (a ball faster than 64 radii per substep may tunnel)."""
@@ -317,11 +318,15 @@ class PymunkWorld(World):
             self._batch_rows = {ids: rows}
         rec = np.frombuffer(buf.float_buf(), float).reshape(-1, _BATCH_STRIDE)
         ang, pos, vel = _BATCH_ANG, _BATCH_POS, _BATCH_VEL
-        for who, r in zip(("robot", "body"), rows):
+        cache = self._cache
+        for keys, r in zip(_STATE_KEYS, rows):
+            if not len(r):  # no bodies (volleyball): empty arrays, without indexing
+                cache[keys[0]], cache[keys[1]], cache[keys[2]] = np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2))
+                continue
             part = rec[r]
-            self._cache[f"{who}_ang"] = part[:, ang].copy()
-            self._cache[f"{who}_pos"] = part[:, pos:pos + 2].copy()
-            self._cache[f"{who}_vel"] = part[:, vel:vel + 2].copy()
+            cache[keys[0]] = part[:, ang].copy()
+            cache[keys[1]] = part[:, pos:pos + 2].copy()
+            cache[keys[2]] = part[:, vel:vel + 2].copy()
         return True
 
     def _state(self, key, bodies):
