@@ -45,7 +45,10 @@ the planar engine, integrated in numpy after each pymunk substep of length h:
   ball steps as keep the ball's motion relative to walls and robots under r
   per step, so it cannot tunnel through a wall or a robot; where the ball is
   far from every wall and robot (its reach over the whole step is checked
-  once, vectorised) the substep is one ballistic step.
+  once, vectorised) the whole step is one ballistic update, and so is the
+  flight of the airborne robots (``_step_free``: the substeps' numbers up to
+  rounding; a ball reaching the floor within the step is flown substep by
+  substep).
 - Floor: the bounce is solved at the exact time of impact inside a ball step
   (vz -> -restitution·vz, horizontal velocity kept: no rolling friction), so
   the first bounce of a ball dropped from height H peaks at r + e²(H - r).
