@@ -45,7 +45,10 @@ the planar engine, integrated in numpy after each pymunk substep of length h:
   ball steps as keep the ball's motion relative to walls and robots under r
   per step, so it cannot tunnel through a wall or a robot; where the ball is
   far from every wall and robot (its reach over the whole step is checked
-  once, vectorised) the substep is one ballistic step.
+  once, vectorised) the whole step is one ballistic update, and so is the
+  flight of the airborne robots (``_step_free``: the substeps' numbers up to
+  rounding; a ball reaching the floor within the step is flown substep by
+  substep).
 - Floor: the bounce is solved at the exact time of impact inside a ball step
   (vz -> -restitution·vz, horizontal velocity kept: no rolling friction), so
   the first bounce of a ball dropped from height H peaks at r + e²(H - r).
@@ -90,8 +93,17 @@ try:  # pymunk >= 7: every body's state in one C call (the same doubles the gett
     _BATCH_FIELDS = (_batch.BodyFields.BODY_ID | _batch.BodyFields.ANGLE
                      | _batch.BodyFields.POSITION | _batch.BodyFields.VELOCITY)
     _BATCH_LAYOUT = _batch.get_body_layout(_BATCH_FIELDS)
+    # Looked up once: the layout's lookups hash enums on every call (a per-step cost).
+    _BATCH_STRIDE = _BATCH_LAYOUT.float_stride
+    _BATCH_ANG, _BATCH_POS, _BATCH_VEL = (_BATCH_LAYOUT[f][0] for f in (
+        _batch.BodyFields.ANGLE, _batch.BodyFields.POSITION, _batch.BodyFields.VELOCITY))
 except (ImportError, AttributeError):  # pragma: no cover - pymunk 6: one getter per body
     _batch = None
+
+_DIRECT_STEP = all(hasattr(pymunk.Space(), a) for a in (
+    "_space", "_locked", "_bodies_to_check", "_add_later", "_remove_later", "_post_step_callbacks",
+    "_removed_shapes", "threaded"))
+"""Whether ``Space.step``'s bookkeeping is the one ``PymunkWorld._space_steps`` knows (pymunk 7's)."""
 
 from harness.config import Range, option
 from harness.hookspecs import hookimpl
@@ -101,6 +113,7 @@ from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WAL
 from harness.sim.physics import BackendConfig, BodySpec, RobotSpec, World
 
 _CAT_WALL, _CAT_BARRIER, _CAT_ROBOT, _CAT_BODY = 1, 2, 4, 8
+_STATE_KEYS = (("robot_ang", "robot_pos", "robot_vel"), ("body_ang", "body_pos", "body_vel"))
 _CT_ROBOT, _CT_BODY = 1, 2
 MAX_BALL_STEPS = 64
 """Most ball steps per physics substep (a ball faster than 64 radii per substep may tunnel)."""
@@ -259,11 +272,30 @@ class PymunkWorld(World):
                 ctl.angular_velocity = wi
                 body.angular_velocity = wi
 
+    def _space_steps(self, h: float, n: int = 1) -> None:
+        """``space.step(h)`` ``n`` times. Where nothing waits for pymunk's Python side of a step
+        (no body added since the last step, no deferred add or remove, no post-step callback,
+        not threaded: every step of these worlds once built), straight into Chipmunk's
+        ``cpSpaceStep``, which is all that ``Space.step`` then does, without its per-call work."""
+        space = self.space
+        if _cp is None or not _DIRECT_STEP or space.threaded or space._bodies_to_check or \
+                space._add_later or space._remove_later or space._post_step_callbacks:
+            for _ in range(n):
+                space.step(h)
+            return
+        ptr = space._space
+        space._locked = True
+        try:
+            for _ in range(n):
+                _cp.cpSpaceStep(ptr, h)
+            space._removed_shapes.clear()
+        finally:
+            space._locked = False
+
     def step(self):
         h = self.dt / self.config.substeps
         if self._ball is None and not self._airborne:
-            for _ in range(self.config.substeps):
-                self.space.step(h)
+            self._space_steps(h, self.config.substeps)
         else:
             self._step_vertical(h)
         self.time += self.dt
@@ -287,15 +319,17 @@ class PymunkWorld(World):
             rows = (np.array([where[b.id] for b in self._robots], int),
                     np.array([where[b.id] for b in self._bodies], int))
             self._batch_rows = {ids: rows}
-        rec = np.frombuffer(buf.float_buf(), float).reshape(-1, _BATCH_LAYOUT.float_stride)
-        ang = _BATCH_LAYOUT[_batch.BodyFields.ANGLE][0]
-        pos = _BATCH_LAYOUT[_batch.BodyFields.POSITION][0]
-        vel = _BATCH_LAYOUT[_batch.BodyFields.VELOCITY][0]
-        for who, r in zip(("robot", "body"), rows):
+        rec = np.frombuffer(buf.float_buf(), float).reshape(-1, _BATCH_STRIDE)
+        ang, pos, vel = _BATCH_ANG, _BATCH_POS, _BATCH_VEL
+        cache = self._cache
+        for keys, r in zip(_STATE_KEYS, rows):
+            if not len(r):  # no bodies (volleyball): empty arrays, without indexing
+                cache[keys[0]], cache[keys[1]], cache[keys[2]] = np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2))
+                continue
             part = rec[r]
-            self._cache[f"{who}_ang"] = part[:, ang].copy()
-            self._cache[f"{who}_pos"] = part[:, pos:pos + 2].copy()
-            self._cache[f"{who}_vel"] = part[:, vel:vel + 2].copy()
+            cache[keys[0]] = part[:, ang].copy()
+            cache[keys[1]] = part[:, pos:pos + 2].copy()
+            cache[keys[2]] = part[:, vel:vel + 2].copy()
         return True
 
     def _state(self, key, bodies):
@@ -386,17 +420,20 @@ class PymunkWorld(World):
         ball = self._ball
         if ball is None:
             for _ in range(self.config.substeps):
-                self.space.step(h)
+                self._space_steps(h)
                 self._fly_robots(h, g_robots)
             return
         ball.robot_contacts = np.zeros(self.n_robots, bool)
         ball.floor_contact = False
         walls, robot_speed = self._ball_neighbours(g, g_robots)
+        if walls is None and robot_speed is None:
+            self._step_free(ball, h, g, g_robots)
+            return
         near_robots = robot_speed is not None
         if near_robots:
             pos0 = self.robot_positions()
         for _ in range(self.config.substeps):
-            self.space.step(h)
+            self._space_steps(h)
             z0 = self._z
             if self._airborne:
                 self._fly_robots(h, g_robots)
@@ -408,6 +445,32 @@ class PymunkWorld(World):
                 robots = (pos0, pos1 - pos0, z0, self._z - z0, np.column_stack([vel1, self._vz]))
                 pos0 = pos1
             self._move_ball(ball, h, g, walls, robots, robot_speed)
+
+    def _step_free(self, ball: _Ball, h: float, g: float, g_robots: float) -> None:
+        """``_step_vertical`` for a ball that flies free of walls and robots all step long
+        (``ball_neighbours`` said so): the planar substeps as ever, then the airborne robots'
+        flight and the ball's, each in one exact update over the whole step.
+
+        The exact constant-gravity update over dt is the composition of the substeps' (the same
+        parabola), so this differs from flying substep by substep only by floating-point
+        rounding. A robot lands (z = 0, vz = 0) where the update ends at z <= 0: its height is a
+        concave parabola, so it is below the floor at the step's end exactly when it reached the
+        floor at some substep's end. A ball that would reach the floor within the step is flown
+        substep by substep, as elsewhere, so its bounce (and a bounce too small to leave the
+        floor, which rests the ball until the substep's end) is the substeps' to the bit."""
+        self._space_steps(h, self.config.substeps)
+        dt = self.dt
+        if self._airborne:
+            self._fly_robots(dt, g_robots)
+        p, v, r, e = ball.position, ball.velocity, ball.radius, ball.restitution
+        # Concave in time: above the floor at both ends, above it all step (a margin of a
+        # nanometre leaves a ball ending at the floor, give or take rounding, to the substeps).
+        if p[2] > r and p[2] + v[2] * dt - 0.5 * g * dt * dt > r + 1e-9:
+            fly_ball(p, v, dt, g, r, e)
+            return
+        for _ in range(self.config.substeps):
+            if fly_ball(p, v, h, g, r, e):
+                ball.floor_contact = True
 
     def _fly_robots(self, h: float, g: float) -> None:
         z = self._z + self._vz * h - 0.5 * g * h * h
@@ -428,7 +491,7 @@ class PymunkWorld(World):
         r, e, p, v = ball.radius, ball.restitution, ball.position, ball.velocity
         m = 1
         if walls is not None or robots is not None:
-            speed = float(np.linalg.norm(v)) + g * h + (robot_speed if robots is not None else 0.0)
+            speed = math.sqrt(float(v @ v)) + g * h + (robot_speed if robots is not None else 0.0)
             m = min(MAX_BALL_STEPS, max(1, math.ceil(speed * h / r)))
         tau = h / m
         for k in range(m):
@@ -474,6 +537,10 @@ class _Ball:
     floor_contact: bool = False
 
 
+_NO_HITS = np.zeros(0, int)
+"""``_bounce_off_robots``'s answer when the ball touches no robot (read only)."""
+
+
 def _reflect(v: np.ndarray, n: np.ndarray, e: float) -> None:
     vn = float(v @ n)
     if vn < 0:
@@ -484,7 +551,10 @@ def _bounce_off_boxes(walls, p: np.ndarray, v: np.ndarray, r: float, e: float) -
     local, off, above, dist2 = ballistic.box_gaps(walls, p)
     (uv, _, half), top = walls
     b = len(top)
-    for i in np.flatnonzero(dist2 < r * r).tolist():   # the boxes touched: almost always 0 or 1
+    touching = dist2 < r * r
+    if not touching.any():
+        return
+    for i in np.flatnonzero(touching).tolist():   # the boxes touched: almost always 0 or 1
         u, w = uv[:, i], uv[:, b + i]
         if dist2[i] > 1e-18:
             dist = math.sqrt(dist2[i])
@@ -507,7 +577,10 @@ def _bounce_off_robots(pos, z, vel, spec: RobotSpec, p, v, r: float, e: float) -
     """Push the ball out of the robots it overlaps and reflect its velocity relative to each
     (robots immovable); returns the robots touched."""
     d, rho, out, dz, dist2 = cylinder_gaps(pos, z, spec.radius, spec.height, p)
-    hits = np.flatnonzero(dist2 < r * r)
+    touching = dist2 < r * r
+    if not touching.any():
+        return _NO_HITS
+    hits = np.flatnonzero(touching)
     for i in hits.tolist():   # the robots touched: almost always 0 or 1
         radial = d[i] / rho[i] if rho[i] > 1e-12 else np.array([1.0, 0.0])
         if dist2[i] > 1e-18:
