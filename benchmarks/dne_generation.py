@@ -9,7 +9,10 @@ them (``DNEAlgorithm._evaluate``). Per precision it prints the wall time, the CP
 every process involved, and the agent-steps. ``--individuals`` plays fewer (the time of the
 whole generation is then the printed rate times 24); ``--set`` changes task or dne options.
 Where the time goes within one process: ``--profile`` splits one individual's episode into
-the forward passes and the env steps.
+the forward passes and the env steps. ``--stacked K``: K genomes' forward passes on the same
+observations one after another against all K in one call (``torch.func.vmap`` over
+``functional_call`` of stacked weights), on this task and on key_to_door (whose DNE network
+is an MLP): whether batching the population's forward passes pays.
 """
 
 from __future__ import annotations
@@ -96,6 +99,52 @@ def profile(precision: str, sets: list[str], steps: int) -> dict:
     return {"forward_ms": 1000 * forward / steps, "env_ms": 1000 * stepping / steps}
 
 
+def stacked(k: int, sets: list[str], rounds: int = 20) -> list[tuple[str, float, float, bool]]:
+    """(task, ms one after another, ms in one vmapped call, same argmax) for ``k`` genomes."""
+    import copy
+
+    from torch.func import functional_call, stack_module_state, vmap
+
+    from harness import plugins
+    from harness.run.spec import make_task
+    from plugins.dne import Config, build_net, initial_weights
+    from plugins.nets import batch_observations
+
+    registry = plugins.get()[1]
+    out = []
+    for task, config in (("collective_transport", {"reward": "distance"}), ("key_to_door", {})):
+        env = make_task(registry.task(task), config=config, registry=registry)
+        cfg = Config()
+        nets = []
+        for i in range(k):
+            net = build_net(env, cfg)
+            torch.nn.utils.vector_to_parameters(torch.from_numpy(initial_weights(env, cfg, 0, i)), net.parameters())
+            nets.append(net)
+        obs, _ = env.reset(seed=0)
+        x = batch_observations(obs, list(obs), env.observation_space(env.possible_agents[0]))
+        params, buffers = stack_module_state(nets)
+        base = copy.deepcopy(nets[0]).to("meta")
+
+        def one(p, b, xx):
+            return functional_call(base, (p, b), (xx,))
+        xs = ({key: v.unsqueeze(0).expand(k, *v.shape) for key, v in x.items()} if isinstance(x, dict)
+              else x.unsqueeze(0).expand(k, *x.shape))
+        with torch.no_grad():
+            together = vmap(one)(params, buffers, xs)
+            apart = torch.stack([n(x) for n in nets])
+            same = bool((together.argmax(-1) == apart.argmax(-1)).all())
+            t0 = time.perf_counter()
+            for _ in range(rounds):
+                [n(x) for n in nets]
+            t1 = time.perf_counter()
+            for _ in range(rounds):
+                vmap(one)(params, buffers, xs)
+            t2 = time.perf_counter()
+        out.append((task, 1000 * (t1 - t0) / rounds, 1000 * (t2 - t1) / rounds, same))
+        env.close()
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--precision", nargs="+", default=["float32", "bfloat16"], choices=("float32", "bfloat16"))
@@ -103,11 +152,19 @@ def main() -> int:
     ap.add_argument("--individuals", type=int, default=24)
     ap.add_argument("--profile", type=int, default=0, metavar="STEPS",
                     help="instead: split STEPS env steps of one individual into forward passes and env steps")
+    ap.add_argument("--stacked", type=int, default=0, metavar="K",
+                    help="instead: K genomes' forward passes one after another against one vmapped call")
     ap.add_argument("--set", action="append", default=[], dest="sets", metavar="SECTION.KEY=VALUE")
     args = ap.parse_args()
     torch.set_num_threads(1)
     print(f"{os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.1f}; torch {torch.__version__}; "
           f"sets {args.sets or 'none'}", flush=True)
+    if args.stacked:
+        print(f"| task | {args.stacked} genomes one after another (ms) | in one vmapped call (ms) | same actions |")
+        print("|---|---|---|---|")
+        for task, apart, together, same in stacked(args.stacked, args.sets):
+            print(f"| {task} | {apart:.2f} | {together:.2f} | {same} |", flush=True)
+        return 0
     if args.profile:
         print("| precision | forward pass, all robots (ms / step) | env step (ms / step) |")
         print("|---|---|---|")
