@@ -172,8 +172,8 @@ def main() -> int:
             r = profile(p, args.sets, args.profile)
             print(f"| {p} | {r['forward_ms']:.2f} | {r['env_ms']:.2f} |", flush=True)
         return 0
-    print(f"| precision | workers | individuals | agent-steps | wall (s) | CPU (s) | agent-steps / s "
-          f"| a generation of 24 (wall, s) |")
+    print("| precision | workers | individuals | agent-steps | wall (s) | CPU (s) | agent-steps / s "
+          "| a generation of 24 (wall, s) |")
     print("|---|---|---|---|---|---|---|---|")
     for p in args.precision:
         r = generation(p, args.workers, args.individuals, args.sets)

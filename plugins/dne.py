@@ -40,16 +40,18 @@ its state is checkpointed, so an interrupted run resumes on the same stream.
 Arithmetic: ``precision=float32`` (default) or ``bfloat16``: the forward passes under
 torch's CPU autocast, camera images channels-last (oneDNN's layout for bfloat16
 convolutions). On a CPU with AVX-512 BF16 or AMX that halves the forward pass of the
-thesis's CameraNet (36 robots, 32×32×12 images: 8.8 → 4.5 ms a step here), which is most
-of a thesis-size generation (``benchmarks/dne_generation.py``). The scores are float32's
+thesis's CameraNet (36 robots, 32×32×12 images: 8.8 → 4.5 ms a step here), two thirds of
+an episode step; a thesis-size generation on 2 cores took 291 s in float32 and 223 s in
+bfloat16 (``benchmarks/dne_generation.py``, docs/RESULTS.md). The scores are float32's
 rounded (about 3 significant digits), so a genome's greedy actions, and so its fitness,
 can differ from float32's; selection and the elite's acting both use the run's precision.
 
 Not batched over genomes: one forward pass per individual and step (all its robots in
 one batch). Stacking all genomes' networks into one call (``torch.func.vmap`` over
-``functional_call``) was measured slower here: 8 CameraNets on 36 robots 118 ms a step
-against 50 ms one after another (the convolutions are compute-bound, the batching rule
-adds copies), and 0.59 against 0.51 ms for 8 of key_to_door's MLPs (docs/RESULTS.md).
+``functional_call``) was measured slower here: 8 CameraNets on 36 robots 156 ms a step
+against 76 ms one after another (the convolutions are compute-bound, the batching rule
+adds copies); for 8 of key_to_door's MLPs it saved 12 % of a forward pass that is a
+third of that task's step (``dne_generation.py --stacked 8``).
 
 Individuals are evaluated by ``workers`` processes (``spawn``), each with its
 own env from the runner's ``make_env`` (it must pickle; if it does not, the
@@ -128,8 +130,8 @@ class Config:
                               domain=Pattern(r"|auto|(ray://)?[A-Za-z0-9_.-]+:[0-9]+",
                                              "'' (none), auto, HOST:PORT or ray://HOST:PORT"))
     precision: str = option("float32", "Arithmetic of the networks' forward passes: float32, or bfloat16 "
-                            "(torch autocast, camera images channels-last: about 2x faster on CPUs with "
-                            "AVX-512 BF16 or AMX; fitnesses are those of the bfloat16 network).",
+                            "(torch autocast, camera images channels-last: the forward pass about 2x faster on "
+                            "CPUs with AVX-512 BF16 or AMX; fitnesses are those of the bfloat16 network).",
                             choices=("float32", "bfloat16"))
     init: str = option("lecun", "Initial weights of generation 0: lecun (weights ~ N(0, 1/fan_in), biases 0: "
                        "Chainer's defaults, the thesis's framework) or torch (PyTorch's defaults).",
