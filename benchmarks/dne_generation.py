@@ -12,7 +12,9 @@ Where the time goes within one process: ``--profile`` splits one individual's ep
 the forward passes and the env steps. ``--stacked K``: K genomes' forward passes on the same
 observations one after another against all K in one call (``torch.func.vmap`` over
 ``functional_call`` of stacked weights), on this task and on key_to_door (whose DNE network
-is an MLP): whether batching the population's forward passes pays.
+is an MLP): whether batching the population's forward passes pays. ``--cameras``: the
+milliseconds of collective_transport's camera pass (``_camera()``) for 4, 12 and 36 robots:
+its fixed cost per call, which batching copies could save, against its cost per robot.
 """
 
 from __future__ import annotations
@@ -145,6 +147,24 @@ def stacked(k: int, sets: list[str], rounds: int = 20) -> list[tuple[str, float,
     return out
 
 
+def cameras(rounds: int = 200) -> list[tuple[int, float]]:
+    """(robots, ms of one camera pass over all robots) on collective_transport."""
+    from harness import plugins
+    from harness.run.spec import make_task
+
+    registry = plugins.get()[1]
+    out = []
+    for n in (4, 12, 36):
+        env = make_task(registry.task("collective_transport"), config={"n_robots": n}, registry=registry)
+        env.reset(seed=0)
+        t0 = time.perf_counter()
+        for _ in range(rounds):
+            env._camera()
+        out.append((n, 1000 * (time.perf_counter() - t0) / rounds))
+        env.close()
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--precision", nargs="+", default=["float32", "bfloat16"], choices=("float32", "bfloat16"))
@@ -154,11 +174,19 @@ def main() -> int:
                     help="instead: split STEPS env steps of one individual into forward passes and env steps")
     ap.add_argument("--stacked", type=int, default=0, metavar="K",
                     help="instead: K genomes' forward passes one after another against one vmapped call")
+    ap.add_argument("--cameras", action="store_true",
+                    help="instead: the camera pass's cost for 4, 12 and 36 robots")
     ap.add_argument("--set", action="append", default=[], dest="sets", metavar="SECTION.KEY=VALUE")
     args = ap.parse_args()
     torch.set_num_threads(1)
     print(f"{os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.1f}; torch {torch.__version__}; "
           f"sets {args.sets or 'none'}", flush=True)
+    if args.cameras:
+        print("| robots | camera pass (ms) |")
+        print("|---|---|")
+        for n, ms in cameras():
+            print(f"| {n} | {ms:.2f} |", flush=True)
+        return 0
     if args.stacked:
         print(f"| task | {args.stacked} genomes one after another (ms) | in one vmapped call (ms) | same actions |")
         print("|---|---|---|---|")
