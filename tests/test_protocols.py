@@ -11,6 +11,7 @@ from types import SimpleNamespace
 import pytest
 
 from harness.cli import main
+from toy_task import cli_run
 from harness.errors import UsageError
 from harness.run.progress import Progress
 from harness.run.protocols import settings_for
@@ -46,10 +47,8 @@ def test_settings_follow_the_thesis_and_refuse_tasks_they_do_not_fit():
 
 def test_scalability_of_the_key_to_door_heuristic_is_recorded_per_robot_count(tmp_path, capsys):
     results = str(tmp_path / "results")
-    assert main(["run", "--task", "key_to_door", "--algo", "heuristic", "--variant",
-                 "door_opening", "--set", "task.max_steps=200", "--set", "run.eval_episodes=1",
-                 "--results", results]) == 0
-    run_id = re.search(r"^(\S+): finished", capsys.readouterr().out, re.M).group(1)
+    run_id = cli_run(capsys, "--task", "key_to_door", "--algo", "heuristic", "--variant", "door_opening",
+                     "--set", "task.max_steps=200", "--set", "run.eval_episodes=1", "--results", results)
     assert main(["eval", run_id, "--protocol", "scalability", "--trials", "1",
                  "--results", results]) == 0
     out, err = capsys.readouterr()
@@ -117,10 +116,8 @@ def test_progress_prints_a_status_line_off_a_terminal_and_never_passes_its_total
 
 def test_setting_plays_only_the_named_settings_and_a_bad_one_lists_the_valid(tmp_path, capsys):
     results = str(tmp_path / "results")
-    assert main(["run", "--task", "key_to_door", "--algo", "heuristic", "--variant",
-                 "door_opening", "--set", "task.max_steps=100", "--set", "run.eval_episodes=1",
-                 "--results", results]) == 0
-    run_id = re.search(r"^(\S+): finished", capsys.readouterr().out, re.M).group(1)
+    run_id = cli_run(capsys, "--task", "key_to_door", "--algo", "heuristic", "--variant", "door_opening",
+                     "--set", "task.max_steps=100", "--set", "run.eval_episodes=1", "--results", results)
     assert main(["eval", run_id, "--protocol", "scalability", "--trials", "1", "--setting",
                  "n_robots=9", "--setting", "n_robots=4", "--results", results]) == 0
     with Store(tmp_path / "results" / "leaderboard.sqlite") as store:

@@ -6,16 +6,15 @@ from __future__ import annotations
 import re
 
 from harness.cli import main
+from toy_task import cli_run
 
 
 def test_render_writes_a_gif_of_the_top_view_that_the_report_embeds(tmp_path, capsys):
     import imageio.v3 as iio
 
     results = str(tmp_path / "results")
-    assert main(["run", "--task", "key_to_door", "--algo", "heuristic", "--variant",
-                 "door_opening", "--set", "task.max_steps=120", "--set", "run.eval_episodes=1",
-                 "--results", results]) == 0
-    run_id = re.search(r"^(\S+): finished", capsys.readouterr().out, re.M).group(1)
+    run_id = cli_run(capsys, "--task", "key_to_door", "--algo", "heuristic", "--variant", "door_opening",
+                     "--set", "task.max_steps=120", "--set", "run.eval_episodes=1", "--results", results)
 
     gif = tmp_path / "out" / "ep.gif"
     assert main(["render", run_id, "--out", str(gif), "--every", "10", "--episodes", "2",
@@ -46,9 +45,8 @@ def test_a_rendered_volleyball_episode_gives_trajectories_heat_maps_and_distance
     import json
 
     results = str(tmp_path / "results")
-    assert main(["run", "--task", "volleyball", "--algo", "heuristic", "--set",
-                 "run.eval_episodes=3", "--results", results]) == 0
-    run_id = re.search(r"^(\S+): finished", capsys.readouterr().out, re.M).group(1)
+    run_id = cli_run(capsys, "--task", "volleyball", "--algo", "heuristic", "--set", "run.eval_episodes=3",
+                     "--results", results)
     assert main(["render", run_id, "--episodes", "2", "--every", "50", "--results",
                  results]) == 0
     recorded = json.loads((tmp_path / "results" / "runs" / run_id / "episode.json").read_text())

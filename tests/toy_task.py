@@ -728,3 +728,13 @@ def toy_plugins():
     from harness import plugins
 
     return plugins.build(builtin=(), entry_points=False, extra=[("toy", sys.modules[__name__])])
+
+
+def cli_run(capsys, *args: str) -> str:
+    """``harness run ARGS`` through the CLI, which must finish; the run's id from its output."""
+    import re
+
+    from harness.cli import main
+
+    assert main(["run", *args]) == 0
+    return re.search(r"^(\S+): finished", capsys.readouterr().out, re.M).group(1)
