@@ -66,6 +66,8 @@ class ProbeVolleyball(vb.Volleyball):
     onto_share = 0.5
     """With ``serve_mode="mix"``: the share of points served onto a blue agent."""
     dist_scale = vb.DIST_SCALE
+    direction = "scaled"
+    """``"unit"``: observations 7–9 are the unit vector from the agent to the ball."""
 
     def _build_world(self):
         self.served_onto = self.serve_mode == "onto" or (
@@ -96,20 +98,20 @@ class ProbeVolleyball(vb.Volleyball):
 
     def _observe(self):
         obs = super()._observe()
-        if self.dist_scale != vb.DIST_SCALE:
+        if self.dist_scale != vb.DIST_SCALE or self.direction == "unit":
             w = self.world
             pos, head, _ = w.robot_states()
             z = w.robot_heights()
             bp, _ = w.ball_state()
             cos, sin = np.cos(head), np.sin(head)
             rel = bp[:2] - pos
-            s = self.dist_scale
             for i, a in enumerate(self.possible_agents):
                 if a in obs:
                     o = obs[a]
-                    o[7] = (cos[i] * rel[i, 0] + sin[i] * rel[i, 1]) / s
-                    o[8] = (-sin[i] * rel[i, 0] + cos[i] * rel[i, 1]) / s
-                    o[9] = (bp[2] - z[i] - vb.AGENT_HEIGHT / 2) / s
+                    v = np.array([cos[i] * rel[i, 0] + sin[i] * rel[i, 1],
+                                  -sin[i] * rel[i, 0] + cos[i] * rel[i, 1],
+                                  bp[2] - z[i] - vb.AGENT_HEIGHT / 2])
+                    o[7:10] = v / (np.linalg.norm(v) if self.direction == "unit" else self.dist_scale)
                     np.clip(o, -1.0, 1.0, out=o)
         return obs
 
@@ -122,10 +124,12 @@ class ProbeVolleyball(vb.Volleyball):
         return s
 
 
-def make_env_fn(serve: str, dist_scale: float, backend: str = "pymunk", onto_share: float = 0.5):
+def make_env_fn(serve: str, dist_scale: float, backend: str = "pymunk", onto_share: float = 0.5,
+                direction: str = "scaled"):
     def make(seed: int):
         env = make_task(ProbeVolleyball, backend=backend, config={"reward": "dense"})
         env.serve_mode, env.dist_scale, env.onto_share = serve, dist_scale, onto_share
+        env.direction = direction
         return env
     return make
 
@@ -244,9 +248,13 @@ def cmd_train(args) -> int:
     def random_purple(envs, observations):
         return [{a: rng.integers([3, 3, 3, 2]) for a in env.agents if a in PURPLE} for env in envs]
 
-    venv = SharedPolicyVecEnv(make_env_fn(args.serve, args.dist_scale, onto_share=args.onto_share),
+    venv = SharedPolicyVecEnv(make_env_fn(args.serve, args.dist_scale, onto_share=args.onto_share,
+                                          direction=args.direction),
                               n_envs=args.n_envs, seed=args.seed,
                               agents=list(BLUE), other_actions=random_purple)
+    if args.normalize:   # ML-Agents' `normalize: true`: running mean and variance of each input
+        from stable_baselines3.common.vec_env import VecNormalize
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=5.0)
     hp = dict(HP[args.hp])
     n_steps = max(1, hp.pop("n_buffer") // venv.num_envs)
     model = PPO("MlpPolicy", venv, n_steps=n_steps, gamma=args.gamma, gae_lambda=args.lam, ent_coef=0.005,
@@ -257,11 +265,22 @@ def cmd_train(args) -> int:
     t0 = time.time()
 
     class Collect(BaseCallback):
+        _shown = 0
+
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
                 s = info.get("episode_summary")
                 if s is not None:
                     episodes.append((self.num_timesteps, s))
+            if args.progress and self.num_timesteps // args.progress > self._shown:
+                self._shown = self.num_timesteps // args.progress
+                last = [s for step, s in episodes if step > self.num_timesteps - args.progress]
+                if last:
+                    print(f"[{self.num_timesteps:,} steps, {time.time() - t0:.0f} s] last {len(last)} episodes: "
+                          f"length {np.mean([s['length'] for s in last]):.1f}, touches "
+                          f"{np.mean([s['hits_blue'] for s in last]):.3f}, over "
+                          f"{np.mean([s['over_blue'] for s in last]):.3f}, won "
+                          f"{100 * np.mean([s['success'] for s in last]):.0f} %", file=sys.stderr, flush=True)
             return time.time() - t0 < args.minutes * 60
 
     model.learn(total_timesteps=args.steps, callback=Collect(), progress_bar=False)
@@ -269,7 +288,8 @@ def cmd_train(args) -> int:
     done = model.num_timesteps
     print(f"serve={args.serve} opponent=random hp={args.hp} {HP[args.hp]} gamma={args.gamma} "
           f"lambda={args.lam} "
-          f"dist_scale={args.dist_scale} seed={args.seed}: {done:,} learner agent-steps "
+          f"dist_scale={args.dist_scale} direction={args.direction} normalize={args.normalize} "
+          f"seed={args.seed}: {done:,} learner agent-steps "
           f"({done // (n_steps * venv.num_envs)} updates) in {wall:.0f} s")
     if not episodes:
         print("no finished episode")
@@ -318,10 +338,16 @@ def main() -> int:
     t.add_argument("--gamma", type=float, default=0.96)
     t.add_argument("--lam", type=float, default=0.95, help="GAE lambda")
     t.add_argument("--dist-scale", type=float, default=vb.DIST_SCALE)
+    t.add_argument("--direction", choices=("scaled", "unit"), default="scaled",
+                   help="observations 7-9: the vector to the ball / the distance scale, or its unit vector")
+    t.add_argument("--normalize", action="store_true",
+                   help="normalise observations by running mean and variance (ML-Agents' normalize: true)")
     t.add_argument("--steps", type=int, default=400_000, help="learner agent-steps")
     t.add_argument("--n-envs", type=int, default=8, help="env copies (2 learner agents each)")
     t.add_argument("--minutes", type=float, default=7.0, help="stop training after this wall time")
     t.add_argument("--windows", type=int, default=8)
+    t.add_argument("--progress", type=int, default=0,
+                   help="print the last N steps' episodes every N learner agent-steps (stderr)")
     t.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     return {"obs": cmd_obs, "gaps": cmd_gaps, "baseline": cmd_baseline, "train": cmd_train}[args.cmd](args)

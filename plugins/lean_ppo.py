@@ -40,6 +40,8 @@ from plugins.sb3.vec import SharedPolicyVecEnv
 LEAN_FILE = "lean_ppo.pt"
 VF_COEF = 0.5
 MAX_GRAD_NORM = 0.5
+ACT_SEED_OFFSET = 0xAC7
+"""The acting generator is seeded with the run's seed plus this (training's with the seed)."""
 ADAM_EPS = 1e-5
 
 
@@ -99,6 +101,8 @@ class LeanPPO:
             self.optimizer = torch.optim.Adam(params, lr=config.learning_rate, eps=ADAM_EPS)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
         self.rng = np.random.default_rng(seed)
+        self.act_generator = torch.Generator(device=self.device).manual_seed(seed + ACT_SEED_OFFSET)
+        """Draws sampled actions (``deterministic=false``), apart from training's generator."""
         self.venv: SharedPolicyVecEnv | None = None
 
     # -- training --------------------------------------------------------------------
@@ -206,15 +210,21 @@ class LeanPPO:
 
     @torch.inference_mode()
     def act_batch(self, envs, observations) -> list[dict[str, Any]]:
-        """Deterministic actions (the most probable) of the live agents of every copy, in
-        one forward pass."""
+        """Actions of the live agents of every copy, in one forward pass: the most probable,
+        or, with ``deterministic=false``, drawn from the policy (from its own acting
+        generator, apart from training's)."""
         members = [(k, a) for k, (env, obs) in enumerate(zip(envs, observations))
                    for a in env.agents if a in obs]
         out: list[dict[str, Any]] = [{} for _ in envs]
         if members:
             batch = torch.as_tensor(np.stack([np.asarray(observations[k][a], dtype=np.float32)
                                               for k, a in members]), device=self.device)
-            for (k, a), u in zip(members, self.actor(batch).argmax(-1).tolist()):
+            logits = self.actor(batch)
+            if getattr(self.config, "deterministic", True):
+                chosen = logits.argmax(-1)
+            else:
+                chosen = torch.multinomial(torch.softmax(logits, -1), 1, generator=self.act_generator)[:, 0]
+            for (k, a), u in zip(members, chosen.tolist()):
                 out[k][a] = u
         return out
 

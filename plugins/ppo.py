@@ -76,6 +76,10 @@ class Config:
     activation: str = option("tanh", "Hidden-layer activation (SB3 uses tanh; ML-Agents uses swish).",
                              choices=tuple(ACTIVATIONS))
     device: str = option("cpu", "Torch device: cpu, cuda or auto.", domain="torch_device")
+    deterministic: bool = option(
+        True, "Act with each agent's most probable action when evaluating, in matches and renders "
+              "(SB3's convention); false: draw actions from the policy, as ML-Agents' inference does "
+              "(its deterministic_inference: false), from a generator seeded by the run's seed.")
     # Self-play, used on competitive tasks only; help texts from harness.selfplay.
     selfplay_save_steps: int = option_of("save_steps")
     selfplay_team_change: int = option_of("team_change")

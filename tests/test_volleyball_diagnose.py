@@ -30,3 +30,14 @@ def test_dist_scale_changes_only_the_ball_position():
     for agent in a:
         assert np.array_equal(a[agent][:7], b[agent][:7]) and a[agent][10] == b[agent][10]
         assert np.allclose(np.clip(a[agent][7:10] * 5.0, -1, 1), b[agent][7:10], atol=1e-5)
+
+
+def test_unit_direction_is_the_unit_vector_along_the_scaled_one():
+    plain, unit = make_env_fn("normal", 20.0)(0), make_env_fn("normal", 20.0, direction="unit")(0)
+    a, _ = plain.reset(seed=5)
+    b, _ = unit.reset(seed=5)
+    for agent in a:
+        assert np.array_equal(a[agent][:7], b[agent][:7]) and a[agent][10] == b[agent][10]
+        assert abs(np.linalg.norm(b[agent][7:10]) - 1.0) < 1e-5
+        v = a[agent][7:10] / np.linalg.norm(a[agent][7:10])
+        assert np.allclose(v, b[agent][7:10], atol=1e-5)

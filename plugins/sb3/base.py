@@ -41,6 +41,7 @@ import os
 from typing import Any, ClassVar
 
 import numpy as np
+import torch
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import set_random_seed
@@ -53,6 +54,8 @@ from plugins.sb3.vec import SharedPolicyVecEnv
 
 MODEL_FILE = "model.zip"
 STATE_FILE = "state.json"
+ACT_STREAM = 0xAC7
+"""Second word of the seed of an algorithm's acting generator (its first: the run's seed)."""
 
 
 class RunCallback(BaseCallback):
@@ -123,6 +126,8 @@ class SB3Algorithm(Algorithm):
         """Its ``state.json``."""
         self._episode_counts: list[int] | None = None
         self._selfplay_checkpoint: str | None = None
+        self._act_rng = np.random.default_rng([seed, ACT_STREAM])
+        """Seeds the draws of sampled actions (``deterministic=false``), apart from training's."""
 
     # -- hooks -----------------------------------------------------------------------
 
@@ -220,7 +225,10 @@ class SB3Algorithm(Algorithm):
         return self.act_batch([env], [observations])[0]
 
     def act_batch(self, envs, observations) -> list[dict[str, Any]]:
-        """The live agents of every copy in one ``predict`` (deterministic)."""
+        """The live agents of every copy in one ``predict``: the most probable actions, or,
+        where the config says ``deterministic=false``, actions drawn from the policy (torch's
+        draws then come from this algorithm's own generator, so neither training's random
+        numbers nor anyone else's move, and a run's evaluation is reproducible)."""
         if self.model is None:
             if self._checkpoint is None:
                 raise RuntimeError(f"{self.name}: act() before learn() or load()")
@@ -238,7 +246,12 @@ class SB3Algorithm(Algorithm):
                      for k, s in space.spaces.items()}
         else:
             batch = np.stack([np.asarray(observations[c][a], dtype=np.float32) for c, a in members])
-        actions, _ = self.model.predict(batch, deterministic=True)
+        if getattr(self.config, "deterministic", True):
+            actions, _ = self.model.predict(batch, deterministic=True)
+        else:
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(int(self._act_rng.integers(2 ** 63)))
+                actions, _ = self.model.predict(batch, deterministic=False)
         discrete = isinstance(self.model.action_space, spaces.Discrete)
         for (c, a), u in zip(members, actions.tolist() if discrete else actions):
             out[c][a] = u

@@ -1,0 +1,42 @@
+"""``ppo.deterministic=false``: actions drawn from the policy, reproducibly, from the
+algorithm's own generator (ML-Agents' inference samples; SB3's evaluation takes the argmax)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from plugins.ppo import Config, PPOAlgorithm
+from toy_task import FakeContext, GoToGoal
+from test_ppo import make_env
+
+
+def _observations(n=30):
+    envs, observations = [], []
+    for seed in range(n):
+        env = GoToGoal()
+        obs, _ = env.reset(seed=seed)
+        envs.append(env)
+        observations.append(obs)
+    return envs, observations
+
+
+@pytest.mark.parametrize("impl", ["sb3", "lean"])
+def test_sampled_actions_are_reproducible_and_leave_torchs_generator_alone(tmp_path, impl):
+    envs, observations = _observations()
+    acted = {}
+    for deterministic in (True, False):
+        runs = []
+        for _ in range(2):
+            algo = PPOAlgorithm(Config(impl=impl, hidden_units=16, deterministic=deterministic),
+                                make_env, seed=0)
+            algo.learn(FakeContext(tmp_path / f"{impl}{deterministic}", total_steps=500))
+            state = torch.get_rng_state()
+            runs.append([algo.act_batch(envs, observations) for _ in range(3)])
+            assert torch.equal(state, torch.get_rng_state())  # acting drew none of torch's numbers
+        assert runs[0] == runs[1]  # same seed, same actions (greedy or drawn)
+        acted[deterministic] = runs[0]
+    greedy, sampled = acted[True], acted[False]
+    assert greedy[0] == greedy[1] == greedy[2]
+    # an almost untrained policy: draws differ from call to call and from the argmax
+    assert sampled[0] != sampled[1] and sampled[0] != greedy[0]
