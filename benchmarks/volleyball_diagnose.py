@@ -28,8 +28,12 @@ centre, the thesis's 6–8 m drop height): a smaller version of the task that PP
 stand, then jump as the ball comes down.
 ``--serve mix``: a curriculum by mixing: each point is served onto a blue agent with probability
 ``--onto-share`` (0.5), else normally; the table's last column reads the normal serves alone.
-``--dist-scale S``: the ball's relative position (observations 7–9) divided by S metres
-instead of the task's 20 m.
+``--direction``: the task's ``ball_direction`` — ``scaled`` (the default here: experiments 1–8
+ran on it, the task's observation before experiment 9) or ``unit`` (the task's default since).
+``--dist-scale S`` (with ``scaled``): the ball's relative position (observations 7–9) divided by
+S metres instead of the task's 20 m. ``--normalize``: observations normalised by their running
+mean and variance (SB3's VecNormalize), as ML-Agents' ``normalize: true`` does.
+``play MODEL``: blue plays a model saved by ``train --save``, greedy or sampled, against random.
 ``--hp``: ``table43`` (buffer 20480, batch 2048, lr 2e-4, 3 epochs, clip 0.15) or ``small``
 (buffer 4096, batch 512, lr 3e-4, 6 epochs, clip 0.2); both entropy 0.005; ``--gamma`` (0.96,
 Table 4.3) and ``--lam`` (GAE λ, 0.95) set the credit horizon.
@@ -66,8 +70,6 @@ class ProbeVolleyball(vb.Volleyball):
     onto_share = 0.5
     """With ``serve_mode="mix"``: the share of points served onto a blue agent."""
     dist_scale = vb.DIST_SCALE
-    direction = "scaled"
-    """``"unit"``: observations 7–9 are the unit vector from the agent to the ball."""
 
     def _build_world(self):
         self.served_onto = self.serve_mode == "onto" or (
@@ -98,7 +100,7 @@ class ProbeVolleyball(vb.Volleyball):
 
     def _observe(self):
         obs = super()._observe()
-        if self.dist_scale != vb.DIST_SCALE or self.direction == "unit":
+        if self.dist_scale != vb.DIST_SCALE and self.cfg.ball_direction == "scaled":
             w = self.world
             pos, head, _ = w.robot_states()
             z = w.robot_heights()
@@ -111,7 +113,7 @@ class ProbeVolleyball(vb.Volleyball):
                     v = np.array([cos[i] * rel[i, 0] + sin[i] * rel[i, 1],
                                   -sin[i] * rel[i, 0] + cos[i] * rel[i, 1],
                                   bp[2] - z[i] - vb.AGENT_HEIGHT / 2])
-                    o[7:10] = v / (np.linalg.norm(v) if self.direction == "unit" else self.dist_scale)
+                    o[7:10] = v / self.dist_scale
                     np.clip(o, -1.0, 1.0, out=o)
         return obs
 
@@ -127,9 +129,9 @@ class ProbeVolleyball(vb.Volleyball):
 def make_env_fn(serve: str, dist_scale: float, backend: str = "pymunk", onto_share: float = 0.5,
                 direction: str = "scaled"):
     def make(seed: int):
-        env = make_task(ProbeVolleyball, backend=backend, config={"reward": "dense"})
+        env = make_task(ProbeVolleyball, backend=backend,
+                        config={"reward": "dense", "ball_direction": direction})
         env.serve_mode, env.dist_scale, env.onto_share = serve, dist_scale, onto_share
-        env.direction = direction
         return env
     return make
 
@@ -231,6 +233,41 @@ def cmd_baseline(args) -> int:
     return 0
 
 
+# ---- play: a saved policy for blue against random purple -------------------------------------
+def cmd_play(args) -> int:
+    """Blue plays a model saved by ``train --save`` (greedy or sampled actions), purple random."""
+    import pickle
+
+    import torch
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(1)
+    torch.manual_seed(args.seed)
+    model = PPO.load(args.model, device="cpu")
+    norm = None
+    if Path(args.model + ".vecnormalize.pkl").exists():
+        with open(args.model + ".vecnormalize.pkl", "rb") as f:
+            norm = pickle.load(f)
+    env = make_env_fn("normal", vb.DIST_SCALE, direction=args.direction)(0)
+    rng = np.random.default_rng(args.seed + 777)
+    out = []
+    for ep in range(args.points):
+        obs, _ = env.reset(seed=args.seed + ep)
+        while env.agents:
+            batch = np.stack([obs[a] for a in BLUE])
+            if norm is not None:
+                batch = norm.normalize_obs(batch)
+            blue, _ = model.predict(batch, deterministic=args.actions == "greedy")
+            acts = {a: rng.integers([3, 3, 3, 2]) for a in PURPLE if a in env.agents}
+            acts.update({a: blue[i] for i, a in enumerate(BLUE) if a in env.agents})
+            obs, *_ = env.step(acts)
+        out.append(env.episode_summary())
+    m = lambda k: np.mean([s[k] for s in out])  # noqa: E731
+    print(f"| {Path(args.model).name} | {args.actions} | {len(out)} | {m('length'):.1f} | "
+          f"{m('hits_blue'):.3f} | {m('over_blue'):.3f} | {100 * m('success'):.1f} % |")
+    return 0
+
+
 # ---- train: PPO against a fixed random opponent ---------------------------------------------
 def cmd_train(args) -> int:
     import torch
@@ -310,6 +347,8 @@ def cmd_train(args) -> int:
               f"{m('over_blue'):.3f} | {m('return_blue'):.3f} | {100 * m('success'):.0f} % | {tail} |")
     if args.save:
         model.save(args.save)
+        if args.normalize:
+            venv.save(args.save + ".vecnormalize.pkl")   # the running statistics, for `play`
         print(f"saved the policy to {args.save}")
     return 0
 
@@ -328,6 +367,13 @@ def main() -> int:
     b.add_argument("--dist-scale", type=float, default=vb.DIST_SCALE)
     b.add_argument("--episodes", type=int, default=1000)
     b.add_argument("--seed", type=int, default=0)
+    pl = sub.add_parser("play", help="a saved policy for blue against random purple")
+    pl.add_argument("model", help="a .zip saved by train --save")
+    pl.add_argument("--actions", choices=("greedy", "sampled"), default="greedy")
+    pl.add_argument("--direction", choices=("scaled", "unit"), default="scaled",
+                    help="as the model was trained with")
+    pl.add_argument("--points", type=int, default=400)
+    pl.add_argument("--seed", type=int, default=50_000)
     t = sub.add_parser("train", help="PPO (dense reward) for blue against random purple")
     t.add_argument("--opponent", choices=("random",), default="random")
     t.add_argument("--serve", choices=("normal", "onto", "mix"), default="normal")
@@ -350,7 +396,8 @@ def main() -> int:
                    help="print the last N steps' episodes every N learner agent-steps (stderr)")
     t.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    return {"obs": cmd_obs, "gaps": cmd_gaps, "baseline": cmd_baseline, "train": cmd_train}[args.cmd](args)
+    return {"obs": cmd_obs, "gaps": cmd_gaps, "baseline": cmd_baseline, "train": cmd_train,
+            "play": cmd_play}[args.cmd](args)
 
 
 if __name__ == "__main__":

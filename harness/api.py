@@ -60,6 +60,11 @@ class Task(ParallelEnv):
     """Sub-task name -> (variant, task options) for hierarchical methods (``hrl``, ``hil``):
     the variant and options (a sub-task's reward, say) a sub-controller is trained on, in
     the order a high-level controller numbers them. Empty: the task has no hierarchy."""
+    stored_defaults: ClassVar[dict[str, Any]] = {}
+    """Option -> the value a run recorded before the option existed gets, in place of the
+    current default: how the task behaved then (an observation's old scaling, say), so a
+    stored policy is played on what it was trained on. Applied to recorded runs' configs
+    and demonstrations only; new runs take the option's default."""
     Config: ClassVar[type]
     shared_spaces: ClassVar[bool] = True
     """Whether every agent has the same observation and action space: what one network

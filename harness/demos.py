@@ -22,6 +22,7 @@ agent-step is a demonstration of the same policy.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -102,8 +103,12 @@ class Demos:
         return int(self.meta["episodes"])
 
     def check_fits(self, task_name: str, observation_space: spaces.Space,
-                   action_space: spaces.Space) -> None:
-        """DemoError unless these demonstrations are of task ``task_name`` with these spaces."""
+                   action_space: spaces.Space, task_config: Any = None,
+                   stored_defaults: dict[str, Any] | None = None) -> None:
+        """DemoError unless these demonstrations are of task ``task_name`` with these spaces
+        and, given the task's options and its ``stored_defaults``, were recorded with the
+        same value of each option named there (a file without the option recorded its
+        stored default): same spaces can still mean different observations."""
         where = f"demonstrations {self.path or ''}".rstrip()
         if self.meta["task"] != task_name:
             raise DemoError(f"{where} were recorded on task {self.meta['task']!r}, not "
@@ -116,6 +121,17 @@ class Demos:
                                 f"trained has {_describe(theirs)} (other task options, such as "
                                 "the number of sensors or robots?); record them with the same "
                                 "options")
+        if task_config is not None and stored_defaults:
+            recorded = self.meta.get("task_config") or {}
+            current = task_config if isinstance(task_config, dict) else dataclasses.asdict(task_config)
+            for key, old in stored_defaults.items():
+                theirs = recorded.get(key, old)
+                if key in current and theirs != current[key]:
+                    raise DemoError(f"{where} were recorded with task.{key}={theirs}, but the task "
+                                    f"being trained has task.{key}={current[key]}: its observations "
+                                    f"mean something else; record them again with "
+                                    f"--set task.{key}={current[key]} (or train with "
+                                    f"task.{key}={theirs})")
 
     def summary(self) -> dict[str, Any]:
         """What ``harness demo show`` prints: the metadata and per-episode statistics."""
@@ -199,9 +215,11 @@ def save(demos: Demos, path: str | os.PathLike) -> str:
 
 def load(path: str | os.PathLike, *, task_name: str | None = None,
          observation_space: spaces.Space | None = None,
-         action_space: spaces.Space | None = None) -> Demos:
-    """Read and check a demonstration file; with ``task_name`` and the spaces, also that
-    it fits that task (:meth:`Demos.check_fits`). Every failure is a :class:`DemoError`."""
+         action_space: spaces.Space | None = None, task_config: Any = None,
+         stored_defaults: dict[str, Any] | None = None) -> Demos:
+    """Read and check a demonstration file; with ``task_name`` and the spaces (and the
+    task's options and ``stored_defaults``), also that it fits that task
+    (:meth:`Demos.check_fits`). Every failure is a :class:`DemoError`."""
     path = str(path)
     if not os.path.exists(path):
         raise DemoError(f"demonstration file {path!r} does not exist")
@@ -232,7 +250,7 @@ def load(path: str | os.PathLike, *, task_name: str | None = None,
         obs = {k[len("obs."):]: arrays.pop(k) for k in sorted(arrays) if k.startswith("obs.")}
     demos = Demos(meta=meta, obs=obs, path=path, **arrays)
     if task_name is not None:
-        demos.check_fits(task_name, observation_space, action_space)
+        demos.check_fits(task_name, observation_space, action_space, task_config, stored_defaults)
     return demos
 
 

@@ -153,7 +153,8 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
         if c.gail_demos:
             try:
                 hdemos.load(c.gail_demos, task_name=resolved.task, observation_space=obs_space,
-                            action_space=act_space)
+                            action_space=act_space, task_config=resolved.task_config,
+                            stored_defaults=resolved.task_cls.stored_defaults)
             except hdemos.DemoError as exc:
                 return f"gail.demos: {exc}"
         return None
@@ -228,7 +229,9 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
             agent = task.possible_agents[0]
             self._demos = hdemos.load(path, task_name=type(task).name,
                                       observation_space=task.observation_space(agent),
-                                      action_space=task.action_space(agent))
+                                      action_space=task.action_space(agent),
+                                      task_config=getattr(task, "cfg", None),
+                                      stored_defaults=type(task).stored_defaults)
             task.close()
             ctx.log(f"imitating {len(self._demos):,} agent-steps of {self._demos.meta['source']} "
                     f"({path})")

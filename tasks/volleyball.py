@@ -21,8 +21,9 @@ Observation space  Box(-1, 1, (11 + n_rays·6,)) float32. The 11 base values, in
                    [0] heading from the agent's attack direction (toward the
                    net) / π; [1:4] own velocity: forward, left / 1.5 m/s,
                    vertical / jump speed; [4:7] ball velocity / 8 m/s;
-                   [7:10] vector from the agent's centre to the ball / 20 m;
-                   [10] ``touched``. Per IR ray (``n_rays``): distance /
+                   [7:10] direction from the agent's centre to the ball:
+                   its unit vector (``ball_direction``; ``scaled``: the
+                   vector / 20 m); [10] ``touched``. Per IR ray (``n_rays``): distance /
                    ``ray_range`` (1: nothing) and a one-hot of what it hit:
                    net, wall, teammate, opponent, ball.
 Rewards            ``sparse`` (R_sparse, Eq. 4.6): +1 to each agent of the team
@@ -98,6 +99,17 @@ earn a dense reward, a signal PPO can learn from, while the heuristic still
 wins nearly every point against random (``benchmarks/volleyball_probe.py``,
 ``benchmarks/learning_signal.py``; docs/RESULTS.md). Every height and speed
 the thesis gives stays as it is; ``agent_gravity=2.45`` is the old jump.
+
+The direction to the ball (observations 7–9) is a unit vector by default
+(``ball_direction="unit"``). The thesis lists "the direction from the agent to the
+ball" among its 11 values, without the distance, and the ML-Agents scene with its
+action branches and run speed (Ultimate Volleyball) observes ``toBall.normalized``.
+Until issue #16's diagnosis (docs/RESULTS.md, experiment 9) the task gave the vector
+divided by 20 m, so a ball within reach read ±0.05; PPO-dense against a random
+opponent then stayed at random play for 2 M steps and reached 0.28 touches per
+episode only after 8 M, where with the unit vector it passes that in 1.5 M. A run
+recorded before the option existed keeps ``scaled`` (``Volleyball.stored_defaults``),
+so its policy sees what it was trained on.
 
 Mirroring: purple's observations are those of blue in the court turned half a
 turn about its centre (10, 5). Every vector is in the agent's own frame, the
@@ -180,6 +192,11 @@ class VolleyballConfig:
                                      domain="unit_interval")
     drop_height: tuple[float, float] = option((6.0, 8.0), "Range of the ball's drop height, m.",
                                               domain="positive")
+    ball_direction: str = option(
+        "unit", "Observations 7–9, the direction from the agent to the ball in its own frame: "
+                "unit (the unit vector, as ML-Agents' volleyball scene gives it) or scaled (the "
+                "vector / 20 m, this task's observation before the unit one; a ball within reach "
+                "then reads ±0.05). See the module docstring.", choices=("unit", "scaled"))
     border_height: float | None = option(None, "Height of the court's border walls, m "
                                          "(none: unbounded, the ball never leaves the court).",
                                          domain="positive")
@@ -204,6 +221,7 @@ class Volleyball(Task):
     variants = {"point": "one point per episode: the ball drops above a random half"}
     action_kind = "discrete"
     competitive = True
+    stored_defaults = {"ball_direction": "scaled"}   # what runs recorded before the option saw
     ranking = ()   # competitive: ranked by ratings from matches
     required_features = frozenset({"vertical", "ball"})
     Config = VolleyballConfig
@@ -392,9 +410,13 @@ class Volleyball(Task):
         obs[:, 5] = (-sin * bv[0] + cos * bv[1]) / BALL_SPEED_SCALE
         obs[:, 6] = bv[2] / BALL_SPEED_SCALE
         rel = bp[:2] - pos
-        obs[:, 7] = (cos * rel[:, 0] + sin * rel[:, 1]) / DIST_SCALE
-        obs[:, 8] = (-sin * rel[:, 0] + cos * rel[:, 1]) / DIST_SCALE
-        obs[:, 9] = (bp[2] - z - AGENT_HEIGHT / 2) / DIST_SCALE
+        obs[:, 7] = cos * rel[:, 0] + sin * rel[:, 1]
+        obs[:, 8] = -sin * rel[:, 0] + cos * rel[:, 1]
+        obs[:, 9] = bp[2] - z - AGENT_HEIGHT / 2
+        if c.ball_direction == "unit":   # never zero: the ball cannot be at an agent's centre
+            obs[:, 7:10] /= np.sqrt(np.einsum("ij,ij->i", obs[:, 7:10], obs[:, 7:10]))[:, None]
+        else:
+            obs[:, 7:10] /= DIST_SCALE
         obs[:, 10] = self.touched
         if c.n_rays:
             obs[:, N_BASE:] = self._ir(pos, head, bp)

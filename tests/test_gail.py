@@ -336,3 +336,14 @@ def test_a_pipeline_stopped_in_a_stage_saves_and_loads_a_checkpoint_without_a_mo
         again.steps_done = 7
         again.load(str(path))
         assert again.steps_done == 0 and again.model is None
+
+
+def test_demos_recorded_with_another_observation_option_are_refused(tmp_path):
+    """Same spaces, other meaning: a task's ``stored_defaults`` options must match, and a file
+    recorded before such an option existed counts as its stored default."""
+    record_expert(tmp_path / "d.npz", episodes=1)   # its meta has no task_config at all
+    kw = dict(task_name="go_to_goal", observation_space=GoToGoal()._obs_space,
+              action_space=spaces.Discrete(3), stored_defaults={"view": "old"})
+    hdemos.load(tmp_path / "d.npz", task_config={"view": "old"}, **kw)          # fits
+    with pytest.raises(hdemos.DemoError, match=r"task.view=old, but .* task.view=new"):
+        hdemos.load(tmp_path / "d.npz", task_config={"view": "new"}, **kw)

@@ -333,3 +333,30 @@ def test_bad_options_and_backends_are_clear():
         parallel_env(backend=flat)
     assert Volleyball.competitive and Volleyball(backend=base).teams() == {
         "blue": ["blue_0", "blue_1"], "purple": ["purple_0", "purple_1"]}
+
+
+def test_ball_direction_is_a_unit_vector_by_default_and_the_old_scale_on_request():
+    unit, scaled = make("pymunk"), make("pymunk", ball_direction="scaled")
+    a, _ = unit.reset(seed=4)
+    b, _ = scaled.reset(seed=4)
+    pos, head, _ = unit.world.robot_states()
+    bp, _ = unit.world.ball_state()
+    z = unit.world.robot_heights()
+    for i, agent in enumerate(AGENTS):
+        assert np.array_equal(a[agent][:7], b[agent][:7]) and a[agent][10] == b[agent][10]
+        rel = np.array([*(bp[:2] - pos[i]), bp[2] - z[i] - 0.5])
+        assert np.isclose(np.linalg.norm(b[agent][7:10]), np.linalg.norm(rel) / 20.0, atol=1e-5)
+        assert np.isclose(np.linalg.norm(a[agent][7:10]), 1.0, atol=1e-5)
+        assert np.allclose(a[agent][7:10], b[agent][7:10] / np.linalg.norm(b[agent][7:10]), atol=1e-5)
+        assert np.isclose(a[agent][9], rel[2] / np.linalg.norm(rel), atol=1e-5)   # up is up
+
+
+def test_a_run_recorded_before_ball_direction_keeps_the_scaled_view():
+    from harness.run.spec import RunSpec, resolve
+
+    fresh = resolve(RunSpec(task="volleyball", algo="random"), REGISTRY)
+    assert fresh.task_config.ball_direction == "unit"
+    config = fresh.to_config()
+    assert resolve(RunSpec.from_config(config), REGISTRY).task_config.ball_direction == "unit"
+    del config["sections"]["task"]["ball_direction"]   # as recorded before the option
+    assert resolve(RunSpec.from_config(config), REGISTRY).task_config.ball_direction == "scaled"

@@ -44,6 +44,9 @@ class RunSpec:
     seed: int | str | None = None
     steps: int | str | None = None
     sections: dict[str, dict[str, Any]] = field(default_factory=dict)
+    stored: bool = False
+    """A recorded run's config (``from_config``): the task's ``stored_defaults`` fill the
+    options it lacks (it was recorded before they existed)."""
 
     @classmethod
     def from_sources(cls, *, config_file: str | os.PathLike | None = None,
@@ -75,7 +78,7 @@ class RunSpec:
     def from_config(cls, config: dict) -> RunSpec:
         """The spec that a run's ``config.json`` (see :meth:`Resolved.to_config`) describes."""
         return cls(**{k: config[k] for k in RUN_KEYS},
-                   sections={k: dict(v) for k, v in config["sections"].items()})
+                   sections={k: dict(v) for k, v in config["sections"].items()}, stored=True)
 
 
 def load_config_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, dict]]:
@@ -244,7 +247,10 @@ def resolve(spec: RunSpec, registry) -> Resolved:
                               "its budget is at least 1 agent-step (a fixed policy such as "
                               "'random' needs none)")
 
-    sections = algo_sections(spec.sections, algo_cls, task_cls)
+    sections = spec.sections
+    if spec.stored and task_cls.stored_defaults:
+        sections = {**sections, "task": {**task_cls.stored_defaults, **sections.get("task", {})}}
+    sections = algo_sections(sections, algo_cls, task_cls)
     classes = {"task": config_class(task_cls), "backend": config_class(backend_cls),
                "run": RunConfig, algo_cls.name: config_class(algo_cls)}
     unknown = [s for s in sections if s not in classes]
