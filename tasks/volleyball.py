@@ -23,9 +23,10 @@ Observation space  Box(-1, 1, (11 + n_rays·6,)) float32. The 11 base values, in
                    vertical / jump speed; [4:7] ball velocity / 8 m/s;
                    [7:10] direction from the agent's centre to the ball:
                    its unit vector (``ball_direction``; ``scaled``: the
-                   vector / 20 m); [10] ``touched``. Per IR ray (``n_rays``): distance /
-                   ``ray_range`` (1: nothing) and a one-hot of what it hit:
-                   net, wall, teammate, opponent, ball.
+                   vector / 20 m); [10] ``touched``. Per IR ray
+                   (``n_rays``): distance / ``ray_range`` (1: nothing) and
+                   a one-hot of what it hit: net, wall, teammate, opponent,
+                   ball.
 Rewards            ``sparse`` (R_sparse, Eq. 4.6): +1 to each agent of the team
                    that wins the point, −1 to each of the other, on its last step.
                    ``dense`` (R_dense, Eq. 4.7): +1 to each agent of a team on the

@@ -249,7 +249,8 @@ class SB3Algorithm(Algorithm):
         if getattr(self.config, "deterministic", True):
             actions, _ = self.model.predict(batch, deterministic=True)
         else:
-            with torch.random.fork_rng(devices=[]):
+            device = self.model.device
+            with torch.random.fork_rng(devices=[] if device.type == "cpu" else [device]):
                 torch.manual_seed(int(self._act_rng.integers(2 ** 63)))
                 actions, _ = self.model.predict(batch, deterministic=False)
         discrete = isinstance(self.model.action_space, spaces.Discrete)
