@@ -107,13 +107,13 @@ class ProbeVolleyball(vb.Volleyball):
             bp, _ = w.ball_state()
             cos, sin = np.cos(head), np.sin(head)
             rel = bp[:2] - pos
+            s = self.dist_scale
             for i, a in enumerate(self.possible_agents):
                 if a in obs:
                     o = obs[a]
-                    v = np.array([cos[i] * rel[i, 0] + sin[i] * rel[i, 1],
-                                  -sin[i] * rel[i, 0] + cos[i] * rel[i, 1],
-                                  bp[2] - z[i] - vb.AGENT_HEIGHT / 2])
-                    o[7:10] = v / self.dist_scale
+                    o[7] = (cos[i] * rel[i, 0] + sin[i] * rel[i, 1]) / s
+                    o[8] = (-sin[i] * rel[i, 0] + cos[i] * rel[i, 1]) / s
+                    o[9] = (bp[2] - z[i] - vb.AGENT_HEIGHT / 2) / s
                     np.clip(o, -1.0, 1.0, out=o)
         return obs
 
