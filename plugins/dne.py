@@ -75,6 +75,13 @@ Checkpoints (every generation, to ``<run_dir>/checkpoints/latest``): one
 ``population.npz`` (the last evaluated population, its fitnesses and the state
 as JSON: generation, steps, mutation RNG, best fitness, stall count) written
 atomically, and a readable copy of the state in ``state.json``.
+
+Every individual (``<run_dir>/individuals.jsonl``, one line per generation): its fitness
+and its episode summary (the task's metrics, e.g. collective_transport's food–nest
+distance), in population order, index 0 the elite carried over (in generation 1,
+individual 0); so what selection rewarded can be read afterwards, e.g. the correlation
+of fitness with the distance in each generation (``benchmarks/dne_selection.py``). A resumed
+run drops lines of generations its checkpoint does not have.
 """
 
 from __future__ import annotations
@@ -302,6 +309,42 @@ INIT, EPISODE = 0, 1
 """Purposes of derived seeds: initial weights, episode resets."""
 
 
+INDIVIDUALS = "individuals.jsonl"
+
+
+def _append_individuals(run_dir: str, generation: int, results: list[dict]) -> None:
+    """One line per generation in ``run_dir/individuals.jsonl``: every individual's fitness
+    and episode summary, in population order (index 0 is the elite kept from the last
+    generation), so selection can be read afterwards (what the fitter individuals did)."""
+    line = {"generation": generation, "fitness": [float(r["fitness"]) for r in results],
+            "summary": {k: [float(r["summary"][k]) for r in results] for k in results[0]["summary"]}}
+    os.makedirs(run_dir, exist_ok=True)
+    with open(os.path.join(run_dir, INDIVIDUALS), "a", encoding="utf-8") as f:
+        f.write(json.dumps(line) + "\n")
+
+
+def _trim_individuals(run_dir: str, generation: int) -> None:
+    """Drop lines of generations after ``generation`` (the checkpoint's): written by a run
+    stopped before it saved that generation, which the resumed run evaluates again."""
+    path = os.path.join(run_dir, INDIVIDUALS)
+    if not os.path.exists(path):
+        return
+    with open(path, encoding="utf-8") as f:
+        lines = f.readlines()
+    keep = []
+    for raw in lines:
+        try:
+            if json.loads(raw)["generation"] <= generation:
+                keep.append(raw if raw.endswith("\n") else raw + "\n")
+        except (ValueError, KeyError, TypeError):
+            continue      # a line cut short by a kill mid-write
+    if keep != lines:
+        tmp = path + ".tmp"
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.writelines(keep)
+        os.replace(tmp, path)
+
+
 def derived_seed(seed: int, purpose: int, *keys: int) -> int:
     """A well-mixed 32-bit seed from the run seed and integer keys."""
     return int(np.random.SeedSequence([seed & 0xFFFFFFFF, purpose, *keys]).generate_state(1)[0])
@@ -404,6 +447,7 @@ class DNEAlgorithm(Algorithm):
         if self.population is not None and self.population.shape[1] != n_params:
             raise ValueError(f"dne: the checkpoint's networks have {self.population.shape[1]} parameters, "
                              f"this config's {n_params} (hidden_units, conv_channels or the task changed?)")
+        _trim_individuals(ctx.run_dir, self.generation)
         pool = self._start_workers(ctx)
         try:
             while not ctx.should_stop():
@@ -513,6 +557,7 @@ class DNEAlgorithm(Algorithm):
         ctx.log(f"dne: generation {self.generation}: fitness best {best:.4g}, mean "
                 f"{self.fitness.mean():.4g}; {self.steps_done:,} agent-steps; evaluated in {seconds:.1f} s")
         ctx.progress(self.steps_done)
+        _append_individuals(ctx.run_dir, self.generation, results)
         self.save(ctx.checkpoint_dir)
 
     # -- acting --------------------------------------------------------------------

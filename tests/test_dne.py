@@ -148,6 +148,14 @@ def test_generation_reports_checkpoints_and_counts_agent_steps(tmp_path, monkeyp
     assert state["generation"] == 2 and state["steps_done"] == algo.steps_done
     with np.load(latest / "population.npz") as data:
         np.testing.assert_array_equal(data["population"], algo.population)
+    # every individual, each generation: fitness and summary in population order
+    lines = [json.loads(x) for x in (tmp_path / "individuals.jsonl").read_text().splitlines()]
+    assert [x["generation"] for x in lines] == [1, 2]
+    assert lines[-1]["fitness"] == algo.fitness.tolist()
+    assert len(lines[-1]["summary"]["food_nest_distance"]) == SMALL["population_size"]
+    elite = int(np.argmax(lines[-1]["fitness"]))
+    assert lines[-1]["summary"]["food_nest_distance"][elite] == m["food_nest_distance"]
+    assert min(lines[-1]["summary"]["food_nest_distance"]) == m["population_min_food_nest_distance"]
 
     # act: the elite, greedy, batched over the live robots
     env = make_env()
@@ -168,6 +176,9 @@ def test_resume_continues_with_the_same_rng_stream(tmp_path):
     resumed = DNEAlgorithm(Config(**SMALL, max_generations=4), make_env, seed=3)
     resumed.load(str(tmp_path / "b" / "checkpoints" / "latest"))
     assert resumed.generation == 2 and resumed.steps_done == first.steps_done
+    # a generation-3 line left by a run killed before it saved that generation, cut mid-write
+    with open(tmp_path / "b" / "individuals.jsonl", "a") as f:
+        f.write('{"generation": 3, "fitness": [1.0]}\n{"generation": 4, "fitn')
     ctx = FakeContext(tmp_path / "b", total_steps=10 ** 9)
     resumed.learn(ctx)
     assert [m["generation"] for _, m in ctx.reports] == [3, 4]  # went on at the next generation
@@ -175,6 +186,8 @@ def test_resume_continues_with_the_same_rng_stream(tmp_path):
     np.testing.assert_array_equal(resumed.fitness, straight.fitness)
     assert resumed.rng.bit_generator.state == straight.rng.bit_generator.state
     assert resumed.steps_done == straight.steps_done
+    # the stale lines are gone; the file is the straight run's
+    assert (tmp_path / "b" / "individuals.jsonl").read_text() == (tmp_path / "a" / "individuals.jsonl").read_text()
 
 
 def test_should_stop_between_and_within_generations(tmp_path):
