@@ -56,6 +56,18 @@ def binned(rows_per_seed: list[list[dict]], key: str, budget: int, bins: int) ->
     return [s / c if c else math.nan for s, c in zip(sums, counts)]
 
 
+def _finish(algo: str, seed: int, proc: subprocess.Popen, runs: dict, out: str) -> bool:
+    """Wait for one run; record its directory; False (and why, on stderr) if it did not finish."""
+    stdout, _ = proc.communicate()
+    sys.stdout.write(stdout)
+    run_id = run_id_of(stdout)
+    if proc.returncode != 0 or run_id is None:
+        print(f"{algo} seed {seed} did not finish (exit {proc.returncode})", file=sys.stderr)
+        return False
+    runs[algo].append(Path(out) / "runs" / run_id)
+    return True
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="collective_transport")
@@ -69,14 +81,27 @@ def main() -> int:
     ap.add_argument("--set", action="append", default=[], dest="sets", metavar="SECTION.KEY=VALUE")
     ap.add_argument("--out", default="results/bench_dne_vs_dqn")
     ap.add_argument("--dry-run", action="store_true", help="print the commands only")
+    ap.add_argument("--steps-for", action="append", default=[], metavar="ALGO=N",
+                    help="this algorithm's budget instead of --steps (e.g. dqn=9360000: equal wall time "
+                         "rather than equal agent-steps)")
+    ap.add_argument("--parallel", action="store_true",
+                    help="start every run at once (one process each; give each one core, e.g. "
+                         "--set dne.workers=1) instead of one after another")
     args = ap.parse_args()
+    budget = {a: args.steps for a in args.algos}
+    for pair in args.steps_for:
+        algo, _, n = pair.partition("=")
+        if algo not in budget or not n.isdigit():
+            ap.error(f"--steps-for takes ALGO=N with ALGO one of {', '.join(args.algos)}, not {pair!r}")
+        budget[algo] = int(n)
 
     harness = [sys.executable, "-m", "harness"]
     runs: dict[str, list[Path]] = {a: [] for a in args.algos}
+    started = []
     for algo in args.algos:
         for seed in args.seeds:
             cmd = harness + ["run", "--task", args.task, "--algo", algo, "--set", f"task.reward={args.reward}",
-                             "--steps", str(args.steps), "--seed", str(seed),
+                             "--steps", str(budget[algo]), "--seed", str(seed),
                              "--set", f"run.eval_episodes={args.eval_episodes}", "--set", "run.progress=false",
                              "--results", args.out]
             for pair in args.sets:
@@ -86,29 +111,29 @@ def main() -> int:
             print("+", " ".join(cmd), flush=True)
             if args.dry_run:
                 continue
-            done = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
-            sys.stdout.write(done.stdout)
-            run_id = run_id_of(done.stdout)
-            if done.returncode != 0 or run_id is None:
-                print(f"{algo} seed {seed} did not finish (exit {done.returncode})", file=sys.stderr)
-                return 1
-            runs[algo].append(Path(args.out) / "runs" / run_id)
+            started.append((algo, seed, subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)))
+            if not args.parallel:
+                if not _finish(*started[-1], runs, args.out):
+                    return 1
     if args.dry_run:
         return 0
+    if args.parallel and not all([_finish(*s, runs, args.out) for s in started]):
+        return 1
 
     metrics = {a: [read_metrics(d) for d in dirs] for a, dirs in runs.items()}
+    steps = max(budget.values())
     columns = []
     if "dne" in metrics:
-        columns += [("dne elite", binned(metrics["dne"], args.metric, args.steps, args.bins)),
-                    ("dne population", binned(metrics["dne"], f"population_mean_{args.metric}", args.steps,
+        columns += [("dne elite", binned(metrics["dne"], args.metric, steps, args.bins)),
+                    ("dne population", binned(metrics["dne"], f"population_mean_{args.metric}", steps,
                                               args.bins))]
     for algo in [a for a in args.algos if a != "dne"]:
-        columns.append((f"{algo} episodes", binned(metrics[algo], args.metric, args.steps, args.bins)))
+        columns.append((f"{algo} episodes", binned(metrics[algo], args.metric, steps, args.bins)))
     print(f"\n{args.metric} over agent-steps (mean over seeds {', '.join(map(str, args.seeds))}; "
           "each row: reports up to that step since the previous row)")
     print(f"{'agent-steps':>14}" + "".join(f"{name:>18}" for name, _ in columns))
     for b in range(args.bins):
-        step = math.ceil((b + 1) * args.steps / args.bins)
+        step = math.ceil((b + 1) * steps / args.bins)
         print(f"{step:>14,}" + "".join(f"{values[b]:>18.3f}" for _, values in columns))
     if "dne" in metrics:
         print("\nDNE per generation (seed, generation, agent-steps, fitness best / mean, "

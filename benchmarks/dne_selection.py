@@ -1,0 +1,119 @@
+"""What DNE's selection rewards, generation by generation, read from a run's
+``individuals.jsonl`` (every individual's fitness and episode summary; plugins/dne.py).
+
+    python benchmarks/dne_selection.py RUN_DIR [--metric food_nest_distance] [--window 10]
+
+Per generation: the fitness (best, mean), the metric of the elite (the fittest
+individual of that generation), of the two fittest (the parents of the next generation;
+``dne.parents``), of the population (mean, best = smallest), and the Spearman rank
+correlation over the population between fitness and the metric. For
+collective_transport's food–nest distance (lower is better) a negative correlation
+means selection picks the individuals that left the food nearer the nest; positive, the
+ones that pushed it away; near 0, nothing about the distance.
+
+Then, over the generations: the least-squares slope of each column per 10 generations
+with its 95 % interval (normal approximation; every generation meets a new layout, so
+the rows are noisy), and the means of the first and last ``--window`` generations.
+Does not train anything; run it while the run goes on (it reads what is there).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 0..n-1, ties sharing their mean rank (many genomes of a generation tie)."""
+    order = np.argsort(x, kind="stable")
+    r = np.empty(len(x))
+    r[order] = np.arange(len(x))
+    for value in np.unique(x):
+        tied = x == value
+        if tied.sum() > 1:
+            r[tied] = r[tied].mean()
+    return r
+
+
+def spearman(a, b) -> float:
+    ra, rb = ranks(np.asarray(a, float)), ranks(np.asarray(b, float))
+    if ra.std() == 0 or rb.std() == 0:
+        return math.nan
+    return float(np.corrcoef(ra, rb)[0, 1])
+
+
+def slope(y: list[float]) -> tuple[float, float]:
+    """Least-squares slope of y over its index, per 10 steps, and its 95 % half-width."""
+    y = np.asarray(y, float)
+    keep = np.isfinite(y)
+    x, y = np.arange(len(y))[keep], y[keep]
+    if len(y) < 3:
+        return math.nan, math.nan
+    xc = x - x.mean()
+    b = float((xc * (y - y.mean())).sum() / (xc ** 2).sum())
+    resid = y - y.mean() - b * xc
+    se = math.sqrt(float((resid ** 2).sum()) / (len(y) - 2) / float((xc ** 2).sum()))
+    return 10 * b, 10 * 1.96 * se
+
+
+def read(run_dir: Path) -> list[dict]:
+    path = run_dir / "individuals.jsonl"
+    if not path.exists():
+        raise SystemExit(f"{path} does not exist (runs recorded before individuals.jsonl have no per-individual "
+                         "data)")
+    rows = {}
+    for line in path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except ValueError:
+            continue            # a line cut short by a kill mid-write
+        rows[row["generation"]] = row
+    return [rows[g] for g in sorted(rows)]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("run_dir", type=Path)
+    ap.add_argument("--metric", default="food_nest_distance")
+    ap.add_argument("--window", type=int, default=10)
+    args = ap.parse_args()
+    rows = read(args.run_dir)
+    if not rows:
+        print("no generation recorded yet")
+        return 1
+    if args.metric not in rows[0]["summary"]:
+        raise SystemExit(f"unknown --metric {args.metric!r}; the summaries have: "
+                         f"{', '.join(sorted(rows[0]['summary']))}")
+    m = args.metric
+    cols = {k: [] for k in ("fitness best", "fitness mean", "elite", "parents", "population mean",
+                            "population best", "rho")}
+    print(f"| generation | fitness best | fitness mean | {m}: elite | parents (2 fittest) | population mean |"
+          f" population best | Spearman(fitness, {m}) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for row in rows:
+        fit = np.asarray(row["fitness"])
+        val = np.asarray(row["summary"][m])
+        order = np.argsort(-fit, kind="stable")
+        vals = [fit.max(), fit.mean(), val[order[0]], val[order[:2]].mean(), val.mean(), val.min(),
+                spearman(fit, val)]
+        for k, v in zip(cols, vals):
+            cols[k].append(float(v))
+        print(f"| {row['generation']} | {vals[0]:.0f} | {vals[1]:.0f} | {vals[2]:.2f} | {vals[3]:.2f} | "
+              f"{vals[4]:.2f} | {vals[5]:.2f} | {vals[6]:+.2f} |")
+    w = min(args.window, len(rows))
+    print(f"\n{len(rows)} generations. Slope per 10 generations (95 % interval); mean of the first and last {w}:\n")
+    print("| column | slope / 10 generations | first | last |")
+    print("|---|---|---|---|")
+    for k, v in cols.items():
+        b, h = slope(v)
+        print(f"| {k} | {b:+.3g} ± {h:.2g} | {np.nanmean(v[:w]):.3g} | {np.nanmean(v[-w:]):.3g} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
