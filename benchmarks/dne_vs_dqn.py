@@ -87,7 +87,12 @@ def main() -> int:
     ap.add_argument("--parallel", action="store_true",
                     help="start every run at once (one process each; give each one core, e.g. "
                          "--set dne.workers=1) instead of one after another")
+    ap.add_argument("--runs", nargs="+", type=Path, metavar="RUN_DIR",
+                    help="train nothing: print the tables of these recorded runs (their algorithm and "
+                         "budget from each run's config.json; e.g. runs of one wall-time budget made apart)")
     args = ap.parse_args()
+    if args.runs:
+        return report(args, *recorded(args.runs))
     budget = {a: args.steps for a in args.algos}
     for pair in args.steps_for:
         algo, _, n = pair.partition("=")
@@ -120,6 +125,24 @@ def main() -> int:
     if args.parallel and not all([_finish(*s, runs, args.out) for s in started]):
         return 1
 
+    return report(args, runs, budget)
+
+
+def recorded(dirs: list[Path]) -> tuple[dict[str, list[Path]], dict[str, int]]:
+    """The runs of ``--runs`` by algorithm, and each algorithm's largest budget."""
+    runs: dict[str, list[Path]] = {}
+    budget: dict[str, int] = {}
+    for d in dirs:
+        config = json.loads((d / "config.json").read_text())
+        runs.setdefault(config["algo"], []).append(d)
+        budget[config["algo"]] = max(budget.get(config["algo"], 0), int(config["steps"]))
+    return runs, budget
+
+
+def report(args, runs: dict[str, list[Path]], budget: dict[str, int]) -> int:
+    """The learning-curve table, DNE's generations, then the leaderboard of the runs' store."""
+    harness = [sys.executable, "-m", "harness"]
+    args.algos = list(runs)
     metrics = {a: [read_metrics(d) for d in dirs] for a, dirs in runs.items()}
     steps = max(budget.values())
     columns = []
@@ -129,7 +152,8 @@ def main() -> int:
                                               args.bins))]
     for algo in [a for a in args.algos if a != "dne"]:
         columns.append((f"{algo} episodes", binned(metrics[algo], args.metric, steps, args.bins)))
-    print(f"\n{args.metric} over agent-steps (mean over seeds {', '.join(map(str, args.seeds))}; "
+    seeds = sorted({json.loads((d / "config.json").read_text())["seed"] for ds in runs.values() for d in ds})
+    print(f"\n{args.metric} over agent-steps (mean over seeds {', '.join(map(str, seeds))}; "
           "each row: reports up to that step since the previous row)")
     print(f"{'agent-steps':>14}" + "".join(f"{name:>18}" for name, _ in columns))
     for b in range(args.bins):
@@ -138,13 +162,16 @@ def main() -> int:
     if "dne" in metrics:
         print("\nDNE per generation (seed, generation, agent-steps, fitness best / mean, "
               f"elite {args.metric}, population mean {args.metric}):")
-        for seed, rows in zip(args.seeds, metrics["dne"]):
+        for d, rows in zip(runs["dne"], metrics["dne"]):
+            seed = json.loads((d / "config.json").read_text())["seed"]
             for r in rows:
                 print(f"  s{seed} g{r.get('generation')} {r['step']:>12,} {r.get('fitness_best', math.nan):10.4g} "
                       f"{r.get('fitness_mean', math.nan):10.4g} {r.get(args.metric, math.nan):8.3f} "
                       f"{r.get(f'population_mean_{args.metric}', math.nan):8.3f}")
     print(flush=True)
-    return subprocess.call(harness + ["leaderboard", "--task", args.task, "--results", args.out])
+    stores = sorted({d.parent.parent for ds in runs.values() for d in ds})
+    return max(subprocess.call(harness + ["leaderboard", "--task", args.task, "--results", str(root)])
+               for root in stores)
 
 
 if __name__ == "__main__":
