@@ -21,7 +21,9 @@ Rewards            ``distance`` (Table 3.1), per robot and step: −0.1, plus 0.
                    (``touch_reward=contact``; ``step``: every step it touches
                    food), plus 2 if a food item it touches moves toward the
                    nest (faster than 0.05 m/s along the line to the nest
-                   centre); the rows add. See "Learning signal" below.
+                   centre; ``push_reward=progress``: if it comes 0.05 m/s × dt
+                   nearer the nest than it has been before in the episode);
+                   the rows add. See "Learning signal" below.
                    ``image`` (Table 3.2): 1.5 if food covers more than 45 % of
                    its image; 2.5 instead if nest pixels are in view as well
                    (the larger applies: the second row restates the first's
@@ -168,6 +170,11 @@ class CollectiveTransportConfig:
     touch_reward: str = option("contact", "When the distance reward pays a robot 0.2 for touching food: "
                                "contact (once, on the step it comes into contact) or step (every "
                                "step it touches food).", choices=("contact", "step"))
+    push_reward: str = option("velocity", "When the distance reward pays a robot touching a food item 2 "
+                              "for pushing it to the nest: velocity (the item moves toward the nest "
+                              "faster than 0.05 m/s this step) or progress (the item comes at least "
+                              "0.05 m/s x dt nearer the nest than it has been before in the episode).",
+                              choices=("velocity", "progress"))
     n_robots: int = option(36, f"Robots in the swarm (thesis: 36; scalability 6, 12, 24, 36, 48; "
                            f"the nest holds {MAX_ROBOTS}).", domain="at_least_one")
     food_robots_needed: int = option(2, "Robots that must push together to move a food item "
@@ -333,7 +340,7 @@ class CollectiveTransport(Task):
         self._will_fail[self._rng.choice(c.n_robots, c.failed_robots, replace=False)] = True
         frame, self._labels = self._camera()
         self._frames = np.tile(frame, (1, N_FRAMES, 1, 1))
-        self.food_nest_distances()
+        self._closest = self.food_nest_distances().copy()   # each item's nearest approach so far
         return self._observe(), {a: {} for a in self.agents}
 
     def _camera(self):
@@ -390,7 +397,12 @@ class CollectiveTransport(Task):
         food = w.body_positions()
         to_nest = NEST_CENTER - food
         to_nest /= np.linalg.norm(to_nest, axis=1, keepdims=True) + 1e-9
-        toward = np.einsum("fk,fk->f", w.body_velocities(), to_nest) > PUSH_SPEED
+        if self.cfg.push_reward == "progress":
+            d = np.linalg.norm(food - NEST_CENTER, axis=1)
+            toward = self._closest - d > PUSH_SPEED * self.cfg.dt
+            np.minimum(self._closest, d, out=self._closest)
+        else:
+            toward = np.einsum("fk,fk->f", w.body_velocities(), to_nest) > PUSH_SPEED
         touches = touching.any(axis=1)
         paid_touch = touches & ~self._touching if self.cfg.touch_reward == "contact" else touches
         self._touching = touches

@@ -147,6 +147,25 @@ def test_one_robot_cannot_move_food_enough_can(backend, needed):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+def test_progress_push_reward_pays_new_ground_only(backend):
+    env = make(backend, reward="distance", stay_action=True, n_robots=8, push_reward="progress")
+    env.reset(seed=0)
+    moved, history = _push_food(env, 2)
+    pushers = ["robot_0", "robot_1"]
+    assert moved > 1.0
+    assert [history[-1][a] for a in pushers] == pytest.approx([1.9, 1.9])   # new ground: paid
+    d0 = env.food_nest_distances()[0]
+    assert env._closest[0] == pytest.approx(d0)
+    env._closest[0] = d0 - 0.3          # as if the item had been 0.3 m nearer earlier on
+    acts = {a: (FORWARD if a in pushers else STAY) for a in env.agents}
+    paid = [env.step(acts)[1]["robot_0"] for _ in range(25)]
+    assert env.food_nest_distances()[0] < d0 - 0.6
+    # ground covered before pays the step cost only, until the item passes its nearest approach
+    assert paid[:3] == pytest.approx([-0.1] * 3) and paid[-1] == pytest.approx(1.9), paid
+    assert env._closest[0] == pytest.approx(env.food_nest_distances()[0])
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("touch_reward", ["contact", "step"])
 def test_distance_reward_step_cost_and_touch(backend, touch_reward):
     env = make(backend, reward="distance", stay_action=True, n_robots=6, camera_width=8, camera_height=8,
