@@ -79,8 +79,14 @@ as the thesis's DNE curve does (Fig. 3.4, "decreases gradually"):
   read as its minimum. The one genome of 24 whose robots came back from
   outside the ring moved food 0.08 m toward the nest with three, 1.2 m with two.
 
-In a short DNE run (6 generations, docs/RESULTS.md) the elite no longer pushes
-food out, nor yet brings it in.
+In DNE runs of the thesis's size (10-12 generations, docs/RESULTS.md) the elite still
+moves food outward more than in: its robots meet food from the nest side, and most of
+its +2 is paid in a tug of war, an item pushed out and back, paid on every step it moves
+nestward. ``push_reward=progress`` pays the +2 only for ground an item has not covered
+before in the episode (a steady push earns as before: the heuristic 58.8 per robot against
+59.0); with it the tug of war pays nothing, and the 0.2 per contact, earned from the nest
+side, is what selection follows: the elite's food went outward all the same. ``velocity``
+stays the default (the reading every earlier result used).
 
 Camera: a pinhole on the robot's top (1 m) looking along its heading, drawn by
 the backend's ray-cast fast path (``World.robot_cameras``, one call for all
