@@ -51,9 +51,9 @@ def main() -> int:
                 touch = w.robot_body_contacts()[paid_now]                # (paid, food)
                 rel = fp[None, :, :] - rp[paid_now][:, None, :]          # robot -> item
                 out = NEST_CENTER - fp                                    # item -> nest
-                from_behind = (np.einsum("pfk,fk->pf", rel, out) > 0) & touch
-                behind += int(from_behind.any(axis=1).sum())
-                nest_side += int((~from_behind.any(axis=1)).sum())
+                from_behind = ((np.einsum("pfk,fk->pf", rel, out) > 0) & touch).any(axis=1)
+                behind += int(from_behind.sum())
+                nest_side += int((~from_behind).sum())
             total += float(r.sum())
             steps += 1
             food.append(env.world.body_positions().copy())

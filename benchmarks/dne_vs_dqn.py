@@ -142,7 +142,6 @@ def recorded(dirs: list[Path]) -> tuple[dict[str, list[Path]], dict[str, int]]:
 def report(args, runs: dict[str, list[Path]], budget: dict[str, int]) -> int:
     """The learning-curve table, DNE's generations, then the leaderboard of the runs' store."""
     harness = [sys.executable, "-m", "harness"]
-    args.algos = list(runs)
     metrics = {a: [read_metrics(d) for d in dirs] for a, dirs in runs.items()}
     steps = max(budget.values())
     columns = []
@@ -150,7 +149,7 @@ def report(args, runs: dict[str, list[Path]], budget: dict[str, int]) -> int:
         columns += [("dne elite", binned(metrics["dne"], args.metric, steps, args.bins)),
                     ("dne population", binned(metrics["dne"], f"population_mean_{args.metric}", steps,
                                               args.bins))]
-    for algo in [a for a in args.algos if a != "dne"]:
+    for algo in [a for a in runs if a != "dne"]:
         columns.append((f"{algo} episodes", binned(metrics[algo], args.metric, steps, args.bins)))
     seeds = sorted({json.loads((d / "config.json").read_text())["seed"] for ds in runs.values() for d in ds})
     print(f"\n{args.metric} over agent-steps (mean over seeds {', '.join(map(str, seeds))}; "

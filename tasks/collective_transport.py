@@ -400,14 +400,13 @@ class CollectiveTransport(Task):
                          else self._nest_in_fov())
             return np.where(food_share > IMAGE_FOOD_SHARE, np.where(nest_seen, 2.5, 1.5), 0.0)
         touching = w.robot_body_contacts()
-        food = w.body_positions()
-        to_nest = NEST_CENTER - food
-        to_nest /= np.linalg.norm(to_nest, axis=1, keepdims=True) + 1e-9
         if self.cfg.push_reward == "progress":
-            d = np.linalg.norm(food - NEST_CENTER, axis=1)
+            d = self.food_nest_distances()
             toward = self._closest - d > PUSH_SPEED * self.cfg.dt
             np.minimum(self._closest, d, out=self._closest)
         else:
+            to_nest = NEST_CENTER - w.body_positions()
+            to_nest /= np.linalg.norm(to_nest, axis=1, keepdims=True) + 1e-9
             toward = np.einsum("fk,fk->f", w.body_velocities(), to_nest) > PUSH_SPEED
         touches = touching.any(axis=1)
         paid_touch = touches & ~self._touching if self.cfg.touch_reward == "contact" else touches
