@@ -52,6 +52,10 @@ SMALL_ALGO = {
     "dqn": ["dqn.buffer_size=500", "dqn.learning_starts=50", "dqn.hidden_units=16",
             "dqn.target_update_interval=100"],
 }
+# the staged methods: their stages (sub-controllers, GAIL's expert) at the same tiny budget
+SMALL_ALGO["hrl"] = SMALL_ALGO["ppo"] + ["hier.subcontroller_steps=200"]
+SMALL_ALGO["hil"] = SMALL_ALGO["hrl"] + ["gail.expert_steps=200", "gail.demo_episodes=2"]
+SMALL_ALGO["ppo_gail"] = SMALL_ALGO["ppo"] + ["gail.expert_steps=200", "gail.demo_episodes=2"]
 
 
 def _digest(run_dir: str) -> str:

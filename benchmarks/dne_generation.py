@@ -78,7 +78,7 @@ def generation(precision: str, workers: int, individuals: int, sets: list[str]) 
 
 
 def profile(precision: str, sets: list[str], steps: int) -> dict:
-    from plugins.dne import action_scores
+    from plugins.dne import action_scores, bfloat16_copy
     from plugins.nets import batch_observations
 
     resolved = _resolved(precision, 1, sets)
@@ -86,6 +86,8 @@ def profile(precision: str, sets: list[str], steps: int) -> dict:
     env = resolved.make_env(0)
     net = algo._network(env)
     torch.nn.utils.vector_to_parameters(torch.from_numpy(algo._initial_population(env)[0]), net.parameters())
+    if precision == "bfloat16":  # as dne's play() acts: the weights rounded once
+        net = bfloat16_copy(net)
     space = env.observation_space(env.possible_agents[0])
     obs, _ = env.reset(seed=0)
     forward = stepping = 0.0

@@ -86,6 +86,7 @@ run drops lines of generations its checkpoint does not have.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import multiprocessing
@@ -158,17 +159,44 @@ def build_net(env: Task, config: Config) -> CameraNet:
 
 
 def action_scores(net: CameraNet, x, precision: str = "float32") -> torch.Tensor:
-    """``net(x)`` in ``precision`` (:attr:`Config.precision`), as float32 scores."""
+    """``net(x)`` in ``precision`` (:attr:`Config.precision`), as float32 scores.
+
+    bfloat16 takes either the float32 network (run under torch's CPU autocast) or its
+    :func:`bfloat16_copy` (run as it is: the same scores to the bit, without casting every
+    weight on every call).
+    """
     if precision == "float32":
         return net(x)
-    # bfloat16: autocast; images channels-last, the layout oneDNN's bfloat16 convolutions
+    # bfloat16: images channels-last, the layout oneDNN's bfloat16 convolutions
     # want (measured on this project's CameraNet: 4.9 -> 3.5 ms for 36 robots at 32x32).
     if isinstance(x, dict):
         x = {k: v.contiguous(memory_format=torch.channels_last) if v.dim() == 4 else v for k, v in x.items()}
     elif x.dim() == 4:
         x = x.contiguous(memory_format=torch.channels_last)
+    if net.encoder.compute_dtype == torch.bfloat16:
+        return net(x).float()
     with torch.autocast("cpu", dtype=torch.bfloat16):
         return net(x).float()
+
+
+def bfloat16_copy(net: CameraNet, into: CameraNet | None = None) -> CameraNet:
+    """``net`` with its weights rounded to bfloat16 (into ``into``, a copy made earlier, when
+    given), for :func:`action_scores` with ``precision=bfloat16``.
+
+    Autocast rounds every weight on every forward pass (344 k of them in collective_transport's
+    network, 36 robots a step); a DNE individual's weights are fixed for its episodes, so they
+    are rounded once. Rounding is the same (to nearest even), inputs are cast where autocast
+    casts them (images after scaling, the other parts before the concatenation that feeds the
+    first linear layer, which autocast would cast), so the scores are autocast's to the bit
+    (tests/test_dne.py).
+    """
+    if into is None:
+        into = copy.deepcopy(net).to(torch.bfloat16)
+        into.encoder.compute_dtype = torch.bfloat16
+    else:
+        for low, high in zip(into.parameters(), net.parameters()):
+            low.copy_(high)
+    return into
 
 
 @torch.no_grad()
@@ -176,6 +204,8 @@ def play(env: Task, net: CameraNet, params: np.ndarray, seeds: list[int], sample
          precision: str = "float32") -> dict:
     """Fitness (mean over the episodes of the reward summed over robots), mean summary, agent-steps."""
     vector_to_parameters(torch.from_numpy(params), net.parameters())
+    if precision == "bfloat16":
+        net = bfloat16_copy(net)
     agent = env.possible_agents[0]
     space = env.observation_space(agent)
     returns, summaries, agent_steps = [], [], 0
@@ -404,6 +434,8 @@ class DNEAlgorithm(Algorithm):
         self._net: CameraNet | None = None
         self._acting_ready = False
         """Whether ``_net`` holds the elite's weights (act); training overwrites them."""
+        self._acting_net: CameraNet | None = None
+        """What acts: ``_net``, or its bfloat16 copy (``precision=bfloat16``)."""
 
     # -- population ----------------------------------------------------------------
 
@@ -578,7 +610,9 @@ class DNEAlgorithm(Algorithm):
             if self.fitness is None:
                 raise RuntimeError("dne: act() before learn() or load()")
             vector_to_parameters(torch.from_numpy(self.elite().copy()), net.parameters())
+            self._acting_net = bfloat16_copy(net) if self.config.precision == "bfloat16" else net
             self._acting_ready = True
+        net = self._acting_net
         # Keys "c/agent" keep the copies' agents apart in one stacked batch.
         flat = {f"{c}/{a}": observations[c][a] for c, a in members}
         scores = action_scores(net, batch_observations(flat, list(flat), envs[0].observation_space(members[0][1])),

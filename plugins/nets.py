@@ -106,14 +106,21 @@ class ObservationEncoder(nn.Module):
             else:
                 self.out_dim += int(np.prod(space.shape))
 
+    compute_dtype: torch.dtype = torch.float32
+    """The dtype inputs are cast to after scaling: the parameters' (a bfloat16 copy of a
+    network, ``plugins.dne.bfloat16_copy``, sets it)."""
+
     def forward(self, obs: torch.Tensor | dict[str, torch.Tensor]) -> torch.Tensor:
         features = []
+        dtype = self.compute_dtype
         for key in self.keys:
             x = obs if key is None else obs[key]
             if key in self.image_keys:
-                features.append(self.convs[str(key)](x.float() / 255.0))
+                x = x.float() / 255.0
+                features.append(self.convs[str(key)](x if dtype == torch.float32 else x.to(dtype)))
             else:
-                features.append(x.float().flatten(1))
+                x = x.float().flatten(1)
+                features.append(x if dtype == torch.float32 else x.to(dtype))
         return features[0] if len(features) == 1 else torch.cat(features, dim=1)
 
 

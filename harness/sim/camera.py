@@ -95,17 +95,20 @@ def render_raycast(world, spec: CameraSpec, labels: bool = False):
         top = np.concatenate([g[3] for g in groups])
     else:
         t, klass, top = np.full((m, 0), np.inf), np.zeros(0, int), np.zeros(0)
-    t = np.where(t <= spec.max_range, t, np.inf)
     rows = np.arange(m)
     layer_t, layer_label, layer_top = [], [], []
     floor_of_last = np.zeros(m)
-    for _ in range(spec.layers):
+    for layer in range(spec.layers):
         if t.shape[1] == 0:
             break
-        masked = np.where(top[None, :] > floor_of_last[:, None], t, np.inf)
+        # Every object stands above the floor, so the first layer sees them all.
+        masked = t if layer == 0 and (top > 0).all() else np.where(
+            top[None, :] > floor_of_last[:, None], t, np.inf)
         j = np.argmin(masked, axis=1)
         tj = masked[rows, j]
-        hit = np.isfinite(tj)
+        # Beyond max_range nothing is seen: when the nearest candidate lies beyond it, so
+        # do all the others (the same as masking t beyond max_range first).
+        hit = tj <= spec.max_range
         if not hit.any():
             break
         layer_t.append(np.where(hit, tj, np.inf))
@@ -137,7 +140,7 @@ def render_raycast(world, spec: CameraSpec, labels: bool = False):
         cover = (y[None, :] >= lo[:, None]) & (y[None, :] <= hi[:, None]) & np.isfinite(depth)[:, None]
         img = np.where(cover, ll[:, None].astype(np.int8), img)
     lab = img.reshape(n, W, H).transpose(0, 2, 1)            # (n, H, W)
-    rgb = PALETTE[lab]
+    rgb = np.take(PALETTE, lab, axis=0)                      # as PALETTE[lab], 4× faster
     return (rgb, lab) if labels else rgb
 
 

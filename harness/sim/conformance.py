@@ -318,6 +318,20 @@ def test_low_food_does_not_hide_the_robot_behind_it(backend):
     assert first[FOOD] > first[ROBOT_LABEL] > first[WALL]
 
 
+def test_nothing_beyond_the_cameras_range_is_seen(backend):
+    # food 4 m ahead, a wall 14 m ahead behind it: within 10 m the food alone, within 3 m nothing
+    w = camera_world(backend, [[0, 0]], [0.0], food=[[4, 0]])
+    w.add_wall((14, -10), (14, 10), 0.2, height=2.0)
+    full = w.robot_cameras(CameraSpec(width=32, height=64, max_range=60), labels=True)[1][0]
+    assert WALL in full[:, 16] and FOOD in full[:, 16]
+    col = w.robot_cameras(CameraSpec(width=32, height=64, max_range=10), labels=True)[1][0][:, 16]
+    assert FOOD in col and WALL not in col
+    lab = w.robot_cameras(CameraSpec(width=32, height=64, max_range=3), labels=True)[1][0]
+    assert not np.isin(lab, (FOOD, WALL)).any()
+    # rows just below the horizon look at floor beyond 3 m: sky, as above it; the bottom row is floor
+    assert (lab[-1] == FLOOR).all() and (lab[32:36] == SKY).all()
+
+
 def test_camera_resolution_is_configurable_and_fast_path_batches(backend):
     w = camera_world(backend, [[i, 0] for i in range(-10, 10, 2)], np.zeros(10))
     assert w.robot_cameras(CameraSpec(width=16, height=8)).shape == (10, 8, 16, 3)

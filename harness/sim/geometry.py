@@ -113,13 +113,20 @@ def ray_circles(o: np.ndarray, d: np.ndarray, centers: np.ndarray, radii: np.nda
     if centers.shape[-2] == 0:
         return np.full((*o.shape[:-1], 0), np.inf)
     ct = np.swapaxes(centers, -1, -2)
-    # b = (o - c)·d ; cc = |o - c|^2 - r^2
-    b = (o * d).sum(-1)[..., None] - d @ ct
-    cc = ((o * o).sum(-1)[..., None] - 2.0 * (o @ ct)
-          + ((centers * centers).sum(-1) - radii * radii)[..., None, :])
-    disc = b * b - cc
-    t = -b - np.sqrt(np.maximum(disc, 0.0))
-    t = np.where((disc >= 0) & (t >= 0), t, np.inf)
+    # b = (o - c)·d ; cc = |o - c|^2 - r^2 (two-term dot products written out: the same
+    # sums as .sum(-1), without a reduction over an axis of 2)
+    b = (o[..., 0] * d[..., 0] + o[..., 1] * d[..., 1])[..., None] - d @ ct
+    cc = (o[..., 0] * o[..., 0] + o[..., 1] * o[..., 1])[..., None] - 2.0 * (o @ ct)
+    cc += ((centers * centers).sum(-1) - radii * radii)[..., None, :]
+    disc = b * b
+    disc -= cc
+    # Most rays pass wide of most circles (a camera's column meets a few of 40): the root
+    # is taken only where the ray's line meets the circle.
+    met = disc >= 0
+    t = np.full(disc.shape, np.inf)
+    t_met = -b[met] - np.sqrt(disc[met])
+    t_met[t_met < 0] = np.inf
+    t[met] = t_met
     t[cc < 0] = 0.0
     return t
 
