@@ -120,13 +120,12 @@ def ray_circles(o: np.ndarray, d: np.ndarray, centers: np.ndarray, radii: np.nda
     cc += ((centers * centers).sum(-1) - radii * radii)[..., None, :]
     disc = b * b
     disc -= cc
-    # Most rays pass wide of most circles (a camera's column meets a few of 40): the root
-    # is taken only where the ray's line meets the circle.
-    met = disc >= 0
-    t = np.full(disc.shape, np.inf)
-    t_met = -b[met] - np.sqrt(disc[met])
-    t_met[t_met < 0] = np.inf
-    t[met] = t_met
+    # t = -b - sqrt(max(disc, 0)), in place (fewer temporaries: the same numbers)
+    t = np.maximum(disc, 0.0)
+    np.sqrt(t, out=t)
+    np.add(b, t, out=t)
+    np.negative(t, out=t)
+    t[~((disc >= 0) & (t >= 0))] = np.inf
     t[cc < 0] = 0.0
     return t
 
@@ -179,15 +178,21 @@ def ray_boxes(o: np.ndarray, d: np.ndarray, table) -> np.ndarray:
     if b == 0:
         return np.full((*o.shape[:-1], 0), np.inf)
     c_uv, h = c_uv[..., None, :], h[..., None, :]
-    p = o @ uv - c_uv                      # ray origins in the box frames, (m, 2b)
+    # (the arithmetic in place where it can be: fewer temporaries, the same numbers)
+    p = o @ uv
+    p -= c_uv                              # ray origins in the box frames, (m, 2b)
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / (d @ uv)
-        lo = (-h - p) * inv
-        hi = (h - p) * inv
+        inv = d @ uv
+        np.divide(1.0, inv, out=inv)
+        lo = -h - p
+        lo *= inv
+        hi = h - p
+        hi *= inv
     # nan (a ray along a slab's edge) compares false below: a miss.
     near = np.minimum(lo, hi)
-    far = np.maximum(lo, hi)
-    t = np.maximum(np.maximum(near[..., :b], near[..., b:]), 0.0)
+    far = np.maximum(lo, hi, out=lo)
+    t = np.maximum(near[..., :b], near[..., b:])
+    np.maximum(t, 0.0, out=t)
     t_far = np.minimum(far[..., :b], far[..., b:])
     t[~(t_far >= t)] = np.inf
     return t
