@@ -338,6 +338,24 @@ def test_bfloat16_scores_are_float32_ones_rounded_and_runs_agree_across_workers(
     assert list(inline.act(replay, obs).values()) == want
 
 
+@pytest.mark.parametrize("layout", ["camera_and_sensors", "camera", "vector"])
+def test_bfloat16_copy_gives_autocasts_scores_to_the_bit(layout):
+    from plugins.dne import action_scores, bfloat16_copy
+
+    image = spaces.Box(0, 255, (12, 16, 16), np.uint8)
+    space = {"camera_and_sensors": spaces.Dict({"image": image, "sensors": spaces.Box(0, 1, (10,), np.float32)}),
+             "camera": image, "vector": spaces.Box(-1, 1, (40,), np.float32)}[layout]
+    for seed in range(3):
+        torch.manual_seed(seed)
+        space.seed(seed)
+        net = CameraNet(space, 3, hidden_units=32, conv_channels=8)
+        x = batch_observations({f"r{i}": space.sample() for i in range(9)}, [f"r{i}" for i in range(9)], space)
+        with torch.no_grad():
+            autocast = action_scores(net, x, "bfloat16")
+            copied = action_scores(bfloat16_copy(net), x, "bfloat16")
+        assert torch.equal(copied, autocast)
+
+
 def test_learns_the_toy_task_in_bfloat16(tmp_path):
     config = dict(SMALL, population_size=12, sigma=0.1, episodes_per_individual=2, precision="bfloat16")
     algo = DNEAlgorithm(Config(**config, max_generations=6), make_env, seed=0)
