@@ -37,12 +37,15 @@ start layouts, so their fitnesses differ by their weights, not by luck. The
 mutation noise comes from one ``numpy`` Generator seeded with the run seed;
 its state is checkpointed, so an interrupted run resumes on the same stream.
 
-Arithmetic: ``precision=float32`` (default) or ``bfloat16``: the forward passes under
-torch's CPU autocast, camera images channels-last (oneDNN's layout for bfloat16
-convolutions). On a CPU with AVX-512 BF16 or AMX that halves the forward pass of the
-thesis's CameraNet (36 robots, 32×32×12 images: 8.8 → 4.5 ms a step here), two thirds of
-an episode step; a thesis-size generation on 2 cores took 291 s in float32 and 223 s in
-bfloat16 (``benchmarks/dne_generation.py``, docs/RESULTS.md). The scores are float32's
+Arithmetic: ``precision=float32`` (default) or ``bfloat16``: the forward passes in
+torch's CPU autocast arithmetic, camera images channels-last (oneDNN's layout for bfloat16
+convolutions); each individual's weights are rounded to bfloat16 once for its episodes
+(:func:`bfloat16_copy`, autocast's scores to the bit) instead of on every call. On a CPU
+with AVX-512 BF16 or AMX that halves the forward pass of the thesis's CameraNet (36 robots,
+32×32×12 images: 8.8 → 4.5 ms a step here under autocast, a quarter less again with the
+weights rounded once), two thirds of an episode step; a thesis-size generation on 2 cores
+took 291 s in float32 and 223 s in bfloat16 (``benchmarks/dne_generation.py``,
+docs/RESULTS.md; about 6 % less since). The scores are float32's
 rounded (about 3 significant digits), so a genome's greedy actions, and so its fitness,
 can differ from float32's; selection and the elite's acting both use the run's precision.
 
