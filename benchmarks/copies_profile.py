@@ -8,20 +8,25 @@ Times ``KeyToDoor.step_arrays`` over ``--copies`` copies with random actions (as
 and splits the profiled step into what runs per copy — each world's physics step and each
 world's commands — and what runs once over all copies (the rules and rewards, the sensor sweep
 and observations). The per-copy share bounds the rate: were everything vectorised free, the
-rate could rise by 1 / share at most. Run it alone on the machine: it is a timing.
+rate could rise by 1 / share at most. ``--eval`` instead times ``bench_throughput.py``'s
+evaluation row (an untrained PPO over 20 key_to_door door_opening episodes of 4,000 steps, all
+in flight) with wall clocks round the env's batched step and the policy's batched call. Run it
+alone on the machine: it is a timing.
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import functools
 import pstats
 import sys
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_throughput import copies_rate  # noqa: E402
+from bench_throughput import copies_rate, eval_seconds  # noqa: E402
 
 PARTS = (  # (label, function name, file it must be in)
     ("the whole step (step_arrays)", "step_arrays", "key_to_door.py"),
@@ -33,11 +38,44 @@ PARTS = (  # (label, function name, file it must be in)
 )
 
 
+def evaluation() -> int:
+    import torch
+
+    from plugins.sb3.base import SB3Algorithm
+    from tasks.key_to_door import KeyToDoor
+
+    torch.set_num_threads(1)
+    spent = {"env (KeyToDoor.step_copies)": 0.0, "policy (act_batch)": 0.0}
+
+    def clocked(label, fn):
+        @functools.wraps(fn)
+        def wrapper(*a, **k):
+            start = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                spent[label] += time.perf_counter() - start
+        return wrapper
+
+    KeyToDoor.step_copies = classmethod(clocked("env (KeyToDoor.step_copies)", KeyToDoor.step_copies.__func__))
+    SB3Algorithm.act_batch = clocked("policy (act_batch)", SB3Algorithm.act_batch)
+    seconds, env_steps = eval_seconds(20)
+    print(f"20 episodes in flight, {env_steps:,} env steps: {seconds:.1f} s\n")
+    print("| part | seconds | share |")
+    print("|---|---|---|")
+    for label, secs in [*spent.items(), ("the rest (resets, bookkeeping)", seconds - sum(spent.values()))]:
+        print(f"| {label} | {secs:.1f} | {secs / seconds:.0%} |")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--copies", type=int, default=32)
     ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--eval", action="store_true", help="split the batched evaluation instead")
     args = ap.parse_args()
+    if args.eval:
+        return evaluation()
     copies_rate("key_to_door", args.copies, 30)  # warm-up
     rates = [copies_rate("key_to_door", args.copies, args.steps) for _ in range(3)]
     print("agent-steps/s, 3 rounds:", ", ".join(f"{r:,.0f}" for r in rates))
