@@ -182,9 +182,9 @@ def action_scores(net: CameraNet, x, precision: str = "float32") -> torch.Tensor
         return net(x).float()
 
 
-def bfloat16_copy(net: CameraNet, into: CameraNet | None = None) -> CameraNet:
-    """``net`` with its weights rounded to bfloat16 (into ``into``, a copy made earlier, when
-    given), for :func:`action_scores` with ``precision=bfloat16``.
+def bfloat16_copy(net: CameraNet) -> CameraNet:
+    """A copy of ``net`` with its weights rounded to bfloat16, for :func:`action_scores` with
+    ``precision=bfloat16``.
 
     Autocast rounds every weight on every forward pass (344 k of them in collective_transport's
     network, 36 robots a step); a DNE individual's weights are fixed for its episodes, so they
@@ -193,13 +193,9 @@ def bfloat16_copy(net: CameraNet, into: CameraNet | None = None) -> CameraNet:
     first linear layer, which autocast would cast), so the scores are autocast's to the bit
     (tests/test_dne.py).
     """
-    if into is None:
-        into = copy.deepcopy(net).to(torch.bfloat16)
-        into.encoder.compute_dtype = torch.bfloat16
-    else:
-        for low, high in zip(into.parameters(), net.parameters()):
-            low.copy_(high)
-    return into
+    low = copy.deepcopy(net).to(torch.bfloat16)
+    low.encoder.compute_dtype = torch.bfloat16
+    return low
 
 
 @torch.no_grad()

@@ -311,12 +311,9 @@ def test_bfloat16_scores_are_float32_ones_rounded_and_runs_agree_across_workers(
     with torch.no_grad():
         exact, fast = action_scores(net, x), action_scores(net, x, "bfloat16")
         rounded_once = action_scores(bfloat16_copy(net), x, "bfloat16")
-        # a copy made for other weights, then given these (as play() reuses nothing, act does)
-        refilled = action_scores(bfloat16_copy(net, bfloat16_copy(build_net(env, Config(**SMALL)))), x,
-                                 "bfloat16")
     assert fast.dtype == torch.float32 and fast.shape == exact.shape
     # weights rounded once give autocast's scores to the bit, and leave the network as it was
-    assert torch.equal(rounded_once, fast) and torch.equal(refilled, fast)
+    assert torch.equal(rounded_once, fast)
     assert next(net.parameters()).dtype == torch.float32 and torch.equal(action_scores(net, x), exact)
     assert not torch.equal(fast, exact)  # it is another arithmetic
     np.testing.assert_allclose(fast.numpy(), exact.numpy(), atol=0.05 * float(exact.abs().max()) + 1e-3)
