@@ -13,7 +13,8 @@ ones that pushed it away; near 0, nothing about the distance.
 
 Then, over the generations: the least-squares slope of each column per 10 generations
 with its 95 % interval (normal approximation; every generation meets a new layout, so
-the rows are noisy), and the means of the first and last ``--window`` generations.
+the rows are noisy), and the means of the first and last ``--window`` generations;
+``--bins K``: each column's mean over blocks of K generations.
 Does not train anything; run it while the run goes on (it reads what is there).
 """
 
@@ -81,6 +82,8 @@ def main() -> int:
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("--metric", default="food_nest_distance")
     ap.add_argument("--window", type=int, default=10)
+    ap.add_argument("--bins", type=int, default=0, metavar="K",
+                    help="also print each column's mean over blocks of K generations")
     args = ap.parse_args()
     rows = read(args.run_dir)
     if not rows:
@@ -105,6 +108,17 @@ def main() -> int:
             cols[k].append(float(v))
         print(f"| {row['generation']} | {vals[0]:.0f} | {vals[1]:.0f} | {vals[2]:.2f} | {vals[3]:.2f} | "
               f"{vals[4]:.2f} | {vals[5]:.2f} | {vals[6]:+.2f} |")
+    if args.bins > 0:
+        print(f"\nMeans over blocks of {args.bins} generations:\n")
+        print("| generations | " + " | ".join(cols) + " |")
+        print("|---|" + "---|" * len(cols))
+        for start in range(0, len(rows), args.bins):
+            block = slice(start, start + args.bins)
+            gens = [r["generation"] for r in rows[block]]
+            cells = [f"{np.nanmean(v[block]):.0f}" if k.startswith("fitness") else
+                     f"{np.nanmean(v[block]):+.2f}" if k == "rho" else f"{np.nanmean(v[block]):.2f}"
+                     for k, v in cols.items()]
+            print(f"| {gens[0]}–{gens[-1]} | " + " | ".join(cells) + " |")
     w = min(args.window, len(rows))
     print(f"\n{len(rows)} generations. Slope per 10 generations (95 % interval); mean of the first and last {w}:\n")
     print("| column | slope / 10 generations | first | last |")
