@@ -47,17 +47,12 @@ def train_rate(task: str, variant: str | None, sets: list[str], steps: int) -> f
     return steps / seconds
 
 
-def learn_rate(task: str, variant: str | None, sets: list[str], steps: int) -> float:
-    """Learner agent-steps per second of ``Algorithm.learn`` alone (no start-up, no evaluation)."""
-    from harness import plugins
+def quiet_context(resolved, steps: int, tmp: str):
+    """A RunContext for timing ``Algorithm.learn`` alone: no reports, checkpoints or stops."""
     from harness.api import RunContext
-    from harness.run import RunSpec, resolve
-
-    resolved = resolve(RunSpec.from_sources(task=task, algo="ppo", variant=variant, steps=steps, seed=0,
-                                            sets=sets), plugins.get()[1])
 
     class Context(RunContext):
-        def __init__(self, tmp):
+        def __init__(self):
             self.run_id, self.run_dir, self.checkpoint_dir = "bench", tmp, os.path.join(tmp, "ckpt")
             self.seed, self.total_steps, self.n_envs, self.steps_done = 0, steps, resolved.run_config.n_envs, 0
 
@@ -67,9 +62,19 @@ def learn_rate(task: str, variant: str | None, sets: list[str], steps: int) -> f
         def checkpoint_due(self, step): return False
         def log(self, message): pass
 
+    return Context()
+
+
+def learn_rate(task: str, variant: str | None, sets: list[str], steps: int) -> float:
+    """Learner agent-steps per second of ``Algorithm.learn`` alone (no start-up, no evaluation)."""
+    from harness import plugins
+    from harness.run import RunSpec, resolve
+
+    resolved = resolve(RunSpec.from_sources(task=task, algo="ppo", variant=variant, steps=steps, seed=0,
+                                            sets=sets), plugins.get()[1])
     algo = resolved.algo_cls(resolved.algo_config, resolved.make_env, 0)
     with tempfile.TemporaryDirectory() as tmp:
-        seconds = _timed(algo.learn, Context(tmp))
+        seconds = _timed(algo.learn, quiet_context(resolved, steps, tmp))
     return algo.steps_done / seconds
 
 

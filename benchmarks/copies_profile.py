@@ -18,15 +18,14 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import functools
 import pstats
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_throughput import copies_rate, eval_seconds  # noqa: E402
+from selfplay_profile import clocked  # noqa: E402
 
 PARTS = (  # (label, function name, file it must be in)
     ("the whole step (step_arrays)", "step_arrays", "key_to_door.py"),
@@ -46,19 +45,9 @@ def evaluation() -> int:
 
     torch.set_num_threads(1)
     spent = {"env (KeyToDoor.step_copies)": 0.0, "policy (act_batch)": 0.0}
-
-    def clocked(label, fn):
-        @functools.wraps(fn)
-        def wrapper(*a, **k):
-            start = time.perf_counter()
-            try:
-                return fn(*a, **k)
-            finally:
-                spent[label] += time.perf_counter() - start
-        return wrapper
-
-    KeyToDoor.step_copies = classmethod(clocked("env (KeyToDoor.step_copies)", KeyToDoor.step_copies.__func__))
-    SB3Algorithm.act_batch = clocked("policy (act_batch)", SB3Algorithm.act_batch)
+    KeyToDoor.step_copies = classmethod(clocked("env (KeyToDoor.step_copies)", KeyToDoor.step_copies.__func__,
+                                                spent))
+    SB3Algorithm.act_batch = clocked("policy (act_batch)", SB3Algorithm.act_batch, spent)
     seconds, env_steps = eval_seconds(20)
     print(f"20 episodes in flight, {env_steps:,} env steps: {seconds:.1f} s\n")
     print("| part | seconds | share |")

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import functools
 import importlib
-import os
 import sys
 import tempfile
 import time
@@ -26,7 +25,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_throughput import TABLE_4_3  # noqa: E402
+from bench_throughput import TABLE_4_3, quiet_context  # noqa: E402
 
 PARTS = (  # (label, module, class, method)
     ("env: volleyball's step (physics, referee, observations)", "tasks.volleyball", "Volleyball", "step"),
@@ -35,7 +34,8 @@ PARTS = (  # (label, module, class, method)
 )
 
 
-def _clocked(label: str, fn, spent: dict):
+def clocked(label: str, fn, spent: dict):
+    """``fn`` adding its wall time to ``spent[label]`` on every call."""
     @functools.wraps(fn)
     def wrapper(*a, **k):
         start = time.perf_counter()
@@ -52,31 +52,18 @@ def main() -> int:
     args = ap.parse_args()
 
     from harness import plugins
-    from harness.api import RunContext
     from harness.run import RunSpec, resolve
 
     resolved = resolve(RunSpec.from_sources(task="volleyball", algo="ppo", steps=args.steps, seed=0,
                                             sets=TABLE_4_3), plugins.get()[1])
-
-    class Context(RunContext):
-        def __init__(self, tmp):
-            self.run_id, self.run_dir, self.checkpoint_dir = "bench", tmp, os.path.join(tmp, "ckpt")
-            self.seed, self.total_steps, self.n_envs, self.steps_done = 0, args.steps, resolved.run_config.n_envs, 0
-
-        def report(self, step, metrics): pass
-        def progress(self, step): pass
-        def should_stop(self): return False
-        def checkpoint_due(self, step): return False
-        def log(self, message): pass
-
     cum: dict[str, float] = {}
     for label, module, cls_name, method in PARTS:
         cls = getattr(importlib.import_module(module), cls_name)
-        setattr(cls, method, _clocked(label, getattr(cls, method), cum))
+        setattr(cls, method, clocked(label, getattr(cls, method), cum))
     algo = resolved.algo_cls(resolved.algo_config, resolved.make_env, 0)
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        algo.learn(Context(tmp))
+        algo.learn(quiet_context(resolved, args.steps, tmp))
         seconds = time.perf_counter() - start
     print(f"{algo.steps_done:,} learner agent-steps in {seconds:.1f} s "
           f"({algo.steps_done / seconds:,.0f} agent-steps/s)\n")
