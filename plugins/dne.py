@@ -42,7 +42,7 @@ torch's CPU autocast arithmetic, camera images channels-last (oneDNN's layout fo
 convolutions); each individual's weights are rounded to bfloat16 once for its episodes
 (:func:`bfloat16_copy`, autocast's scores to the bit) instead of on every call. On a CPU
 with AVX-512 BF16 or AMX that halves the forward pass of the thesis's CameraNet (36 robots,
-32×32×12 images: 8.8 → 4.5 ms a step here under autocast, a quarter less again with the
+32×32×12 images: 8.8 → 4.5 ms a step here under autocast, a quarter to a third less again with the
 weights rounded once), two thirds of an episode step; a thesis-size generation on 2 cores
 took 291 s in float32 and 223 s in bfloat16 (``benchmarks/dne_generation.py``,
 docs/RESULTS.md; about 6 % less since). The scores are float32's
