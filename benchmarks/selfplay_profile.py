@@ -4,10 +4,10 @@ agent-steps/s?).
     OMP_NUM_THREADS=1 python benchmarks/selfplay_profile.py [--steps 40960]
 
 Runs ``Algorithm.learn`` (as ``bench_throughput.py``'s learn rows: no start-up, no evaluation)
-for ``--steps`` learner agent-steps with a wall clock round three functions and splits it into the env (volleyball's step:
-physics, referee, observations), the opponents' actions (frozen snapshots, one batched call per
-opponent and step), the PPO update (SB3's ``train``), and the rest of the rollout (the
-learner's forward passes and sampling, the vec env, buffers). Each part's share bounds the
+for ``--steps`` learner agent-steps with a wall clock round three functions, and splits it into
+the env (volleyball's step: physics, referee, observations), the opponents' actions (frozen
+snapshots, one batched call per opponent and step), the PPO update (SB3's ``train``), and the
+rest (the learner's forward passes and sampling, the vec env, buffers, episode resets). Each part's share bounds the
 rate: were all the other parts free, the run could go 1 / share times as fast. The clocks cost
 about a microsecond a call (cProfile, which slows Python-heavy parts most, is not used); run it
 alone on the machine.
