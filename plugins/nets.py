@@ -116,11 +116,9 @@ class ObservationEncoder(nn.Module):
         for key in self.keys:
             x = obs if key is None else obs[key]
             if key in self.image_keys:
-                x = x.float() / 255.0
-                features.append(self.convs[str(key)](x if dtype == torch.float32 else x.to(dtype)))
+                features.append(self.convs[str(key)]((x.float() / 255.0).to(dtype)))
             else:
-                x = x.float().flatten(1)
-                features.append(x if dtype == torch.float32 else x.to(dtype))
+                features.append(x.float().flatten(1).to(dtype))   # .to(float32): the same tensor
         return features[0] if len(features) == 1 else torch.cat(features, dim=1)
 
 

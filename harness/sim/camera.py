@@ -140,7 +140,7 @@ def render_raycast(world, spec: CameraSpec, labels: bool = False):
         cover = (y[None, :] >= lo[:, None]) & (y[None, :] <= hi[:, None]) & np.isfinite(depth)[:, None]
         img = np.where(cover, ll[:, None].astype(np.int8), img)
     lab = img.reshape(n, W, H).transpose(0, 2, 1)            # (n, H, W)
-    rgb = np.take(PALETTE, lab, axis=0)                      # as PALETTE[lab], 4× faster
+    rgb = np.take(PALETTE, lab, axis=0)                      # as PALETTE[lab], faster
     return (rgb, lab) if labels else rgb
 
 
