@@ -9,7 +9,9 @@ observation, reward and camera label image over seeded random-action steps.
 ``check_identical.py`` compares whole runs at tiny sizes; this one steps the tasks at their own
 sizes (collective_transport's 36 camera robots, also at an odd camera shape with obstacles), so a
 change to the ray casts or the renderer that moves one pixel or one sensor reading shows here.
-Takes about a minute.
+Takes about a minute. ``--compiled`` prints collective_transport's rows again with
+``task.ray_casts=compiled`` (harness.sim.compiled): the same hashes when its images, labels,
+sensors and rewards are numpy's to the bit.
 """
 
 from __future__ import annotations
@@ -56,8 +58,14 @@ def digest(backend: str, task: str, variant: str | None, config: dict, steps: in
 
 
 def main() -> int:
-    for backend in sys.argv[1:] or ["pymunk", "pybullet"]:
+    args = sys.argv[1:]
+    compiled = "--compiled" in args
+    for backend in [a for a in args if a != "--compiled"] or ["pymunk", "pybullet"]:
         for task, variant, config, steps in CASES:
+            if compiled and task != "collective_transport":
+                continue
+            if compiled:   # the compiled ray casts: the same hash as the numpy row when bit-equal
+                config = {**config, "ray_casts": "compiled"}
             print(backend, task, variant or "-", config or "-", digest(backend, task, variant, config, steps),
                   flush=True)
     return 0

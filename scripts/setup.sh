@@ -15,12 +15,17 @@ py=.venv/bin/python
 if ! "$py" -c 'import sys, torch; sys.exit(torch.__version__.split("+")[0] != "2.13.0")' 2>/dev/null; then
   "$py" -m pip install --disable-pip-version-check -q torch==2.13.0
 fi
-# The test extras, and Ray (the optional extra `ray`) for tests/test_ray.py: about 70 MB of
-# wheels, under a minute where the network is fast. Where Ray cannot be installed (no
-# network, no wheel for this platform), the rest is installed and tests/test_ray.py skips.
-if ! "$py" -m pip install --disable-pip-version-check -q -e ".[test,ray]"; then
-  echo "setup: could not install the 'ray' extra; tests/test_ray.py will skip"
+# The test extras, Ray (the optional extra `ray`) for tests/test_ray.py, and numba (the
+# extra `fast`) for the compiled ray casts: about 120 MB of wheels, under a minute where the
+# network is fast. Where one cannot be installed (no network, no wheel for this platform),
+# the rest is installed and the tests that need it skip.
+if ! "$py" -m pip install --disable-pip-version-check -q -e ".[test,ray,fast]"; then
+  echo "setup: could not install the 'ray' and 'fast' extras together; trying each alone"
   "$py" -m pip install --disable-pip-version-check -q -e ".[test]"
+  "$py" -m pip install --disable-pip-version-check -q -e ".[test,ray]" \
+    || echo "setup: could not install the 'ray' extra; tests/test_ray.py will skip"
+  "$py" -m pip install --disable-pip-version-check -q -e ".[test,fast]" \
+    || echo "setup: could not install the 'fast' extra (numba); the compiled ray-cast tests will skip"
 fi
 
 # Headless Chromium for the report's browser test (tests/test_report.py), from Debian's

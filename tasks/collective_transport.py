@@ -137,6 +137,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from gymnasium import spaces
@@ -145,6 +146,7 @@ from harness.api import Metric, Task
 from harness.config import ConfigError, Range, option
 from harness.heuristic import lazy_policy
 from harness.hookspecs import hookimpl
+from harness.sim import compiled
 from harness.sim.camera import FLOOR, FOOD, NEST, PALETTE, CameraSpec, _pinhole, pixel_fractions
 from harness.sim.physics import BodySpec, RobotSpec, ray_origins
 
@@ -210,6 +212,10 @@ class CollectiveTransportConfig:
     camera_height: int = option(32, "Camera image height, pixels (thesis: 128).", domain="at_least_one")
     camera_fov: float = option(90.0, "Camera horizontal field of view, degrees (thesis: 90).",
                                domain=Range(0, 180, low_open=True, high_open=True))
+    ray_casts: str = option("numpy", "How the cameras and IR sensors cast their rays: numpy (the "
+                            "reference) or compiled (the same casts compiled with numba, the 'fast' "
+                            "extra: the same camera images here, sensor distances within 1e-12 m; "
+                            "see harness.sim.compiled).", choices=("numpy", "compiled"))
     nest_view: str = option("pixels", "When the image reward counts the nest as in view: pixels (nest "
                             "pixels in the image, Table 3.2 read literally) or fov (the nest lies in the "
                             "camera's field of view, hidden by food or not).", choices=("pixels", "fov"))
@@ -270,7 +276,10 @@ class CollectiveTransport(Task):
         self.possible_agents = [f"robot_{i}" for i in range(c.n_robots)]
         self.agents = []
         self.camera = CameraSpec(width=c.camera_width, height=c.camera_height, fov_deg=c.camera_fov,
-                                 max_range=CAMERA_RANGE)
+                                 max_range=CAMERA_RANGE,
+                                 renderer="compiled" if c.ray_casts == "compiled" else "raycast")
+        if c.ray_casts == "compiled":
+            compiled.require()   # a clear error now, not at the first frame
         self._obs_space = spaces.Dict({
             "image": spaces.Box(0, 255, (N_FRAMES * 3, c.camera_height, c.camera_width), np.uint8),
             "sensors": spaces.Box(0.0, 1.0, (N_IR + 2,), np.float32),
@@ -355,8 +364,9 @@ class CollectiveTransport(Task):
         """This step's frames (n, 3, H, W) and label images (n, H, W), food tops painted."""
         w = self.world
         rgb, drawn = w.robot_cameras(self.camera, labels=True)
-        labels = _paint_food_tops(drawn, w.robot_positions(), w.robot_headings(), self.camera,
-                                  ROBOT_HEIGHT, w.body_positions(), FOOD_SIZE / 2, FOOD_HEIGHT)
+        paint = compiled.paint_disc_tops if self.camera.renderer == "compiled" else _paint_food_tops
+        labels = paint(drawn, w.robot_positions(), w.robot_headings(), self.camera,
+                       ROBOT_HEIGHT, w.body_positions(), FOOD_SIZE / 2, FOOD_HEIGHT)
         rgb[labels != drawn] = PALETTE[FOOD]
         return rgb.transpose(0, 3, 1, 2), labels
 
@@ -364,7 +374,8 @@ class CollectiveTransport(Task):
         w = self.world
         pos, head = w.robot_positions(), w.robot_headings()
         o, ang, owner = ray_origins(pos, head, N_IR, 2 * math.pi / N_IR, ROBOT_RADIUS)
-        dist, _, _ = w.ray_cast(o, ang, IR_RANGE, exclude_robot=owner, robot_positions=pos)
+        cast = w.ray_cast if self.cfg.ray_casts == "numpy" else partial(compiled.ray_cast, w)
+        dist, _, _ = cast(o, ang, IR_RANGE, exclude_robot=owner, robot_positions=pos)
         sensors = np.empty((len(pos), N_IR + 2), np.float32)
         sensors[:, :N_IR] = (dist / IR_RANGE).reshape(len(pos), N_IR)
         sensors[:, N_IR] = (np.sin(head) + 1) / 2

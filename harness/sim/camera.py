@@ -61,8 +61,10 @@ class CameraSpec:
     max_range: float = option(60.0, "Farthest distance seen, m (beyond it: sky/floor).")
     mount_height: float | None = option(None, "Camera height above the floor, m (default: the robot's top).")
     layers: int = option(3, "Objects kept per column, each taller than the nearer one.")
-    renderer: str = option("raycast", "raycast (fast path, every backend) or native (engine renderer, "
-                           "backends with the camera_native feature).", choices=("raycast", "native"))
+    renderer: str = option("raycast", "raycast (fast path, every backend), compiled (the same ray cast "
+                           "compiled with numba, the 'fast' extra; agrees with raycast to the last digits) "
+                           "or native (engine renderer, backends with the camera_native feature).",
+                           choices=("raycast", "compiled", "native"))
 
 
 def _pinhole(spec: CameraSpec):

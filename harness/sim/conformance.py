@@ -44,6 +44,7 @@ tested in the repository's ``tests/`` (``test_geometry.py``, ``test_camera.py``)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 
@@ -336,6 +337,41 @@ def test_camera_resolution_is_configurable_and_fast_path_batches(backend):
     w = camera_world(backend, [[i, 0] for i in range(-10, 10, 2)], np.zeros(10))
     assert w.robot_cameras(CameraSpec(width=16, height=8)).shape == (10, 8, 16, 3)
     assert w.robot_cameras().shape == (10, 128, 128, 3)
+
+
+@pytest.mark.parametrize("shape", ["disc", "box", "triangle", "pentagram"])
+def test_compiled_renderer_draws_what_raycast_draws(backend, shape):
+    # renderer="compiled" (harness.sim.compiled, needs numba): walls (one oblique, one low),
+    # a barrier, bodies of every shape, robots inside and beside them, disc and box zones
+    pytest.importorskip("numba")
+    from harness.sim import compiled
+
+    w, rng = _scene(backend, shape)
+    w.add_wall((2, 4.5), (4, 4.5), 0.1, height=0.3)
+    w.add_zone("nest", (2.5, 2.5), radius=1.5)
+    w.add_zone("goal", (8.5, 1.0), half_extents=(1.0, 0.5))
+    w.add_zone("pad", (1.0, 4.0), radius=0.5)
+    for spec in (CameraSpec(width=48, height=24), CameraSpec(width=16, height=40, fov_deg=120, max_range=3.0),
+                 CameraSpec(width=32, height=32, layers=1, mount_height=0.2)):
+        for _ in range(3):
+            want = w.robot_cameras(spec, labels=True)
+            got = w.robot_cameras(dataclasses.replace(spec, renderer="compiled"), labels=True)
+            assert got[0].shape == want[0].shape and got[1].dtype == want[1].dtype
+            # the same labels, pixel for pixel (none has differed in any scene tried)
+            assert (got[1] == want[1]).all() and (got[0] == want[0]).all()
+            assert len(np.unique(want[1])) >= 4
+            w.set_robot_poses(rng.uniform([0.5, 0.5], [4.5, 4.5], (12, 2)), rng.uniform(-3, 3, 12))
+    # the distance sensors: World.ray_cast's hits, distances to the last digits; from each
+    # robot's rim skipping its own disc, and from random points skipping nothing (not from a
+    # rim without skipping it: there the sign of a rounding error decides "inside")
+    pos, head = w.robot_positions(), w.robot_headings()
+    o, ang, owner = ray_origins(pos, head, 24, 2 * math.pi / 24, ROBOT.radius)
+    points = rng.uniform([0.2, 0.2], [9.8, 4.8], (200, 2))
+    for o, ang, exclude in ((o, ang, owner), (points, rng.uniform(-4, 4, 200), None)):
+        want = w.ray_cast(o, ang, 4.0, exclude_robot=exclude, robot_positions=pos)
+        got = compiled.ray_cast(w, o, ang, 4.0, exclude_robot=exclude, robot_positions=pos)
+        assert (got[1] == want[1]).all() and (got[2] == want[2]).all()
+        assert np.abs(got[0] - want[0]).max() < 1e-9 and (want[1] != HIT_NONE).mean() > 0.3
 
 
 def test_native_renderer_is_refused_clearly_where_not_offered(backend):

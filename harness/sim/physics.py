@@ -562,6 +562,27 @@ class World(abc.ABC):
                             np.concatenate([np.full(self.n_robots, h), g["body_top"][g["disc_ids"]]]))
         return g["circles"]
 
+    def ray_shapes(self, robot_positions=None):
+        """What the ray casts test, as shapes in world coordinates, in ray_hits' group order:
+        ``{"boxes": (box table, class, id, top), "edges": (edges (e, 2, 2), class, body id, top),
+        "circles": (centers (c, 2), radii, class, id, top)}``; robots are the first circles.
+        ``robot_positions`` overrides the robots' positions (default: as they are)."""
+        if self.body_specs:
+            bpos, bang = self.body_positions(), self.body_angles()
+        else:
+            bpos = bang = None
+        g = self._bodies_geometry()
+        if len(g["edge_body"]):
+            edges, eb = self.body_edges(bpos, bang)
+        else:
+            edges, eb = np.zeros((0, 2, 2)), g["edge_body"]
+        radii, c_cls, c_ids, c_top = self._circle_table()
+        rp = self.robot_positions() if robot_positions is None else robot_positions
+        centers = np.concatenate([rp.reshape(-1, 2), bpos[g["disc_ids"]]]) if len(g["disc_ids"]) else rp
+        return {"boxes": self._box_table(),
+                "edges": (edges, np.full(len(eb), HIT_BODY), eb, g["body_top"][eb]),
+                "circles": (np.asarray(centers, float).reshape(-1, 2), radii, c_cls, c_ids, c_top)}
+
     def ray_hits(self, o: np.ndarray, d: np.ndarray, exclude_robot=None, robot_positions=None):
         """Every ray against every shape group, without reducing: a list of
         ``(t (m, k), hit class (k,), hit id (k,), top height (k,))``, one per group
@@ -570,17 +591,13 @@ class World(abc.ABC):
         """
         m = len(o)
         rows = np.arange(m)
-        if self.body_specs:
-            bpos, bang = self.body_positions(), self.body_angles()
-        else:
-            bpos = bang = None
+        shapes = self.ray_shapes(robot_positions)
         groups = []
-        table, b_cls, b_ids, b_top = self._box_table()
+        table, b_cls, b_ids, b_top = shapes["boxes"]
         if len(b_cls):
             groups.append((geometry.ray_boxes(o, d, table), b_cls, b_ids, b_top))
-        g = self._bodies_geometry()
-        if len(g["edge_body"]):
-            edges, eb = self.body_edges(bpos, bang)
+        edges, e_cls, eb, e_top = shapes["edges"]
+        if len(eb):
             t = geometry.ray_segments(o, d, edges[:, 0], edges[:, 1])
             # Outlines run counter-clockwise, so an edge's outward normal is (e_y, -e_x).
             # A ray whose first edge is an exit started inside the body: it reads 0,
@@ -589,11 +606,9 @@ class World(abc.ABC):
             e = edges[j, 1] - edges[j, 0]
             exiting = ((d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0]) > 0) & np.isfinite(t[rows, j])
             t[rows[exiting], j[exiting]] = 0.0
-            groups.append((t, np.full(len(eb), HIT_BODY), eb, g["body_top"][eb]))
-        radii, c_cls, c_ids, c_top = self._circle_table()
+            groups.append((t, e_cls, eb, e_top))
+        centers, radii, c_cls, c_ids, c_top = shapes["circles"]
         if len(radii):
-            rp = self.robot_positions() if robot_positions is None else robot_positions
-            centers = np.concatenate([rp.reshape(-1, 2), bpos[g["disc_ids"]]]) if len(g["disc_ids"]) else rp
             t = geometry.ray_circles(o, d, centers, radii)
             if exclude_robot is not None and self.n_robots:
                 ex = np.asarray(exclude_robot).reshape(-1)
@@ -649,6 +664,10 @@ class World(abc.ABC):
         camera = camera or CameraSpec()
         if camera.renderer == "native":
             self.require("camera_native")  # a backend that offers it overrides this method
+        if camera.renderer == "compiled":
+            from harness.sim.compiled import render_compiled
+
+            return render_compiled(self, camera, labels)
         return render_raycast(self, camera, labels)
 
     # ---- drawing ----------------------------------------------------------

@@ -1,0 +1,101 @@
+"""The compiled ray casts against numpy's on collective_transport (issue #11).
+
+    OMP_NUM_THREADS=1 python benchmarks/compiled_ray_casts.py [--steps 300] [--rounds 3]
+
+1. **Agreement.** On each backend, two copies of the task from the same seed, one with
+   ``task.ray_casts=numpy`` (the default) and one with ``compiled``, step through the same
+   uniform random actions (a 2000-step episode's first ``--steps``). Per step it compares
+   the camera images, the label images, the IR sensor readings and the rewards; it prints
+   how many differ (and the largest sensor difference), whether the two episodes stayed
+   the same throughout, and then the raw distances of the sensors' rays
+   (``World.ray_cast`` against ``compiled.ray_cast``) on those states.
+2. **Speed.** Env steps a second with random actions (resets included), the two settings
+   alternated ``--rounds`` times in this one process, after a warm-up that compiles or
+   loads the kernels (bench_throughput's ``env_rate``). ``--camera N`` sets N×N cameras
+   (default the task's 32; the thesis's is 128).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench_throughput import env_rate  # noqa: E402
+
+from harness import plugins  # noqa: E402
+from harness.sim import compiled  # noqa: E402
+from harness.sim.physics import ray_origins  # noqa: E402
+
+
+def agreement(backend: str, steps: int, camera: int) -> dict:
+    reg = plugins.get()[1]
+    cls = reg.task("collective_transport")
+    cfg = {"camera_width": camera, "camera_height": camera}
+    envs = [cls(backend=reg.backends[backend], config={**cfg, "ray_casts": r}) for r in ("numpy", "compiled")]
+    obs = [e.reset(seed=0)[0] for e in envs]
+    rng = np.random.default_rng(0)
+    out = dict(steps=0, image_bytes=0, labels=0, sensors=0, rewards=0, sensor_max=0.0,
+               rays=0, ray_hits_differ=0, ray_max=0.0, pixels=0)
+    for step in range(steps + 1):
+        if step:
+            act = {a: int(rng.integers(3)) for a in envs[0].agents}
+            res = [e.step(act) for e in envs]
+            obs = [r[0] for r in res]
+            out["rewards"] += sum(res[0][1][a] != res[1][1][a] for a in res[0][1])
+            out["steps"] += 1
+        a, b = obs
+        for k in a:
+            out["image_bytes"] += int((a[k]["image"] != b[k]["image"]).sum())
+            ds = np.abs(a[k]["sensors"].astype(float) - b[k]["sensors"])
+            out["sensors"] += int((ds > 0).sum())
+            out["sensor_max"] = max(out["sensor_max"], float(ds.max()))
+        out["labels"] += int((envs[0]._labels != envs[1]._labels).sum())
+        out["pixels"] += envs[0]._labels.size
+        w = envs[0].world
+        pos, head = w.robot_positions(), w.robot_headings()
+        o, ang, owner = ray_origins(pos, head, 8, 2 * math.pi / 8, w.robot_spec.radius)
+        want = w.ray_cast(o, ang, 2.0, exclude_robot=owner, robot_positions=pos)
+        got = compiled.ray_cast(w, o, ang, 2.0, exclude_robot=owner, robot_positions=pos)
+        out["rays"] += len(o)
+        out["ray_hits_differ"] += int(((want[1] != got[1]) | (want[2] != got[2])).sum())
+        out["ray_max"] = max(out["ray_max"], float(np.abs(want[0] - got[0]).max()))
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--camera", type=int, default=32, help="camera width and height (default 32)")
+    ap.add_argument("--speed-steps", type=int, default=400)
+    args = ap.parse_args()
+    compiled.require()
+    print(f"agreement, {args.steps} steps from seed 0, {args.camera}² cameras, random actions")
+    for backend in ("pymunk", "pybullet"):
+        r = agreement(backend, args.steps, args.camera)
+        print(f"  {backend}: differing camera bytes {r['image_bytes']:,}, labels {r['labels']:,} "
+              f"of {r['pixels']:,}, sensor values {r['sensors']:,} (largest {r['sensor_max']:.1e}), "
+              f"rewards {r['rewards']}; sensor rays {r['rays']:,}: hits differing "
+              f"{r['ray_hits_differ']}, largest distance difference {r['ray_max']:.1e} m")
+    cfg = {"camera_width": args.camera, "camera_height": args.camera}
+    env_rate("collective_transport", 5, {**cfg, "ray_casts": "compiled"})   # compile or load
+    print(f"speed, env-steps/s, {args.speed_steps} steps a round, pymunk")
+    rates = {"numpy": [], "compiled": []}
+    for _ in range(args.rounds):
+        for r in rates:
+            rates[r].append(env_rate("collective_transport", args.speed_steps, {**cfg, "ray_casts": r})[0])
+    for r, v in rates.items():
+        print(f"  {r}: " + ", ".join(f"{x:.0f}" for x in v) + f" (median {np.median(v):.0f})")
+    print(f"  compiled / numpy (medians): {np.median(rates['compiled']) / np.median(rates['numpy']):.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

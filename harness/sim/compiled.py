@@ -1,0 +1,164 @@
+"""The camera's ray-cast renderer compiled with numba (``CameraSpec.renderer="compiled"``).
+
+The same scene, the same rules and the same formulas as
+:func:`harness.sim.camera.render_raycast`, written as one loop per image
+column instead of array operations over all columns and shapes: each column
+tests its ray against every wall, door, polygon edge and disc (nothing
+(columns, shapes)-sized is built), keeps its layers, then fills its pixel rows.
+The numpy renderer stays the default and the reference.
+
+What may differ, and why: the numpy renderer forms the ray–shape products
+(o·c, d·c) as matrix products, which BLAS may round with fused multiply-adds;
+here each is the plain two-term sum. Distances therefore agree to the last
+digits, not always to the bit, and a pixel can differ where a ray grazes an
+edge or two shapes lie at the same distance (``tests/test_compiled.py``
+bounds the share of differing labels; RESULTS gives the measured share).
+Everything else (which shape a column sees, layers, floor zones, the
+camera's range, the row tests) is the numpy renderer's arithmetic, operation
+for operation.
+
+numba is an optional dependency (the ``fast`` extra: ``pip install
+'harness-marl[fast]'``); asking for this renderer without it raises a
+:class:`harness.config.ConfigError` that says so. Kernels compile on first use
+(a few seconds, cached on disk next to this module where it is writable).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from harness.config import ConfigError
+
+_KERNELS = None
+
+
+def available() -> bool:
+    """Whether numba can be imported (the compiled renderer's one dependency)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def require():
+    if not available():
+        raise ConfigError("renderer 'compiled' needs numba, which is not installed: "
+                          "pip install 'harness-marl[fast]' (or numba>=0.60), or use renderer 'raycast'")
+
+
+def _kernels():
+    """The numba kernels (harness.sim._kernels), imported on first use."""
+    global _KERNELS
+    if _KERNELS is None:
+        require()
+        from harness.sim import _kernels as k
+
+        _KERNELS = {"render": k.render, "disc_tops": k.disc_tops, "ray_cast": k.ray_cast}
+    return _KERNELS
+
+
+@functools.lru_cache(maxsize=64)
+def _columns(width: int, height: int, fov_deg: float):
+    """The pinhole's column angles, their cosines and the row slopes (camera._pinhole), cached."""
+    from harness.sim.camera import CameraSpec, _pinhole
+
+    x, y = _pinhole(CameraSpec(width=width, height=height, fov_deg=fov_deg))
+    col_off = np.arctan(x)
+    out = (col_off, np.cos(col_off), y)
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
+def _zone_arrays(zones):
+    """Zones as arrays for the kernels: centres (z, 2), radii (z,; -1 for boxes), half extents (z, 2)."""
+    c = np.array([z.center for _, z in zones], float).reshape(-1, 2)
+    r = np.array([-1.0 if z.radius is None else z.radius for _, z in zones], float)
+    h = np.array([(0.0, 0.0) if z.half_extents is None else z.half_extents for _, z in zones],
+                 float).reshape(-1, 2)
+    return c, r, h
+
+
+def _shape_arrays(world, robot_positions):
+    """The world's shapes (World.ray_shapes) as the kernels' contiguous arrays."""
+    s = world.ray_shapes(robot_positions=robot_positions)
+    (uv, c_uv, h), box_cls, box_ids, box_top = s["boxes"]
+    edges, edge_cls, edge_ids, edge_top = s["edges"]
+    centers, radii, circ_cls, circ_ids, circ_top = s["circles"]
+    centers = np.ascontiguousarray(centers, float).reshape(-1, 2)
+    geometry = (np.ascontiguousarray(uv, float).reshape(2, -1), np.ascontiguousarray(c_uv, float),
+                np.ascontiguousarray(h, float), np.ascontiguousarray(edges, float).reshape(-1, 2, 2),
+                centers, (centers * centers).sum(-1) - radii * radii)
+    return (geometry, np.concatenate([box_cls, edge_cls, circ_cls]).astype(np.int64),
+            np.concatenate([box_ids, edge_ids, circ_ids]).astype(np.int64),
+            np.concatenate([box_top, edge_top, circ_top]).astype(float))
+
+
+def ray_cast(world, origins, angles, max_range: float, exclude_robot=None, robot_positions=None):
+    """:meth:`harness.sim.physics.World.ray_cast`, compiled: (distance, hit class, hit index).
+
+    Only the geometric ray cast is compiled: a backend that casts with its engine (pybullet's
+    ``rayTestBatch``) keeps its own method, called here unchanged."""
+    from harness.sim.physics import World
+
+    if type(world).ray_cast is not World.ray_cast:
+        return world.ray_cast(origins, angles, max_range, exclude_robot, robot_positions)
+    o = np.ascontiguousarray(origins, float).reshape(-1, 2)
+    ang = np.asarray(angles, float).reshape(-1)
+    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    m = len(o)
+    geometry, cls, ids, _ = _shape_arrays(world, robot_positions)
+    exclude = (np.full(m, -1) if exclude_robot is None or not world.n_robots
+               else np.ascontiguousarray(exclude_robot, np.int64).reshape(-1))
+    dist, hit_cls, hit_id = np.empty(m), np.empty(m, np.int64), np.empty(m, np.int64)
+    _kernels()["ray_cast"](o, d, float(max_range), *geometry, exclude, cls, ids, dist, hit_cls, hit_id)
+    return dist, hit_cls, hit_id
+
+
+def render_compiled(world, spec, labels: bool = False):
+    """:func:`harness.sim.camera.render_raycast`'s images, from the compiled kernel."""
+    from harness.sim.camera import _LABEL_OF_HIT, FLOOR, PALETTE, SKY, ZONE, ZONE_LABELS
+
+    k = _kernels()
+    n = world.n_robots
+    W, H = spec.width, spec.height
+    pos, head = world.robot_positions(), world.robot_headings()
+    cam_z = spec.mount_height if spec.mount_height is not None else world.robot_spec.height
+    col_off, cos_w, y = _columns(W, H, float(spec.fov_deg))
+    ang = (head[:, None] + col_off[None, :]).reshape(-1)
+    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    o = np.repeat(pos, W, axis=0)
+    owner = np.repeat(np.arange(n), W)
+    geometry, cls, _, top = _shape_arrays(world, pos)
+    label = _LABEL_OF_HIT[cls].astype(np.int8)
+    # each column ignores its own robot (circle index = robot index: robots come first)
+    exclude = owner if (n and len(geometry[4])) else np.full(len(o), -1)
+    zones = list(world.zones.items())
+    zone_c, zone_r, zone_h = _zone_arrays(zones)
+    zone_label = np.array([ZONE_LABELS.get(name, ZONE) for name, _ in zones], np.int8)
+    lab = np.empty((n, H, W), np.int8)
+    rgb = np.empty((n, H, W, 3), np.uint8)
+    k["render"](o, d, cos_w, y, float(cam_z), float(spec.max_range), int(spec.layers),
+                *geometry, exclude, label, top, zone_c, zone_r, zone_h, zone_label, np.int8(SKY), np.int8(FLOOR), PALETTE, lab, rgb)
+    return (rgb, lab) if labels else rgb
+
+
+def paint_disc_tops(labels, pos, head, spec, cam_z, food_pos, food_radius, food_height):
+    """The compiled form of collective_transport's ``_paint_food_tops`` (same rules)."""
+    from harness.sim.camera import FLOOR, FOOD, NEST
+
+    col, cos_w, y = _columns(spec.width, spec.height, float(spec.fov_deg))
+    below = np.flatnonzero(y < 0)
+    if cam_z <= food_height or len(below) == 0 or len(food_pos) == 0:
+        return labels
+    ang = head[:, None] + col[None, :]
+    neg_depth = -(cam_z - food_height) / -y[below]
+    out = labels.copy()
+    _kernels()["disc_tops"](out, np.ascontiguousarray(pos, float), ang, cos_w, neg_depth,
+                            below, np.ascontiguousarray(food_pos, float), float(food_radius) ** 2,
+                            np.int8(FOOD), np.int8(FLOOR), np.int8(NEST))
+    return out
