@@ -364,10 +364,13 @@ class CollectiveTransport(Task):
         """This step's frames (n, 3, H, W) and label images (n, H, W), food tops painted."""
         w = self.world
         rgb, drawn = w.robot_cameras(self.camera, labels=True)
-        paint = compiled.paint_disc_tops if self.camera.renderer == "compiled" else _paint_food_tops
-        labels = paint(drawn, w.robot_positions(), w.robot_headings(), self.camera,
-                       ROBOT_HEIGHT, w.body_positions(), FOOD_SIZE / 2, FOOD_HEIGHT)
-        rgb[labels != drawn] = PALETTE[FOOD]
+        args = (w.robot_positions(), w.robot_headings(), self.camera, ROBOT_HEIGHT, w.body_positions(),
+                FOOD_SIZE / 2, FOOD_HEIGHT)
+        if self.camera.renderer == "compiled":
+            labels = compiled.paint_disc_tops(drawn, rgb, *args)   # both, in place
+        else:
+            labels = _paint_food_tops(drawn, *args)
+            rgb[labels != drawn] = PALETTE[FOOD]
         return rgb.transpose(0, 3, 1, 2), labels
 
     def _observe(self):

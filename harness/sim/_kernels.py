@@ -41,8 +41,8 @@ def column_hits(o0, o1, d0, d1, box_uv, box_cuv, box_h, edges, circ_c, circ_q, e
         for c in range(2 * nb):
             p_buf[c] = (o0 * box_uv[0, c] + o1 * box_uv[1, c]) - box_cuv[c]
         oo = o0 * o0 + o1 * o1
-        for j in range(circ_c.shape[0]):
-            cc = oo - 2.0 * (o0 * circ_c[j, 0] + o1 * circ_c[j, 1])
+        for j in range(circ_c.shape[1]):
+            cc = oo - 2.0 * (o0 * circ_c[0, j] + o1 * circ_c[1, j])
             cc += circ_q[j]
             cc_buf[j] = cc
     k = 0
@@ -89,24 +89,18 @@ def column_hits(o0, o1, d0, d1, box_uv, box_cuv, box_h, edges, circ_c, circ_q, e
         e1 = edges[jbest, 1, 1] - edges[jbest, 0, 1]
         if d0 * e1 - d1 * e0 > 0:
             t[first + jbest] = 0.0
-    nc = circ_c.shape[0]
+    nc = circ_c.shape[1]
     od = o0 * d0 + o1 * d1
+    # selects, not branches, so the loop over the circles vectorises (circ_c is (2, c))
     for j in range(nc):
-        b = od - (d0 * circ_c[j, 0] + d1 * circ_c[j, 1])
+        b = od - (d0 * circ_c[0, j] + d1 * circ_c[1, j])
         cc = cc_buf[j]
         disc = b * b
         disc -= cc
-        tt = math.inf
-        if disc >= 0:   # (a miss needs no root: sqrt(max(disc, 0)) only where it counts)
-            tt = -(b + math.sqrt(disc))
-            if not tt >= 0:
-                tt = math.inf
-        if cc < 0:
-            tt = 0.0
-        if j == exclude:
-            tt = math.inf
-        t[k] = tt
-        k += 1
+        tt = -(b + math.sqrt(max(disc, 0.0)))
+        tt = tt if (disc >= 0) & (tt >= 0) else math.inf
+        tt = 0.0 if cc < 0 else tt
+        t[k + j] = math.inf if j == exclude else tt
     n_hit = 0
     for k in range(t.shape[0]):
         if t[k] < math.inf:
@@ -151,7 +145,7 @@ def render(o, d, cos_w, y, cam_z, max_range, n_layers,
     t = np.empty(K)
     hit_idx = np.empty(K, np.int64)
     p_buf = np.empty(box_h.shape[0])
-    cc_buf = np.empty(circ_c.shape[0])
+    cc_buf = np.empty(circ_c.shape[1])
     n_seen = np.zeros(m, np.int64)
     # per layer, then column (a row's columns lie side by side: the pixel loop vectorises)
     ll = np.zeros((n_layers, m), np.int8)
@@ -199,50 +193,51 @@ def render(o, d, cos_w, y, cam_z, max_range, n_layers,
                                                     zone_c[z], zone_r[z], zone_h[z])
     # Every pixel painted in the numpy renderer's order: sky; below the horizon the
     # floor, its zones and sky beyond the range; then the layers, farthest first. Each
-    # step is one pass of selects over a row's columns (contiguous: they vectorise).
+    # step is one pass of selects over a row's columns (contiguous: they vectorise;
+    # indices rather than slices, which would cost a view each).
+    row = np.empty(W, np.int8)
     for a in range(n):
+        base = a * W
         for i in range(H):
             yi = y[i]
-            row = lab[a, i]
             if yi < 0 and cam_z > 0:
-                dist_i = dist[i]
                 for w in range(W):
                     row[w] = floor_label
                 for z in range(nz):
                     zl = zone_label[z]
-                    zi = z_in[z, a * W:(a + 1) * W]
-                    zo = z_out[z, a * W:(a + 1) * W]
                     for w in range(W):
-                        row[w] = zl if (dist_i[w] >= zi[w]) & (dist_i[w] <= zo[w]) else row[w]
+                        dw = dist[i, w]
+                        inside = (dw >= z_in[z, base + w]) & (dw <= z_out[z, base + w])
+                        row[w] = zl if inside else row[w]
                 for w in range(W):
-                    row[w] = sky if dist_i[w] > max_range else row[w]
+                    row[w] = sky if dist[i, w] > max_range else row[w]
             else:
                 for w in range(W):
                     row[w] = sky
             for s in range(n_layers - 1, -1, -1):
                 # layers a column does not see have lo = +inf: never covered
-                lo = llo[s, a * W:(a + 1) * W]
-                hi = lhi[s, a * W:(a + 1) * W]
-                lv = ll[s, a * W:(a + 1) * W]
                 for w in range(W):
-                    row[w] = lv[w] if (yi >= lo[w]) & (yi <= hi[w]) else row[w]
+                    cover = (yi >= llo[s, base + w]) & (yi <= lhi[s, base + w])
+                    row[w] = ll[s, base + w] if cover else row[w]
             for w in range(W):
                 v = row[w]
+                lab[a, i, w] = v
                 for c in range(3):
                     rgb[a, i, w, c] = palette[v, c]
 
 
 @jit
-def disc_tops(labels, pos, ang, cos_col, neg_depth, below, food_pos, food_r2, food_label,
-              floor_label, first_zone):
-    """Paint ``food_label`` where a row below the horizon meets a disc's top plane inside
-    the disc and shows sky, floor or a floor zone (the task's _paint_food_tops)."""
-    n, W = ang.shape
+def disc_tops(labels, rgb, colour, pos, dcos, dsin, cos_col, neg_depth, below, food_pos, food_r2,
+              food_label, floor_label, first_zone):
+    """Paint ``food_label`` (and ``colour`` into rgb) where a row below the horizon meets a
+    disc's top plane inside the disc and shows sky, floor or a floor zone (the task's
+    _paint_food_tops). dcos, dsin (n, W): the columns' directions, computed by numpy."""
+    n, W = dcos.shape
     nk = food_pos.shape[0]
     hb = below.shape[0]
     for i in range(n):
         for w in range(W):
-            d0, d1 = math.cos(ang[i, w]), math.sin(ang[i, w])
+            d0, d1 = dcos[i, w], dsin[i, w]
             for k in range(nk):
                 f0 = pos[i, 0] - food_pos[k, 0]
                 f1 = pos[i, 1] - food_pos[k, 1]
@@ -258,6 +253,8 @@ def disc_tops(labels, pos, ang, cos_col, neg_depth, below, food_pos, food_r2, fo
                         v = labels[i, below[j], w]
                         if v <= floor_label or v >= first_zone:
                             labels[i, below[j], w] = food_label
+                            for c in range(3):
+                                rgb[i, below[j], w, c] = colour[c]
 
 
 @jit
@@ -267,7 +264,7 @@ def ray_cast(o, d, max_range, box_uv, box_cuv, box_h, edges, circ_c, circ_q, exc
     t = np.empty(cls.shape[0])
     hit_idx = np.empty(cls.shape[0], np.int64)
     p_buf = np.empty(box_h.shape[0])
-    cc_buf = np.empty(circ_c.shape[0])
+    cc_buf = np.empty(circ_c.shape[1])
     for r in range(o.shape[0]):
         same = r > 0 and o[r, 0] == o[r - 1, 0] and o[r, 1] == o[r - 1, 1]
         n_hit = column_hits(o[r, 0], o[r, 1], d[r, 0], d[r, 1], box_uv, box_cuv, box_h, edges,

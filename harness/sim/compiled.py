@@ -1,32 +1,34 @@
-"""The camera's ray-cast renderer compiled with numba (``CameraSpec.renderer="compiled"``).
+"""Ray casts compiled with numba: the camera renderer ``CameraSpec.renderer="compiled"`` and
+:func:`ray_cast` (collective_transport's ``task.ray_casts=compiled`` uses both).
 
 The same scene, the same rules and the same formulas as
-:func:`harness.sim.camera.render_raycast`, written as one loop per image
-column instead of array operations over all columns and shapes: each column
-tests its ray against every wall, door, polygon edge and disc (nothing
-(columns, shapes)-sized is built), keeps its layers, then fills its pixel rows.
-The numpy renderer stays the default and the reference.
+:func:`harness.sim.camera.render_raycast` and :meth:`harness.sim.physics.World.ray_cast`,
+written as one loop per ray (:mod:`harness.sim._kernels`) instead of array operations over
+all rays and shapes: each ray is tested against every wall, door, polygon edge and disc
+(nothing (rays, shapes)-sized is built); a camera column then keeps its layers and fills
+its pixel rows. The numpy path stays the default and the reference.
 
-What may differ, and why: the numpy renderer forms the ray–shape products
-(o·c, d·c) as matrix products, which BLAS may round with fused multiply-adds;
-here each is the plain two-term sum. Distances therefore agree to the last
-digits, not always to the bit, and a pixel can differ where a ray grazes an
-edge or two shapes lie at the same distance (``tests/test_compiled.py``
-bounds the share of differing labels; RESULTS gives the measured share).
-Everything else (which shape a column sees, layers, floor zones, the
-camera's range, the row tests) is the numpy renderer's arithmetic, operation
-for operation.
+What may differ, and why: numpy forms the ray–shape products (o·c, d·c) as matrix
+products, which BLAS may round with fused multiply-adds; here each is the plain two-term
+sum. Distances agree to about 1e-12 m, not always to the bit, so a pixel could differ
+where a ray grazes an edge or two shapes lie at the same distance. None has in any scene
+tried: the conformance suite (test_compiled_renderer_draws_what_raycast_draws, every
+backend and body shape) asserts equal images, and ``benchmarks/compiled_ray_casts.py``
+and ``benchmarks/obs_digest.py --compiled`` compare whole episodes. Everything else (which
+shape a ray meets, layers, floor zones, the camera's range, the row tests) is numpy's
+arithmetic, operation for operation. A backend whose ``ray_cast`` asks its engine
+(pybullet) keeps it: :func:`ray_cast` then calls it unchanged.
 
 numba is an optional dependency (the ``fast`` extra: ``pip install
-'harness-marl[fast]'``); asking for this renderer without it raises a
-:class:`harness.config.ConfigError` that says so. Kernels compile on first use
-(a few seconds, cached on disk next to this module where it is writable).
+'harness-marl[fast]'``); asking for these without it raises a
+:class:`harness.config.ConfigError` that says so. The kernels compile on first use in a
+new install (about 8 s) and are cached on disk (numba's ``cache=True``) after.
 """
 
 from __future__ import annotations
 
 import functools
-import math
+import importlib.util
 
 import numpy as np
 
@@ -36,18 +38,16 @@ _KERNELS = None
 
 
 def available() -> bool:
-    """Whether numba can be imported (the compiled renderer's one dependency)."""
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Whether numba is installed (the compiled ray casts' one dependency)."""
+    return importlib.util.find_spec("numba") is not None
 
 
 def require():
+    """Raise a ConfigError that says how to install numba, where it is missing."""
     if not available():
-        raise ConfigError("renderer 'compiled' needs numba, which is not installed: "
-                          "pip install 'harness-marl[fast]' (or numba>=0.60), or use renderer 'raycast'")
+        raise ConfigError("the compiled ray casts (task.ray_casts=compiled, camera renderer 'compiled') "
+                          "need numba, which is not installed: pip install 'harness-marl[fast]' "
+                          "(or numba>=0.60), or use the numpy ones")
 
 
 def _kernels():
@@ -89,10 +89,10 @@ def _shape_arrays(world, robot_positions):
     (uv, c_uv, h), box_cls, box_ids, box_top = s["boxes"]
     edges, edge_cls, edge_ids, edge_top = s["edges"]
     centers, radii, circ_cls, circ_ids, circ_top = s["circles"]
-    centers = np.ascontiguousarray(centers, float).reshape(-1, 2)
+    centers = np.asarray(centers, float).reshape(-1, 2)
     geometry = (np.ascontiguousarray(uv, float).reshape(2, -1), np.ascontiguousarray(c_uv, float),
                 np.ascontiguousarray(h, float), np.ascontiguousarray(edges, float).reshape(-1, 2, 2),
-                centers, (centers * centers).sum(-1) - radii * radii)
+                np.ascontiguousarray(centers.T), (centers * centers).sum(-1) - radii * radii)
     return (geometry, np.concatenate([box_cls, edge_cls, circ_cls]).astype(np.int64),
             np.concatenate([box_ids, edge_ids, circ_ids]).astype(np.int64),
             np.concatenate([box_top, edge_top, circ_top]).astype(float))
@@ -136,7 +136,7 @@ def render_compiled(world, spec, labels: bool = False):
     geometry, cls, _, top = _shape_arrays(world, pos)
     label = _LABEL_OF_HIT[cls].astype(np.int8)
     # each column ignores its own robot (circle index = robot index: robots come first)
-    exclude = owner if (n and len(geometry[4])) else np.full(len(o), -1)
+    exclude = owner if (n and geometry[4].shape[1]) else np.full(len(o), -1)
     zones = list(world.zones.items())
     zone_c, zone_r, zone_h = _zone_arrays(zones)
     zone_label = np.array([ZONE_LABELS.get(name, ZONE) for name, _ in zones], np.int8)
@@ -147,9 +147,10 @@ def render_compiled(world, spec, labels: bool = False):
     return (rgb, lab) if labels else rgb
 
 
-def paint_disc_tops(labels, pos, head, spec, cam_z, food_pos, food_radius, food_height):
-    """The compiled form of collective_transport's ``_paint_food_tops`` (same rules)."""
-    from harness.sim.camera import FLOOR, FOOD, NEST
+def paint_disc_tops(labels, rgb, pos, head, spec, cam_z, food_pos, food_radius, food_height):
+    """The compiled form of collective_transport's ``_paint_food_tops`` (same rules), in
+    place: FOOD into ``labels`` (n, H, W) and its colour into ``rgb`` (n, H, W, 3)."""
+    from harness.sim.camera import FLOOR, FOOD, NEST, PALETTE
 
     col, cos_w, y = _columns(spec.width, spec.height, float(spec.fov_deg))
     below = np.flatnonzero(y < 0)
@@ -157,8 +158,8 @@ def paint_disc_tops(labels, pos, head, spec, cam_z, food_pos, food_radius, food_
         return labels
     ang = head[:, None] + col[None, :]
     neg_depth = -(cam_z - food_height) / -y[below]
-    out = labels.copy()
-    _kernels()["disc_tops"](out, np.ascontiguousarray(pos, float), ang, cos_w, neg_depth,
-                            below, np.ascontiguousarray(food_pos, float), float(food_radius) ** 2,
+    _kernels()["disc_tops"](labels, rgb, PALETTE[FOOD], np.ascontiguousarray(pos, float),
+                            np.cos(ang), np.sin(ang), cos_w, neg_depth, below,
+                            np.ascontiguousarray(food_pos, float), float(food_radius) ** 2,
                             np.int8(FOOD), np.int8(FLOOR), np.int8(NEST))
-    return out
+    return labels
