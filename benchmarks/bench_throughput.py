@@ -78,15 +78,15 @@ def learn_rate(task: str, variant: str | None, sets: list[str], steps: int) -> f
     return algo.steps_done / seconds
 
 
-def copies_rate(task: str, copies: int, steps: int) -> float | None:
+def copies_rate(task: str, copies: int, steps: int, config: dict | None = None) -> float | None:
     """Agent-steps per second of ``copies`` copies stepped together with random actions
-    (``Task.step_arrays``; None where the task has no array step)."""
+    (``Task.step_arrays``; None where the task has no array step); ``config``: task options."""
     from harness import plugins
 
     cls = plugins.get()[1].task(task)
     if cls.step_arrays is None:
         return None
-    envs = [cls(backend=plugins.get()[1].backends["pymunk"], config={}) for _ in range(copies)]
+    envs = [cls(backend=plugins.get()[1].backends["pymunk"], config=dict(config or {})) for _ in range(copies)]
     for i, env in enumerate(envs):
         env.reset(seed=i)
     n = len(envs[0].possible_agents)
@@ -119,10 +119,10 @@ def replay_bytes() -> tuple[float, float]:
     return float(sb3), float(compact.nbytes())
 
 
-def eval_seconds(in_flight: int, episodes: int = 20) -> tuple[float, int]:
+def eval_seconds(in_flight: int, episodes: int = 20, sets: list[str] = ()) -> tuple[float, int]:
     """Seconds to evaluate an (untrained) PPO policy over ``episodes`` key_to_door
     door_opening episodes of up to 4000 steps, ``in_flight`` of them stepped together;
-    and the env steps played."""
+    and the env steps played. ``sets``: more ``--set`` options (e.g. task.ray_casts)."""
     from stable_baselines3 import PPO
 
     from harness import plugins
@@ -130,7 +130,7 @@ def eval_seconds(in_flight: int, episodes: int = 20) -> tuple[float, int]:
     from plugins.sb3.vec import SharedPolicyVecEnv
 
     spec = RunSpec.from_sources(task="key_to_door", algo="ppo", variant="door_opening", seed=0,
-                                sets=TABLE_5_2)
+                                sets=TABLE_5_2 + list(sets))
     resolved = resolve(spec, plugins.get()[1])
     algo = resolved.algo_cls(resolved.algo_config, resolved.make_env, 0)
     venv = SharedPolicyVecEnv(resolved.make_env, n_envs=1)

@@ -13,6 +13,11 @@
    alternated ``--rounds`` times in this one process, after a warm-up that compiles or
    loads the kernels (bench_throughput's ``env_rate``). ``--camera N`` sets N×N cameras
    (default the task's 32; the thesis's is 128).
+3. **key_to_door** (``task.ray_casts`` there is its sensor sweep over copies): 8 copies
+   stepped together through the same random actions with each setting, their observation
+   arrays and rewards compared; then, alternated ``--rounds`` times, 32 copies' agent-steps
+   a second (bench_throughput's ``copies_rate``) and the evaluation of 20 × 4,000-step
+   door_opening episodes in flight (``eval_seconds``, an untrained PPO policy).
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench_throughput import env_rate  # noqa: E402
+from bench_throughput import copies_rate, env_rate, eval_seconds  # noqa: E402
 
 from harness import plugins  # noqa: E402
 from harness.sim import compiled  # noqa: E402
@@ -69,6 +74,32 @@ def agreement(backend: str, steps: int, camera: int) -> dict:
     return out
 
 
+def key_to_door_agreement(backend: str, steps: int, copies: int = 8) -> dict:
+    reg = plugins.get()[1]
+    cls = reg.task("key_to_door")
+    sets = [[cls(backend=reg.backends[backend], config={"ray_casts": r}) for _ in range(copies)]
+            for r in ("numpy", "compiled")]
+    for envs in sets:
+        for i, e in enumerate(envs):
+            e.reset(seed=i)
+    rng = np.random.default_rng(0)
+    out = dict(values=0, differing=0, largest=0.0, rewards=0)
+    for t in range(steps):
+        act = rng.integers(0, 7, (copies, sets[0][0].cfg.n_robots))
+        res = []
+        for envs in sets:
+            for i, e in enumerate(envs):
+                if not e.agents:
+                    e.reset(seed=copies + t * copies + i)
+            res.append(cls.step_arrays(envs, act))
+        a, b = res[0][0], res[1][0]
+        out["values"] += a.size
+        out["differing"] += int((a != b).sum())
+        out["largest"] = max(out["largest"], float(np.abs(a.astype(float) - b).max()))
+        out["rewards"] += int((res[0][1] != res[1][1]).sum())
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=300)
@@ -94,6 +125,22 @@ def main() -> int:
     for r, v in rates.items():
         print(f"  {r}: " + ", ".join(f"{x:.0f}" for x in v) + f" (median {np.median(v):.0f})")
     print(f"  compiled / numpy (medians): {np.median(rates['compiled']) / np.median(rates['numpy']):.2f}")
+    print(f"key_to_door, 8 copies stepped together, {args.steps} steps, random actions")
+    for backend in ("pymunk", "pybullet"):
+        r = key_to_door_agreement(backend, args.steps)
+        print(f"  {backend}: differing observation values {r['differing']:,} of {r['values']:,} "
+              f"(largest {r['largest']:.1e}), rewards {r['rewards']}")
+    copies_rate("key_to_door", 4, 5, {"ray_casts": "compiled"})
+    rates = {"numpy": [], "compiled": []}
+    evals = {"numpy": [], "compiled": []}
+    for _ in range(args.rounds):
+        for r in rates:
+            rates[r].append(copies_rate("key_to_door", 32, 1000, {"ray_casts": r}))
+            evals[r].append(eval_seconds(20, sets=[f"task.ray_casts={r}"])[0])
+    print("key_to_door, 32 copies, agent-steps/s (pymunk); evaluation of 20 × 4,000-step episodes, s")
+    for r in rates:
+        print(f"  {r}: " + ", ".join(f"{x:,.0f}" for x in rates[r]) + f" (median {np.median(rates[r]):,.0f}); "
+              "evaluation " + ", ".join(f"{x:.1f}" for x in evals[r]) + f" (median {np.median(evals[r]):.1f})")
     return 0
 
 

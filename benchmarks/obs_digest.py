@@ -9,8 +9,8 @@ observation, reward and camera label image over seeded random-action steps.
 ``check_identical.py`` compares whole runs at tiny sizes; this one steps the tasks at their own
 sizes (collective_transport's 36 camera robots, also at an odd camera shape with obstacles), so a
 change to the ray casts or the renderer that moves one pixel or one sensor reading shows here.
-Takes about a minute. ``--compiled`` prints collective_transport's rows again with
-``task.ray_casts=compiled`` (harness.sim.compiled): the same hashes when its images, labels,
+Takes about a minute. ``--compiled`` prints collective_transport's and key_to_door's rows again with
+``task.ray_casts=compiled`` (harness.sim.compiled): the same hashes when their images, labels,
 sensors and rewards are numpy's to the bit.
 """
 
@@ -62,7 +62,7 @@ def main() -> int:
     compiled = "--compiled" in args
     for backend in [a for a in args if a != "--compiled"] or ["pymunk", "pybullet"]:
         for task, variant, config, steps in CASES:
-            if compiled and task != "collective_transport":
+            if compiled and task == "volleyball":   # (no ray_casts option)
                 continue
             if compiled:   # the compiled ray casts: the same hash as the numpy row when bit-equal
                 config = {**config, "ray_casts": "compiled"}

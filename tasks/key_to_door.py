@@ -56,6 +56,7 @@ from harness.api import Metric, Task
 from harness.config import ConfigError, option
 from harness.heuristic import lazy_policy
 from harness.hookspecs import hookimpl
+from harness.sim import compiled
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_ROBOT, HIT_WALL
 from harness.sim.physics import (BodySpec, RobotSpec, in_zone_worlds, ray_cast_worlds, ray_origins,
                                  set_robot_commands_worlds)
@@ -108,6 +109,9 @@ class KeyToDoorConfig:
     n_sensors: int = option(12, "Distance sensors (thesis: 12, 30° apart).", domain="at_least_one")
     sensor_range: float = option(4.0, "Distance-sensor range, m (thesis: 4).", domain="positive")
     ray_tags: bool = option(True, "Each sensor also reports what it hit (wall, door, robot, food).")
+    ray_casts: str = option("numpy", "How the distance sensors cast their rays: numpy (the reference) "
+                            "or compiled (numba kernels, the 'fast' extra: distances within ~1e-12 m "
+                            "of numpy's; see harness.sim.compiled).", choices=("numpy", "compiled"))
     dt: float = option(0.1, "Seconds per env step.", domain="positive")
 
     def __post_init__(self):
@@ -142,6 +146,8 @@ class KeyToDoor(Task):
     def __init__(self, backend, variant: str = "full", config=None, backend_config=None,
                  render_mode: str | None = None):
         c = self._setup(backend, variant, config, render_mode)
+        if c.ray_casts == "compiled":
+            compiled.require()   # a clear error now, not at the first observation
         self.backend_config = backend_config
         self.possible_agents = [f"robot_{i}" for i in range(c.n_robots)]
         self.agents = []
@@ -273,9 +279,10 @@ class KeyToDoor(Task):
         n_w, n, k = len(envs), c.n_robots, c.n_sensors
         o, ang, owner = ray_origins(pos.reshape(-1, 2), head.reshape(-1), k, 2 * math.pi / k,
                                     c.robot_radius)
-        dist, cls, _ = ray_cast_worlds([e.world for e in envs], o.reshape(n_w, n * k, 2),
-                                       ang.reshape(n_w, n * k), c.sensor_range,
-                                       exclude_robot=owner[:n * k], robot_positions=pos)
+        sweep = compiled.ray_cast_worlds if c.ray_casts == "compiled" else ray_cast_worlds
+        dist, cls, _ = sweep([e.world for e in envs], o.reshape(n_w, n * k, 2),
+                             ang.reshape(n_w, n * k), c.sensor_range,
+                             exclude_robot=owner[:n * k], robot_positions=pos)
         cos, sin = np.cos(head), np.sin(head)
         obs = np.empty((n_w, n, envs[0]._obs_space.shape[0]), np.float32)
         obs[..., 0] = (cos * vel[..., 0] + sin * vel[..., 1]) / c.max_speed

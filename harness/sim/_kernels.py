@@ -279,3 +279,36 @@ def ray_cast(o, d, max_range, box_uv, box_cuv, box_h, edges, circ_c, circ_q, exc
         hit_cls[r] = cls[jb] if jb >= 0 else 0
         hit_id[r] = ids[jb] if jb >= 0 else -1
 
+
+
+@jit
+def ray_cast_worlds(o, d, max_range, box_uv, box_cuv, box_h, box_absent, edges, circ_c, circ_q,
+                    exclude, cls, ids, dist, hit_cls, hit_id):
+    """ray_cast for N worlds of one layout: o, d (N, m, 2); the shapes stacked per world
+    (box_uv (N, 2, 2b), box_cuv and box_h (N, 2b), edges (N, e, 2, 2), circ_c (N, 2, c),
+    circ_q (N, c)); boxes with box_absent[i, j] (removed barriers) are never hit. Results
+    (N, m) into dist, hit_cls, hit_id."""
+    n_w, m = o.shape[0], o.shape[1]
+    nb = box_h.shape[1] // 2
+    K = cls.shape[0]
+    t = np.empty(K)
+    hit_idx = np.empty(K, np.int64)
+    p_buf = np.empty(box_h.shape[1])
+    cc_buf = np.empty(circ_c.shape[2])
+    for i in range(n_w):
+        uv, cuv, h, e, cc, cq = box_uv[i], box_cuv[i], box_h[i], edges[i], circ_c[i], circ_q[i]
+        for r in range(m):
+            same = r > 0 and o[i, r, 0] == o[i, r - 1, 0] and o[i, r, 1] == o[i, r - 1, 1]
+            n_hit = column_hits(o[i, r, 0], o[i, r, 1], d[i, r, 0], d[i, r, 1], uv, cuv, h, e,
+                                cc, cq, exclude[r], t, same, p_buf, cc_buf, hit_idx)
+            best = max_range
+            jb = -1
+            for q in range(n_hit):
+                k = hit_idx[q]
+                if k < nb and box_absent[i, k]:
+                    continue
+                if t[k] < best:
+                    best, jb = t[k], k
+            dist[i, r] = best
+            hit_cls[i, r] = cls[jb] if jb >= 0 else 0
+            hit_id[i, r] = ids[jb] if jb >= 0 else -1
