@@ -33,8 +33,6 @@ import importlib.util
 import numpy as np
 
 from harness.config import ConfigError
-from harness.sim import geometry
-from harness.sim.hits import HIT_BODY
 
 _KERNELS = None
 
@@ -128,55 +126,33 @@ def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=Non
 
     The same cases as there: worlds of different layouts, or a backend with its own ray
     cast, are cast one world at a time (here with :func:`ray_cast`)."""
-    from harness.sim.hits import HIT_NONE
-    from harness.sim.physics import World
+    from harness.sim.physics import ray_shapes_worlds, sweeps_together
 
     first = worlds[0]
     o = np.ascontiguousarray(origins, float).reshape(len(worlds), -1, 2)
     ang = np.asarray(angles, float).reshape(len(worlds), -1)
-    if (len(worlds) == 1 or type(first).ray_cast is not World.ray_cast
-            or not all(first.same_layout(w) for w in worlds[1:])):
+    if not sweeps_together(worlds):
         rp = [None] * len(worlds) if robot_positions is None else robot_positions
         out = [ray_cast(w, o[i], ang[i], max_range, exclude_robot, rp[i]) for i, w in enumerate(worlds)]
         return tuple(np.stack(x) for x in zip(*out))
     n_w, m = ang.shape
     d = np.stack([np.cos(ang), np.sin(ang)], axis=-1)
-    # every barrier in every world's table, the removed ones masked (as physics.ray_cast_worlds)
-    n_barriers = len(first._barrier_frames)
-    tables = [w._box_table((True,) * n_barriers) for w in worlds]
-    _, b_cls, b_ids, _ = tables[0]
-    box_uv = np.ascontiguousarray([t[0][0] for t in tables], float).reshape(n_w, 2, -1)
-    box_cuv = np.ascontiguousarray([t[0][1] for t in tables], float).reshape(n_w, -1)
-    box_h = np.ascontiguousarray([t[0][2] for t in tables], float).reshape(n_w, -1)
-    absent = np.zeros((n_w, len(b_cls)), bool)
-    if n_barriers:
-        absent[:, len(b_cls) - n_barriers:] = ~np.array([w._barrier_present for w in worlds])
-    g = first._bodies_geometry()
-    if first.body_specs:
-        bpos = np.array([w.body_positions() for w in worlds])
-        bang = np.array([w.body_angles() for w in worlds])
-    eb = g["edge_body"]
-    if len(eb):
-        edges = np.stack([geometry.transform(g["edge_local"], bpos[i][eb], bang[i][eb])
-                          for i in range(n_w)])
-    else:
-        edges = np.zeros((n_w, 0, 2, 2))
-    radii, c_cls, c_ids, _ = first._circle_table()
-    rp = (np.array([w.robot_positions() for w in worlds]) if robot_positions is None
-          else np.asarray(robot_positions, float).reshape(n_w, -1, 2))
-    centers = np.concatenate([rp, bpos[:, g["disc_ids"]]], axis=1) if len(g["disc_ids"]) else rp
-    centers = centers.reshape(n_w, -1, 2)
+    shapes = ray_shapes_worlds(worlds, robot_positions)
+    (box_uv, box_cuv, box_h), b_cls, b_ids, absent = shapes["boxes"]
+    edges, e_cls, e_ids = shapes["edges"]
+    centers, radii, c_cls, c_ids = shapes["circles"]
     circ_q = (centers * centers).sum(-1) - radii * radii
-    cls = np.concatenate([b_cls, np.full(len(eb), HIT_BODY), c_cls]).astype(np.int64)
-    ids = np.concatenate([b_ids, eb, c_ids]).astype(np.int64)
+    cls = np.concatenate([b_cls, e_cls, c_cls]).astype(np.int64)
+    ids = np.concatenate([b_ids, e_ids, c_ids]).astype(np.int64)
     exclude = (np.full(m, -1) if exclude_robot is None or not first.n_robots or not len(radii)
                else np.ascontiguousarray(exclude_robot, np.int64).reshape(-1))
     dist = np.empty((n_w, m))
-    hit_cls = np.full((n_w, m), HIT_NONE, np.int64)
+    hit_cls = np.empty((n_w, m), np.int64)
     hit_id = np.empty((n_w, m), np.int64)
-    _kernels()["ray_cast_worlds"](o, d, float(max_range), box_uv, box_cuv, box_h, absent,
-                                  np.ascontiguousarray(edges, float), np.ascontiguousarray(
-                                      np.swapaxes(centers, 1, 2), float), np.ascontiguousarray(circ_q),
+    c = np.ascontiguousarray
+    _kernels()["ray_cast_worlds"](o, d, float(max_range), c(box_uv, float).reshape(n_w, 2, -1),
+                                  c(box_cuv, float).reshape(n_w, -1), c(box_h, float).reshape(n_w, -1),
+                                  absent, c(edges, float), c(np.swapaxes(centers, 1, 2), float), c(circ_q),
                                   exclude, cls, ids, dist, hit_cls, hit_id)
     return dist, hit_cls, hit_id
 

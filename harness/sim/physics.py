@@ -698,6 +698,50 @@ def ray_origins(positions: np.ndarray, headings: np.ndarray, n_rays: int, spread
     return o, ang, owner
 
 
+def sweeps_together(worlds) -> bool:
+    """Whether :func:`ray_cast_worlds` casts these worlds in one set of array calls: more than
+    one world, all of one layout (:meth:`World.same_layout`), with the geometric ray cast
+    (not an engine's own, as pybullet's)."""
+    first = worlds[0]
+    return (len(worlds) > 1 and type(first).ray_cast is World.ray_cast
+            and all(first.same_layout(w) for w in worlds[1:]))
+
+
+def ray_shapes_worlds(worlds, robot_positions=None) -> dict:
+    """:meth:`World.ray_shapes` of N worlds of one layout, stacked on a leading world axis:
+    ``{"boxes": ((uv (N, 2, 2b), c_uv (N, 2b), h (N, 2b)), class, id, absent (N, b)),
+    "edges": (edges (N, e, 2, 2), class, body id), "circles": (centers (N, c, 2), radii, class,
+    id)}``. Every barrier is in every world's boxes; ``absent`` marks those a world has
+    removed (never hit). ``robot_positions`` (N, n, 2) overrides the robots' positions."""
+    first = worlds[0]
+    n_w = len(worlds)
+    n_barriers = len(first._barrier_frames)
+    tables = [w._box_table((True,) * n_barriers) for w in worlds]
+    b_cls, b_ids = tables[0][1], tables[0][2]
+    stacked = tuple(np.array([t[0][k] for t in tables]) for k in range(3))
+    absent = np.zeros((n_w, len(b_cls)), bool)
+    if n_barriers:
+        absent[:, len(b_cls) - n_barriers:] = ~np.array([w._barrier_present for w in worlds])
+    g = first._bodies_geometry()
+    if first.body_specs:
+        bpos = np.array([w.body_positions() for w in worlds])
+        bang = np.array([w.body_angles() for w in worlds])
+    eb = g["edge_body"]
+    if len(eb):
+        edges = np.stack([geometry.transform(g["edge_local"], bpos[i][eb], bang[i][eb])
+                          for i in range(n_w)])                          # (N, e, 2, 2)
+    else:
+        edges = np.zeros((n_w, 0, 2, 2))
+    radii, c_cls, c_ids, _ = first._circle_table()
+    rp = (np.array([w.robot_positions() for w in worlds]) if robot_positions is None
+          else np.asarray(robot_positions, float).reshape(n_w, -1, 2))
+    centers = (np.concatenate([rp, bpos[:, g["disc_ids"]]], axis=1) if len(g["disc_ids"])
+               else rp)
+    return {"boxes": (stacked, b_cls, b_ids, absent),
+            "edges": (edges, np.full(len(eb), HIT_BODY), eb),
+            "circles": (np.asarray(centers, float).reshape(n_w, -1, 2), radii, c_cls, c_ids)}
+
+
 def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=None,
                     robot_positions=None):
     """:meth:`World.ray_cast` for N worlds at once: one sensor sweep over all of them.
@@ -707,15 +751,14 @@ def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=Non
     ``robot_positions`` (N, n, 2) or None. Returns distance, hit class and hit index,
     each (N, m), world ``i``'s rows exactly what ``worlds[i].ray_cast`` gives: every
     intersection test runs over a leading world axis (batched matrix products), with
-    the barriers a world has removed masked out rather than dropped. Worlds of different
-    layouts (:meth:`World.same_layout`), or a backend with its own ray cast (pybullet's
-    engine queries), are cast one world at a time.
+    the barriers a world has removed masked out rather than dropped. Worlds that do not
+    sweep together (:func:`sweeps_together`: different layouts, or a backend with its own
+    ray cast, as pybullet's engine queries) are cast one world at a time.
     """
     first = worlds[0]
     o = np.asarray(origins, float).reshape(len(worlds), -1, 2)
     ang = np.asarray(angles, float).reshape(len(worlds), -1)
-    if (len(worlds) == 1 or type(first).ray_cast is not World.ray_cast
-            or not all(first.same_layout(w) for w in worlds[1:])):  # one world: its own, leaner
+    if not sweeps_together(worlds):  # one world: its own, leaner
         rp = [None] * len(worlds) if robot_positions is None else robot_positions
         out = [w.ray_cast(o[i], ang[i], max_range, exclude_robot, rp[i]) for i, w in enumerate(worlds)]
         return tuple(np.stack(x) for x in zip(*out))
@@ -736,29 +779,17 @@ def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=Non
         cls = np.where(hit, t_cls[j], cls)
         idx = np.where(hit, t_ids[j], idx)
 
+    shapes = ray_shapes_worlds(worlds, robot_positions)
     # Walls and every barrier (the same boxes in every world of one layout), removed ones
     # masked: a box that is not there is never the nearest.
-    n_barriers = len(first._barrier_frames)
-    tables = [w._box_table((True,) * n_barriers) for w in worlds]
-    b_cls, b_ids = tables[0][1], tables[0][2]
+    stacked, b_cls, b_ids, absent = shapes["boxes"]
     if len(b_cls):
-        stacked = tuple(np.array([t[0][k] for t in tables]) for k in range(3))
         t = geometry.ray_boxes(o, d, stacked)
-        if n_barriers:
-            absent = ~np.array([w._barrier_present for w in worlds])    # (N, barriers)
-            if absent.any():
-                cols = np.zeros((n_w, len(b_cls)), bool)
-                cols[:, len(b_cls) - n_barriers:] = absent
-                t = np.where(cols[:, None, :], np.inf, t)
+        if absent.any():
+            t = np.where(absent[:, None, :], np.inf, t)
         keep(t, b_cls, b_ids)
-    g = first._bodies_geometry()
-    if first.body_specs:
-        bpos = np.array([w.body_positions() for w in worlds])
-        bang = np.array([w.body_angles() for w in worlds])
-    if len(g["edge_body"]):
-        eb = g["edge_body"]
-        edges = np.stack([geometry.transform(g["edge_local"], bpos[i][eb], bang[i][eb])
-                          for i in range(n_w)])                          # (N, e, 2, 2)
+    edges, e_cls, eb = shapes["edges"]
+    if len(eb):
         t = geometry.ray_segments(o, d, edges[:, :, 0], edges[:, :, 1])
         j = np.argmin(t, axis=-1)
         e = edges[w_at, j]                                              # (N, m, 2, 2)
@@ -767,13 +798,9 @@ def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=Non
         exiting = ((d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]) > 0) & np.isfinite(tj)
         w_i, r_i = np.nonzero(exiting)
         t[w_i, r_i, j[w_i, r_i]] = 0.0
-        keep(t, np.full(len(eb), HIT_BODY), eb)
-    radii, c_cls, c_ids, _ = first._circle_table()
+        keep(t, e_cls, eb)
+    centers, radii, c_cls, c_ids = shapes["circles"]
     if len(radii):
-        rp = (np.array([w.robot_positions() for w in worlds]) if robot_positions is None
-              else np.asarray(robot_positions, float).reshape(n_w, -1, 2))
-        centers = (np.concatenate([rp, bpos[:, g["disc_ids"]]], axis=1) if len(g["disc_ids"])
-                   else rp)
         t = geometry.ray_circles(o, d, centers, radii)
         if exclude_robot is not None and first.n_robots:
             ex = np.asarray(exclude_robot).reshape(-1)
