@@ -181,7 +181,8 @@ def render_compiled(world, spec, labels: bool = False):
     lab = np.empty((n, H, W), np.int8)
     rgb = np.empty((n, H, W, 3), np.uint8)
     k["render"](o, d, cos_w, y, float(cam_z), float(spec.max_range), int(spec.layers),
-                *geometry, exclude, label, top, zone_c, zone_r, zone_h, zone_label, np.int8(SKY), np.int8(FLOOR), PALETTE, lab, rgb)
+                *geometry, exclude, label, top, zone_c, zone_r, zone_h, zone_label,
+                np.int8(SKY), np.int8(FLOOR), PALETTE, lab, rgb)
     return (rgb, lab) if labels else rgb
 
 
