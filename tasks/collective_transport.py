@@ -100,7 +100,11 @@ could never be met; with it a robot touching a food and facing its centre sees
 ~46 % (at 32 or more rows; at 16 rows 44.5 %, so the image reward needs
 ``camera_height`` >= 32). Limits of that pass: something standing behind a food
 within a few metres of it shows through the food's top. Labels come with every
-image, so the image reward counts food and nest pixels exactly.
+image, so the image reward counts food and nest pixels exactly. With
+``ray_casts=compiled`` the cameras, the food tops and the IR sensors are cast by
+numba kernels (:mod:`harness.sim.compiled`, the ``fast`` extra): the same rules and
+formulas, 2.6× the env steps a second, and in every episode compared the same
+images, observations and rewards (docs/RESULTS.md, "Fourth round: compiled ray casts").
 
 The same geometry makes Table 3.2's second row, read literally, all but
 unreachable: food fills more than 45 % of an image only within ~0.3 m of a food
