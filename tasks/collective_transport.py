@@ -217,9 +217,10 @@ class CollectiveTransportConfig:
     camera_fov: float = option(90.0, "Camera horizontal field of view, degrees (thesis: 90).",
                                domain=Range(0, 180, low_open=True, high_open=True))
     ray_casts: str = option("numpy", "How the cameras and IR sensors cast their rays: numpy (the "
-                            "reference) or compiled (the same casts compiled with numba, the 'fast' "
-                            "extra: the same camera images here, sensor distances within 1e-12 m; "
-                            "see harness.sim.compiled).", choices=("numpy", "compiled"))
+                            "reference) or compiled (numba kernels with the same formulas, the 'fast' "
+                            "extra; the same images and observations in every episode compared, raw "
+                            "distances within ~1e-12 m; see harness.sim.compiled).",
+                            choices=("numpy", "compiled"))
     nest_view: str = option("pixels", "When the image reward counts the nest as in view: pixels (nest "
                             "pixels in the image, Table 3.2 read literally) or fov (the nest lies in the "
                             "camera's field of view, hidden by food or not).", choices=("pixels", "fov"))

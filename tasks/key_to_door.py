@@ -110,8 +110,9 @@ class KeyToDoorConfig:
     sensor_range: float = option(4.0, "Distance-sensor range, m (thesis: 4).", domain="positive")
     ray_tags: bool = option(True, "Each sensor also reports what it hit (wall, door, robot, food).")
     ray_casts: str = option("numpy", "How the distance sensors cast their rays: numpy (the reference) "
-                            "or compiled (numba kernels, the 'fast' extra: distances within ~1e-12 m "
-                            "of numpy's; see harness.sim.compiled).", choices=("numpy", "compiled"))
+                            "or compiled (numba kernels with the same formulas, the 'fast' extra; the "
+                            "same observations in every episode compared, raw distances within ~1e-12 "
+                            "m; see harness.sim.compiled).", choices=("numpy", "compiled"))
     dt: float = option(0.1, "Seconds per env step.", domain="positive")
 
     def __post_init__(self):
