@@ -13,6 +13,10 @@
    alternated ``--rounds`` times in this one process, after a warm-up that compiles or
    loads the kernels (bench_throughput's ``env_rate``). ``--camera N`` sets N×N cameras
    (default the task's 32; the thesis's is 128).
+``--profile``: instead of all that, where the compiled step's time goes: 1,000 random-action
+steps of collective_transport under cProfile, split into the cameras (the kernel and around it),
+the IR sensors, the world's step (commands and physics), the reward and the rest.
+
 3. **key_to_door** (``task.ray_casts`` there is its sensor sweep over copies): 8 copies
    stepped together through the same random actions with each setting, their observation
    arrays and rewards compared; then, alternated ``--rounds`` times, 32 copies' agent-steps
@@ -100,14 +104,53 @@ def key_to_door_agreement(backend: str, steps: int, copies: int = 8) -> dict:
     return out
 
 
+def profile(steps: int, camera: int) -> None:
+    import cProfile
+    import pstats
+
+    cfg = {"camera_width": camera, "camera_height": camera, "ray_casts": "compiled"}
+    env_rate("collective_transport", 5, cfg)   # compile or load the kernels
+    prof = cProfile.Profile()
+    prof.enable()
+    env_rate("collective_transport", steps, cfg)
+    prof.disable()
+    stats = pstats.Stats(prof).stats   # {(file, line, name): (cc, nc, tottime, cumtime, callers)}
+
+    def cum(name: str, where: str) -> float:
+        return sum(v[3] for k, v in stats.items() if k[2] == name and k[0].endswith(where))
+
+    total = cum("step", "collective_transport.py")
+    parts = [
+        ("cameras: the render kernel", cum("render", "_kernels.py")),
+        ("cameras: around it (shapes, directions, wrapper)",
+         cum("render_compiled", "compiled.py") - cum("render", "_kernels.py")),
+        ("cameras: food tops (kernel and wrapper)", cum("paint_disc_tops", "compiled.py")),
+        ("IR sensors (ray origins, kernel and wrapper)",
+         cum("ray_cast", "compiled.py") + cum("ray_origins", "physics.py")),
+        ("world: commands", cum("set_robot_commands", "physics.py")),
+        ("world: physics step", cum("step", "pymunk_backend.py")),
+        ("reward", cum("_reward", "collective_transport.py")),
+    ]
+    parts.append(("the rest (frame stack, observation dicts, bookkeeping)", total - sum(p[1] for p in parts)))
+    print(f"collective_transport step, task.ray_casts=compiled, {camera}² cameras, {steps} steps under "
+          f"cProfile: {total / steps * 1e3:.3f} ms a step")
+    print("| part | ms a step | share |\n|---|---|---|")
+    for name, sec in parts:
+        print(f"| {name} | {sec / steps * 1e3:.3f} | {sec / total:.0%} |")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--camera", type=int, default=32, help="camera width and height (default 32)")
     ap.add_argument("--speed-steps", type=int, default=400)
+    ap.add_argument("--profile", action="store_true", help="only split the compiled step (cProfile)")
     args = ap.parse_args()
     compiled.require()
+    if args.profile:
+        profile(1000, args.camera)
+        return 0
     print(f"agreement, {args.steps} steps from seed 0, {args.camera}² cameras, random actions")
     for backend in ("pymunk", "pybullet"):
         r = agreement(backend, args.steps, args.camera)
