@@ -85,18 +85,31 @@ def _zone_arrays(zones):
 
 
 def _shape_arrays(world, robot_positions):
-    """The world's shapes (World.ray_shapes) as the kernels' contiguous arrays."""
+    """The world's shapes (World.ray_shapes) as the kernels' contiguous arrays: (geometry,
+    class, id, top). What does not move (walls, barriers, classes, ids, tops, radii) is
+    built once per layout: kept in the world's body-geometry cache, and rebuilt when the
+    world's box table is a new one (a wall or barrier added, a barrier removed or restored)."""
     s = world.ray_shapes(robot_positions=robot_positions)
-    (uv, c_uv, h), box_cls, box_ids, box_top = s["boxes"]
-    edges, edge_cls, edge_ids, edge_top = s["edges"]
-    centers, radii, circ_cls, circ_ids, circ_top = s["circles"]
-    centers = np.asarray(centers, float).reshape(-1, 2)
-    geometry = (np.ascontiguousarray(uv, float).reshape(2, -1), np.ascontiguousarray(c_uv, float),
-                np.ascontiguousarray(h, float), np.ascontiguousarray(edges, float).reshape(-1, 2, 2),
-                np.ascontiguousarray(centers.T), (centers * centers).sum(-1) - radii * radii)
-    return (geometry, np.concatenate([box_cls, edge_cls, circ_cls]).astype(np.int64),
-            np.concatenate([box_ids, edge_ids, circ_ids]).astype(np.int64),
-            np.concatenate([box_top, edge_top, circ_top]).astype(float))
+    table = s["boxes"]
+    cache = world._bodies_geometry()   # replaced when a body is added
+    st = cache.get("compiled")
+    if st is None or st["table"] is not table:
+        (uv, c_uv, h), box_cls, box_ids, box_top = table
+        _, edge_cls, edge_ids, edge_top = s["edges"]
+        _, radii, circ_cls, circ_ids, circ_top = s["circles"]
+        c = np.ascontiguousarray
+        st = cache["compiled"] = {
+            "table": table,
+            "boxes": (c(uv, float).reshape(2, -1), c(c_uv, float), c(h, float)),
+            "cls": np.concatenate([box_cls, edge_cls, circ_cls]).astype(np.int64),
+            "ids": np.concatenate([box_ids, edge_ids, circ_ids]).astype(np.int64),
+            "top": np.concatenate([box_top, edge_top, circ_top]).astype(float),
+            "r2": radii * radii}
+    edges = s["edges"][0]
+    centers = np.asarray(s["circles"][0], float).reshape(-1, 2)
+    geometry = st["boxes"] + (np.ascontiguousarray(edges, float).reshape(-1, 2, 2),
+                              np.ascontiguousarray(centers.T), (centers * centers).sum(-1) - st["r2"])
+    return geometry, st["cls"], st["ids"], st["top"]
 
 
 def ray_cast(world, origins, angles, max_range: float, exclude_robot=None, robot_positions=None):
