@@ -87,8 +87,9 @@ before in the episode (a steady push earns as before: the heuristic 58.8 per rob
 59.0); with it the tug of war pays nothing, and the 0.2 per contact, earned from the nest
 side, is what selection follows: the elite's food went outward all the same. ``velocity``
 stays the default (the reading every earlier result used). In a smaller version (1000-step
-episodes, 16 × 16 cameras, 60 generations, one seed) the velocity reading's elite pushed food
-out for 40 generations, then came below the start (10.5-16 m) from generation 45.
+episodes, 16 × 16 cameras, 120 generations, one seed) the velocity reading's elite pushed food
+out for 40 generations, came below the start from generation 45 to 70 (10-block means 13-15
+m), then rose to about 17 m again by generation 120.
 
 Camera: a pinhole on the robot's top (1 m) looking along its heading, drawn by
 the backend's ray-cast fast path (``World.robot_cameras``, one call for all
