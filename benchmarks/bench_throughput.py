@@ -245,10 +245,11 @@ def main() -> int:
             row(label.replace("1 copy", "36 robots, 32² cameras"), rate, "env-steps/s", 1000)
             from harness.sim import compiled
 
-            if compiled.available():
+            fast = compiled.available()
+            if fast:
                 env_rate(task, 5, {"ray_casts": "compiled"})   # compile or load the kernels first
             row(label.replace("1 copy", "36 robots, 32² cameras, task.ray_casts=compiled"),
-                env_rate(task, n_steps // k, {"ray_casts": "compiled"})[0] if compiled.available() else None,
+                env_rate(task, n_steps // k, {"ray_casts": "compiled"})[0] if fast else None,
                 "env-steps/s", 1000)
     row("batched env, random actions, key_to_door (9 agents), 32 copies (step_arrays)",
         copies_rate("key_to_door", 32, 2000 // k), "agent-steps/s", 150_000)

@@ -258,33 +258,10 @@ def disc_tops(labels, rgb, colour, pos, dcos, dsin, cos_col, neg_depth, below, f
 
 
 @jit
-def ray_cast(o, d, max_range, box_uv, box_cuv, box_h, edges, circ_c, circ_q, exclude,
-             cls, ids, dist, hit_cls, hit_id):
-    """World.ray_cast's nearest hit per ray: strict < from max_range, in group order."""
-    t = np.empty(cls.shape[0])
-    hit_idx = np.empty(cls.shape[0], np.int64)
-    p_buf = np.empty(box_h.shape[0])
-    cc_buf = np.empty(circ_c.shape[1])
-    for r in range(o.shape[0]):
-        same = r > 0 and o[r, 0] == o[r - 1, 0] and o[r, 1] == o[r - 1, 1]
-        n_hit = column_hits(o[r, 0], o[r, 1], d[r, 0], d[r, 1], box_uv, box_cuv, box_h, edges,
-                            circ_c, circ_q, exclude[r], t, same, p_buf, cc_buf, hit_idx)
-        best = max_range
-        jb = -1
-        for q in range(n_hit):
-            k = hit_idx[q]
-            if t[k] < best:
-                best, jb = t[k], k
-        dist[r] = best
-        hit_cls[r] = cls[jb] if jb >= 0 else 0
-        hit_id[r] = ids[jb] if jb >= 0 else -1
-
-
-
-@jit
 def ray_cast_worlds(o, d, max_range, box_uv, box_cuv, box_h, box_absent, edges, circ_c, circ_q,
                     exclude, cls, ids, dist, hit_cls, hit_id):
-    """ray_cast for N worlds of one layout: o, d (N, m, 2); the shapes stacked per world
+    """World.ray_cast's nearest hit per ray (strict < from max_range, in group order), for N
+    worlds of one layout (one world: N = 1): o, d (N, m, 2); the shapes stacked per world
     (box_uv (N, 2, 2b), box_cuv and box_h (N, 2b), edges (N, e, 2, 2), circ_c (N, 2, c),
     circ_q (N, c)); boxes with box_absent[i, j] (removed barriers) are never hit. Results
     (N, m) into dist, hit_cls, hit_id."""
@@ -310,5 +287,5 @@ def ray_cast_worlds(o, d, max_range, box_uv, box_cuv, box_h, box_absent, edges, 
                 if t[k] < best:
                     best, jb = t[k], k
             dist[i, r] = best
-            hit_cls[i, r] = cls[jb] if jb >= 0 else 0
+            hit_cls[i, r] = cls[jb] if jb >= 0 else 0   # HIT_NONE
             hit_id[i, r] = ids[jb] if jb >= 0 else -1

@@ -22,7 +22,7 @@ arithmetic, operation for operation. A backend whose ``ray_cast`` asks its engin
 numba is an optional dependency (the ``fast`` extra: ``pip install
 'harness-marl[fast]'``); asking for these without it raises a
 :class:`harness.config.ConfigError` that says so. The kernels compile on first use in a
-new install (about 8 s) and are cached on disk (numba's ``cache=True``) after.
+new install (several seconds) and are cached on disk (numba's ``cache=True``) after.
 """
 
 from __future__ import annotations
@@ -57,8 +57,7 @@ def _kernels():
         require()
         from harness.sim import _kernels as k
 
-        _KERNELS = {"render": k.render, "disc_tops": k.disc_tops, "ray_cast": k.ray_cast,
-                    "ray_cast_worlds": k.ray_cast_worlds}
+        _KERNELS = {"render": k.render, "disc_tops": k.disc_tops, "ray_cast_worlds": k.ray_cast_worlds}
     return _KERNELS
 
 
@@ -128,9 +127,12 @@ def ray_cast(world, origins, angles, max_range: float, exclude_robot=None, robot
     geometry, cls, ids, _ = _shape_arrays(world, robot_positions)
     exclude = (np.full(m, -1) if exclude_robot is None or not world.n_robots
                else np.ascontiguousarray(exclude_robot, np.int64).reshape(-1))
-    dist, hit_cls, hit_id = np.empty(m), np.empty(m, np.int64), np.empty(m, np.int64)
-    _kernels()["ray_cast"](o, d, float(max_range), *geometry, exclude, cls, ids, dist, hit_cls, hit_id)
-    return dist, hit_cls, hit_id
+    uv, c_uv, h, edges, circ_c, circ_q = (g[None] for g in geometry)   # one world: N = 1
+    absent = np.zeros((1, h.shape[1] // 2), bool)                      # its barriers are as they are
+    dist, hit_cls, hit_id = np.empty((1, m)), np.empty((1, m), np.int64), np.empty((1, m), np.int64)
+    _kernels()["ray_cast_worlds"](o[None], d[None], float(max_range), uv, c_uv, h, absent, edges,
+                                  circ_c, circ_q, exclude, cls, ids, dist, hit_cls, hit_id)
+    return dist[0], hit_cls[0], hit_id[0]
 
 
 def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=None,
