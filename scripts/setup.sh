@@ -16,7 +16,7 @@ if ! "$py" -c 'import sys, torch; sys.exit(torch.__version__.split("+")[0] != "2
   "$py" -m pip install --disable-pip-version-check -q torch==2.13.0
 fi
 # The test extras, Ray (the optional extra `ray`) for tests/test_ray.py, and numba (the
-# extra `fast`) for the compiled ray casts: about 120 MB of wheels, under a minute where the
+# extra `fast`) for the compiled ray casts: about 135 MB of wheels, under a minute where the
 # network is fast. Where one cannot be installed (no network, no wheel for this platform),
 # the rest is installed and the tests that need it skip.
 if ! "$py" -m pip install --disable-pip-version-check -q -e ".[test,ray,fast]"; then
