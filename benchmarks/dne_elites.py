@@ -67,9 +67,10 @@ def replay(run_dir: Path, resolved) -> dict[int, np.ndarray]:
         fitness = np.array(line["fitness"], dtype=float)
         if g == saved_generation and not np.array_equal(population, saved):
             raise SystemExit(f"the replay does not reproduce the checkpoint's generation {g}")
-        elites[g] = population[int(np.argsort(-fitness, kind="stable")[0])].copy()
+        chosen = line["elite"]["chosen"] if "elite" in line else None   # dne.elite_candidates
+        elites[g] = population[int(np.argsort(-fitness, kind="stable")[0]) if chosen is None else chosen].copy()
         if g < len(lines):
-            population = next_generation(population, fitness, rng, config.parents, config.sigma)
+            population = next_generation(population, fitness, rng, config.parents, config.sigma, chosen)
     if saved_generation > len(lines):
         raise SystemExit(f"the checkpoint is at generation {saved_generation}, "
                          f"individuals.jsonl has {len(lines)}")
@@ -139,9 +140,10 @@ def main(argv: list[str] | None = None) -> int:
         if not resolved.algo_config.common_episodes:
             raise SystemExit("--check: the run did not play common episodes (dne.common_episodes=false)")
         got = play(env, net, elites[last], own, False, resolved.algo_config.precision)["fitness"]
-        if got != max(line["fitness"]):
-            raise SystemExit(f"generation {last}'s elite earns {got} on its own episode, "
-                             f"recorded {max(line['fitness'])}")
+        recorded = (max(line["fitness"]) if "elite" not in line
+                    else line["fitness"][line["elite"]["chosen"]])
+        if got != recorded:
+            raise SystemExit(f"generation {last}'s elite earns {got} on its own episode, recorded {recorded}")
         print(f"generation {last}'s elite earns its recorded fitness {got:.6g} on its own episode",
               file=sys.stderr)
     with open(cache, "a", encoding="utf-8") as out:

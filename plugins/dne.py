@@ -22,7 +22,18 @@ Learning", as the thesis uses it (SPEC task 1, 3.3.1 and 3.3.5):
   ``parents`` best individuals plus σ·ε, ε ~ N(0, I); no crossover;
 - the elite is evaluated again in each generation like everyone else, on that
   generation's episodes (as Such et al. do), so a lucky episode does not keep
-  a weak individual on top.
+  a weak individual on top;
+- ``elite_candidates`` = C > 0: Such et al.'s choice of the elite. The C fittest
+  of a generation and the elite carried into it each play ``elite_episodes`` more
+  episodes (reset seeds ``SeedSequence([seed, 2, g])``-derived, the same for all
+  candidates), and the best mean is the elite: it is carried over and ranks first
+  among the parents (Such et al.'s ``P ← [Elite, P − {Elite}]``). The thesis says
+  only that "the best individual" is kept. On collective_transport one genome's
+  fitness spreads over start layouts about as widely as the population's does on
+  one layout (−2155 to +3534 for one elite over 5 layouts), so with C = 0 the
+  elite that one layout picks is mostly luck, and a good genome is soon displaced
+  (docs/RESULTS.md, "DNE's elites on fixed layouts"). Default 0: the earlier runs'
+  behaviour. The extra episodes count as agent-steps.
 
 Budget: ``ctx.total_steps`` agent-steps (each episode adds its robots' steps,
 episode length × robots when no robot leaves early), checked between
@@ -144,6 +155,13 @@ class Config:
                             "(torch autocast, camera images channels-last: the forward pass about 2x faster on "
                             "CPUs with AVX-512 BF16 or AMX; fitnesses are those of the bfloat16 network).",
                             choices=("float32", "bfloat16"))
+    elite_candidates: int = option(0, "Such et al.'s elite: the elite carried over is the best of this many of a "
+                                   "generation's fittest, and the previous elite, by the mean fitness over "
+                                   "dne.elite_episodes more episodes (Such et al.: 10); 0: the generation's fittest "
+                                   "on its own evaluation.", domain="non_negative")
+    elite_episodes: int = option(5, "Episodes each elite candidate plays when elite_candidates > 0, the same "
+                                 "start layouts for all of a generation's candidates (Such et al.: 30).",
+                                 domain="at_least_one")
     init: str = option("lecun", "Initial weights of generation 0: lecun (weights ~ N(0, 1/fan_in), biases 0: "
                        "Chainer's defaults, the thesis's framework) or torch (PyTorch's defaults).",
                        choices=("lecun", "torch"))
@@ -322,9 +340,15 @@ class RayEvaluator:
 # -- the genetic algorithm ------------------------------------------------------------
 
 def next_generation(population: np.ndarray, fitness: np.ndarray, rng: np.random.Generator,
-                    parents: int, sigma: float) -> np.ndarray:
-    """The elite unchanged at index 0, then children of the ``parents`` best: parent + sigma·ε."""
+                    parents: int, sigma: float, elite: int | None = None) -> np.ndarray:
+    """The elite unchanged at index 0, then children of the ``parents`` best: parent + sigma·ε.
+
+    ``elite``: the index of the individual to carry over (Such et al.'s re-evaluated elite),
+    which then ranks first, ahead of the fittest, as Such et al.'s ``P ← [Elite, P − {Elite}]``:
+    it is one of the parents; None: the fittest."""
     order = np.argsort(-fitness, kind="stable")  # ties: the lower index (the old elite) wins
+    if elite is not None:
+        order = np.concatenate([[elite], order[order != elite]])
     best = population[order[:parents]]
     children = np.empty_like(population)
     children[0] = population[order[0]]
@@ -334,19 +358,23 @@ def next_generation(population: np.ndarray, fitness: np.ndarray, rng: np.random.
     return children
 
 
-INIT, EPISODE = 0, 1
-"""Purposes of derived seeds: initial weights, episode resets."""
+INIT, EPISODE, ELITE = 0, 1, 2
+"""Purposes of derived seeds: initial weights, episode resets, the elite candidates' episodes."""
 
 
 INDIVIDUALS = "individuals.jsonl"
 
 
-def _append_individuals(run_dir: str, generation: int, results: list[dict]) -> None:
+def _append_individuals(run_dir: str, generation: int, results: list[dict], chosen: dict | None = None) -> None:
     """One line per generation in ``run_dir/individuals.jsonl``: every individual's fitness
     and episode summary, in population order (index 0 is the elite kept from the last
-    generation), so selection can be read afterwards (what the fitter individuals did)."""
+    generation), so selection can be read afterwards (what the fitter individuals did);
+    with ``elite_candidates``, under ``elite``: the candidates' indices, their mean fitness
+    and summary over their extra episodes, and the index chosen."""
     line = {"generation": generation, "fitness": [float(r["fitness"]) for r in results],
             "summary": {k: [float(r["summary"][k]) for r in results] for k in results[0]["summary"]}}
+    if chosen is not None:
+        line["elite"] = chosen
     os.makedirs(run_dir, exist_ok=True)
     with open(os.path.join(run_dir, INDIVIDUALS), "a", encoding="utf-8") as f:
         f.write(json.dumps(line) + "\n")
@@ -424,6 +452,8 @@ class DNEAlgorithm(Algorithm):
         self.population: np.ndarray | None = None
         """The last evaluated generation, (population_size, n_params) float32."""
         self.fitness: np.ndarray | None = None
+        self.elite_index: int | None = None
+        """With ``elite_candidates``: the index in ``population`` of the re-evaluated elite."""
         self.generation = 0
         """Generations evaluated so far."""
         self.best_fitness = -math.inf
@@ -452,10 +482,16 @@ class DNEAlgorithm(Algorithm):
         return [derived_seed(self.seed, EPISODE, generation, who, k)
                 for k in range(self.config.episodes_per_individual)]
 
+    def _elite_seeds(self, generation: int) -> list[int]:
+        return [derived_seed(self.seed, ELITE, generation, k) for k in range(self.config.elite_episodes)]
+
     def elite(self) -> np.ndarray:
-        """Parameters of the best individual of the last evaluated generation."""
+        """Parameters of the best individual of the last evaluated generation (with
+        ``elite_candidates``: the re-evaluated elite)."""
         if self.fitness is None:
             raise RuntimeError("dne: no generation has been evaluated yet")
+        if self.elite_index is not None:
+            return self.population[self.elite_index]
         return self.population[int(np.argsort(-self.fitness, kind="stable")[0])]
 
     # -- training ------------------------------------------------------------------
@@ -488,20 +524,30 @@ class DNEAlgorithm(Algorithm):
                     break
                 rng = np.random.Generator(type(self.rng.bit_generator)())
                 rng.bit_generator.state = self.rng.bit_generator.state
-                candidates = (self._initial_population(self._env) if self.population is None else
-                              next_generation(self.population, self.fitness, rng, c.parents, c.sigma))
+                carried_over = self.population is not None
+                candidates = (self._initial_population(self._env) if not carried_over else
+                              next_generation(self.population, self.fitness, rng, c.parents, c.sigma,
+                                              self.elite_index))
                 started = time.perf_counter()
                 results = self._evaluate(candidates, pool, ctx)
                 if results is None:  # stopped mid-generation: the checkpoint has the last whole one
                     break
+                fitness = np.array([r["fitness"] for r in results])
+                chosen = None
+                if c.elite_candidates:
+                    chosen = self._choose_elite(candidates, fitness, carried_over, pool, ctx)
+                    if chosen is None:
+                        break
                 # Commit the generation only now, so save() always describes a finished one.
                 self.rng = rng
                 self.population = candidates
-                self.fitness = np.array([r["fitness"] for r in results])
+                self.fitness = fitness
+                self.elite_index = None if chosen is None else chosen["chosen"]
                 self.generation += 1
                 self.steps_done += sum(r["agent_steps"] for r in results)
+                self.steps_done += 0 if chosen is None else chosen.pop("agent_steps")
                 self._acting_ready = False
-                self._record(ctx, results, seconds=time.perf_counter() - started)
+                self._record(ctx, results, seconds=time.perf_counter() - started, chosen=chosen)
         finally:
             if isinstance(pool, RayEvaluator):
                 pool.close()
@@ -536,8 +582,35 @@ class DNEAlgorithm(Algorithm):
         return multiprocessing.get_context("spawn").Pool(
             workers, initializer=_worker_init, initargs=(self.make_env, self.seed, self.config))
 
+    def _choose_elite(self, candidates: np.ndarray, fitness: np.ndarray, carried_over: bool, pool,
+                      ctx: RunContext) -> dict | None:
+        """Such et al.'s elite: the ``elite_candidates`` fittest (and the previous elite, index 0,
+        when this generation has one) each play ``elite_episodes`` more episodes, the same
+        layouts for all; the best mean fitness is the elite (ties: the fitter by ``fitness``).
+        None when stopped meanwhile."""
+        order = [int(i) for i in np.argsort(-fitness, kind="stable")[:self.config.elite_candidates]]
+        if carried_over and 0 not in order:
+            order.append(0)
+        seeds = self._elite_seeds(self.generation)
+        tasks = [(candidates[i], [s]) for i in order for s in seeds]
+        played = self._play_tasks(tasks, pool, ctx, f"dne elite candidates {self.generation}")
+        if played is None:
+            return None
+        per = [played[j * len(seeds):(j + 1) * len(seeds)] for j in range(len(order))]
+        means = [float(np.mean([r["fitness"] for r in rs])) for rs in per]
+        keys = [k for k in per[0][0]["summary"]]
+        return {"candidates": order, "fitness": means,
+                "summary": {k: [float(np.mean([r["summary"][k] for r in rs])) for rs in per] for k in keys},
+                "chosen": order[int(np.argmax(means))],
+                "agent_steps": sum(r["agent_steps"] for r in played)}
+
     def _evaluate(self, candidates: np.ndarray, pool, ctx: RunContext) -> list[dict] | None:
         tasks = [(params, self._seeds(self.generation, i)) for i, params in enumerate(candidates)]
+        return self._play_tasks(tasks, pool, ctx, f"dne generation {self.generation}")
+
+    def _play_tasks(self, tasks: list[tuple[np.ndarray, list[int]]], pool, ctx: RunContext,
+                    desc: str) -> list[dict] | None:
+        """``play`` on every (parameters, seeds) task, in order; None when stopped meanwhile."""
         if pool is None:
             net = self._network(self._env)
             results_iter = (play(self._env, net, p, s, self.config.sample_actions, self.config.precision)
@@ -551,7 +624,7 @@ class DNEAlgorithm(Algorithm):
         if self.config.progress and sys.stderr.isatty():
             from tqdm import tqdm
 
-            bar = tqdm(total=len(tasks), desc=f"dne generation {self.generation}", unit="ind",
+            bar = tqdm(total=len(tasks), desc=desc, unit="ind",
                        leave=False, dynamic_ncols=True)
         results = []
         try:
@@ -572,7 +645,7 @@ class DNEAlgorithm(Algorithm):
             return None
         return results
 
-    def _record(self, ctx: RunContext, results: list[dict], seconds: float) -> None:
+    def _record(self, ctx: RunContext, results: list[dict], seconds: float, chosen: dict | None = None) -> None:
         best = float(self.fitness.max())
         if best > self.best_fitness:
             self.best_fitness, self.stall = best, 0
@@ -581,14 +654,19 @@ class DNEAlgorithm(Algorithm):
         elite = results[int(np.argsort(-self.fitness, kind="stable")[0])]["summary"]
         population = {f"population_{name}_{k}": float(stat([r["summary"][k] for r in results]))
                       for name, stat in (("mean", np.mean), ("min", np.min), ("max", np.max)) for k in elite}
+        reevaluated = {}
+        if chosen is not None:  # the elite's mean over its extra episodes: a steadier curve
+            j = chosen["candidates"].index(chosen["chosen"])
+            reevaluated = {"elite_mean_fitness": chosen["fitness"][j],
+                           **{f"elite_mean_{k}": v[j] for k, v in chosen["summary"].items()}}
         ctx.report(self.steps_done, {
             "generation": self.generation, "fitness_best": best, "fitness_mean": float(self.fitness.mean()),
             "fitness_std": float(self.fitness.std()), "fitness_best_ever": self.best_fitness,
-            **elite, **population})
+            **elite, **population, **reevaluated})
         ctx.log(f"dne: generation {self.generation}: fitness best {best:.4g}, mean "
                 f"{self.fitness.mean():.4g}; {self.steps_done:,} agent-steps; evaluated in {seconds:.1f} s")
         ctx.progress(self.steps_done)
-        _append_individuals(ctx.run_dir, self.generation, results)
+        _append_individuals(ctx.run_dir, self.generation, results, chosen)
         self.save(ctx.checkpoint_dir)
 
     # -- acting --------------------------------------------------------------------
@@ -629,7 +707,7 @@ class DNEAlgorithm(Algorithm):
     def _state(self) -> dict:
         return {"algorithm": self.name, "generation": self.generation, "steps_done": int(self.steps_done),
                 "best_fitness": self.best_fitness if math.isfinite(self.best_fitness) else None,
-                "stall": self.stall, "rng": self.rng.bit_generator.state}
+                "stall": self.stall, "rng": self.rng.bit_generator.state, "elite_index": self.elite_index}
 
     def save(self, path: str) -> None:
         os.makedirs(path, exist_ok=True)
@@ -653,6 +731,7 @@ class DNEAlgorithm(Algorithm):
         self.steps_done = int(state["steps_done"])
         self.best_fitness = -math.inf if state["best_fitness"] is None else float(state["best_fitness"])
         self.stall = int(state["stall"])
+        self.elite_index = state.get("elite_index")  # absent in checkpoints from before elite_candidates
         self.rng = np.random.default_rng()
         self.rng.bit_generator.state = state["rng"]
         self._acting_ready = False

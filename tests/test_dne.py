@@ -75,6 +75,12 @@ def test_next_generation_elite_parents_and_sigma():
     assert set(used) == set(top2.tolist())  # a uniform choice picks both (chance of not: 2^-22)
     again = next_generation(population, fitness, np.random.default_rng(1), parents=2, sigma=0.02)
     np.testing.assert_array_equal(children, again)
+    # a re-evaluated elite (dne.elite_candidates) is carried over and ranks first among the parents
+    weak = int(np.argsort(-fitness)[10])
+    chosen = next_generation(population, fitness, np.random.default_rng(1), parents=2, sigma=0.02, elite=weak)
+    np.testing.assert_array_equal(chosen[0], population[weak])
+    parents = {int(np.argmin(np.linalg.norm(population - child, axis=1))) for child in chosen[1:]}
+    assert parents == {weak, int(top2[0])}
 
 
 def test_initial_weights_lecun_and_torch():
@@ -361,3 +367,47 @@ def test_learns_the_toy_task_in_bfloat16(tmp_path):
     random = mean_distance(lambda env, obs: {a: int(rng.integers(3)) for a in obs})
     after = mean_distance(algo.act)
     assert after < min(2.5, random - 1.0), (random, after)
+
+
+def test_elite_candidates_reevaluate_and_carry_over_the_best_mean(tmp_path):
+    config = Config(**SMALL, max_generations=3, elite_candidates=2, elite_episodes=2)
+    algo = DNEAlgorithm(config, make_env, seed=2)
+    ctx = FakeContext(tmp_path / "a", total_steps=10 ** 9)
+    algo.learn(ctx)
+    lines = [json.loads(x) for x in (tmp_path / "a" / "individuals.jsonl").read_text().splitlines()]
+    for g, line in enumerate(lines, start=1):
+        chosen = line["elite"]
+        order = [int(i) for i in np.argsort(-np.array(line["fitness"]), kind="stable")[:2]]
+        # the two fittest, and from generation 2 on the elite carried over (index 0)
+        assert chosen["candidates"] == order + ([0] if g > 1 and 0 not in order else [])
+        assert chosen["chosen"] == chosen["candidates"][int(np.argmax(chosen["fitness"]))]
+        assert len(chosen["summary"]["food_nest_distance"]) == len(chosen["candidates"])
+    # the chosen one is what the next generation carries over and what acts
+    assert algo.elite_index == lines[-1]["elite"]["chosen"]
+    np.testing.assert_array_equal(algo.elite(), algo.population[algo.elite_index])
+    _, m = ctx.reports[-1]
+    j = lines[-1]["elite"]["candidates"].index(algo.elite_index)
+    assert m["elite_mean_fitness"] == lines[-1]["elite"]["fitness"][j]
+    # a candidate's mean is play() on the generation's elite seeds
+    cand = lines[0]["elite"]["candidates"][0]
+    first = DNEAlgorithm(config, make_env, seed=2)
+    env = make_env()
+    population = first._initial_population(env)
+    again = play(env, build_net(env, config), population[cand], first._elite_seeds(0), False)
+    assert again["fitness"] == lines[0]["elite"]["fitness"][0]
+    # the extra episodes count as agent-steps; generation 1 itself is the plain run's
+    plain = DNEAlgorithm(Config(**SMALL, max_generations=1), make_env, seed=2)
+    plain.learn(FakeContext(tmp_path / "p", total_steps=10 ** 9))
+    one = DNEAlgorithm(Config(**SMALL, max_generations=1, elite_candidates=2, elite_episodes=2), make_env, seed=2)
+    one.learn(FakeContext(tmp_path / "o", total_steps=10 ** 9))
+    np.testing.assert_array_equal(one.fitness, plain.fitness)       # generation 1 is the same
+    assert one.steps_done > plain.steps_done
+    # resumed from a checkpoint, the run goes on as the straight one
+    part = DNEAlgorithm(Config(**SMALL, max_generations=2, elite_candidates=2, elite_episodes=2), make_env, seed=2)
+    part.learn(FakeContext(tmp_path / "b", total_steps=10 ** 9))
+    resumed = DNEAlgorithm(config, make_env, seed=2)
+    resumed.load(str(tmp_path / "b" / "checkpoints" / "latest"))
+    assert resumed.elite_index == part.elite_index
+    resumed.learn(FakeContext(tmp_path / "b", total_steps=10 ** 9))
+    np.testing.assert_array_equal(resumed.population, algo.population)
+    assert resumed.elite_index == algo.elite_index and resumed.steps_done == algo.steps_done

@@ -61,3 +61,20 @@ def test_a_record_that_does_not_match_the_checkpoint_is_refused(tmp_path):
     path.write_text("".join(json.dumps(x) + "\n" for x in lines))
     with pytest.raises(SystemExit, match="does not reproduce"):
         dne_elites.replay(run_dir, resolved)
+
+
+def test_replay_follows_the_reevaluated_elite(tmp_path):
+    pm, registry = build_plugins(builtin=PLUGINS, entry_points=False)
+    spec = runner.RunSpec(task="key_to_door", algo="dne", steps=10 ** 6, seed=1, sections={
+        "task": {"max_steps": 30, "n_robots": 4},
+        "dne": {"population_size": 4, "hidden_units": 16, "workers": 1, "progress": False,
+                "max_generations": 3, "elite_candidates": 2, "elite_episodes": 2},
+        "run": {"eval_episodes": 1, "progress": False}})
+    result = runner.run(spec, results=tmp_path, pm=pm, registry=registry)
+    assert result.exit_code == 0
+    elites = dne_elites.replay(result.run_dir, runner.resolve(spec, registry))  # checked to the bit
+    lines = [json.loads(x) for x in (result.run_dir / "individuals.jsonl").read_text().splitlines()]
+    with np.load(result.run_dir / "final" / "population.npz") as data:
+        final = data["population"]
+    np.testing.assert_array_equal(elites[3], final[lines[-1]["elite"]["chosen"]])
+    np.testing.assert_array_equal(final[0], elites[2])
