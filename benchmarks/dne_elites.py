@@ -20,7 +20,7 @@ played so far (default ``RUN_DIR/elites_fixed.jsonl``); a second call plays only
 missing, so it can follow a run that goes on.
 
 Prints one row per evaluated generation: the elite's metric on each seed, their mean, the
-items in the nest, and its fitness there; then the least-squares slope of the per-generation
+items in the nest, and its fitness there (mean, lowest and highest over the seeds); then the least-squares slope of the per-generation
 mean per 10 generations with its 95 % interval (normal approximation), and the first and
 last rows' means with the paired difference over the seeds.
 """
@@ -159,16 +159,17 @@ def main(argv: list[str] | None = None) -> int:
     env.close()
 
     print(f"| generation | {args.metric}: " + " | ".join(f"seed {s}" for s in args.seeds)
-          + " | mean | food in the nest (mean) | fitness (mean) |")
-    print("|---" * (len(args.seeds) + 4) + "|")
+          + " | mean | food in the nest (mean) | fitness: mean | lowest | highest |")
+    print("|---" * (len(args.seeds) + 6) + "|")
     means = []
     for g in wanted:
         rows = [done[(g, s)] for s in args.seeds]
         m = [r[args.metric] for r in rows]
         means.append(float(np.mean(m)))
         nest = np.mean([r.get("food_in_nest", math.nan) for r in rows])
+        fit = [r["fitness"] for r in rows]
         print(f"| {g} | " + " | ".join(f"{v:.2f}" for v in m) + f" | {np.mean(m):.2f} | {nest:.2f} | "
-              f"{np.mean([r['fitness'] for r in rows]):.0f} |")
+              f"{np.mean(fit):.0f} | {min(fit):.0f} | {max(fit):.0f} |")
     b, h = slope(np.array(wanted, float), np.array(means))
     print(f"\nslope of the mean per 10 generations: {b:+.3f} ± {h:.3f} (95 %), over {len(wanted)} "
           f"generations {wanted[0]}–{wanted[-1]}")

@@ -15,7 +15,9 @@ Then, over the generations: the least-squares slope of each column per 10 genera
 with its 95 % interval (normal approximation; every generation meets a new layout, so
 the rows are noisy), and the means of the first and last ``--window`` generations;
 ``--bins K``: each column's mean over blocks of K generations.
-Does not train anything; run it while the run goes on (it reads what is there).
+With ``dne.elite_candidates`` the "elite" column is still the fittest on the generation's
+episode, and a last column gives the re-evaluated elite's metric, its mean over its
+``dne.elite_episodes`` extra episodes. Does not train anything; run it while the run goes on (it reads what is there).
 """
 
 from __future__ import annotations
@@ -93,21 +95,26 @@ def main() -> int:
         raise SystemExit(f"unknown --metric {args.metric!r}; the summaries have: "
                          f"{', '.join(sorted(rows[0]['summary']))}")
     m = args.metric
+    chosen = "elite" in rows[-1]   # dne.elite_candidates: the re-evaluated elite's mean over its episodes
     cols = {k: [] for k in ("fitness best", "fitness mean", "elite", "parents", "population mean",
-                            "population best", "rho")}
+                            "population best", "rho") + (("re-evaluated elite",) if chosen else ())}
+    extra = " re-evaluated elite: its extra episodes' mean |" if chosen else ""
     print(f"| generation | fitness best | fitness mean | {m}: elite | parents (2 fittest) | population mean |"
-          f" population best | Spearman(fitness, {m}) |")
-    print("|---|---|---|---|---|---|---|---|")
+          f" population best | Spearman(fitness, {m}) |{extra}")
+    print("|---|---|---|---|---|---|---|---|" + ("---|" if chosen else ""))
     for row in rows:
         fit = np.asarray(row["fitness"])
         val = np.asarray(row["summary"][m])
         order = np.argsort(-fit, kind="stable")
         vals = [fit.max(), fit.mean(), val[order[0]], val[order[:2]].mean(), val.mean(), val.min(),
                 spearman(fit, val)]
+        if chosen:
+            e = row.get("elite")
+            vals.append(e["summary"][m][e["candidates"].index(e["chosen"])] if e else math.nan)
         for k, v in zip(cols, vals):
             cols[k].append(float(v))
         print(f"| {row['generation']} | {vals[0]:.0f} | {vals[1]:.0f} | {vals[2]:.2f} | {vals[3]:.2f} | "
-              f"{vals[4]:.2f} | {vals[5]:.2f} | {vals[6]:+.2f} |")
+              f"{vals[4]:.2f} | {vals[5]:.2f} | {vals[6]:+.2f} |" + (f" {vals[7]:.2f} |" if chosen else ""))
     if args.bins > 0:
         print(f"\nMeans over blocks of {args.bins} generations:\n")
         print("| generations | " + " | ".join(cols) + " |")
@@ -119,6 +126,20 @@ def main() -> int:
                      f"{np.nanmean(v[block]):+.2f}" if k == "rho" else f"{np.nanmean(v[block]):.2f}"
                      for k, v in cols.items()]
             print(f"| {gens[0]}–{gens[-1]} | " + " | ".join(cells) + " |")
+    kept = [(r["elite"]["chosen"] if "elite" in r else int(np.argsort(-np.asarray(r["fitness"]), kind="stable")[0]))
+            == 0 for r in rows[1:]]   # re-evaluated: kept when chosen again
+    if kept:
+        runs, n = [], 1
+        for k in kept:
+            if k:
+                n += 1
+            else:
+                runs.append(n)
+                n = 1
+        runs.append(n)
+        print(f"\nThe elite carried over (index 0) was {'chosen' if chosen else 'the fittest'} again in "
+              f"{sum(kept)} of {len(kept)} "
+              f"generations; an elite lasted {np.mean(runs):.1f} generations on average, {max(runs)} at most.")
     w = min(args.window, len(rows))
     print(f"\n{len(rows)} generations. Slope per 10 generations (95 % interval); mean of the first and last {w}:\n")
     print("| column | slope / 10 generations | first | last |")
