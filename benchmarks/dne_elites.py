@@ -12,7 +12,7 @@ seeds no generation of the run used: derived seeds are 32-bit hashes, these are 
 integers), greedy, in the run's precision, on the run's task options.
 
     OMP_NUM_THREADS=1 python benchmarks/dne_elites.py RUN_DIR [--every 10] [--seeds 20000 ...]
-        [--compiled] [--cache FILE]
+        [--span FIRST LAST] [--compiled] [--cache FILE]
 
 ``--compiled``: play with ``task.ray_casts=compiled`` (numpy's episodes to the bit,
 docs/RESULTS.md "Fourth round"; faster). ``--cache``: a JSON-lines file of the episodes
@@ -94,6 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("run_dir", type=Path)
     p.add_argument("--every", type=int, default=10, help="evaluate generations 1, 1+K, 1+2K, ... and the last")
+    p.add_argument("--span", type=int, nargs=2, metavar=("FIRST", "LAST"), default=None,
+                   help="instead: every --every-th generation from FIRST to LAST")
     p.add_argument("--seeds", type=int, nargs="+", default=[20000, 20001, 20002, 20003, 20004])
     p.add_argument("--metric", default="food_nest_distance")
     p.add_argument("--compiled", action="store_true", help="play with task.ray_casts=compiled")
@@ -113,7 +115,13 @@ def main(argv: list[str] | None = None) -> int:
     resolved = resolve(RunSpec.from_config(config), registry)
     elites = replay(args.run_dir, resolved)
     last = max(elites)
-    wanted = sorted(set(range(1, last + 1, args.every)) | {last})
+    if args.span:
+        first, to = args.span
+        if not 1 <= first <= to <= last:
+            p.error(f"--span: expected 1 <= FIRST <= LAST <= {last} (the generations recorded)")
+        wanted = list(range(first, to + 1, args.every))
+    else:
+        wanted = sorted(set(range(1, last + 1, args.every)) | {last})
     if args.compiled:
         config = json.loads(json.dumps(config))
         config["sections"].setdefault("task", {})["ray_casts"] = "compiled"

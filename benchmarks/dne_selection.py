@@ -140,6 +140,9 @@ def main() -> int:
         print(f"\nThe elite carried over (index 0) was {'chosen' if chosen else 'the fittest'} again in "
               f"{sum(kept)} of {len(kept)} "
               f"generations; an elite lasted {np.mean(runs):.1f} generations on average, {max(runs)} at most.")
+    spread = [max(r["fitness"]) - min(r["fitness"]) for r in rows]
+    print(f"A generation's fitness range (fittest minus least fit, on its one layout): median "
+          f"{np.median(spread):.0f}, {min(spread):.0f} to {max(spread):.0f}.")
     w = min(args.window, len(rows))
     print(f"\n{len(rows)} generations. Slope per 10 generations (95 % interval); mean of the first and last {w}:\n")
     print("| column | slope / 10 generations | first | last |")

@@ -29,8 +29,9 @@ Learning", as the thesis uses it (SPEC task 1, 3.3.1 and 3.3.5):
   candidates), and the best mean is the elite: it is carried over and ranks first
   among the parents (Such et al.'s ``P ← [Elite, P − {Elite}]``). The thesis says
   only that "the best individual" is kept. On collective_transport one genome's
-  fitness spreads over start layouts about as widely as the population's does on
-  one layout (−2155 to +3534 for one elite over 5 layouts), so with C = 0 the
+  fitness spreads over start layouts more widely than a generation's genomes
+  typically do on one layout (one elite: −2155 to +3534 over 5 layouts; the
+  median range within a generation: 3279), so with C = 0 the
   elite that one layout picks is mostly luck, and a good genome is soon displaced
   (docs/RESULTS.md, "DNE's elites on fixed layouts"). Default 0: the earlier runs'
   behaviour. The extra episodes count as agent-steps.
