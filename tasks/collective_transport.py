@@ -89,7 +89,12 @@ side, is what selection follows: the elite's food went outward all the same. ``v
 stays the default (the reading every earlier result used). In a smaller version (1000-step
 episodes, 16 × 16 cameras, 120 generations, one seed) the velocity reading's elite pushed food
 out for 40 generations, came below the start from generation 45 to 70 (10-block means 13-15
-m), then rose to about 17 m again by generation 120.
+m), then rose to about 17 m again by generation 120. Measured on five fixed layouts
+(benchmarks/dne_elites.py) the elites of generations 51-71 ended at 14-15.5 m and those of
+81-125 at 18-22 m: one genome's fitness varies more over layouts than a generation's does
+on one, so the good line was displaced. Under the velocity reading a swarm that jostles
+food for the whole episode can also out-earn one that brings it all in and ends the
+episode (up to 4411 against the heuristic's 1837-3028 on those layouts).
 
 Camera: a pinhole on the robot's top (1 m) looking along its heading, drawn by
 the backend's ray-cast fast path (``World.robot_cameras``, one call for all
