@@ -37,6 +37,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from dne_selection import slope  # noqa: E402
 from harness import plugins  # noqa: E402
 from harness.run.spec import RunSpec, resolve  # noqa: E402
 
@@ -77,17 +80,6 @@ def replay(run_dir: Path, resolved) -> dict[int, np.ndarray]:
     print(f"replayed {len(lines)} generations; generation {saved_generation} equals the checkpoint's "
           f"population to the bit", file=sys.stderr)
     return elites
-
-
-def slope(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
-    """Least-squares slope of y over x, per 10 generations, and its 95 % half-width."""
-    if len(y) < 3:
-        return math.nan, math.nan
-    xc = x - x.mean()
-    b = float((xc * (y - y.mean())).sum() / (xc ** 2).sum())
-    resid = y - y.mean() - b * xc
-    se = math.sqrt(float((resid ** 2).sum()) / (len(y) - 2) / float((xc ** 2).sum()))
-    return 10 * b, 10 * 1.96 * se
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -178,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         fit = [r["fitness"] for r in rows]
         print(f"| {g} | " + " | ".join(f"{v:.2f}" for v in m) + f" | {np.mean(m):.2f} | {nest:.2f} | "
               f"{np.mean(fit):.0f} | {min(fit):.0f} | {max(fit):.0f} |")
-    b, h = slope(np.array(wanted, float), np.array(means))
+    b, h = slope(means, wanted)
     print(f"\nslope of the mean per 10 generations: {b:+.3f} ± {h:.3f} (95 %), over {len(wanted)} "
           f"generations {wanted[0]}–{wanted[-1]}")
     first = np.array([done[(wanted[0], s)][args.metric] for s in args.seeds])

@@ -50,11 +50,12 @@ def spearman(a, b) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
-def slope(y: list[float]) -> tuple[float, float]:
-    """Least-squares slope of y over its index, per 10 steps, and its 95 % half-width."""
+def slope(y: list[float], x: list[float] | None = None) -> tuple[float, float]:
+    """Least-squares slope of y over x (default: its index), per 10 steps, and its 95 % half-width."""
     y = np.asarray(y, float)
+    x = np.arange(len(y), dtype=float) if x is None else np.asarray(x, float)
     keep = np.isfinite(y)
-    x, y = np.arange(len(y))[keep], y[keep]
+    x, y = x[keep], y[keep]
     if len(y) < 3:
         return math.nan, math.nan
     xc = x - x.mean()
