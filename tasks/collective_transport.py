@@ -94,7 +94,7 @@ m), then rose to about 17 m again by generation 120. Measured on five fixed layo
 81-125 at 18-22 m: one genome's fitness varies more over layouts than a generation's does
 on one, so the good line was displaced. Under the velocity reading a swarm that jostles
 food for the whole episode can also out-earn one that brings it all in and ends the
-episode (up to 4411 against the heuristic's 1837-3028 on those layouts).
+episode (up to 4411 against the heuristic's 1837-3028 on those layouts, 1000-step episodes).
 
 Camera: a pinhole on the robot's top (1 m) looking along its heading, drawn by
 the backend's ray-cast fast path (``World.robot_cameras``, one call for all
