@@ -36,21 +36,20 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from dne_selection import slope  # noqa: E402
+from dne_selection import elite_index, read, slope  # noqa: E402
 from harness import plugins  # noqa: E402
 from harness.run.spec import RunSpec, resolve  # noqa: E402
 
 
-def replay(run_dir: Path, resolved) -> dict[int, np.ndarray]:
-    """The elite (best by recorded fitness) of every recorded generation 1..G, replayed."""
+def replay(run_dir: Path, resolved) -> tuple[dict[int, np.ndarray], list[dict]]:
+    """The elite of every recorded generation 1..G, replayed, and the generations' lines of
+    ``individuals.jsonl``."""
     from plugins.dne import initial_weights, next_generation
 
     config = resolved.algo_config
-    lines = [json.loads(x) for x in (run_dir / "individuals.jsonl").read_text().splitlines() if x.strip()]
-    lines.sort(key=lambda x: x["generation"])
+    lines = read(run_dir)
     if [x["generation"] for x in lines] != list(range(1, len(lines) + 1)):
         raise SystemExit(f"{run_dir}/individuals.jsonl does not hold generations 1..{len(lines)} in full")
     saved_dir = next((d for d in (run_dir / "final", run_dir / "checkpoints" / "latest")
@@ -70,16 +69,16 @@ def replay(run_dir: Path, resolved) -> dict[int, np.ndarray]:
         fitness = np.array(line["fitness"], dtype=float)
         if g == saved_generation and not np.array_equal(population, saved):
             raise SystemExit(f"the replay does not reproduce the checkpoint's generation {g}")
-        chosen = line["elite"]["chosen"] if "elite" in line else None   # dne.elite_candidates
-        elites[g] = population[int(np.argsort(-fitness, kind="stable")[0]) if chosen is None else chosen].copy()
+        elites[g] = population[elite_index(line)].copy()
         if g < len(lines):
+            chosen = line["elite"]["chosen"] if "elite" in line else None   # dne.elite_candidates
             population = next_generation(population, fitness, rng, config.parents, config.sigma, chosen)
     if saved_generation > len(lines):
         raise SystemExit(f"the checkpoint is at generation {saved_generation}, "
                          f"individuals.jsonl has {len(lines)}")
     print(f"replayed {len(lines)} generations; generation {saved_generation} equals the checkpoint's "
           f"population to the bit", file=sys.stderr)
-    return elites
+    return elites, lines
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -105,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     if config.get("algo") != "dne":
         raise SystemExit(f"{args.run_dir} is a {config.get('algo')!r} run, not dne")
     resolved = resolve(RunSpec.from_config(config), registry)
-    elites = replay(args.run_dir, resolved)
+    elites, lines = replay(args.run_dir, resolved)
     last = max(elites)
     if args.span:
         first, to = args.span
@@ -136,12 +135,10 @@ def main(argv: list[str] | None = None) -> int:
 
         own = [derived_seed(resolved.seed, EPISODE, last - 1, 0, k)
                for k in range(resolved.algo_config.episodes_per_individual)]
-        line = json.loads((args.run_dir / "individuals.jsonl").read_text().splitlines()[last - 1])
         if not resolved.algo_config.common_episodes:
             raise SystemExit("--check: the run did not play common episodes (dne.common_episodes=false)")
         got = play(env, net, elites[last], own, False, resolved.algo_config.precision)["fitness"]
-        recorded = (max(line["fitness"]) if "elite" not in line
-                    else line["fitness"][line["elite"]["chosen"]])
+        recorded = lines[-1]["fitness"][elite_index(lines[-1])]
         if got != recorded:
             raise SystemExit(f"generation {last}'s elite earns {got} on its own episode, recorded {recorded}")
         print(f"generation {last}'s elite earns its recorded fitness {got:.6g} on its own episode",

@@ -17,7 +17,8 @@ the rows are noisy), and the means of the first and last ``--window`` generation
 ``--bins K``: each column's mean over blocks of K generations.
 With ``dne.elite_candidates`` the "elite" column is still the fittest on the generation's
 episode, and a last column gives the re-evaluated elite's metric, its mean over its
-``dne.elite_episodes`` extra episodes. Does not train anything; run it while the run goes on (it reads what is there).
+``dne.elite_episodes`` extra episodes. Does not train anything; run it while the run goes on
+(it reads what is there).
 """
 
 from __future__ import annotations
@@ -63,6 +64,14 @@ def slope(y: list[float], x: list[float] | None = None) -> tuple[float, float]:
     resid = y - y.mean() - b * xc
     se = math.sqrt(float((resid ** 2).sum()) / (len(y) - 2) / float((xc ** 2).sum()))
     return 10 * b, 10 * 1.96 * se
+
+
+def elite_index(row: dict) -> int:
+    """The generation's elite in a line of ``individuals.jsonl``: the re-evaluated one
+    (``dne.elite_candidates``), else the fittest (ties: the lower index, as the run's)."""
+    if "elite" in row:
+        return int(row["elite"]["chosen"])
+    return int(np.argsort(-np.asarray(row["fitness"]), kind="stable")[0])
 
 
 def read(run_dir: Path) -> list[dict]:
@@ -127,8 +136,7 @@ def main() -> int:
                      f"{np.nanmean(v[block]):+.2f}" if k == "rho" else f"{np.nanmean(v[block]):.2f}"
                      for k, v in cols.items()]
             print(f"| {gens[0]}–{gens[-1]} | " + " | ".join(cells) + " |")
-    kept = [(r["elite"]["chosen"] if "elite" in r else int(np.argsort(-np.asarray(r["fitness"]), kind="stable")[0]))
-            == 0 for r in rows[1:]]   # re-evaluated: kept when chosen again
+    kept = [elite_index(r) == 0 for r in rows[1:]]   # re-evaluated: kept when chosen again
     if kept:
         runs, n = [], 1
         for k in kept:

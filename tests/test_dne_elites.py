@@ -32,8 +32,8 @@ def _run(tmp_path, generations=3):
 
 def test_replay_reproduces_every_generation_and_the_elites_fitness(tmp_path, monkeypatch, capsys):
     run_dir, resolved = _run(tmp_path)
-    elites = dne_elites.replay(run_dir, resolved)
-    assert sorted(elites) == [1, 2, 3]
+    elites, lines = dne_elites.replay(run_dir, resolved)
+    assert sorted(elites) == [1, 2, 3] and [x["generation"] for x in lines] == [1, 2, 3]
     with np.load(run_dir / "final" / "population.npz") as data:
         final, fitness = data["population"], data["fitness"]
     assert np.array_equal(elites[3], final[int(np.argmax(fitness))])
@@ -72,7 +72,7 @@ def test_replay_follows_the_reevaluated_elite(tmp_path):
         "run": {"eval_episodes": 1, "progress": False}})
     result = runner.run(spec, results=tmp_path, pm=pm, registry=registry)
     assert result.exit_code == 0
-    elites = dne_elites.replay(result.run_dir, runner.resolve(spec, registry))  # checked to the bit
+    elites, _ = dne_elites.replay(result.run_dir, runner.resolve(spec, registry))  # checked to the bit
     lines = [json.loads(x) for x in (result.run_dir / "individuals.jsonl").read_text().splitlines()]
     with np.load(result.run_dir / "final" / "population.npz") as data:
         final = data["population"]
