@@ -341,6 +341,19 @@ def test_bfloat16_scores_are_float32_ones_rounded_and_runs_agree_across_workers(
     assert list(inline.act(replay, obs).values()) == want
 
 
+@pytest.mark.parametrize("native", [True, False])
+def test_bfloat16_without_native_support_is_warned_of(tmp_path, monkeypatch, native):
+    import plugins.dne as dne
+
+    assert isinstance(dne.native_bfloat16(), bool)  # what this CPU has
+    monkeypatch.setattr(dne, "native_bfloat16", lambda: native)
+    for precision in ("bfloat16", "float32"):
+        ctx = FakeContext(tmp_path / precision, total_steps=1)
+        DNEAlgorithm(Config(**SMALL, precision=precision), make_env, seed=0).learn(ctx)
+        warned = [m for m in ctx.messages if "without native bfloat16" in m]
+        assert len(warned) == (precision == "bfloat16" and not native), ctx.messages
+
+
 @pytest.mark.parametrize("layout", ["camera_and_sensors", "camera", "vector"])
 def test_bfloat16_copy_gives_autocasts_scores_to_the_bit(layout):
     from plugins.dne import action_scores, bfloat16_copy
