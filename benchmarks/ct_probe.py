@@ -26,8 +26,9 @@ changes from one step to the next (0: one fixed action, whatever it sees), robot
 food, how far each food moved toward the nest, the fitness (the reward summed over robots).
 Then the spread over genomes of the food-nest distance and of the fitness — what selection
 has to select on — how many genomes moved any food toward the nest, and the correlation of
-fitness with the final distance, also as it would be under the other ``task.touch_reward``
-(the same episodes, paid the other way). All genomes play the same episode seed (as DNE's
+fitness with the final distance. Then the same episodes under every reading of Table 3.1's
+terms (:class:`Readings`: when the 0.2 and the +2 are paid), each with the correlation and
+the two genomes selection would make parents. All genomes play the same episode seed (as DNE's
 ``common_episodes``). ``--children N`` also plays N children (genome + σ·ε, as DNE breeds)
 of each genome: what a mutation keeps of its parent's behaviour.
 
@@ -53,9 +54,46 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from harness import plugins  # noqa: E402
-from tasks.collective_transport import FORWARD, NEST_CENTER, STAY, CollectiveTransport  # noqa: E402
+from tasks.collective_transport import (FORWARD, NEST_CENTER, PUSH_SPEED, STAY,  # noqa: E402
+                                        CollectiveTransport)
 
 REACH = 3.0   # food radius + robot radius
+
+TOUCH_READINGS = ("step", "contact", "first")
+"""When Table 3.1's 0.2 for touching food is paid: every step of a contact, on the step a
+contact begins (the task's ``touch_reward`` readings), or a robot's first contact with
+food in the episode (``first``, the probe's own: at most 0.2 a robot an episode)."""
+PUSH_READINGS = ("velocity", "progress")
+
+
+class Readings:
+    """The distance reward of one episode summed over robots (DNE's fitness) under every
+    reading of Table 3.1's terms at once, from the same trajectory: a genome's trajectory
+    does not depend on how its reward is read. ``fitness[(touch, push)]``."""
+
+    def __init__(self, env):
+        self.dt = env.cfg.dt
+        self.closest = env.food_nest_distances().copy()
+        self.touching = np.zeros(env.cfg.n_robots, bool)
+        self.ever = np.zeros(env.cfg.n_robots, bool)
+        self.fitness = {(t, p): 0.0 for t in TOUCH_READINGS for p in PUSH_READINGS}
+
+    def step(self, env, contacts):
+        """After ``env.step``: ``contacts`` is ``world.robot_body_contacts()`` (robots, items)."""
+        w = env.world
+        to_nest = NEST_CENTER - w.body_positions()
+        to_nest /= np.linalg.norm(to_nest, axis=1, keepdims=True) + 1e-9
+        d = env.food_nest_distances()
+        toward = {"velocity": np.einsum("fk,fk->f", w.body_velocities(), to_nest) > PUSH_SPEED,
+                  "progress": self.closest - d > PUSH_SPEED * self.dt}
+        np.minimum(self.closest, d, out=self.closest)
+        touches = contacts.any(axis=1)
+        paid = {"step": touches, "contact": touches & ~self.touching, "first": touches & ~self.ever}
+        self.touching, self.ever = touches, self.ever | touches
+        n = len(touches)
+        for (t, p) in self.fitness:
+            self.fitness[(t, p)] += (-0.1 * n + 0.2 * paid[t].sum()
+                                     + 2.0 * (contacts & toward[p]).any(axis=1).sum())
 
 
 def make(options, backend="pymunk", **extra):
@@ -150,6 +188,7 @@ def _episode(env, choose, seed):
     counts, switches, prev = np.zeros(env.action_space("robot_0").n), 0, None
     ever, most, behind_k, fitness, paid = np.zeros(n, bool), 0, 0, 0.0, 0
     touching, touch_steps, touch_events = np.zeros(n, bool), 0, 0
+    readings = Readings(env)
     while env.agents:
         acts = choose(obs)
         if prev is not None:
@@ -161,6 +200,7 @@ def _episode(env, choose, seed):
         if env.cfg.reward == "distance":      # robot-steps paid the "pushes food to the nest" term
             paid += sum(r > 1.0 for r in rewards.values())
         contacts = w.robot_body_contacts()
+        readings.step(env, contacts)
         touch_events += int((contacts.any(axis=1) & ~touching).sum())
         touching = contacts.any(axis=1)
         touch_steps += int(touching.sum())
@@ -168,7 +208,10 @@ def _episode(env, choose, seed):
         most = max(most, int(contacts.sum(axis=0).max()))
         behind_k += int((_behind(w, contacts).sum(axis=0) >= env.cfg.food_robots_needed).sum())
     moved = start - env.food_nest_distances()
-    return {"actions": counts / counts.sum(), "switch": switches / max(1, n * (env.steps - 1)),
+    if env.cfg.reward == "distance":      # the readings' own sum of the task's reading is its reward
+        own = readings.fitness[(env.cfg.touch_reward, env.cfg.push_reward)]
+        assert abs(own - fitness) <= 1e-6 * max(1.0, abs(fitness)), (own, fitness)
+    return {"readings": readings.fitness, "actions": counts / counts.sum(), "switch": switches / max(1, n * (env.steps - 1)),
             "ever": int(ever.sum()), "most": most, "behind": behind_k, "moved": moved,
             "distance": float(env.food_nest_distances().mean()), "fitness": fitness, "paid": paid,
             "touch_steps": touch_steps, "touch_events": touch_events,
@@ -240,12 +283,35 @@ def probe_genomes(args):
     if fit.std() > 0 and dist.std() > 0:
         print(f"  correlation of fitness with distance: {np.corrcoef(fit, dist)[0, 1]:+.2f} "
               f"(negative: fitter genomes bring food closer)")
-    # the same episodes under the other reading of the touch term (task.touch_reward)
-    extra = 0.2 * np.array([r["touch_steps"] - r["touch_events"] for r in results])
-    other, alt = ("step", fit + extra) if env.cfg.touch_reward == "contact" else ("contact", fit - extra)
-    if alt.std() > 0 and dist.std() > 0:
-        print(f"  the same episodes with touch_reward={other}: fitness mean {alt.mean():.0f}, std "
-              f"{alt.std():.0f}; correlation with distance {np.corrcoef(alt, dist)[0, 1]:+.2f}")
+    if env.cfg.reward == "distance":
+        _readings_table(results, dist, toward)
+
+
+def _spearman(a, b):
+    ra, rb = (np.argsort(np.argsort(x, kind="stable"), kind="stable") for x in (a, b))
+    return float(np.corrcoef(ra, rb)[0, 1]) if ra.std() > 0 and rb.std() > 0 else float("nan")
+
+
+def _readings_table(results, dist, toward):
+    """The same episodes under every reading of Table 3.1 (:class:`Readings`): what selection
+    (the 2 fittest of the generation become the parents) would pick under each."""
+    print("\n  the same episodes under each reading of Table 3.1 (touch: when the 0.2 is paid; push: "
+          "when the +2 is paid):\n")
+    print("  | touch | push | fitness mean | std | Pearson(fitness, distance) | Spearman | "
+          "the 2 fittest: distance (m) | their most food moved toward the nest (m) |")
+    print("  |---|---|---|---|---|---|---|---|")
+    for key in results[0]["readings"]:
+        f = np.array([r["readings"][key] for r in results])
+        top = np.argsort(-f, kind="stable")[:2]
+        pearson = np.corrcoef(f, dist)[0, 1] if f.std() > 0 and dist.std() > 0 else float("nan")
+        print(f"  | {key[0]} | {key[1]} | {f.mean():.0f} | {f.std():.0f} | {pearson:+.2f} | "
+              f"{_spearman(f, dist):+.2f} | {', '.join(f'{dist[k]:.2f}' for k in top)} | "
+              f"{', '.join(f'{toward[k]:+.2f}' for k in top)} |")
+    best = int(np.argmax(toward))
+    print(f"\n  nearest genome: {np.argmin(dist)} ({dist.min():.2f} m); the one that moved an item most "
+          f"toward the nest: {best} ({toward[best]:+.2f} m), its rank by fitness under each reading: "
+          + ", ".join(f"{k[0]}/{k[1]} {1 + int((np.array([r['readings'][k] for r in results]) > results[best]['readings'][k]).sum())}"
+                      for k in results[0]["readings"]))
 
 
 def probe_sensitivity(args):
