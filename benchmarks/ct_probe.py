@@ -52,6 +52,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from harness import plugins  # noqa: E402
 from tasks.collective_transport import (FORWARD, NEST_CENTER, PUSH_SPEED, STAY,  # noqa: E402
@@ -287,14 +288,11 @@ def probe_genomes(args):
         _readings_table(results, dist, toward)
 
 
-def _spearman(a, b):
-    ra, rb = (np.argsort(np.argsort(x, kind="stable"), kind="stable") for x in (a, b))
-    return float(np.corrcoef(ra, rb)[0, 1]) if ra.std() > 0 and rb.std() > 0 else float("nan")
-
-
 def _readings_table(results, dist, toward):
     """The same episodes under every reading of Table 3.1 (:class:`Readings`): what selection
     (the 2 fittest of the generation become the parents) would pick under each."""
+    from dne_selection import spearman      # ties (genomes that never touch food) share a rank
+
     print("\n  the same episodes under each reading of Table 3.1 (touch: when the 0.2 is paid; push: "
           "when the +2 is paid):\n")
     print("  | touch | push | fitness mean | std | Pearson(fitness, distance) | Spearman | "
@@ -305,7 +303,7 @@ def _readings_table(results, dist, toward):
         top = np.argsort(-f, kind="stable")[:2]
         pearson = np.corrcoef(f, dist)[0, 1] if f.std() > 0 and dist.std() > 0 else float("nan")
         print(f"  | {key[0]} | {key[1]} | {f.mean():.0f} | {f.std():.0f} | {pearson:+.2f} | "
-              f"{_spearman(f, dist):+.2f} | {', '.join(f'{dist[k]:.2f}' for k in top)} | "
+              f"{spearman(f, dist):+.2f} | {', '.join(f'{dist[k]:.2f}' for k in top)} | "
               f"{', '.join(f'{toward[k]:+.2f}' for k in top)} |")
     best = int(np.argmax(toward))
     print(f"\n  nearest genome: {np.argmin(dist)} ({dist.min():.2f} m); the one that moved an item most "
