@@ -19,7 +19,7 @@ Observation space  Dict with exactly two keys:
 Rewards            ``distance`` (Table 3.1), per robot and step: −0.1, plus 0.2
                    on the step it comes into contact with food
                    (``touch_reward=contact``; ``step``: every step it touches
-                   food), plus 2 if a food item it touches moves toward the
+                   food; ``first``: its first contact in the episode only), plus 2 if a food item it touches moves toward the
                    nest (faster than 0.05 m/s along the line to the nest
                    centre; ``push_reward=progress``: if it comes 0.05 m/s × dt
                    nearer the nest than it has been before in the episode);
@@ -188,8 +188,9 @@ class CollectiveTransportConfig:
     reward: str = option("distance", "Reward mode: distance (Table 3.1) or image (Table 3.2).",
                          choices=("distance", "image"))
     touch_reward: str = option("contact", "When the distance reward pays a robot 0.2 for touching food: "
-                               "contact (once, on the step it comes into contact) or step (every "
-                               "step it touches food).", choices=("contact", "step"))
+                               "contact (once, on the step it comes into contact), step (every "
+                               "step it touches food) or first (on its first contact with food in the "
+                               "episode only).", choices=("contact", "step", "first"))
     push_reward: str = option("velocity", "When the distance reward pays a robot touching a food item 2 "
                               "for pushing it to the nest: velocity (the item moves toward the nest "
                               "faster than 0.05 m/s this step) or progress (the item comes at least "
@@ -363,6 +364,7 @@ class CollectiveTransport(Task):
         self.world = self._build_world()
         self.returns = np.zeros(c.n_robots)
         self._touching = np.zeros(c.n_robots, bool)   # robots touching food after the last step
+        self._touched = np.zeros(c.n_robots, bool)    # robots that have touched food this episode
         self.failed = np.zeros(c.n_robots, bool)   # robots stopped so far
         self._will_fail = np.zeros(c.n_robots, bool)
         self._will_fail[self._rng.choice(c.n_robots, c.failed_robots, replace=False)] = True
@@ -436,8 +438,10 @@ class CollectiveTransport(Task):
             to_nest /= np.linalg.norm(to_nest, axis=1, keepdims=True) + 1e-9
             toward = np.einsum("fk,fk->f", w.body_velocities(), to_nest) > PUSH_SPEED
         touches = touching.any(axis=1)
-        paid_touch = touches & ~self._touching if self.cfg.touch_reward == "contact" else touches
+        paid_touch = {"contact": touches & ~self._touching, "step": touches,
+                      "first": touches & ~self._touched}[self.cfg.touch_reward]
         self._touching = touches
+        self._touched |= touches
         return -0.1 + 0.2 * paid_touch + 2.0 * (touching & toward).any(axis=1)
 
     def _nest_in_fov(self):

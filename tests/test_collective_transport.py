@@ -166,7 +166,7 @@ def test_progress_push_reward_pays_new_ground_only(backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize("touch_reward", ["contact", "step"])
+@pytest.mark.parametrize("touch_reward", ["contact", "step", "first"])
 def test_distance_reward_step_cost_and_touch(backend, touch_reward):
     env = make(backend, reward="distance", stay_action=True, n_robots=6, camera_width=8, camera_height=8,
                touch_reward=touch_reward)
@@ -184,8 +184,19 @@ def test_distance_reward_step_cost_and_touch(backend, touch_reward):
         _, rewards, *_ = env.step({a: STAY for a in env.agents})
         paid.append(rewards["robot_0"])
         assert all(rewards[a] == pytest.approx(-0.1) for a in env.agents[1:])
-    # contact: 0.2 on the step the touch begins only; step: 0.2 on every step touching
-    assert paid == pytest.approx([0.1, -0.1, -0.1] if touch_reward == "contact" else [0.1] * 3)
+    # contact and first: 0.2 on the step the touch begins only; step: 0.2 on every step touching
+    assert paid == pytest.approx([0.1] * 3 if touch_reward == "step" else [0.1, -0.1, -0.1])
+    # the robot leaves the food and comes back: contact pays the new contact, first does not
+    away = pos.copy()
+    away[0] = f + u * (REACH + 0.5)
+    w.set_robot_poses(away, np.full(len(pos), math.atan2(-u[1], -u[0])))
+    _, rewards, *_ = env.step({a: STAY for a in env.agents})
+    assert rewards["robot_0"] == pytest.approx(-0.1)
+    w.set_robot_poses(pos, np.full(len(pos), math.atan2(-u[1], -u[0])))
+    _, rewards, *_ = env.step({a: STAY for a in env.agents})
+    assert rewards["robot_0"] == pytest.approx(-0.1 if touch_reward == "first" else 0.1)
+    env.reset(seed=0)                                       # a new episode pays the first touch again
+    assert not env._touched.any()
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
