@@ -95,6 +95,10 @@ m), then rose to about 17 m again by generation 120. Measured on five fixed layo
 on one, so the good line was displaced. Under the velocity reading a swarm that jostles
 food for the whole episode can also out-earn one that brings it all in and ends the
 episode (up to 4411 against the heuristic's 1837-3028 on those layouts, 1000-step episodes).
+With the food ring at 9 m and 500-step episodes DNE's elites earned twice the heuristic's
+fitness on five fixed layouts (generations 31-61) and left food farther out than it started;
+``touch_reward=first`` with ``push_reward=progress`` makes bringing food in the optimum, but
+then generation 0 and the 30 generations after it had almost nothing to select on.
 
 Camera: a pinhole on the robot's top (1 m) looking along its heading, drawn by
 the backend's ray-cast fast path (``World.robot_cameras``, one call for all
