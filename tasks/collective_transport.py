@@ -19,7 +19,8 @@ Observation space  Dict with exactly two keys:
 Rewards            ``distance`` (Table 3.1), per robot and step: −0.1, plus 0.2
                    on the step it comes into contact with food
                    (``touch_reward=contact``; ``step``: every step it touches
-                   food; ``first``: its first contact in the episode only), plus 2 if a food item it touches moves toward the
+                   food; ``first``: its first contact in the episode only),
+                   plus 2 if a food item it touches moves toward the
                    nest (faster than 0.05 m/s along the line to the nest
                    centre; ``push_reward=progress``: if it comes 0.05 m/s × dt
                    nearer the nest than it has been before in the episode);
