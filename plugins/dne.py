@@ -58,7 +58,8 @@ with AVX-512 BF16 or AMX that halves the forward pass of the thesis's CameraNet 
 weights rounded once), two thirds of an episode step; a thesis-size generation on 2 cores
 took 291 s in float32 and 223 s in bfloat16 (``benchmarks/dne_generation.py``,
 docs/RESULTS.md; about 6 % less since). On a CPU without them bfloat16 is emulated and far
-slower (an AVX2 AMD EPYC: 64.6 ms a step against float32's 4.1 ms at 16×16 images), and
+slower (an AVX2 AMD EPYC: 27.1 ms a step against float32's 7.8 ms at 16×16 images,
+``benchmarks/dne_generation.py --profile``), and
 the run logs a warning (:func:`native_bfloat16`). The scores are float32's
 rounded (about 3 significant digits), so a genome's greedy actions, and so its fitness,
 can differ from float32's; selection and the elite's acting both use the run's precision.
@@ -156,7 +157,7 @@ class Config:
                                              "'' (none), auto, HOST:PORT or ray://HOST:PORT"))
     precision: str = option("float32", "Arithmetic of the networks' forward passes: float32, or bfloat16 "
                             "(torch autocast, camera images channels-last: the forward pass about 2x faster on "
-                            "CPUs with AVX-512 BF16 or AMX, about 16x slower on one without, such as an AVX2 CPU; "
+                            "CPUs with AVX-512 BF16 or AMX, about 3.5x slower on one without, such as an AVX2 CPU; "
                             "fitnesses are those of the bfloat16 network).",
                             choices=("float32", "bfloat16"))
     elite_candidates: int = option(0, "Such et al.'s elite: the elite carried over is the best of this many of a "
@@ -207,7 +208,8 @@ def action_scores(net: CameraNet, x, precision: str = "float32") -> torch.Tensor
 def native_bfloat16() -> bool:
     """Whether oneDNN runs bfloat16 natively on this CPU (AVX-512 BF16 or AMX). Without it
     bfloat16 is emulated: on an AVX2 AMD EPYC the thesis's CameraNet (36 robots, 16x16x12
-    images) took 64.6 ms a step against float32's 4.1 ms."""
+    images) took 27.1 ms a step against float32's 7.8 ms (``benchmarks/dne_generation.py
+    --profile``)."""
     try:
         return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
     except (AttributeError, RuntimeError):
@@ -532,7 +534,7 @@ class DNEAlgorithm(Algorithm):
         if c.precision == "bfloat16" and not native_bfloat16():
             ctx.log("dne: precision=bfloat16 on a CPU without native bfloat16 (no AVX-512 BF16 or AMX; "
                     "torch's CPU capability here: " + torch.backends.cpu.get_cpu_capability() + "): "
-                    "the forward passes are emulated, about 16x slower than float32 on an AVX2 CPU; "
+                    "the forward passes are emulated, about 3.5x slower than float32 on an AVX2 CPU; "
                     "--set dne.precision=float32 is the faster choice here")
         pool = self._start_workers(ctx)
         try:
