@@ -77,6 +77,7 @@ class Readings:
         self.closest = env.food_nest_distances().copy()
         self.touching = np.zeros(env.cfg.n_robots, bool)
         self.ever = np.zeros(env.cfg.n_robots, bool)
+        self.touch_steps = self.touch_events = 0      # robot-steps touching food, contacts begun
         self.fitness = {(t, p): 0.0 for t in TOUCH_READINGS for p in PUSH_READINGS}
 
     def step(self, env, contacts):
@@ -91,6 +92,8 @@ class Readings:
         touches = contacts.any(axis=1)
         paid = {"step": touches, "contact": touches & ~self.touching, "first": touches & ~self.ever}
         self.touching, self.ever = touches, self.ever | touches
+        self.touch_steps += int(touches.sum())
+        self.touch_events += int(paid["contact"].sum())
         n = len(touches)
         for (t, p) in self.fitness:
             self.fitness[(t, p)] += (-0.1 * n + 0.2 * paid[t].sum()
@@ -187,8 +190,7 @@ def _episode(env, choose, seed):
     w, n = env.world, env.cfg.n_robots
     start = env.food_nest_distances().copy()
     counts, switches, prev = np.zeros(env.action_space("robot_0").n), 0, None
-    ever, most, behind_k, fitness, paid = np.zeros(n, bool), 0, 0, 0.0, 0
-    touching, touch_steps, touch_events = np.zeros(n, bool), 0, 0
+    most, behind_k, fitness, paid = 0, 0, 0.0, 0
     readings = Readings(env)
     while env.agents:
         acts = choose(obs)
@@ -202,20 +204,17 @@ def _episode(env, choose, seed):
             paid += sum(r > 1.0 for r in rewards.values())
         contacts = w.robot_body_contacts()
         readings.step(env, contacts)
-        touch_events += int((contacts.any(axis=1) & ~touching).sum())
-        touching = contacts.any(axis=1)
-        touch_steps += int(touching.sum())
-        ever |= touching
         most = max(most, int(contacts.sum(axis=0).max()))
         behind_k += int((_behind(w, contacts).sum(axis=0) >= env.cfg.food_robots_needed).sum())
     moved = start - env.food_nest_distances()
     if env.cfg.reward == "distance":      # the readings' own sum of the task's reading is its reward
         own = readings.fitness[(env.cfg.touch_reward, env.cfg.push_reward)]
         assert abs(own - fitness) <= 1e-6 * max(1.0, abs(fitness)), (own, fitness)
-    return {"readings": readings.fitness, "actions": counts / counts.sum(), "switch": switches / max(1, n * (env.steps - 1)),
-            "ever": int(ever.sum()), "most": most, "behind": behind_k, "moved": moved,
+    return {"readings": readings.fitness, "actions": counts / counts.sum(),
+            "switch": switches / max(1, n * (env.steps - 1)), "ever": int(readings.ever.sum()),
+            "most": most, "behind": behind_k, "moved": moved,
             "distance": float(env.food_nest_distances().mean()), "fitness": fitness, "paid": paid,
-            "touch_steps": touch_steps, "touch_events": touch_events,
+            "touch_steps": readings.touch_steps, "touch_events": readings.touch_events,
             "steps": env.steps}
 
 
@@ -298,18 +297,19 @@ def _readings_table(results, dist, toward):
     print("  | touch | push | fitness mean | std | Pearson(fitness, distance) | Spearman | "
           "the 2 fittest: distance (m) | their most food moved toward the nest (m) |")
     print("  |---|---|---|---|---|---|---|---|")
+    best = int(np.argmax(toward))
+    ranks = []
     for key in results[0]["readings"]:
         f = np.array([r["readings"][key] for r in results])
+        ranks.append(f"{key[0]}/{key[1]} {1 + int((f > f[best]).sum())}")
         top = np.argsort(-f, kind="stable")[:2]
         pearson = np.corrcoef(f, dist)[0, 1] if f.std() > 0 and dist.std() > 0 else float("nan")
         print(f"  | {key[0]} | {key[1]} | {f.mean():.0f} | {f.std():.0f} | {pearson:+.2f} | "
               f"{spearman(f, dist):+.2f} | {', '.join(f'{dist[k]:.2f}' for k in top)} | "
               f"{', '.join(f'{toward[k]:+.2f}' for k in top)} |")
-    best = int(np.argmax(toward))
     print(f"\n  nearest genome: {np.argmin(dist)} ({dist.min():.2f} m); the one that moved an item most "
           f"toward the nest: {best} ({toward[best]:+.2f} m), its rank by fitness under each reading: "
-          + ", ".join(f"{k[0]}/{k[1]} {1 + int((np.array([r['readings'][k] for r in results]) > results[best]['readings'][k]).sum())}"
-                      for k in results[0]["readings"]))
+          + ", ".join(ranks))
 
 
 def probe_sensitivity(args):

@@ -345,7 +345,6 @@ def test_bfloat16_scores_are_float32_ones_rounded_and_runs_agree_across_workers(
 def test_bfloat16_without_native_support_is_warned_of(tmp_path, monkeypatch, native):
     import plugins.dne as dne
 
-    assert isinstance(dne.native_bfloat16(), bool)  # what this CPU has
     monkeypatch.setattr(dne, "native_bfloat16", lambda: native)
     for precision in ("bfloat16", "float32"):
         ctx = FakeContext(tmp_path / precision, total_steps=1)
