@@ -330,7 +330,7 @@ class Store:
         config_json = json.dumps(config, sort_keys=True, default=str)
         now = time.time()
         row = (run_id, task, algo, backend, variant, int(seed), "running", None, config_json,
-               None if run_dir is None else str(run_dir),
+               self._stored_path(run_dir),
                None if steps_budget is None else int(steps_budget), 0, now, now, parent_run, stage)
 
         def insert(conn: sqlite3.Connection) -> None:
@@ -376,10 +376,58 @@ class Store:
         if self._write(update) == 0:
             raise KeyError(f"unknown run {run_id!r}")
 
-    @staticmethod
-    def _run_dict(row: sqlite3.Row) -> dict:
+    # --- paths ------------------------------------------------------------
+    # Every path in the store is kept relative to the store's own directory (the results
+    # directory), so a copied, moved or renamed results directory is self-contained: what
+    # is read from it is under it. Readers get absolute paths of where the store is now.
+
+    def _root(self) -> Path | None:
+        return None if self.path == ":memory:" else Path(self.path).resolve().parent
+
+    def _stored_path(self, path: str | os.PathLike | None) -> str | None:
+        """``path`` as stored: relative to the results directory when it is under it
+        (always, for what the harness writes), else absolute as given."""
+        if path is None:
+            return None
+        root = self._root()
+        absolute = Path(path).expanduser()
+        absolute = absolute.resolve() if absolute.is_absolute() or root is None else \
+            (root / absolute).resolve()
+        if root is not None:
+            try:
+                return absolute.relative_to(root).as_posix()
+            except ValueError:
+                pass
+        return str(absolute)
+
+    def _read_path(self, stored: str | None, run_id: str | None = None) -> str | None:
+        """A stored path made absolute against where the store is now. An absolute one
+        from a store written before paths were relative: the run's directory under this
+        results directory wins where it exists (a copied store must not reach back into
+        the original)."""
+        if stored is None:
+            return None
+        root = self._root()
+        path = Path(stored)
+        if not path.is_absolute():
+            return str(root / path) if root is not None else stored
+        if root is not None and run_id is not None:
+            here = root / "runs" / run_id
+            if here.is_dir():
+                return str(here)
+        if root is not None and not path.exists():
+            # the same relative place under this directory (an old store, moved)
+            for anchor in ("runs", "demos"):
+                if anchor in path.parts:
+                    candidate = root.joinpath(*path.parts[path.parts.index(anchor):])
+                    if candidate.exists():
+                        return str(candidate)
+        return stored
+
+    def _run_dict(self, row: sqlite3.Row) -> dict:
         run = dict(row)
         run["config"] = json.loads(run.pop("config_json"))
+        run["run_dir"] = self._read_path(run["run_dir"], run["run_id"])
         return run
 
     def get_run(self, run_id: str) -> dict:
@@ -418,7 +466,7 @@ class Store:
                   source: str, source_run: str | None, episodes: int, agent_steps: int,
                   sha256: str) -> int:
         """List a demonstration file written at ``path``; returns its ``demo_id``."""
-        row = (str(path), task, variant, backend, source, source_run, int(episodes),
+        row = (self._stored_path(path), task, variant, backend, source, source_run, int(episodes),
                int(agent_steps), sha256, time.time())
 
         def insert(conn: sqlite3.Connection) -> int:
@@ -433,7 +481,8 @@ class Store:
         sql, params = f"SELECT {', '.join(_DEMO_COLUMNS)} FROM demos", ()
         if task is not None:
             sql, params = sql + " WHERE task = ?", (task,)
-        return [dict(r) for r in self._read(sql + " ORDER BY demo_id", params)]
+        return [{**dict(r), "path": self._read_path(r["path"])}
+                for r in self._read(sql + " ORDER BY demo_id", params)]
 
     # --- training metrics -------------------------------------------------
 

@@ -147,7 +147,9 @@ def test_run_life_cycle(tmp_path):
         run = store.get_run("r1")
         assert run["status"] == "running" and run["steps_done"] == 0
         assert run["config"] == {"lr": 3e-4, "layers": [64, 64]}
-        assert run["run_dir"] == "runs/r1" and run["steps_budget"] == 1000
+        # stored relative to the store's directory, read back absolute
+        assert run["run_dir"] == str(tmp_path.resolve() / "runs" / "r1")
+        assert run["steps_budget"] == 1000
 
         store.set_status("r1", "failed", error="boom", steps_done=400)
         run = store.get_run("r1")
