@@ -82,7 +82,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--results", metavar="DIR", help="results directory "
                    "(default: $HARNESS_RESULTS, else ./results)")
     p.add_argument("--resume", metavar="RUN_ID",
-                   help="continue an interrupted run from its latest checkpoint")
+                   help="continue an interrupted run from its latest checkpoint; or ARCHIVE, "
+                        "a folder of `harness archive`: import it into --results, then continue")
     _add_render_flag(p)
 
     p = sub.add_parser(
@@ -114,6 +115,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="also write a report (tables and learning curves) into DIR")
 
     _demo_parser(sub)
+    _add_archive_parser(sub)
 
     p = sub.add_parser("conformance", help="run the backend conformance suite (needs pytest)",
                        description="Check physics backends against the conformance suite "
@@ -316,8 +318,11 @@ def _cmd_run(args, pm, registry) -> int:
         if given:
             raise UsageError(f"--resume takes its options from the run's config.json; "
                              f"drop {', '.join(given)}")
-        result = runner.resume(args.resume, results=args.results, pm=pm, registry=registry,
-                               render_mode=args.render)
+        from harness.run.archive import is_archive_path, resume_archive
+
+        resume = resume_archive if is_archive_path(args.resume) else runner.resume
+        result = resume(args.resume, results=args.results, pm=pm, registry=registry,
+                        render_mode=args.render)
     else:
         spec = runner.RunSpec.from_sources(
             config_file=args.config, sets=args.sets, task=args.task, algo=args.algo,
@@ -691,10 +696,67 @@ def _cmd_sweep(args, pm, registry) -> int:
     return result.exit_code
 
 
+def _add_archive_parser(sub) -> None:
+    from harness.run.archive import DEFAULT_OUT
+
+    p = sub.add_parser(
+        "archive", help="write one run as a checked, self-describing folder; or import one",
+        description="Write run RUN_ID (and its stage runs) as a folder: its store rows, "
+                    "curves, evaluations, matches, config and the command that reproduces "
+                    "it, final policy, the checkpoint an unfinished run resumes from, "
+                    "provenance, and a sha256 manifest of every file (format in "
+                    "harness/run/archive.py). `harness run --resume ARCHIVE` continues an "
+                    "unfinished one elsewhere; --import adds one to a results store.")
+    p.add_argument("run_id", nargs="?", metavar="RUN_ID", help="the run to archive")
+    p.add_argument("--out", metavar="DIR",
+                   help=f"where to write the archive (default: ./{DEFAULT_OUT}/RUN_ID)")
+    p.add_argument("--import", dest="import_from", metavar="ARCHIVE",
+                   help="instead: add the archived run to the results store (it shows on the "
+                        "leaderboard; an unfinished one can then be resumed)")
+    p.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
+
+
+def _cmd_archive(args, pm, registry) -> int:
+    from harness.run import archive
+
+    if (args.run_id is None) == (args.import_from is None):
+        raise UsageError("name one run to archive (RUN_ID) or one archive to import "
+                         "(--import ARCHIVE)")
+    if args.import_from is not None:
+        if args.out is not None:
+            raise UsageError("--out is where an archive is written; --import reads one")
+        done = archive.import_archive(args.import_from, args.results)
+        run = done.archive.run
+        added = (f"recorded {len(done.added)} run(s)" if done.added else
+                 "already recorded there, as archived; nothing written")
+        print(f"{done.archive.path}: run {run.run_id} ({run.status}, "
+              f"{run.record['steps_done']:,} agent-steps) in {archive.store_path(done.root)}: "
+              f"{added}")
+        return 0
+    out = archive.archive_run(args.run_id, out=args.out, results=args.results,
+                              registry=registry)
+    info = archive.load_archive(out).info
+    files = sum(1 for p in out.rglob("*") if p.is_file())
+    left = sorted({k for run in _archived_runs(info["runs"]) for k in run["left_out"]})
+    print(f"{out}: run {args.run_id} ({info['status']}), {files} files, "
+          f"{archive.archive_size(out) / 1e6:.2f} MB"
+          + (f"; left out: {', '.join(left)}" if left else ""))
+    if info["resume"]:
+        print(f"  continue it anywhere with: harness run --resume {out}")
+    return 0
+
+
+def _archived_runs(summary: dict):
+    yield summary
+    for stage in summary["stages"]:
+        yield from _archived_runs(stage)
+
+
 COMMANDS = {"list": _cmd_list, "options": _cmd_options, "run": _cmd_run, "match": _cmd_match,
             "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance,
             "report": _cmd_report, "eval": _cmd_eval, "render": _cmd_render, "demo": _cmd_demo,
-            "sweep": _cmd_sweep}
+            "sweep": _cmd_sweep, "archive": _cmd_archive}
 
 
 def main(argv: list[str] | None = None, *, plugins: tuple | None = None) -> int:

@@ -672,3 +672,78 @@ class Store:
             match["score_b"] = _as_float(match["score_b"])
             out.append(match)
         return out
+
+    # --- archives (harness.run.archive) ------------------------------------
+
+    def export_run(self, run_id: str) -> dict:
+        """What the store holds of one run, for an archive: ``record`` (as :meth:`get_run`
+        gives it), ``metrics`` (``(step, key, value)`` in the order recorded), ``evaluations``
+        (as :meth:`evaluations`) and ``matches`` (those it played, as :meth:`matches`)."""
+        record = self.get_run(run_id)
+        metrics = [(int(r["step"]), r["key"], _as_float(r["value"])) for r in self._read(
+            "SELECT step, key, value FROM metrics WHERE run_id = ? ORDER BY rowid", (run_id,))]
+        matches = []
+        for r in self._read(f"SELECT {', '.join(_MATCH_COLUMNS)} FROM matches WHERE player_a = ? "
+                            "OR player_b = ? ORDER BY match_id", (run_id, run_id)):
+            match = dict(r)
+            match["score_a"] = _as_float(match["score_a"])
+            match["score_b"] = _as_float(match["score_b"])
+            matches.append(match)
+        return {"record": record, "metrics": metrics, "evaluations": self.evaluations(run_id),
+                "matches": matches}
+
+    def import_runs(self, runs: list[tuple[dict, str | os.PathLike | None]]) -> int:
+        """Record runs as :meth:`export_run` gave them, each with the run directory it now has,
+        in one transaction: the row as it was (status, steps, times, stage), its metric rows,
+        evaluations and matches. A match already recorded (every column but its id equal: the
+        other player's archive brought it) is not recorded twice. ``ValueError`` naming the run
+        if one of the run ids exists (nothing is written then). Returns the matches added."""
+        def number(value: Any) -> float | None | object:  # null in an archive: NaN, NULL here
+            return None if value is None else _number(value)
+
+        def insert(conn: sqlite3.Connection) -> int:
+            added = 0
+            for exported, run_dir in runs:
+                r = exported["record"]
+                row = {**{k: r.get(k) for k in _RUN_COLUMNS},
+                       "config_json": json.dumps(r["config"], sort_keys=True, default=str),
+                       "run_dir": self._stored_path(run_dir)}
+                try:
+                    conn.execute(f"INSERT INTO runs ({', '.join(_RUN_COLUMNS)}) VALUES "
+                                 f"({', '.join('?' * len(_RUN_COLUMNS))})",
+                                 [row[k] for k in _RUN_COLUMNS])
+                except sqlite3.IntegrityError as exc:
+                    if "UNIQUE" in str(exc) or "PRIMARY KEY" in str(exc):
+                        raise ValueError(f"run {r['run_id']!r} already exists in {self.path}") \
+                            from None
+                    raise
+                conn.executemany("INSERT INTO metrics (run_id, step, key, value) VALUES "
+                                 "(?, ?, ?, ?)", [(r["run_id"], int(step), str(key), number(value))
+                                                  for step, key, value in exported["metrics"]
+                                                  if number(value) is not _SKIP])
+                for ev in exported["evaluations"]:
+                    eval_id = conn.execute(
+                        "INSERT INTO evaluations (run_id, created_at, n_episodes, summary_json, "
+                        "protocol, setting_json) VALUES (?, ?, ?, ?, ?, ?)",
+                        (r["run_id"], ev["created_at"], int(ev["n_episodes"]),
+                         json.dumps(ev["summary"], allow_nan=False), ev["protocol"],
+                         json.dumps(ev["setting"], sort_keys=True, default=str))).lastrowid
+                    seeds = ev.get("seeds") or [None] * len(ev["episodes"])
+                    conn.executemany(
+                        "INSERT INTO eval_episodes (eval_id, episode, seed, key, value) "
+                        "VALUES (?, ?, ?, ?, ?)",
+                        [(eval_id, i, seed, str(k), number(v))
+                         for i, (episode, seed) in enumerate(zip(ev["episodes"], seeds))
+                         for k, v in episode.items() if number(v) is not _SKIP])
+                for m in exported["matches"]:
+                    values = [m[k] for k in _MATCH_COLUMNS[1:]]
+                    values[5:7] = [number(v) for v in values[5:7]]  # score_a, score_b: nan -> NULL
+                    same = " AND ".join(f"{k} IS ?" for k in _MATCH_COLUMNS[1:])
+                    if conn.execute(f"SELECT 1 FROM matches WHERE {same}", values).fetchone():
+                        continue
+                    conn.execute(f"INSERT INTO matches ({', '.join(_MATCH_COLUMNS[1:])}) "
+                                 f"VALUES ({', '.join('?' * (len(_MATCH_COLUMNS) - 1))})", values)
+                    added += 1
+            return added
+
+        return self._write(insert)
