@@ -377,3 +377,14 @@ def test_the_matches_a_run_played_travel_with_it_once(tmp_path, results):
     with Store(new / "leaderboard.sqlite") as store, Store(results / "leaderboard.sqlite") as old:
         assert store.matches() == old.matches()  # in the order played, times and scores kept
         assert len(store.matches()) == len(played.games) + 2
+
+
+def test_resume_tells_an_archive_from_a_run_id(tmp_path, monkeypatch):
+    from harness.run.archive import is_archive_path
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a-run-id").mkdir()  # a run directory, say: no manifest
+    (tmp_path / "an-archive").mkdir()
+    (tmp_path / "an-archive" / "manifest.json").write_text("{}")
+    assert not is_archive_path("a-run-id") and not is_archive_path("other-run-id")
+    assert is_archive_path("an-archive") and is_archive_path("archives/x")

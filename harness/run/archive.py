@@ -474,6 +474,8 @@ def verify_archive(path: Path) -> dict:
         file = path / name
         if Path(name).is_absolute() or ".." in Path(name).parts:
             _refuse(path, f"its {MANIFEST} names {name}, outside the archive")
+        if not isinstance(entry, dict) or not {"size", "sha256"} <= set(entry):
+            _refuse(path, f"its {MANIFEST} gives no size and sha256 for {name}")
         if not file.is_file():
             _refuse(path, f"{name} is missing")
         size = file.stat().st_size
@@ -608,9 +610,9 @@ def resume_archive(path: str | os.PathLike, *, results: str | os.PathLike | None
 
 
 def is_archive_path(value: str) -> bool:
-    """Whether ``harness run --resume VALUE`` names an archive folder rather than a run id
-    (a run id never holds a path separator)."""
-    return "/" in value or os.sep in value or Path(value).is_dir()
+    """Whether ``harness run --resume VALUE`` names an archive folder rather than a run id:
+    a path (a run id never holds a separator), or a folder here with a manifest."""
+    return "/" in value or os.sep in value or (Path(value) / MANIFEST).is_file()
 
 
 def archive_size(path: Path) -> int:
