@@ -16,7 +16,7 @@ from typing import Any, Callable, ClassVar, Sequence
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from harness.config import ConfigError, build, option
+from harness.config import ConfigError, Range, build, option
 from harness.heuristic import HeuristicPolicy
 
 
@@ -225,10 +225,15 @@ class RunConfig:
 
     eval_episodes: int = option(10, "Evaluation episodes of the final policy.", domain="at_least_one")
     eval_seed: int = option(10_000, "Seed of the first evaluation episode (then +1 each).",
-                            domain="non_negative")
-    checkpoint_every: int = option(50_000, "Agent-steps between checkpoints.", domain="at_least_one")
-    n_envs: int = option(4, "Environment copies stepped together while training.",
-                         domain="at_least_one")
+                            domain="seed")
+    checkpoint_every: int = option(50_000, "Agent-steps between checkpoints.",
+                                   domain=Range(1, 2**53))
+    n_envs: int = option(
+        4, "Environment copies stepped together while training, at most 1024: every copy is "
+           "a physics world built and stepped in this one process, and the algorithm's "
+           "buffers and observation arrays grow with the copies times the robots, while the "
+           "step rate stops growing long before (100,000 copies took 9 GB and minutes to build).",
+        domain=Range(1, 1024))
     progress: bool = option(True, "Show a progress bar.")
     threads: int = option(
         0, "Torch/BLAS threads of the training process (and of worker processes it starts). "

@@ -31,6 +31,26 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"harness: error: {message} (see `{self.prog} --help`)\n")
 
 
+def _bounded(domain: str, what: str):
+    """An argparse ``type``: an integer in harness.config's ``domain``; a value outside it
+    is refused by argparse (exit 2) with the domain's bounds."""
+    from harness.config import coerce
+
+    def parse(text: str) -> int:
+        try:
+            return coerce(text, int, what, domain=domain)
+        except ConfigError as exc:  # argparse names the argument already
+            raise argparse.ArgumentTypeError(str(exc).replace(f"bad value for {what!r}: ", "")) \
+                from None
+
+    parse.__name__ = what
+    return parse
+
+
+_SEED = _bounded("seed", "seed")
+_COUNT = _bounded("count", "count")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="harness",
@@ -71,7 +91,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", help="algorithm name (see `harness list algos`)")
     p.add_argument("--backend", help="physics backend (default: the first that fits the task)")
     p.add_argument("--variant", help="task variant (default: the task's first)")
-    p.add_argument("--seed", type=int, help="training seed (default 0)")
+    p.add_argument("--seed", type=_SEED, help="training seed (default 0)")
     p.add_argument("--steps", type=int,
                    help="training budget in agent-steps, summed over learning agents")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -95,8 +115,8 @@ def _parser() -> argparse.ArgumentParser:
                     "recorded games.")
     p.add_argument("player_a", metavar="RUN_A", help="a run id, 'random' or 'heuristic'")
     p.add_argument("player_b", metavar="RUN_B", help="a run id, 'random' or 'heuristic'")
-    p.add_argument("--games", type=int, default=100, help="games to play (default 100)")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--games", type=_COUNT, default=100, help="games to play (default 100)")
+    p.add_argument("--seed", type=_SEED, default=0,
                    help="seed of the first game (then +1 each; default 0)")
     p.add_argument("--task", help="the task, needed only when neither player is a run")
     p.add_argument("--results", metavar="DIR", help="results directory "
@@ -148,10 +168,10 @@ def _demo_parser(sub) -> None:
     q = demo.add_parser("record", help="roll out a policy and write a demonstration file")
     q.add_argument("source", metavar="SOURCE", help="a run id, 'heuristic' or 'random'")
     q.add_argument("--task", help="the task (needed for 'heuristic' / 'random'; a run has its own)")
-    q.add_argument("--episodes", type=int, default=20, help="episodes to record (default 20)")
+    q.add_argument("--episodes", type=_COUNT, default=20, help="episodes to record (default 20)")
     q.add_argument("--variant", help="task variant (default: the run's, else the task's first)")
     q.add_argument("--backend", help="physics backend (default: the run's, else the first that fits)")
-    q.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
+    q.add_argument("--seed", type=_SEED, default=0, help="seed of the first episode (default 0)")
     q.add_argument("--set", dest="sets", action="append", default=[], metavar="task.KEY=VALUE",
                    help="a task or backend option over the source's; repeatable")
     q.add_argument("--out", metavar="FILE.npz", help="where to write (default: DIR/demos/...)")
@@ -484,10 +504,10 @@ def _add_report_parsers(sub) -> None:
     p.add_argument("run_id", metavar="RUN_ID", help="a run id (see `harness leaderboard`)")
     p.add_argument("--protocol", default="standard", help="one of " + ", ".join(PROTOCOLS)
                    + " (default standard)")
-    p.add_argument("--trials", "--episodes", dest="trials", type=int, default=None,
+    p.add_argument("--trials", "--episodes", dest="trials", type=_COUNT, default=None,
                    help=f"episodes per setting (default {DEFAULT_TRIALS}; with --render human, "
                         "the run's run.eval_episodes)")
-    p.add_argument("--seed", type=int, help="seed of the first episode of each setting "
+    p.add_argument("--seed", type=_SEED, help="seed of the first episode of each setting "
                    "(default: the run's run.eval_seed)")
     p.add_argument("--setting", action="append", metavar="KEY=VALUE", default=None,
                    help="play only the protocol's settings that change KEY to VALUE "
@@ -584,10 +604,10 @@ def _add_render_parser(sub) -> None:
                     "RUN_DIR/episode.gif, which `harness report` embeds.")
     p.add_argument("run_id", metavar="RUN_ID", help="a run id (see `harness leaderboard`)")
     p.add_argument("--out", metavar="FILE.gif", help="where to write the GIF")
-    p.add_argument("--episodes", type=int, default=1, help="episodes to play (default 1)")
+    p.add_argument("--episodes", type=_COUNT, default=1, help="episodes to play (default 1)")
     p.add_argument("--every", type=int, metavar="K",
                    help="one frame every K env steps (default: about 150 frames an episode)")
-    p.add_argument("--seed", type=int, help="seed of the first episode (default: the run's "
+    p.add_argument("--seed", type=_SEED, help="seed of the first episode (default: the run's "
                    "run.eval_seed)")
     p.add_argument("--results", metavar="DIR", help="results directory "
                    "(default: $HARNESS_RESULTS, else ./results)")

@@ -108,14 +108,28 @@ DOMAINS = {
     "finite": Range(),
     "any_float": Range(nonfinite=True),
     "torch_device": Pattern(r"cpu|auto|cuda(:[0-9]+)?", "cpu, cuda, cuda:N or auto"),
+    # numpy's legacy seeding (np.random.seed, which SB3's set_random_seed calls) takes
+    # [0, 2**32 - 1]; the harness adds offsets to a seed (one per env copy, 1000 per
+    # episode), so a run's seed keeps half that range as headroom.
+    "seed": Range(0, 2**31 - 1),
+    # An agent-step count: exact as a float in every metric row (2**53) and well inside
+    # SQLite's 64-bit integers.
+    "agent_steps": Range(0, 2**53),
+    # Episodes or games asked for on the command line: each is played, so a count past
+    # this is a typo, not a plan.
+    "count": Range(1, 10**6),
 }
 """Named domains for :func:`option`'s ``domain``: ``positive`` > 0, ``non_negative`` >= 0,
 ``probability`` and ``unit_interval`` [0, 1], ``at_least_one`` >= 1 (counts), ``finite`` any
 finite number (a declaration that no bound applies), ``any_float`` NaN and infinities too,
-``torch_device`` a torch device name."""
+``torch_device`` a torch device name, ``seed`` [0, 2**31 - 1] (what numpy's, torch's and
+Python's seeding all take, with headroom for the offsets added per env copy and episode),
+``agent_steps`` [0, 2**53], ``count`` [1, 10**6] (episodes or games to play)."""
 
 
 def _number_text(x) -> str:
+    if isinstance(x, int) and not isinstance(x, bool):
+        return f"{x:,}" if abs(x) >= 10**6 else str(x)  # 2,147,483,647, not 2.14748e+09
     return "" if x is None else f"{x:g}"
 
 

@@ -45,7 +45,7 @@ def test_run_usage_errors_exit_2_before_anything_is_written(toy_cli, results, ca
 
 def test_argparse_errors_exit_2(toy_cli, capsys):
     assert toy_cli("run", "--seed", "abc") == 2
-    assert "invalid int value: 'abc'" in capsys.readouterr().err
+    assert "argument --seed: 'abc' is not a valid int" in capsys.readouterr().err
     assert toy_cli("frobnicate") == 2
     assert toy_cli("list", "everything") == 2
 
@@ -53,7 +53,7 @@ def test_argparse_errors_exit_2(toy_cli, capsys):
 def test_an_argparse_error_is_one_line_without_the_usage(toy_cli, capsys):
     assert toy_cli("run", "--seed", "abc") == 2
     err = capsys.readouterr().err
-    assert err.startswith("harness: error: argument --seed: invalid int value: 'abc'")
+    assert err.startswith("harness: error: argument --seed: 'abc' is not a valid int")
     assert err.count("\n") == 1 and "usage:" not in err and "harness run --help" in err
 
 

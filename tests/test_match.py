@@ -52,7 +52,7 @@ def test_match_records_every_game_swaps_sides_and_prints_a_wilson_interval(cli, 
     (["match", "random", "heuristic", "--games", "2"], "name the task with --task"),
     (["match", "random", "random", "--games", "2", "--task", "toy_tug"], "cannot play itself"),
     (["match", "random", "heuristic", "--games", "2", "--task", "toy_walk"], "is not competitive"),
-    (["match", "random", "heuristic", "--games", "0", "--task", "toy_tug"], "at least 1"),
+    (["match", "random", "heuristic", "--games", "0", "--task", "toy_tug"], "expected an integer in [1, 1,000,000]"),
     (["match", "random", "heuristic", "--task", "nope"], "unknown task 'nope'"),
 ])
 def test_match_usage_errors_exit_2(cli, results, capsys, argv, message):

@@ -77,7 +77,7 @@ def test_scalability_of_the_key_to_door_heuristic_is_recorded_per_robot_count(tm
     assert "it applies to collective_transport" in capsys.readouterr().err
     assert main(["eval", run_id, "--protocol", "scalability", "--trials", "0",
                  "--results", results]) == 2
-    assert "--trials must be at least 1" in capsys.readouterr().err
+    assert "--trials/--episodes: 0; expected an integer in [1, 1,000,000]" in capsys.readouterr().err
     assert main(["eval", "no-such-run", "--results", results]) == 2
     assert "no run 'no-such-run'" in capsys.readouterr().err
 

@@ -155,6 +155,8 @@ class ToyLearnerConfig:
     interrupt_at: int = option(-1, "Send SIGINT to this process at this agent-step (-1: never).")
     step_sleep: float = option(0.0, "Seconds to sleep per environment step (a slow learner).")
     act_sleep: float = option(0.0, "Seconds to sleep per act, as in evaluation (a slow policy).")
+    setup_sleep: float = option(0.0, "Seconds of set-up before training, polling nothing "
+                                     "(building many env copies, say).")
 
 
 class ToyLearner(Algorithm):
@@ -172,9 +174,11 @@ class ToyLearner(Algorithm):
         self.saved = []
 
     def _learn(self, ctx):
+        c = self.config
+        if c.setup_sleep:
+            time.sleep(c.setup_sleep)
         env = self.make_env(self.seed)
         rng = np.random.default_rng(self.seed + self.steps_done)
-        c = self.config
         while self.steps_done < ctx.total_steps and not ctx.should_stop():
             observations, _ = env.reset()
             while env.agents and self.steps_done < ctx.total_steps:

@@ -104,26 +104,82 @@ def _close_log(logger: logging.Logger) -> None:
         handler.close()
 
 
+SETUP_GRACE_S = 2.0
+"""Seconds a first SIGINT/SIGTERM waits for a run that has not yet polled its stop flag
+(it is still setting up: building its environments, loading a checkpoint) before the
+run is stopped where it is."""
+
+
+class _StopFlag(threading.Event):
+    """The run's stop flag; it remembers whether the run has ever polled it, that is,
+    whether the run is past its set-up and in a phase that acts on a stop by itself."""
+
+    polled = False
+
+    def is_set(self) -> bool:
+        self.polled = True
+        return super().is_set()
+
+
+class _SetupInterrupted(KeyboardInterrupt):
+    """Raised in the main thread when a stop came during set-up, where nothing polls."""
+
+
 @contextmanager
-def _stop_on_signals(stop: threading.Event, logger: logging.Logger) -> Iterator[None]:
-    """SIGINT/SIGTERM set ``stop`` (the run saves and exits); a second one aborts at once."""
+def _stop_on_signals(stop: _StopFlag, logger: logging.Logger) -> Iterator[None]:
+    """SIGINT/SIGTERM set ``stop`` (the run saves and exits); a second one aborts at once.
+
+    A run acts on ``stop`` where it polls it (between training steps, generations,
+    evaluation episodes). Before its first poll (set-up: building thousands of env copies,
+    say) nothing would: there, after :data:`SETUP_GRACE_S`, the main thread is interrupted,
+    and the run ends ``interrupted`` at its last checkpoint, having saved nothing new (its
+    set-up made nothing worth saving)."""
+    timers: list[threading.Timer] = []
+    active = threading.Event()
+    active.set()
+    main = threading.main_thread().ident
+    handing_over = threading.Lock()  # the context does not end while a signal is being sent
+
+    def in_setup() -> None:
+        with handing_over:
+            if active.is_set() and not stop.polled:
+                logger.warning(f"still setting up {SETUP_GRACE_S:g} s after the signal: "
+                               "stopping now, without a new checkpoint")
+                # A real signal to the main thread, so a blocking call there (a sleep, a
+                # wait) is interrupted too; delivered before that thread can take the lock
+                # and restore SIGUSR1's default action.
+                signal.pthread_kill(main, signal.SIGUSR1)
+
+    def on_usr1(signum, frame):
+        if active.is_set():
+            raise _SetupInterrupted
+
     def handler(signum, frame):
-        if stop.is_set():
+        if threading.Event.is_set(stop):
             raise KeyboardInterrupt
         stop.set()
         logger.warning(f"{signal.Signals(signum).name}: stopping soon and saving a checkpoint "
                        "(send it again to abort without saving)")
+        if not stop.polled and hasattr(signal, "pthread_kill"):
+            timers.append(threading.Timer(SETUP_GRACE_S, in_setup))
+            timers[-1].daemon = True
+            timers[-1].start()
 
     previous = {}
     if threading.current_thread() is threading.main_thread():
         for signum in (signal.SIGINT, signal.SIGTERM):
             previous[signum] = signal.signal(signum, handler)
+        if hasattr(signal, "pthread_kill"):  # not on Windows: there a set-up runs to its end
+            previous[signal.SIGUSR1] = signal.signal(signal.SIGUSR1, on_usr1)
     try:
         yield
     finally:
+        with handing_over:
+            active.clear()
+        for timer in timers:
+            timer.cancel()
         for signum, old in previous.items():
             signal.signal(signum, old)
-
 
 
 class _Context(RunContext):
@@ -361,13 +417,17 @@ def run(spec: RunSpec, *, results: str | os.PathLike | None = None, pm=None,
         run_dir.mkdir(parents=True)
         with _one_writer(run_dir, run_id):
             config = resolved.to_config()
-            write_json(run_dir / "config.json", config)
-            store.create_run(run_id, task=resolved.task, algo=resolved.algo,
-                             backend=resolved.backend, variant=resolved.variant,
-                             seed=resolved.seed, config=config, run_dir=str(run_dir),
-                             steps_budget=resolved.steps,
-                             parent_run=parent[0] if parent else None,
-                             stage=parent[1] if parent else None)
+            try:
+                write_json(run_dir / "config.json", config)
+                store.create_run(run_id, task=resolved.task, algo=resolved.algo,
+                                 backend=resolved.backend, variant=resolved.variant,
+                                 seed=resolved.seed, config=config, run_dir=str(run_dir),
+                                 steps_budget=resolved.steps,
+                                 parent_run=parent[0] if parent else None,
+                                 stage=parent[1] if parent else None)
+            except BaseException:  # no directory without its store row
+                shutil.rmtree(run_dir, ignore_errors=True)
+                raise
             return _execute(resolved, store=store, pm=pm, root=root, run_id=run_id,
                             run_dir=run_dir, resume_from=None, render_mode=render_mode,
                             registry=registry)
@@ -507,7 +567,7 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
              resume_from: dict | None, render_mode: str | None = None,
              registry=None) -> RunResult:
     logger = _open_log(run_dir, run_id)
-    stop = threading.Event()
+    stop = _StopFlag()
     checkpoint = checkpoint_dir(run_dir)
     ctx = None
     algorithm = None
@@ -572,6 +632,8 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
                 status = "interrupted"
             else:
                 status = "finished"
+    except _SetupInterrupted:
+        status, error = "interrupted", "stopped during set-up; resumes from the last checkpoint"
     except KeyboardInterrupt:
         status, error = "interrupted", "aborted by a second signal; resumes from the last checkpoint"
     except Exception as exc:

@@ -236,12 +236,12 @@ def resolve(spec: RunSpec, registry) -> Resolved:
         backend_cls = registry.backends[fitting[0]]
     variant = check_task(task_cls, backend_cls, spec.variant)
 
-    # numpy's generators take seeds >= 0 only
-    seed = hconfig.coerce(0 if spec.seed is None else spec.seed, int, "seed", domain="non_negative")
+    # harness.config's "seed" domain: what numpy's, torch's and Python's seeding all take
+    seed = hconfig.coerce(0 if spec.seed is None else spec.seed, int, "seed", domain="seed")
     if spec.steps is None:
         steps = algo_cls.default_steps or DEFAULT_STEPS if algo_cls.trains else 0
     else:
-        steps = hconfig.coerce(spec.steps, int, "steps", domain="non_negative")
+        steps = hconfig.coerce(spec.steps, int, "steps", domain="agent_steps")
         if steps == 0 and algo_cls.trains:
             raise ConfigError(f"bad value for 'steps': 0; algorithm {algo_cls.name!r} trains, so "
                               "its budget is at least 1 agent-step (a fixed policy such as "
