@@ -7,6 +7,15 @@ built-in task: no plugin, no registry to edit. The task name recorded (run
 config, store, leaderboard) is the whole ``pettingzoo:...`` string; run ids
 spell it with ``_`` for ``:``.
 
+**The name is code**, as a Hydra ``_target_`` is: the module is imported (``harness
+options`` too) and the callable called with the options while the run is checked,
+whatever it is (``pettingzoo:os:system`` with ``--set task.command=...`` runs a shell
+command). What it returns is checked afterwards (:func:`as_parallel`): a ParallelEnv is
+used, an AEC env converted with PettingZoo's ``aec_to_parallel``, anything else refused
+(exit 2) with a sentence naming what came back; the call has happened by then. So a
+``--config`` file or a suite naming such a task runs code of its author's choosing;
+``harness sweep`` refuses such a suite unless ``--trust-suite`` (:mod:`harness.sweep`).
+
 What the adapter makes of an env:
 
 ===============  ===========================================================
@@ -255,6 +264,66 @@ def parse_teams(text: str, agents: list[str], task: str) -> dict[str, list[str]]
     return teams
 
 
+# -- what the callable returned -----------------------------------------------------------
+
+_PARALLEL_API = ("possible_agents", "reset", "step", "observation_space", "action_space")
+_AEC_API = ("agent_iter", "last")
+
+
+def as_parallel(made, name: str, made_by: str):
+    """The ParallelEnv that ``made_by`` (the task's callable) returned: a ParallelEnv as it is,
+    an AEC env through PettingZoo's ``aec_to_parallel``. UsageError otherwise, naming what
+    came back (after closing it where it can be closed).
+
+    A ParallelEnv is what has its API: a subclass of ``pettingzoo.ParallelEnv`` or, as the
+    adapter uses nothing else, any object with those methods and ``possible_agents``; an
+    AEC env likewise (``agent_iter`` and ``last`` tell it apart). An AEC env converts only where it says it may (``metadata["is_parallelizable"]``): one whose
+    agents take turns (chess, tic-tac-toe) does not step as a ParallelEnv.
+    """
+    from pettingzoo import AECEnv, ParallelEnv
+
+    aec = isinstance(made, AECEnv) or all(hasattr(made, a) for a in _AEC_API)
+    if isinstance(made, ParallelEnv) or (not aec and all(hasattr(made, a) for a in _PARALLEL_API)):
+        return made
+    if aec:
+        if (getattr(made, "metadata", None) or {}).get("is_parallelizable"):
+            from pettingzoo.utils.conversions import aec_to_parallel
+
+            return aec_to_parallel(made)
+        label = (getattr(made, "metadata", None) or {}).get("name") or type(made).__name__
+        _close(made)
+        raise UsageError(f"task {name!r}: {made_by} returned the AEC env {label!r}, which does "
+                         "not say it can run as a ParallelEnv (its metadata['is_parallelizable'] "
+                         "is not true: its agents take turns); the adapter steps every agent "
+                         "at once")
+    _close(made)
+    raise UsageError(f"task {name!r}: {made_by} returned {_describe(made)}, not a PettingZoo "
+                     "ParallelEnv (nor an AEC env to convert); a pettingzoo: task names the "
+                     f"function or class that makes the env, e.g. {EXAMPLE}")
+
+
+def _describe(value) -> str:
+    """``0 (an int)``, ``None``, ``a mod.Thing object``: short, for a sentence."""
+    if value is None:
+        return "None"
+    tp = type(value)
+    kind = tp.__qualname__ if tp.__module__ == "builtins" else f"{tp.__module__}.{tp.__qualname__}"
+    article = "an" if kind[:1].lower() in "aeiou" else "a"
+    if tp.__repr__ is object.__repr__:  # <mod.Thing object at 0x...> says no more
+        return f"{article} {kind} object"
+    text = repr(value)
+    return f"{text if len(text) <= 60 else text[:57] + '...'} ({article} {kind})"
+
+
+def _close(made) -> None:
+    close = getattr(made, "close", None)
+    if callable(close):
+        try:
+            close()
+        except Exception:  # noqa: BLE001 - refusing it is what matters
+            pass
+
+
 # -- the task --------------------------------------------------------------------------------
 
 def _kind(space) -> str:
@@ -326,6 +395,11 @@ class PettingZooTask(Task, metaclass=_Made):
         return cls.factory(**kwargs)
 
     @classmethod
+    def made_by(cls) -> str:
+        """The callable, as its task name spells it (``mpe2.simple_spread_v3.parallel_env``)."""
+        return ".".join(parse_name(cls.name))
+
+    @classmethod
     def configured(cls, config) -> type[Task]:
         values = json.dumps(dataclasses.asdict(config), sort_keys=True, default=repr)
         return _configured(cls.name, values)
@@ -335,7 +409,7 @@ class PettingZooTask(Task, metaclass=_Made):
         cfg = config if isinstance(config, self.Config) else self.Config(**(config or {}))
         self.variant, self.render_mode, self.cfg = variant, render_mode, cfg
         self.backend_cls = NativeBackend
-        self.env = self.build_env(cfg, render_mode)
+        self.env = as_parallel(self.build_env(cfg, render_mode), self.name, self.made_by())
         self.metadata = {**getattr(self.env, "metadata", {}), "name": self.name}
         self.possible_agents = list(self.env.possible_agents)
         self.agents = []
@@ -488,7 +562,7 @@ def _configured(name: str, values: str) -> type[PettingZooTask]:
     fields = {f.name for f in dataclasses.fields(base.Config)}
     config = base.Config(**{k: v for k, v in json.loads(values).items() if k in fields})
     try:
-        env = base.build_env(config)
+        made = base.build_env(config)
     except ConfigError:
         raise
     except Exception as exc:
@@ -497,6 +571,7 @@ def _configured(name: str, values: str) -> type[PettingZooTask]:
         shown = ", ".join(f"task.{k}={v!r}" for k, v in given.items()) or "its defaults"
         raise ConfigError(f"task {name!r} refused its options ({shown}): "
                           f"{type(exc).__name__}: {exc}") from None
+    env = as_parallel(made, name, base.made_by())
     try:
         agents = list(env.possible_agents)
         if not agents:

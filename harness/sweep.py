@@ -71,18 +71,38 @@ holds each run's configuration, so a sweep finds a point's runs by recomputing
 their keys: a finished run is skipped, an interrupted or failed one (a killed
 worker is reaped as failed, ``crashed``) is resumed with :func:`harness.run.resume`,
 a live one (its lock held by another process) is left alone, and a point with no
-run starts one. ``sweep.jsonl`` in the results directory logs each point's key,
+run starts one. A sweep that left points to a live process is not done: it names them
+and the pids that hold them, runs the rest, and exits :data:`EXIT_LIVE` (3), not 0,
+until a later sweep finds them finished. ``sweep.jsonl`` in the results directory logs each point's key,
 labels and run id as the sweep learns them, for people and scripts.
 
 **Workers.** Locally each run is one process started with ``spawn`` (a fresh
 interpreter: no forked torch or SQLite state), at most ``--workers`` at a time.
 A run that fails, or whose process dies, is recorded as failed and the others go
-on. With ``--ray [ADDRESS]`` each run is a Ray task (``num_cpus=1``, no retries)
+on. **Workers die with the sweep** (:func:`_die_with_parent`): each leaves the sweep's
+session, so a terminal's Ctrl-C reaches the sweep alone, which passes SIGINT (or the
+SIGTERM it got) on to each worker once: the run saves a checkpoint and records itself
+interrupted. When the sweep dies without passing anything on (``kill -9``, an OOM
+kill), Linux sends each worker SIGTERM (``prctl(PR_SET_PDEATHSIG)``) with the same
+effect; on other platforms (macOS, the BSDs) a thread in each worker sees within a
+second that its parent is gone and sends itself that SIGTERM. A worker still alive
+:data:`DEATH_GRACE` seconds later gets a second SIGTERM (its run aborts without saving
+and resumes from its last checkpoint), then SIGKILL. (Windows is not supported: the
+run locks are ``flock``.) With ``--ray [ADDRESS]`` each run is a Ray task (``num_cpus=1``, no retries)
 on a local instance, or on the cluster at ADDRESS. **Every worker writes its run
 directory and the SQLite store under the same results path**: on a cluster that
 path must be a shared filesystem (NFS and the like) mounted at the same place on
 every node, with harness and its plugins installed there too. Nothing is shipped
 back: the store is the result.
+
+**A suite can name code.** A task ``pettingzoo:MODULE:CALLABLE``
+(:mod:`harness.pettingzoo_adapter`) imports MODULE and calls CALLABLE while the suite is
+checked, as a Hydra ``_target_`` does (``pettingzoo:os:system`` with
+``task.command=...`` runs a shell command). A suite file may come from someone else, so
+:func:`sweep` refuses one that names such a task anywhere (grid, match, claims, any
+preset) with exit 2, before importing anything, unless ``trust_suite=True``
+(``harness sweep --trust-suite``). Tasks of installed plugins are names, not code, and
+need no trust.
 
 The follow-ups run in this process after the grid: an ``[[eval]]`` of a run is
 skipped when ``sweep.jsonl`` says it completed (protocol and trials alike; the run's
@@ -102,8 +122,11 @@ import json
 import multiprocessing
 import os
 import re
+import signal
 import sys
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -120,6 +143,12 @@ REPORT_KEYS = {"out", "tasks", "bootstrap"}
 TOP_KEYS = {"suite", "grid", "eval", "match", "report", "preset", "claim"}
 LOG_NAME = "sweep.jsonl"
 KEY_DIGITS = 16
+EXIT_LIVE = 3
+"""Exit code of a sweep that left points to another live process: not done, run it again later."""
+DEATH_GRACE = 30.0
+"""Seconds a worker whose sweep died may take to save its checkpoint before it is stopped
+harder (a second SIGTERM, then SIGKILL)."""
+ADAPTER_PREFIX = "pettingzoo:"  # harness.pettingzoo_adapter.PREFIX, without importing gymnasium
 
 
 class SuiteError(UsageError):
@@ -163,6 +192,9 @@ class Suite:
     description: str = ""
     claims: list = field(default_factory=list)
     """The suite's ``[[claim]]`` blocks (:mod:`harness.claims`)."""
+    code_names: list[tuple[str, str]] = field(default_factory=list)
+    """(where, name) of every ``pettingzoo:MODULE:CALLABLE`` string in the file, presets
+    included: names that import and call code (see :func:`refuse_untrusted`)."""
 
 
 # --- reading and validating a suite ------------------------------------------------------
@@ -237,11 +269,41 @@ def _patch(base: dict, patch: dict) -> dict:
     return {**base, **patch}
 
 
+def _code_names(value, where: str = "") -> list[tuple[str, str]]:
+    """(where, string) of each string in the parsed file that is a ``pettingzoo:`` task name,
+    wherever it sits (``grid #1.tasks``, ``preset.full.grid.walk.tasks``, ``claim #2.select.task``):
+    the whole file is read, not only the keys that name tasks today."""
+    if isinstance(value, str):
+        return [(where, value)] if value.startswith(ADAPTER_PREFIX) else []
+    if isinstance(value, dict):
+        return [found for k, v in value.items()
+                for found in _code_names(v, f"{where}.{k}" if where else str(k))]
+    if isinstance(value, list):  # a table's number, as the file's readers count blocks
+        return [found for i, v in enumerate(value)
+                for found in _code_names(v, f"{where} #{i + 1}" if isinstance(v, dict) else where)]
+    return []
+
+
+def refuse_untrusted(suite: Suite) -> None:
+    """SuiteError when the suite names a ``pettingzoo:MODULE:CALLABLE`` task: running it
+    would import and call code that the file's author chose. Call it before :func:`validate`,
+    which resolves the points and so makes the calls."""
+    if not suite.code_names:
+        return
+    named = ", ".join(f"{name!r} ({where})" for where, name in suite.code_names[:3])
+    more = len(suite.code_names) - 3
+    raise SuiteError(
+        f"{suite.path}: names {named}{f' and {more} more' if more > 0 else ''}: a task "
+        "pettingzoo:MODULE:CALLABLE imports MODULE and calls CALLABLE, so running this suite "
+        "runs code its author chose; if you trust the file, run it with --trust-suite")
+
+
 def load_suite(path: str | os.PathLike, *, preset: str | None = None) -> Suite:
     """Read a suite file into its points (not yet resolved: see :func:`validate`)."""
     path = Path(path)
     data = read_toml(path, "suite file", missing=SuiteError, invalid=SuiteError)
     where = str(path)
+    code_names = _code_names(data)
     _unknown(where, data, TOP_KEYS)
     suite = data.get("suite")
     if not isinstance(suite, dict) or "name" not in suite:
@@ -331,7 +393,8 @@ def load_suite(path: str | os.PathLike, *, preset: str | None = None) -> Suite:
     except ClaimError as exc:
         raise SuiteError(str(exc)) from None
     return Suite(name=name, path=path, points=points, evals=evals, matches=matches,
-                 report=report, description=suite.get("description", ""), claims=claims)
+                 report=report, description=suite.get("description", ""), claims=claims,
+                 code_names=code_names)
 
 
 def validate(suite: Suite, registry) -> None:
@@ -391,23 +454,24 @@ def validate_suite_claims(suite: Suite, registry) -> None:
 
 # --- which points need what --------------------------------------------------------------
 
-def _is_live(run_dir: Path) -> bool:
-    """Whether another process holds the run's lock (it is being written right now)."""
+def _holder(run_dir: Path) -> str | None:
+    """The pid of the live process that holds the run's lock (it is writing the run right
+    now; ``"?"`` when it has not written its pid yet), or None when no process does."""
     import fcntl
 
     from harness.run.results import lock_path
 
     path = lock_path(run_dir)
     if not path.exists():
-        return False
+        return None
     fd = os.open(path, os.O_RDWR)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            return True
+            return os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
         fcntl.flock(fd, fcntl.LOCK_UN)
-        return False
+        return None
     finally:
         os.close(fd)
 
@@ -424,7 +488,7 @@ def runs_by_key(store) -> dict[str, list[dict]]:
 
 def plan(suite: Suite, store, root: Path) -> list[tuple[Point, str, str | None]]:
     """(point, action, run id) for every point: action is ``skip`` (finished), ``live``
-    (another process is writing it), ``resume`` or ``start``."""
+    (another process is writing it: :func:`live_holders` names it), ``resume`` or ``start``."""
     from harness.run.lifecycle import reap_crashed
     from harness.run.results import run_dir_of
 
@@ -438,7 +502,7 @@ def plan(suite: Suite, store, root: Path) -> list[tuple[Point, str, str | None]]
             out.append((point, "skip", finished[-1]["run_id"]))
             continue
         live = [r for r in records if r["status"] == "running"
-                and _is_live(Path(r["run_dir"] or run_dir_of(root, r["run_id"])))]
+                and _holder(Path(r["run_dir"] or run_dir_of(root, r["run_id"])))]
         if live:
             out.append((point, "live", live[-1]["run_id"]))
             continue
@@ -447,6 +511,20 @@ def plan(suite: Suite, store, root: Path) -> list[tuple[Point, str, str | None]]
             out.append((point, "resume", resumable[-1]["run_id"]))
         else:
             out.append((point, "start", None))
+    return out
+
+
+def live_holders(store, root: Path, todo) -> list[tuple[Point, str, str | None]]:
+    """(point, run id, pid) of the points that :func:`plan` left to a live process (pid None:
+    the process let go of the run since)."""
+    from harness.run.results import run_dir_of
+
+    out = []
+    for point, action, run_id in todo:
+        if action == "live":
+            record = store.get_run(run_id)
+            pid = _holder(Path(record["run_dir"] or run_dir_of(root, run_id)))
+            out.append((point, run_id, pid))
     return out
 
 
@@ -472,7 +550,48 @@ def _worker(action: str, payload, results: str, plugins_factory) -> dict:
             "error": result.record.get("error")}
 
 
-def _process_main(action, payload, results, plugins_factory) -> None:
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _die_with_parent(parent: int) -> None:
+    """Tie this worker to the sweep's process ``parent``; see "Workers" in the module docstring.
+
+    The order matters: leave the session first (from here on, only the sweep passes a
+    Ctrl-C on, once: a second signal would abort the run without its checkpoint), ask the
+    kernel for SIGTERM at the parent's death, then check the parent is still there (it may
+    have died before the request, which is then never answered).
+    """
+    try:
+        os.setsid()
+    except OSError:  # already a session leader: nothing to leave
+        pass
+    pdeathsig = False
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            pdeathsig = libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) == 0
+        except (OSError, AttributeError):  # a libc without prctl: the thread below does it
+            pass
+    if os.getppid() != parent:
+        sys.exit(130)  # harness.run.EXIT_INTERRUPTED, before importing it: nothing ran
+
+    def watch() -> None:
+        while os.getppid() == parent:  # an orphan is adopted by init or a subreaper
+            time.sleep(1.0)
+        if not pdeathsig:
+            os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(DEATH_GRACE)
+        os.kill(os.getpid(), signal.SIGTERM)  # the second: the run aborts, recorded
+        time.sleep(5.0)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="harness-sweep-parent", daemon=True).start()
+
+
+def _process_main(action, payload, results, plugins_factory, parent: int) -> None:
+    _die_with_parent(parent)
     try:
         out = _worker(action, payload, results, plugins_factory)
     except (UsageError, ConfigError) as exc:
@@ -495,9 +614,18 @@ class _LocalPool:
 
     def submit(self, tag, action, payload) -> None:
         proc = self.ctx.Process(target=_process_main, name=f"harness-sweep-{tag}",
-                                args=(action, payload, self.results, self.factory))
+                                args=(action, payload, self.results, self.factory, os.getpid()))
         proc.start()
         self.running[tag] = proc
+
+    def interrupt(self, signum: int) -> None:
+        """Pass a signal on to every running worker (they are in sessions of their own)."""
+        for proc in self.running.values():
+            if proc.exitcode is None:
+                try:
+                    os.kill(proc.pid, signum)
+                except ProcessLookupError:
+                    pass
 
     def done(self, timeout: float) -> list[tuple[Any, int]]:
         from multiprocessing.connection import wait
@@ -550,6 +678,13 @@ class _RayPool:
 
     def submit(self, tag, action, payload) -> None:
         self.running[tag] = self.remote.remote(action, payload, self.results, self.factory)
+
+    def interrupt(self, signum: int) -> None:
+        """SIGKILL cancels the running tasks by force; other signals do nothing (Ray owns its
+        workers' processes and their signals)."""
+        if signum == signal.SIGKILL:
+            for ref in self.running.values():
+                self.ray.cancel(ref, force=True)
 
     def done(self, timeout: float) -> list[tuple[Any, int]]:
         if not self.running:
@@ -612,14 +747,18 @@ def _say(message: str) -> None:
 def sweep(path: str | os.PathLike, *, workers: int = 1, results: str | os.PathLike | None = None,
           ray: bool = False, ray_address: str | None = None, preset: str | None = None,
           pm=None, registry=None, plugins_factory: Callable | None = None,
-          progress_every: float = 30.0, follow_ups: bool = True) -> SweepResult:
+          progress_every: float = 30.0, follow_ups: bool = True,
+          trust_suite: bool = False) -> SweepResult:
     """Run the suite at ``path``; see the module docstring.
 
     ``plugins_factory`` is a picklable no-argument callable returning (pm, registry) that
     each worker calls (default: the installed plugins); ``pm``/``registry`` are this
     process's, for validation and the follow-ups. ``workers`` 0 runs every point in this
-    process, one after another. Exit code: 0 all finished, 1 some run failed, 130
-    interrupted (Ctrl-C: the runs record themselves as interrupted and resume next time).
+    process, one after another. ``trust_suite`` allows a suite that names
+    ``pettingzoo:MODULE:CALLABLE`` tasks (code; else SuiteError, exit 2). Exit code: 0 all
+    finished, 1 some run failed, :data:`EXIT_LIVE` (3) some points are still being run by
+    another live process, 130 interrupted (Ctrl-C or SIGTERM: the runs record themselves as
+    interrupted and resume next time).
     """
     from harness import run as runner
 
@@ -639,11 +778,15 @@ def sweep(path: str | os.PathLike, *, workers: int = 1, results: str | os.PathLi
             raise UsageError("--ray needs Ray: pip install 'harness[ray]' (or pip install "
                              "'ray>=2.9')") from None
     suite = load_suite(path, preset=preset)
+    if not trust_suite:
+        refuse_untrusted(suite)
     validate(suite, registry)
     root = runner.results_dir(results)
     root.mkdir(parents=True, exist_ok=True)
     with runner.open_store(root) as store:
         todo = plan(suite, store, root)
+        held = live_holders(store, root, todo)
+    pids = {point.key: pid for point, _, pid in held}
     counts = dict.fromkeys(("skipped", "started", "resumed", "finished", "failed", "interrupted",
                             "live"), 0)
     runs: dict[str, str | None] = {}
@@ -654,7 +797,8 @@ def sweep(path: str | os.PathLike, *, workers: int = 1, results: str | os.PathLi
         elif action == "live":
             counts["live"] += 1
         _log(root, {"suite": suite.name, "key": point.key, "point": point.label,
-                    "action": action, "run_id": run_id})
+                    "action": action, "run_id": run_id,
+                    **({"pid": pids[point.key]} if point.key in pids else {})})
     pending = [(p, a, r) for p, a, r in todo if a in ("start", "resume")]
     total = len(todo)
     _say(f"sweep {suite.name}: {total} runs, {counts['skipped']} finished already, "
@@ -671,17 +815,33 @@ def sweep(path: str | os.PathLike, *, workers: int = 1, results: str | os.PathLi
     _say(_progress_line(suite.name, total, counts, running=0))
     if follow_ups and not interrupted:
         _follow_ups(suite, root, pm, registry)
-    code = runner.EXIT_INTERRUPTED if interrupted else (
-        runner.EXIT_FAILED if counts["failed"] else runner.EXIT_OK)
+    if held:
+        _say(_held_line(suite.name, held))
+    code = (runner.EXIT_INTERRUPTED if interrupted else runner.EXIT_FAILED if counts["failed"]
+            else EXIT_LIVE if held else runner.EXIT_OK)
     return SweepResult(suite.name, runs, counts, code)
+
+
+def _held_line(name: str, held: list[tuple[Point, str, str | None]]) -> str:
+    """The sentence of a sweep that left points to other live processes (its last line)."""
+    listed = "; ".join(f"{point.label} (run {run_id}, "
+                       + (f"pid {pid})" if pid else "whose process let go of it just now)")
+                       for point, run_id, pid in held)
+    pids = [pid for _, _, pid in held if pid and pid != "?"]
+    stop = f" (kill -INT {' '.join(pids)}: a run saves a checkpoint)" if pids else ""
+    many = len(held) > 1
+    return (f"sweep {name}: not done: {len(held)} point{'s are' if many else ' is'} still being "
+            f"run by another process: {listed}; wait for {'them' if many else 'it'} to end, or "
+            f"stop {'them' if many else 'it'}{stop}, and run the sweep again")
 
 
 def _progress_line(name: str, total: int, counts: dict, running: int) -> str:
     done = counts["skipped"] + counts["finished"]
     waiting = total - done - counts["failed"] - counts["interrupted"] - running - counts["live"]
     stopped = f", {counts['interrupted']} interrupted" if counts["interrupted"] else ""
+    held = f", {counts['live']} held by another process" if counts["live"] else ""
     return (f"sweep {name}: {done}/{total} done ({counts['skipped']} skipped), {running} "
-            f"running, {counts['failed']} failed{stopped}, {waiting} waiting")
+            f"running, {counts['failed']} failed{stopped}{held}, {waiting} waiting")
 
 
 def _record_of(store, point: Point, run_id: str | None) -> dict | None:
@@ -692,6 +852,31 @@ def _record_of(store, point: Point, run_id: str | None) -> dict | None:
             pass
     records = runs_by_key(store).get(point.key, [])
     return records[-1] if records else None
+
+
+@contextmanager
+def _signals_interrupt():
+    """SIGINT and SIGTERM raise KeyboardInterrupt here, in the sweep, so that it passes the
+    signal on to its workers and waits for them (a plain SIGTERM would end the sweep at
+    once). Yields the list of signal numbers received. A signal that is ignored (SIGINT of
+    a job started with ``&`` by a script) stays ignored; outside the main thread, where
+    Python cannot take signals, nothing changes."""
+    caught: list[int] = []
+
+    def handler(signum, frame):
+        caught.append(signum)
+        raise KeyboardInterrupt
+
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(signum) is not signal.SIG_IGN:
+                previous[signum] = signal.signal(signum, handler)
+    try:
+        yield caught
+    finally:
+        for signum, old in previous.items():
+            signal.signal(signum, old)
 
 
 def _run_points(suite, pending, counts, runs, root: Path, *, workers, ray, ray_address, pm,
@@ -717,24 +902,39 @@ def _run_points(suite, pending, counts, runs, root: Path, *, workers, ray, ray_a
                     "action": "done", "run_id": runs[point.key], "status": status,
                     "exit_code": code})
 
-    if workers == 0 and not ray:
-        for point, action, run_id in pending:
-            try:
-                if action == "resume":
-                    result = runner.resume(run_id, results=root, pm=pm, registry=registry)
-                else:
-                    result = runner.run(point.spec(), results=root, pm=pm, registry=registry)
-            except KeyboardInterrupt:
-                return True
-            runs[point.key] = result.run_id
-            finish(point, action, result.exit_code)
-            if result.exit_code == runner.EXIT_INTERRUPTED:
-                return True
-            _say(_progress_line(suite.name, total, counts, running=0))
-        return False
+    with _signals_interrupt() as caught:
+        if workers == 0 and not ray:
+            return _run_here(suite, pending, counts, runs, finish, root=root, pm=pm,
+                             registry=registry, total=total)
+        pool = (_RayPool(max(1, workers), str(root), plugins_factory, ray_address) if ray
+                else _LocalPool(max(1, workers), str(root), plugins_factory))
+        return _run_pool(suite, pool, pending, counts, finish, caught,
+                         progress_every=progress_every, total=total)
 
-    pool = (_RayPool(max(1, workers), str(root), plugins_factory, ray_address) if ray
-            else _LocalPool(max(1, workers), str(root), plugins_factory))
+
+def _run_here(suite, pending, counts, runs, finish, *, root, pm, registry, total) -> bool:
+    """Every pending point in this process, one after another (``--workers 0``)."""
+    from harness import run as runner
+
+    for point, action, run_id in pending:
+        try:
+            if action == "resume":
+                result = runner.resume(run_id, results=root, pm=pm, registry=registry)
+            else:
+                result = runner.run(point.spec(), results=root, pm=pm, registry=registry)
+        except KeyboardInterrupt:
+            return True
+        runs[point.key] = result.run_id
+        finish(point, action, result.exit_code)
+        if result.exit_code == runner.EXIT_INTERRUPTED:
+            return True
+        _say(_progress_line(suite.name, total, counts, running=0))
+    return False
+
+
+def _run_pool(suite, pool, pending, counts, finish, caught, *, progress_every, total) -> bool:
+    from harness import run as runner
+
     queue = list(pending)
     by_tag = {}
     last = time.monotonic()
@@ -757,13 +957,18 @@ def _run_points(suite, pending, counts, runs, root: Path, *, workers, ray, ray_a
                 _say(_progress_line(suite.name, total, counts, running=len(pool.running)))
                 last = time.monotonic()
     except KeyboardInterrupt:
-        # The workers share the terminal's process group: they got the SIGINT too and
-        # record themselves as interrupted; wait for them to do so.
-        interrupted = True
-        try:
-            pool.close()
-        except KeyboardInterrupt:
-            pass
+        # The workers are in sessions of their own (_die_with_parent): only this process got
+        # the signal. Pass it on once, so each run saves a checkpoint and records itself
+        # interrupted, and wait; a second signal is passed on too (the runs abort without
+        # saving), a third kills them.
+        signum = caught[-1] if caught else signal.SIGINT
+        pool.interrupt(signum)
+        while True:
+            try:
+                pool.close()
+                break
+            except KeyboardInterrupt:
+                pool.interrupt(signum if len(caught) < 3 else signal.SIGKILL)
         for point, action in by_tag.values():  # what was running when the signal came
             finish(point, action, runner.EXIT_INTERRUPTED)
         return True

@@ -102,6 +102,17 @@ def test_bad_options_exit_2_naming_the_key(cli, results, capsys, sets, message):
      "a PettingZoo env is named pettingzoo:MODULE:CALLABLE"),
     (["--task", "nope", "--algo", "random"],
      "(or pettingzoo:MODULE:CALLABLE for any PettingZoo ParallelEnv)"),
+    # The name is code: it is called, and what it returned refused with a sentence, not a
+    # traceback ('int' object has no attribute 'close').
+    (["--task", "pettingzoo:os:system", "--algo", "random", "--set", "task.command=true"],
+     "task 'pettingzoo:os:system': os.system returned 0 (an int), not a PettingZoo "
+     "ParallelEnv (nor an AEC env to convert); a pettingzoo: task names the function or "
+     "class that makes the env, e.g. " + pz.EXAMPLE),
+    (["--task", "pettingzoo:os:getpid", "--algo", "random"], "returned "),
+    (["--task", "pettingzoo:pettingzoo.classic.tictactoe_v3:env", "--algo", "random"],
+     "pettingzoo.classic.tictactoe_v3.env returned the AEC env 'tictactoe_v3', which does not "
+     "say it can run as a ParallelEnv (its metadata['is_parallelizable'] is not true: its "
+     "agents take turns)"),
 ])
 def test_pairs_that_cannot_work_are_refused_before_the_run(cli, results, capsys, argv, message):
     assert cli("run", *argv) == 2
@@ -216,3 +227,38 @@ def test_ppo_trains_by_self_play_on_two_teams_that_share_spaces(builtin, results
     rows = [json.loads(line) for line in (out.run_dir / "metrics.jsonl").read_text().splitlines()]
     games = [r for r in rows if "elo" in r]  # one per game of the learner against a snapshot
     assert games and all(r["winner"] in (-1.0, 0.0, 1.0) for r in games)
+
+
+def test_an_aec_env_that_may_run_in_parallel_is_converted(builtin):
+    """mpe2's ``env`` is the AEC form of simple_spread; its metadata says it parallelizes."""
+    resolved = resolve(RunSpec(task="pettingzoo:mpe2.simple_spread_v3:env", algo="random",
+                               sections={"task": {"N": "2", "max_cycles": "3"}}), builtin[1])
+    assert resolved.task_cls.action_kind == "discrete" and resolved.task_cls.shared_spaces
+    env = resolved.make_env(0)
+    assert env.possible_agents == ["agent_0", "agent_1"]
+    env.reset(seed=0)
+    while env.agents:
+        env.step({a: 0 for a in env.agents})
+    assert env.episode_summary()["length"] == 3
+    env.close()
+
+
+class NotAnEnv:
+    closed = False
+
+    def close(self):
+        NotAnEnv.closed = True
+
+
+def test_what_the_callable_returned_is_named(builtin):
+    with pytest.raises(UsageError, match=r"^task 'pettingzoo:m:f': m\.f returned a "
+                                         r"test_pettingzoo_adapter\.NotAnEnv object, not a "
+                                         "PettingZoo ParallelEnv"):
+        pz.as_parallel(NotAnEnv(), "pettingzoo:m:f", "m.f")
+    assert NotAnEnv.closed  # what it made is let go
+    with pytest.raises(UsageError, match="m.f returned None, not"):
+        pz.as_parallel(None, "pettingzoo:m:f", "m.f")
+    with pytest.raises(UsageError, match=r"m.f returned 'x{56}\.\.\. \(a str\), not"):
+        pz.as_parallel("x" * 100, "pettingzoo:m:f", "m.f")
+    parallel = pz.adapter_class(BEACON).factory()
+    assert pz.as_parallel(parallel, BEACON, "pz_beacon.parallel_env") is parallel

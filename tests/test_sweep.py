@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 import toy_task
-from harness.sweep import SuiteError, config_key, load_suite, sweep, validate
+from harness.sweep import EXIT_LIVE, SuiteError, config_key, load_suite, plan, sweep, validate
 from leaderboard.store import Store
 
 TESTS = Path(__file__).resolve().parent
@@ -142,8 +142,9 @@ sys.path.insert(0, {str(TESTS)!r})
 import toy_task
 from harness.sweep import sweep
 if __name__ == "__main__":  # spawn's workers import this module again
-    sys.exit(sweep(sys.argv[1], workers=1, results=sys.argv[2],
-                   plugins_factory=toy_task.toy_plugins, progress_every=0.2).exit_code)
+    sys.exit(sweep(sys.argv[1], workers=int(sys.argv[3]) if len(sys.argv) > 3 else 1,
+                   results=sys.argv[2], plugins_factory=toy_task.toy_plugins,
+                   progress_every=0.2).exit_code)
 """
 
 KILLED = """
@@ -318,3 +319,184 @@ def test_ctrl_c_leaves_the_running_point_interrupted_and_the_next_sweep_resumes_
     again = sweep(suite, workers=1, results=results, plugins_factory=toy_task.toy_plugins)
     assert again.exit_code == 0 and again.counts["resumed"] == 1
     assert [r["status"] for r in _runs(results)].count("finished") == 2
+
+
+# --- a sweep's workers die with it; a re-run while others hold points is not done --------
+
+SLOW = """
+[suite]
+name = "slow"
+seeds = [0, 1]
+steps = 1_000_000
+sets = ["run.eval_episodes=1", "run.progress=false", "run.checkpoint_every=40",
+        "toy_learner.step_sleep=0.01"]
+
+[[grid]]
+tasks = ["toy_walk"]
+algos = ["toy_learner"]
+"""
+
+
+def _start_sweep(tmp_path, suite, results, workers: int) -> subprocess.Popen:
+    driver = tmp_path / "driver.py"
+    driver.write_text(DRIVER)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.Popen([sys.executable, str(driver), str(suite), str(results), str(workers)],
+                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def _worker_pids(proc, results: Path, n: int) -> dict[str, int]:
+    """Run directory name -> pid of the worker holding its lock, once ``n`` runs are held and
+    training: past their first checkpoint, so a signal finds the run's handler in place (a
+    signal during set-up, before it, ends the process as the default action does)."""
+    deadline = time.monotonic() + 90
+    while True:
+        held = {}
+        for lock in results.glob("runs/*/lock"):
+            text = lock.read_text().strip()
+            if text.isdigit() and (lock.parent / "checkpoints" / "latest" / "toy.json").exists():
+                held[lock.parent.name] = int(text)
+        if len(held) == n:
+            return held
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f"{len(held)} of {n} runs held in 90 s"
+        time.sleep(0.05)
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie, dead but not yet reaped by whoever adopted it, does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _gone_within(pids, seconds: float) -> list[int]:
+    deadline = time.monotonic() + seconds
+    while any(map(_alive, pids)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return [pid for pid in pids if _alive(pid)]
+
+
+def _stop(proc: subprocess.Popen, pids=()) -> tuple[str, str]:
+    if proc.poll() is None:
+        proc.kill()
+    for pid in pids:  # whatever outlived a failed assertion
+        if _alive(pid):
+            os.kill(pid, signal.SIGKILL)
+    return proc.communicate(timeout=60)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc; the death "
+                    "signal is Linux's (elsewhere a thread polls the parent: see sweep.py)")
+def test_kill_9_of_the_sweep_takes_its_workers_and_a_rerun_meanwhile_is_not_done(tmp_path,
+                                                                                    capsys):
+    suite, results = _write(tmp_path, SLOW), tmp_path / "results"
+    proc = _start_sweep(tmp_path, suite, results, workers=2)
+    workers = {}
+    try:
+        workers = _worker_pids(proc, results, 2)
+        assert proc.pid not in workers.values()  # worker processes, not the sweep
+
+        # A second sweep while both points are being trained: it starts nothing, names them
+        # with their pids, and exits non-zero (it did not finish the suite).
+        capsys.readouterr()
+        again = sweep(suite, workers=1, results=results, plugins_factory=toy_task.toy_plugins)
+        err = capsys.readouterr().err
+        assert again.exit_code == EXIT_LIVE != 0
+        assert again.counts["live"] == 2 and again.counts["started"] == 0
+        assert "0/2 done (0 skipped), 0 running, 0 failed, 2 held by another process" in err
+        assert "sweep slow: not done: 2 points are still being run by another process: " in err
+        seeds = {r["run_id"]: r["seed"] for r in _runs(results)}
+        by_seed = sorted(workers.items(), key=lambda item: seeds[item[0]])
+        for run_id, pid in by_seed:
+            assert f"toy_walk/toy_learner/s{seeds[run_id]} (run {run_id}, pid {pid})" in err, err
+        assert f"stop them (kill -INT {by_seed[0][1]} {by_seed[1][1]}: " in err, err
+        assert sorted(p.name for p in (results / "runs").iterdir()) == sorted(workers)
+
+        proc.send_signal(signal.SIGKILL)  # the sweep cannot pass anything on
+        proc.wait(timeout=60)  # not communicate(): orphans would hold its pipes open
+        assert _gone_within(workers.values(), 10.0) == [], "orphaned workers still train"
+    finally:
+        _stop(proc, workers.values())
+    # Each worker got SIGTERM from the kernel: it saved a checkpoint and said so.
+    runs = {r["run_id"]: r for r in _runs(results)}
+    assert {runs[i]["status"] for i in workers} == {"interrupted"}, runs
+    loaded = load_suite(suite)
+    validate(loaded, toy_task.toy_plugins()[1])
+    with Store(results / "leaderboard.sqlite") as store:
+        assert [action for _, action, _ in plan(loaded, store, results)] == ["resume", "resume"]
+
+
+def test_sigterm_to_the_sweep_stops_its_workers_and_exits_130(tmp_path):
+    suite, results = _write(tmp_path, SLOW.replace("seeds = [0, 1]", "seeds = [0]")), \
+        tmp_path / "results"
+    proc = _start_sweep(tmp_path, suite, results, workers=1)
+    workers = {}
+    try:
+        workers = _worker_pids(proc, results, 1)
+        proc.send_signal(signal.SIGTERM)  # to the sweep alone: it passes it on
+        out, err = proc.communicate(timeout=60)
+        assert _gone_within(workers.values(), 5.0) == []
+    finally:
+        _stop(proc, workers.values())
+    assert proc.returncode == 130, err
+    assert "0 failed, 1 interrupted" in err, err
+    assert [r["status"] for r in _runs(results)] == ["interrupted"]
+
+
+# --- a suite that names pettingzoo: tasks names code --------------------------------------
+
+CODE = """
+[suite]
+name = "code"
+
+[[grid]]
+name = "walk"
+tasks = ["toy_walk"]
+algos = ["toy_random"]
+"""
+SYSTEM = """tasks = ["pettingzoo:os:system"]
+sets = ["task.command=touch {marker}"]
+"""
+
+
+@pytest.mark.parametrize("block, where", [
+    ("[[grid]]\nalgos = [\"toy_random\"]\n", "grid #2.tasks"),
+    ("[preset.evil.grid.walk]\n", "preset.evil.grid.walk.tasks"),
+])
+def test_a_suite_naming_a_pettingzoo_task_is_refused_unless_trusted(tmp_path, toy_plugins,
+                                                                    capsys, block, where):
+    """The name imports and calls code (here os.system with the suite's own command): refused
+    with exit 2 before anything is imported or called, wherever in the file it sits; run
+    when trusted, and then refused as no ParallelEnv, after the call."""
+    from harness.cli import main
+
+    marker = tmp_path / "ran"
+    suite = _write(tmp_path, CODE + block + SYSTEM.format(marker=marker))
+    results = tmp_path / "results"
+    assert main(["sweep", str(suite), "--results", str(results)], plugins=toy_plugins) == 2
+    err = capsys.readouterr().err
+    assert (f"harness: error: {suite}: names 'pettingzoo:os:system' ({where}): a task "
+            "pettingzoo:MODULE:CALLABLE imports MODULE and calls CALLABLE, so running this "
+            "suite runs code its author chose; if you trust the file, run it with "
+            "--trust-suite") in err, err
+    assert not marker.exists() and not results.exists()
+
+    if where.startswith("preset"):  # the preset is not chosen: trusted, nothing calls it
+        assert sweep(suite, workers=0, results=results, pm=toy_plugins[0],
+                     registry=toy_plugins[1], trust_suite=True).exit_code == 0
+        assert not marker.exists()
+        return
+    with pytest.raises(SuiteError, match=r"point pettingzoo:os:system/toy_random/s0: task "
+                                         r"'pettingzoo:os:system': os.system returned 0 \(an "
+                                         r"int\), not a PettingZoo ParallelEnv"):
+        sweep(suite, workers=0, results=results, pm=toy_plugins[0], registry=toy_plugins[1],
+              trust_suite=True)
+    assert marker.exists()  # trusted, it ran: the check of what it returned comes after
