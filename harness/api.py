@@ -235,6 +235,12 @@ class RunConfig:
            "step rate stops growing long before (100,000 copies took 9 GB and minutes to build).",
         domain=Range(1, 1024))
     progress: bool = option(True, "Show a progress bar.")
+    rating_games: int = option(
+        20, "On a competitive task, games a finished run plays against each of random, "
+            "heuristic and the reference players of its setting (sides swapped every game), "
+            "recorded as matches, so the run ends with a rating and a win rate against random "
+            "(seconds on volleyball); 0: none. Stage runs of a pipeline are not rated.",
+        domain=Range(0, 10**6))
     threads: int = option(
         0, "Torch/BLAS threads of the training process (and of worker processes it starts). "
            "0: automatic, usable cores // (2 x the algorithm's worker processes), at least 1, "

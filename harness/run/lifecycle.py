@@ -563,6 +563,84 @@ def _continue_from(step: int, *, run_dir: Path, store, run_id: str, logger) -> N
                     f"({dropped_rows} stored metric rows); training repeats them")
 
 
+def rating_opponents(resolved: Resolved, registry) -> list[str]:
+    """Who a finished run of a competitive task plays to be rated: the fixed players the task
+    supports (``random``, ``heuristic``) and the reference players of its task, variant and
+    backend (``ref:NAME``, where ``reference/`` holds any)."""
+    from harness.run.matches import FIXED_PLAYERS
+
+    out = []
+    for name in FIXED_PLAYERS:
+        cls = registry.algorithms.get(name)
+        if cls is not None and not cls.supports(resolved.task_cls, resolved.task_config,
+                                                None):
+            out.append(name)
+    try:
+        from harness.run import reference
+    except ImportError:  # a harness without reference results
+        return out
+    try:
+        found = reference.entries()
+    except Exception:  # reference results are an extra: never a reason to fail a run
+        found = []
+    for entry in found:
+        if (entry.task == resolved.task and entry.variant == resolved.variant
+                and entry.backend == resolved.backend and entry.algo not in FIXED_PLAYERS
+                and entry.status == "finished" and not getattr(entry, "quoted", False)):
+            out.append(f"ref:{entry.name}")
+    return out
+
+
+def _rate_finished(run_id: str, resolved: Resolved, root: Path, registry, logger) -> None:
+    """``run.rating_games`` games against each of :func:`rating_opponents`, recorded as
+    matches, then the run's rating among every player of the task in the store and its win
+    rate against ``random``, printed. Runs after the run is recorded ``finished`` and outside
+    its signal handling: Ctrl-C ends the rating (the games played so far stay), not the run.
+    """
+    games = resolved.run_config.rating_games
+    if games <= 0:
+        return
+    from harness.run.matches import match
+    from leaderboard.ratings import bradley_terry, games_from_matches, wilson_interval
+
+    seed = resolved.run_config.eval_seed
+    results = {}
+    try:
+        for opponent in rating_opponents(resolved, registry):
+            logger.info(f"rating: {games} games against {opponent}")
+            try:
+                played = match(run_id, opponent, games=games, seed=seed, results=root,
+                               registry=registry)
+            except Exception as exc:  # an opponent that cannot play: the others still do
+                logger.warning(f"rating: could not play {opponent}: {type(exc).__name__}: {exc}")
+                continue
+            results[opponent] = played
+            if not played.complete:
+                logger.warning(f"rating stopped after {len(played.games)} games against "
+                               f"{opponent}; rate it later with: harness match {run_id} "
+                               f"{opponent} --games {games}")
+                break
+    except KeyboardInterrupt:
+        logger.warning("rating stopped; the games played so far are recorded")
+    if not results:
+        return
+    with open_store(root) as store:
+        matches = store.matches(task=resolved.task)
+    ratings = bradley_terry(games_from_matches(matches), anchor="random")
+    parts = []
+    for opponent, played in results.items():
+        n = len(played.games)
+        wins = sum(1 for g in played.games if g["winner"] == "a")
+        draws = sum(1 for g in played.games if g["winner"] == "draw")
+        low, high = wilson_interval(wins + 0.5 * draws, n) if n else (float("nan"),) * 2
+        parts.append(f"against {opponent} {wins + 0.5 * draws:g} of {n} "
+                     f"({100 * (wins + 0.5 * draws) / max(n, 1):.1f} %, Wilson 95 % "
+                     f"{100 * low:.0f}–{100 * high:.0f} %)")
+    rating = ratings.rating.get(run_id)
+    print(f"{run_id}: rated {rating:.0f} ({ratings.anchor}; {ratings.games.get(run_id, 0)} "
+          f"games in {store_path(root)}); {'; '.join(parts)}", flush=True)
+
+
 def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir: Path,
              resume_from: dict | None, render_mode: str | None = None,
              registry=None) -> RunResult:
@@ -671,6 +749,9 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
         logger.debug(f"evaluation means: {means}")
         print(f"{run_id}: finished; {', '.join(parts)} (mean of {len(evaluation.episodes)} "
               f"evaluation episodes); results in {run_dir}", flush=True)
+        if (resolved.task_cls.competitive and resolved.algo_cls.trains
+                and not record.get("parent_run")):
+            _rate_finished(run_id, resolved, root, registry, logger)
     elif status == "interrupted":
         exit_code = EXIT_INTERRUPTED
         logger.warning(f"interrupted at {steps_done:,} of {resolved.steps:,} agent-steps; "
