@@ -13,6 +13,7 @@ checkpoint as if it had never stopped (:func:`_continue_from`).
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import fcntl
 import functools
 import json
@@ -641,10 +642,32 @@ def _rate_finished(run_id: str, resolved: Resolved, root: Path, registry, logger
           f"games in {store_path(root)}); {'; '.join(parts)}", flush=True)
 
 
+PROVENANCE = "provenance.jsonl"
+"""One line per process that wrote the run: when, which code (git commit, uncommitted
+changes), which machine and software; an archive carries it with the run."""
+
+
+def _record_provenance(run_dir: Path, event: str, logger) -> None:
+    try:
+        from harness.run.archive import _git, machine
+
+        line = {"event": event, "time": datetime.datetime.now().astimezone()
+                .isoformat(timespec="seconds"), "pid": os.getpid(),
+                "git_commit": _git("rev-parse", "HEAD"),
+                "uncommitted_changes": bool(_git("status", "--porcelain",
+                                                 "--untracked-files=no")),
+                **machine()}
+        with open(run_dir / PROVENANCE, "a", encoding="utf-8") as f:
+            f.write(json.dumps(plain(line)) + "\n")
+    except Exception as exc:  # provenance is a record, never a reason to stop a run
+        logger.warning(f"could not record the provenance: {type(exc).__name__}: {exc}")
+
+
 def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir: Path,
              resume_from: dict | None, render_mode: str | None = None,
              registry=None) -> RunResult:
     logger = _open_log(run_dir, run_id)
+    _record_provenance(run_dir, "start" if resume_from is None else "resume", logger)
     stop = _StopFlag()
     checkpoint = checkpoint_dir(run_dir)
     ctx = None
