@@ -430,7 +430,8 @@ def test_format_csv(rows):
     parsed = list(csv.DictReader(io.StringIO(format_rows(rows, SUCCESS_THEN_SHORT, "csv"))))
     assert list(parsed[0]) == ["rank", "algo", "backend", "variant", "reward", "success_mean",
                                "success_std", "length_mean", "length_std", "n_seeds", "seeds",
-                               "run_ids", "options"]
+                               "run_ids", "options", "algo_options", "steps_budget", "source",
+                               "reference", "success_normalized", "length_normalized"]
     assert parsed[0]["algo"] == "ppo" and float(parsed[0]["success_mean"]) == pytest.approx(0.7)
     assert parsed[0]["run_ids"] == "ppo0;ppo1"
 
