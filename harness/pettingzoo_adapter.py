@@ -277,8 +277,9 @@ def as_parallel(made, name: str, made_by: str):
 
     A ParallelEnv is what has its API: a subclass of ``pettingzoo.ParallelEnv`` or, as the
     adapter uses nothing else, any object with those methods and ``possible_agents``; an
-    AEC env likewise (``agent_iter`` and ``last`` tell it apart). An AEC env converts only where it says it may (``metadata["is_parallelizable"]``): one whose
-    agents take turns (chess, tic-tac-toe) does not step as a ParallelEnv.
+    AEC env likewise (``agent_iter`` and ``last`` tell it apart). An AEC env converts only
+    where it says it may (``metadata["is_parallelizable"]``): one whose agents take turns
+    (chess, tic-tac-toe) does not step as a ParallelEnv.
     """
     from pettingzoo import AECEnv, ParallelEnv
 
@@ -286,11 +287,13 @@ def as_parallel(made, name: str, made_by: str):
     if isinstance(made, ParallelEnv) or (not aec and all(hasattr(made, a) for a in _PARALLEL_API)):
         return made
     if aec:
-        if (getattr(made, "metadata", None) or {}).get("is_parallelizable"):
+        metadata = getattr(made, "metadata", None)
+        metadata = metadata if isinstance(metadata, dict) else {}
+        if metadata.get("is_parallelizable"):
             from pettingzoo.utils.conversions import aec_to_parallel
 
             return aec_to_parallel(made)
-        label = (getattr(made, "metadata", None) or {}).get("name") or type(made).__name__
+        label = metadata.get("name") or type(made).__name__
         _close(made)
         raise UsageError(f"task {name!r}: {made_by} returned the AEC env {label!r}, which does "
                          "not say it can run as a ParallelEnv (its metadata['is_parallelizable'] "

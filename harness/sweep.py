@@ -73,8 +73,8 @@ worker is reaped as failed, ``crashed``) is resumed with :func:`harness.run.resu
 a live one (its lock held by another process) is left alone, and a point with no
 run starts one. A sweep that left points to a live process is not done: it names them
 and the pids that hold them, runs the rest, and exits :data:`EXIT_LIVE` (3), not 0,
-until a later sweep finds them finished. ``sweep.jsonl`` in the results directory logs each point's key,
-labels and run id as the sweep learns them, for people and scripts.
+until a later sweep finds them finished. ``sweep.jsonl`` in the results directory logs
+each point's key, labels and run id as the sweep learns them, for people and scripts.
 
 **Workers.** Locally each run is one process started with ``spawn`` (a fresh
 interpreter: no forked torch or SQLite state), at most ``--workers`` at a time.
@@ -88,7 +88,9 @@ effect; on other platforms (macOS, the BSDs) a thread in each worker sees within
 second that its parent is gone and sends itself that SIGTERM. A worker still alive
 :data:`DEATH_GRACE` seconds later gets a second SIGTERM (its run aborts without saving
 and resumes from its last checkpoint), then SIGKILL. (Windows is not supported: the
-run locks are ``flock``.) With ``--ray [ADDRESS]`` each run is a Ray task (``num_cpus=1``, no retries)
+run locks are ``flock``.)
+
+With ``--ray [ADDRESS]`` each run is a Ray task (``num_cpus=1``, no retries)
 on a local instance, or on the cluster at ADDRESS. **Every worker writes its run
 directory and the SQLite store under the same results path**: on a cluster that
 path must be a shared filesystem (NFS and the like) mounted at the same place on
@@ -271,8 +273,9 @@ def _patch(base: dict, patch: dict) -> dict:
 
 def _code_names(value, where: str = "") -> list[tuple[str, str]]:
     """(where, string) of each string in the parsed file that is a ``pettingzoo:`` task name,
-    wherever it sits (``grid #1.tasks``, ``preset.full.grid.walk.tasks``, ``claim #2.select.task``):
-    the whole file is read, not only the keys that name tasks today."""
+    wherever it sits (``grid #1.tasks``, ``preset.full.grid.walk.tasks``,
+    ``claim #2.select.task``): the whole file is read, not only the keys that name tasks
+    today."""
     if isinstance(value, str):
         return [(where, value)] if value.startswith(ADAPTER_PREFIX) else []
     if isinstance(value, dict):
