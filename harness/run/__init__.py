@@ -9,7 +9,9 @@ One module per concern; this package re-exports what commands and tests use:
   evaluate, record; signals, the run's log and its :class:`~harness.api.RunContext`;
 - :mod:`harness.run.evaluation` — :func:`evaluate`, :class:`Evaluation`;
 - :mod:`harness.run.matches` — :func:`match`, :class:`MatchResult`;
-- :mod:`harness.run.results` — the results layout and :func:`load_run`.
+- :mod:`harness.run.results` — the results layout and :func:`load_run`;
+- :mod:`harness.run.reference` — the reference entries of ``reference/`` (``ref:NAME``);
+  the :func:`load_run` exported here is its own, which reads those names too.
 
 What must not live here: anything particular to a task or an algorithm, and
 command-line parsing (that is :mod:`harness.cli`).
@@ -18,7 +20,8 @@ command-line parsing (that is :mod:`harness.cli`).
 from harness.run.evaluation import Evaluation, evaluate
 from harness.run.lifecycle import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, RunResult, resume, run
 from harness.run.matches import FIXED_PLAYERS, MatchResult, match
-from harness.run.results import (RESULTS_ENV, STORE_NAME, checkpoint_dir, load_run, open_store,
+from harness.run.reference import load_run  # results.load_run, and ref:NAME (reference/)
+from harness.run.results import (RESULTS_ENV, STORE_NAME, checkpoint_dir, open_store,
                                  results_dir, store_path)
 from harness.run.spec import DEFAULT_STEPS, RUN_KEYS, Resolved, RunSpec, make_task, resolve
 

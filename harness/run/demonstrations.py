@@ -24,6 +24,7 @@ DEMO_DIR = "demos"
 
 def default_demo_path(root: Path, task: str, source: str) -> Path:
     stamp = time.strftime("%Y%m%d-%H%M%S")
+    source = source.replace(":", "-")  # ref:NAME: no ':' in a file name
     return root / DEMO_DIR / f"{task}-{source}-{stamp}{hdemos.SUFFIX}"
 
 
@@ -32,7 +33,8 @@ def record_demos(source: str, *, episodes: int, task: str | None = None,
                  sets: list[str] | None = None, sections: dict | None = None, seed: int = 0, out: str | os.PathLike | None = None,
                  results: str | os.PathLike | None = None, registry=None,
                  log=None) -> hdemos.Demos:
-    """Play ``episodes`` episodes of ``source`` (a run id, ``heuristic`` or ``random``) and
+    """Play ``episodes`` episodes of ``source`` (a run id, a reference entry ``ref:NAME``,
+    ``heuristic`` or ``random``) and
     write them as a demonstration file (``out``, else under the results directory's
     ``demos/``), listed in the store. A run is played on its own task options, with
     ``variant`` / ``backend`` / ``sections`` ({"task": {...}}) / ``sets``
@@ -41,9 +43,11 @@ def record_demos(source: str, *, episodes: int, task: str | None = None,
         from harness import plugins
 
         registry = plugins.get()[1]
+    from harness.run.reference import is_reference
+
     root = results_dir(results)
-    if source not in FIXED_PLAYERS:
-        store_of_run(results, source, note=f"; a source is a run id or one of "
+    if source not in FIXED_PLAYERS and not is_reference(source):
+        store_of_run(results, source, note=f"; a source is a run id, ref:NAME or one of "
                                            f"{', '.join(FIXED_PLAYERS)}")
     check_writable(root)
     with open_store(root) as store:

@@ -142,7 +142,7 @@ def evaluate(policy: Algorithm | Callable[[Task, dict], dict], make_env: Callabl
 
 def evaluate_run(run_id: str, *, results=None, registry=None, episodes: int | None = None,
                  seed: int | None = None, render_mode: str | None = None):
-    """Play the recorded policy of ``run_id`` again: ``episodes`` episodes (default the run's
+    """Play the recorded policy of ``run_id`` (or of a reference entry, ``ref:NAME``) again: ``episodes`` episodes (default the run's
     ``run.eval_episodes``) from ``seed`` (default its ``run.eval_seed``), drawn in
     ``render_mode`` (``"human"``: a live window). Returns (the run's resolved spec, the
     :class:`Evaluation`); nothing is recorded: the run's own evaluation stays."""
@@ -153,9 +153,14 @@ def evaluate_run(run_id: str, *, results=None, registry=None, episodes: int | No
         from harness import plugins
 
         registry = plugins.get()[1]
-    root = store_of_run(results, run_id)
-    with open_store(root) as store:
-        stored = load_run(store, run_id, root)
+    from harness.run import reference
+
+    if reference.is_reference(run_id):  # read in place: nothing recorded, no store needed
+        stored = reference.resolve(run_id).stored()
+    else:
+        root = store_of_run(results, run_id)
+        with open_store(root) as store:
+            stored = load_run(store, run_id, root)
     from harness.run.matches import policy_of_run_dir
 
     policy, resolved = policy_of_run_dir(stored.run_dir, registry, config=stored.config,

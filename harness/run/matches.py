@@ -11,7 +11,7 @@ from harness.api import Algorithm
 from harness.errors import UsageError
 from harness.run.progress import Progress
 from harness.registry import config_class
-from harness.run.results import (check_writable, checkpoint_dir, final_dir, load_run, open_store,
+from harness.run.results import (check_writable, checkpoint_dir, final_dir, open_store,
                                  results_dir, store_of_run)
 from harness.run.spec import Resolved, RunSpec, resolve
 from harness.selfplay import learner_score
@@ -37,9 +37,12 @@ class MatchResult:
 
 
 def run_policy(name: str, store, registry, root: Path) -> tuple[Algorithm, Resolved]:
-    """The trained policy of a recorded run (its final policy, else its latest checkpoint)."""
-    stored = load_run(store, name, root, note=f": a player is a run id or one of "
-                                              f"{', '.join(FIXED_PLAYERS)}")
+    """The trained policy of a recorded run (its final policy, else its latest checkpoint),
+    or of a reference entry (``ref:NAME``, read in place)."""
+    from harness.run import reference
+
+    stored = reference.load_run(store, name, root, note=f": a player is a run id, ref:NAME "
+                                                        f"or one of {', '.join(FIXED_PLAYERS)}")
     return policy_of_run_dir(stored.run_dir, registry, config=stored.config, name=name)
 
 
@@ -67,7 +70,8 @@ def match(player_a: str, player_b: str, *, games: int, seed: int = 0, task: str 
           results: str | os.PathLike | None = None, registry=None) -> MatchResult:
     """Play ``games`` games of ``player_a`` against ``player_b`` and record each one.
 
-    A player is a run id (its trained policy, on its run's task options) or
+    A player is a run id (its trained policy, on its run's task options), a reference
+    entry ``ref:NAME`` (:mod:`harness.run.reference`: recorded under that name) or
     ``random`` / ``heuristic``. The environment is that of the first run
     among the players (``task`` names it when both are fixed players). Player
     A takes the first team of ``teams()`` in even games and the second in odd
@@ -83,10 +87,12 @@ def match(player_a: str, player_b: str, *, games: int, seed: int = 0, task: str 
         from harness import plugins
 
         registry = plugins.get()[1]
+    from harness.run.reference import is_reference
+
     root = results_dir(results)
-    named = [n for n in (player_a, player_b) if n not in FIXED_PLAYERS]
+    named = [n for n in (player_a, player_b) if n not in FIXED_PLAYERS and not is_reference(n)]
     if named:
-        store_of_run(results, named[0], note=f"; a player is a run id or one of "
+        store_of_run(results, named[0], note=f"; a player is a run id, ref:NAME or one of "
                                              f"{', '.join(FIXED_PLAYERS)}")
     check_writable(root)
 

@@ -157,7 +157,10 @@ def run_protocol(run_id: str, protocol: str, *, trials: int = DEFAULT_TRIALS,
     keeps the settings finished so far (``complete=False``). ``render``: also one
     episode of each setting as a GIF, ``<run_dir>/eval_<protocol>/<setting>.gif``.
     ``only``: ``KEY=VALUE`` strings (``n_food=8``); just the settings that change one of
-    them are played (to finish a protocol that was stopped, or to look at one case)."""
+    them are played (to finish a protocol that was stopped, or to look at one case).
+    ``run_id`` may be a reference entry, ``ref:NAME``: its run is first added to the results
+    directory as ``harness archive --import`` adds it (a copy: ``reference/`` stays as it is),
+    and the result is of that run."""
     if trials < 1:
         raise UsageError(f"--trials must be at least 1, got {trials}")
     if protocol not in PROTOCOLS:
@@ -166,6 +169,10 @@ def run_protocol(run_id: str, protocol: str, *, trials: int = DEFAULT_TRIALS,
         from harness import plugins
 
         registry = plugins.get()[1]
+    from harness.run import reference
+
+    if reference.is_reference(run_id):  # recorded as its run, imported (copied) first
+        run_id = reference.import_entry(run_id, results).archive.run_id
     root = store_of_run(results, run_id)
     check_writable(root)
     with open_store(root) as store:

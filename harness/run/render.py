@@ -6,7 +6,9 @@ picture). Drawing is not cheap (a raster of the whole arena), so only every ``ev
 step becomes a frame: by default enough for about :data:`FRAMES_PER_EPISODE` frames
 over the task's episode limit. The GIF plays at the task's ``render_fps`` times the
 stride, so it runs at the simulation's own speed. Without ``--out`` it is written to
-``<run_dir>/episode.gif``, where ``harness report`` finds and embeds it. Beside it,
+``<run_dir>/episode.gif``, where ``harness report`` finds and embeds it (for a reference
+entry, ``ref:NAME``, to ``<results>/reference/NAME/episode.gif``: ``reference/`` stays as
+it is). Beside it,
 ``episode.json`` holds every robot's position at every step, the world's bounds and,
 where the task records them (volleyball's touches and points), its episode events:
 the report draws the trajectories over the top view and volleyball's passer and
@@ -24,7 +26,7 @@ import numpy as np
 
 from harness.errors import UsageError
 from harness.run.progress import Progress
-from harness.run.results import open_store, store_of_run, write_json
+from harness.run.results import open_store, results_dir, store_of_run, write_json
 
 FRAMES_PER_EPISODE = 150
 GIF_NAME = "episode.gif"
@@ -57,10 +59,22 @@ def render_run(run_id: str, *, out: str | os.PathLike | None = None, episodes: i
         from harness import plugins
 
         registry = plugins.get()[1]
-    root = store_of_run(results, run_id)
-    with open_store(root) as store:
-        algorithm, resolved, stored = load_policy(store, run_id, registry, root)
-    target = Path(out) if out is not None else stored.run_dir / GIF_NAME
+    from harness.run import reference
+
+    if reference.is_reference(run_id):  # read in place; the GIF goes to the results directory
+        from harness.run.matches import policy_of_run_dir
+
+        entry = reference.resolve(run_id)
+        stored = entry.stored()
+        algorithm, resolved = policy_of_run_dir(stored.run_dir, registry, config=stored.config,
+                                                name=run_id)
+        default = results_dir(results) / reference.RESULTS_FOLDER / entry.name / GIF_NAME
+    else:
+        root = store_of_run(results, run_id)
+        with open_store(root) as store:
+            algorithm, resolved, stored = load_policy(store, run_id, registry, root)
+        default = stored.run_dir / GIF_NAME
+    target = Path(out) if out is not None else default
     return render_episodes(algorithm, resolved, target, run_id=run_id, episodes=episodes,
                            every=every, seed=seed, progress=progress)
 
