@@ -18,7 +18,8 @@ from harness.config import ConfigError, accepts, describe
 from harness.errors import UsageError
 
 LIST_KINDS = {"tasks": "tasks", "task": "tasks", "algos": "algos", "algo": "algos",
-              "algorithms": "algos", "backends": "backends", "backend": "backends"}
+              "algorithms": "algos", "backends": "backends", "backend": "backends",
+              "reference": "reference", "references": "reference"}
 FORMATS = ("table", "csv", "json", "marl-eval")
 
 
@@ -61,7 +62,8 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("list", help="tasks, algorithms and backends, and which fit together",
                        description="List registered tasks, algorithms and backends.")
     p.add_argument("what", nargs="?", choices=sorted(set(LIST_KINDS)), metavar="WHAT",
-                   help="tasks, algos or backends (default: all three)")
+                   help="tasks, algos or backends (default: all three); reference: the "
+                        "reference entries, each usable as ref:NAME where a run id is taken")
 
     p = sub.add_parser("options", help="the options of a task, algorithm or backend",
                        description="Print the options of a task, algorithm or backend "
@@ -109,12 +111,13 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "match", help="play two policies against each other on a competitive task",
         description="Play head-to-head games between two players on a competitive task: "
-                    "each is a run id (its trained policy) or 'random' / 'heuristic'. "
+                    "each is a run id (its trained policy), a reference entry ref:NAME "
+                    "(`harness list reference`) or 'random' / 'heuristic'. "
                     "Player A takes the first team in even games and the second in odd "
                     "ones. Every game is recorded; `harness leaderboard` rates all "
                     "recorded games.")
-    p.add_argument("player_a", metavar="RUN_A", help="a run id, 'random' or 'heuristic'")
-    p.add_argument("player_b", metavar="RUN_B", help="a run id, 'random' or 'heuristic'")
+    p.add_argument("player_a", metavar="RUN_A", help="a run id, ref:NAME, 'random' or 'heuristic'")
+    p.add_argument("player_b", metavar="RUN_B", help="a run id, ref:NAME, 'random' or 'heuristic'")
     p.add_argument("--games", type=_COUNT, default=100, help="games to play (default 100)")
     p.add_argument("--seed", type=_SEED, default=0,
                    help="seed of the first game (then +1 each; default 0)")
@@ -166,7 +169,7 @@ def _demo_parser(sub) -> None:
                                    "learning (ppo_gail's gail.demos) trains from.")
     demo = p.add_subparsers(dest="demo_command", metavar="ACTION", required=True)
     q = demo.add_parser("record", help="roll out a policy and write a demonstration file")
-    q.add_argument("source", metavar="SOURCE", help="a run id, 'heuristic' or 'random'")
+    q.add_argument("source", metavar="SOURCE", help="a run id, ref:NAME, 'heuristic' or 'random'")
     q.add_argument("--task", help="the task (needed for 'heuristic' / 'random'; a run has its own)")
     q.add_argument("--episodes", type=_COUNT, default=20, help="episodes to record (default 20)")
     q.add_argument("--variant", help="task variant (default: the run's, else the task's first)")
@@ -237,6 +240,8 @@ def _report_plugin_errors(registry) -> None:
 
 def _cmd_list(args, pm, registry) -> int:
     what = LIST_KINDS.get(args.what) if args.what else None
+    if what == "reference":
+        return _list_reference(registry)
     names = [*registry.tasks, *registry.algorithms, *registry.backends]
     w = max(map(len, names), default=0) + 2
     blocks = []
@@ -272,6 +277,48 @@ def _cmd_list(args, pm, registry) -> int:
     print("\n\n".join("\n".join(b) for b in blocks))
     _report_plugin_errors(registry)
     return 0
+
+
+def _list_reference(registry) -> int:
+    """``harness list reference``: one line per entry of reference/ (a broken one is named
+    on stderr and skipped)."""
+    import warnings
+
+    from harness.run import reference
+
+    folder = reference.reference_dir()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", reference.ReferenceWarning)
+        found = reference.entries(registry=registry)
+    for warning in caught:
+        _err(f"harness: {warning.message}")
+    if not found:
+        print(f"no reference entries in {folder} (README: Reference results)")
+        return 0
+    rows = [("NAME", "TASK", "VARIANT/BACKEND", "ALGO", "SETTING", "BUDGET", "HEADLINE")]
+    for e in found:
+        if not e.steps_budget:
+            budget = "fixed policy"
+        else:
+            budget = f"{e.steps_done or 0:,} of {e.steps_budget:,}"
+        if e.status != "finished":
+            budget += f" ({e.status})"
+        setting = " ".join(f"{k}={v}" for k, v in e.setting.items()) or "-"
+        rows.append((e.name, e.task, f"{e.variant}/{e.backend}", e.algo, setting, budget,
+                     _headline_text(e.headline) + (" (quoted)" if e.quoted else "")))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
+    print(f"reference entries in {folder} (use as ref:NAME wherever a run id is taken):")
+    for r in rows:
+        print("  " + "  ".join(f"{c:<{w}}" for c, w in zip(r, widths)) + "  " + r[-1])
+    return 0
+
+
+def _headline_text(headline: dict) -> str:
+    from harness.run.reference import WIN_RATE
+
+    parts = [f"{k} {v:.1%}" if k == WIN_RATE else f"{k} {v:.4g}" for k, v in headline.items()
+             if isinstance(v, (int, float))]
+    return ", ".join(p.replace(WIN_RATE, "vs random") for p in parts) or "-"
 
 
 def _adapter_lines(w: int) -> list[str]:
@@ -501,7 +548,8 @@ def _add_report_parsers(sub) -> None:
                     "store (with the protocol and the options it changed); "
                     "`harness report` draws them. Protocols: "
                     + "; ".join(f"{k}: {v}" for k, v in PROTOCOLS.items()) + ".")
-    p.add_argument("run_id", metavar="RUN_ID", help="a run id (see `harness leaderboard`)")
+    p.add_argument("run_id", metavar="RUN_ID", help="a run id (see `harness leaderboard`), or "
+                   "ref:NAME (`harness list reference`; its run is imported into --results)")
     p.add_argument("--protocol", default="standard", help="one of " + ", ".join(PROTOCOLS)
                    + " (default standard)")
     p.add_argument("--trials", "--episodes", dest="trials", type=_COUNT, default=None,
@@ -602,7 +650,8 @@ def _add_render_parser(sub) -> None:
         description="Play episodes of a recorded run's policy and write them as an animated "
                     "GIF of the task's top view. Without --out it goes to "
                     "RUN_DIR/episode.gif, which `harness report` embeds.")
-    p.add_argument("run_id", metavar="RUN_ID", help="a run id (see `harness leaderboard`)")
+    p.add_argument("run_id", metavar="RUN_ID", help="a run id (see `harness leaderboard`), or "
+                   "ref:NAME (`harness list reference`)")
     p.add_argument("--out", metavar="FILE.gif", help="where to write the GIF")
     p.add_argument("--episodes", type=_COUNT, default=1, help="episodes to play (default 1)")
     p.add_argument("--every", type=int, metavar="K",
