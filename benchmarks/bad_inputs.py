@@ -53,6 +53,12 @@ class Case:
     notes: list[str] = field(default_factory=list)
 
 
+def _untrusted_suite(tmp: Path, results: Path) -> None:
+    (tmp / "code.toml").write_text('[suite]\nname = "code"\n\n[[grid]]\n'
+                                   'tasks = ["pettingzoo:os:system"]\nalgos = ["toy_random"]\n'
+                                   'sets = ["task.command=touch ran"]\n')
+
+
 def _file_as_results(tmp: Path, results: Path) -> None:
     results.write_text("notes\n")
 
@@ -121,6 +127,22 @@ CASES = [
     Case("--seed abc", ("run", "--task", "toy_walk", "--algo", "toy_random", "--seed", "abc")),
     Case("--seed negative", ("run", "--task", "toy_walk", "--algo", "toy_random",
                              "--seed", "-1")),
+    Case("--seed past every library's range", ("run", "--task", "toy_walk", "--algo",
+                                                "toy_random", "--seed", "99999999999999999999")),
+    Case("--seed 2**32 (numpy's legacy seeding refuses it)",
+         ("run", "--task", "toy_walk", "--algo", "toy_random", "--seed", "4294967296")),
+    Case("--steps past SQLite's integer", ("run", "--task", "toy_walk", "--algo", "toy_learner",
+                                           "--steps", "99999999999999999999")),
+    Case("run.n_envs=100000", ("run", *TOY, "--set", "run.n_envs=100000")),
+    Case("run.eval_seed past the seed range", ("run", *TOY, "--set", "run.eval_seed=4294967296")),
+    Case("match --seed past the seed range", ("match", "random", "heuristic", "--task",
+                                              "toy_walk", "--seed", "99999999999")),
+    Case("built-in: PPO batch_size larger than buffer_size",
+         ("run", "--task", "key_to_door", "--algo", "ppo", "--set", "ppo.batch_size=4096"),
+         builtin=True),
+    Case("built-in: DQN batch_size larger than buffer_size",
+         ("run", "--task", "key_to_door", "--algo", "dqn", "--set", "dqn.buffer_size=16"),
+         builtin=True),
     Case("--config missing", ("run", *TOY, "--config", "{tmp}/missing.toml")),
     Case("--config not TOML", ("run", *TOY, "--config", "{tmp}/bad.toml"), setup=_bad_toml),
     Case("--config unknown key", ("run", *TOY, "--config", "{tmp}/typo.toml"),
@@ -161,6 +183,14 @@ CASES = [
     Case("PettingZoo env: module not installed", ("run", "--task",
                                                   "pettingzoo:no_such_pkg.env_v0:parallel_env",
                                                   "--algo", "toy_random")),
+    Case("PettingZoo env: a callable that returns no env",
+         ("run", "--task", "pettingzoo:os:system", "--algo", "toy_random", "--set",
+          "task.command=true")),
+    Case("PettingZoo env: an AEC env whose agents take turns",
+         ("run", "--task", "pettingzoo:pettingzoo.classic.tictactoe_v3:env", "--algo",
+          "toy_random")),
+    Case("sweep: a suite naming a pettingzoo: task, untrusted", ("sweep", "{tmp}/code.toml"),
+         setup=_untrusted_suite),
     Case("PettingZoo env: unknown option", ("run", "--task", SPREAD, "--algo", "toy_random",
                                             "--set", "task.max_cycle=5")),
     Case("PettingZoo env: wrong type", ("run", "--task", SPREAD, "--algo", "toy_random",

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import shlex
 import sys
 
 from harness import __version__
@@ -129,13 +130,37 @@ def _parser() -> argparse.ArgumentParser:
                        description="Rank finished runs per task by the task's ranking "
                                    "metrics, aggregated over seeds; competitive tasks by "
                                    "Bradley-Terry ratings (Elo scale, random = 1200, "
-                                   "bootstrap 95% intervals) from all recorded matches.")
+                                   "bootstrap 95% intervals) from all recorded matches. "
+                                   "Runs that differ in an algorithm option or budget are "
+                                   "rows of their own; each row has a normalised score per "
+                                   "metric (random = 0, heuristic = 1) where its setting has "
+                                   "both. The reference runs (reference/) rank beside yours, "
+                                   "marked, and the thesis's figures are quoted under them, "
+                                   "never ranked; the runs not on the table (unfinished, "
+                                   "failed, not evaluated) are named with the command that "
+                                   "puts them there. The results store is only read.")
     p.add_argument("--task", help="only this task (default: every task with runs)")
-    p.add_argument("--format", choices=FORMATS, default="table")
+    p.add_argument("--format", choices=FORMATS, default="table",
+                   help="table (default); csv: the ranked rows of one task; json: every row "
+                        "(kind ranked, rated, quoted or unranked); marl-eval: your runs' "
+                        "data for marl-eval")
     p.add_argument("--results", metavar="DIR", help="results directory "
                    "(default: $HARNESS_RESULTS, else ./results)")
     p.add_argument("--report", metavar="DIR",
                    help="also write a report (tables and learning curves) into DIR")
+    _add_no_reference(p)
+
+    p = sub.add_parser("runs", help="every recorded run: status, progress, setting, resume",
+                       description="List every recorded run, finished or not, with its "
+                                   "status, agent-steps done of its budget, the options it "
+                                   "set away from their defaults and, for an unfinished one, "
+                                   "the command that resumes it.")
+    p.add_argument("--status", choices=("running", "finished", "interrupted", "failed"),
+                   help="only runs of this status")
+    p.add_argument("--task", help="only runs of this task")
+    p.add_argument("--format", choices=("text", "json"), default="text")
+    p.add_argument("--results", metavar="DIR", help="results directory "
+                   "(default: $HARNESS_RESULTS, else ./results)")
 
     _demo_parser(sub)
     _add_archive_parser(sub)
@@ -153,6 +178,12 @@ def _parser() -> argparse.ArgumentParser:
 
 
 RENDER_MODES = ("human",)
+
+
+def _add_no_reference(p) -> None:
+    p.add_argument("--no-reference", dest="reference", action="store_false",
+                   help="only your own runs: no reference runs (reference/, "
+                        "$HARNESS_REFERENCE), no games against them, no thesis figures")
 
 
 def _add_render_flag(p) -> None:
@@ -425,65 +456,234 @@ def _cmd_match(args, pm, registry) -> int:
     return 0
 
 
+def _reference_runs(store) -> dict[str, str]:
+    """Record the reference entries (harness.run.reference) into ``store``, an in-memory
+    copy; returns run id -> entry name, their stage runs (an expert, sub-controllers)
+    included. Reference results are an extra: what cannot be read is named on stderr and
+    left out, never a reason to fail."""
+    import warnings
+
+    try:
+        from harness.run import reference
+    except ImportError:  # a harness without reference results
+        return {}
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", reference.ReferenceWarning)
+            named = dict(reference.add_to_store(store))
+        for warning in caught:
+            _err(f"harness: {warning.message}")
+    except Exception as exc:
+        _err(f"harness: reference runs left out: {type(exc).__name__}: {exc}")
+        return {}
+    todo = list(named)
+    while todo:  # a stage run belongs to its pipeline's entry
+        parent = todo.pop()
+        for child in store.stages(parent):
+            if child["run_id"] not in named:
+                named[child["run_id"]] = named[parent]
+                todo.append(child["run_id"])
+    return named
+
+
+class _Reading:
+    """The results as ``leaderboard`` and ``report`` read them: an in-memory copy of the
+    store (leaderboard.overlay; the file is only read, beyond recording runs whose process
+    is gone as failed, as every command does) with the reference entries' runs recorded
+    beside the user's unless ``reference`` is False."""
+
+    def __init__(self, results, *, reference: bool):
+        from harness import run as runner
+        from harness.run.lifecycle import reap_crashed
+        from leaderboard.overlay import StoreCopy
+
+        self.root = runner.results_dir(results)
+        if runner.store_path(results).exists():
+            with runner.open_store(results) as user:
+                for run_id in reap_crashed(user, self.root):
+                    _err(f"harness: run {run_id} was left running by a process that is gone; "
+                         f"recorded as failed (crashed), resumable with --resume")
+                self.store = StoreCopy(user)
+        else:
+            self.store = StoreCopy(None, root=self.root)
+        self.mine = {r["task"] for r in self.store.runs()} | {
+            m["task"] for m in self.store.matches()}
+        self.reference = _reference_runs(self.store) if reference else {}
+        self.with_reference = reference
+        self.flag = "" if self.root == runner.results_dir(None) else \
+            f" --results {shlex.quote(str(self.root))}"
+
+    def command(self, action: str, run: dict) -> str:
+        """What puts ``run`` on the table (leaderboard.report.default_command), with
+        ``--results`` where this is not the default results directory; a reference run's
+        from its archive."""
+        from pathlib import Path
+
+        from leaderboard.report import default_command
+
+        name = self.reference.get(run["run_id"])
+        if name is not None:  # read in place from its archive, reference/NAME/run
+            if action == "resume" and run.get("run_dir"):
+                archive = shlex.quote(str(Path(run["run_dir"]).parent))
+                return f"harness run --resume {archive}{self.flag}"
+            return default_command(action, {**run, "run_id": f"ref:{name}"}) + self.flag
+        return default_command(action, run) + self.flag
+
+    def tasks(self) -> list[str]:
+        """Tasks of the user's runs and matches first, then those of reference runs only."""
+        found = [*(r["task"] for r in self.store.runs()), *(m["task"] for m in
+                                                           self.store.matches())]
+        return sorted(dict.fromkeys(found), key=lambda t: t not in self.mine)
+
+    def close(self) -> None:
+        self.store.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _task_rows(reading: _Reading, registry, task: str, fmt: str) -> tuple[list[dict], str]:
+    """(every row of ``task``'s leaderboard: ranked or rated, quoted, unranked; its text in
+    ``fmt``: table or csv)."""
+    from leaderboard import report, thesis
+
+    store, reference = reading.store, reading.reference
+    task_cls = registry.tasks[task]
+    ranking = task_cls.ranking
+    rows = report.leaderboard_rows(store, task, ranking, reference=reference)
+    text = report.format_rows(rows, ranking, fmt)
+    shown: set[str] = {r for row in rows for r in row["run_ids"]}
+    rated = None
+    if task_cls.competitive:  # ranked by ratings from head-to-head games
+        rated = report.rating_rows(store, task, reference=reference,
+                                   without_reference=not reading.with_reference)
+        if rated:
+            rows, text = rated, report.format_rating_rows(rated, fmt)
+            shown = {r["player"] for r in rated}
+        elif fmt == "table":
+            text = (f"no matches recorded: rate players with `harness match RUN_A RUN_B`; "
+                    f"evaluations of the runs:\n{text}")
+    quoted = thesis.quoted_rows(task) if reading.with_reference else []
+    unranked = report.unranked_rows(store, task, shown, reference=reference,
+                                    rated=bool(rated), command=reading.command)
+    if fmt == "table":
+        notes = [report.anchors_note(rows) if not rated else "",
+                 report.format_quoted(quoted), report.format_unranked(unranked)]
+        text = "\n".join([text.rstrip("\n"), *(n.rstrip("\n") for n in notes if n)]) + "\n"
+    return [*rows, *quoted, *unranked], text
+
+
 def _cmd_leaderboard(args, pm, registry) -> int:
     from harness import run as runner
-    from leaderboard import report
+    from leaderboard.thesis import figures
 
     path = runner.store_path(args.results)
-    if not path.exists():
-        print(f"no runs recorded in {path.parent} yet; start one with "
-              f"`harness run --task TASK --algo ALGO`")
-        return 0
-    with runner.open_store(args.results) as store:
-        from harness.run.lifecycle import reap_crashed
-
-        for run_id in reap_crashed(store, runner.results_dir(args.results)):
-            _err(f"harness: run {run_id} was left running by a process that is gone; "
-                 f"recorded as failed (crashed), resumable with --resume")
-        if args.task:
-            tasks = [args.task]
-            registry.task(args.task)  # unknown name -> UsageError listing valid ones
-        else:
-            tasks = list(dict.fromkeys([*(r["task"] for r in store.runs()),
-                                        *(m["task"] for m in store.matches())]))
-        if not tasks:
-            print(f"no runs recorded in {path.parent} yet")
+    if args.task:
+        registry.task(args.task)  # unknown name -> UsageError listing valid ones
+    # marl-eval is the user's data for another tool: no reference runs mixed in.
+    with _Reading(args.results,
+                  reference=args.reference and args.format != "marl-eval") as reading:
+        store = reading.store
+        tasks = [args.task] if args.task else reading.tasks()
+        known = []
+        for task in tasks:
+            if task in registry.tasks:
+                known.append(task)
+            elif task in reading.mine:
+                _err(f"harness: skipping task {task!r}: no plugin registers it now")
+        has_rows = reading.mine or reading.reference or (
+            reading.with_reference and any(figures(t) for t in known))
+        if not known or not has_rows:
+            print(f"no runs recorded in {path.parent} yet; start one with "
+                  f"`harness run --task TASK --algo ALGO`")
             return 0
         if args.format == "marl-eval":
-            return _print_marl_eval(store, registry, tasks)
-        if args.format == "csv" and len(tasks) > 1:
+            return _print_marl_eval(store, registry, known)
+        if args.format == "csv" and len(known) > 1:
             raise UsageError(f"--format csv shows one task at a time; pick one with --task "
-                             f"(tasks with runs: {', '.join(tasks)})")
+                             f"(tasks with runs: {', '.join(known)})")
         tables, documents = [], {}
-        for task in tasks:
-            if task not in registry.tasks:
-                _err(f"harness: skipping task {task!r}: no plugin registers it now")
-                continue
-            ranking = registry.tasks[task].ranking
-            rows = report.leaderboard_rows(store, task, ranking)
-            text = report.format_rows(rows, ranking, args.format)
-            if registry.tasks[task].competitive:  # ranked by ratings from head-to-head games
-                rated = report.rating_rows(store, task)
-                if rated:
-                    text = report.format_rating_rows(rated, args.format)
-                elif args.format == "table":
-                    text = (f"no matches recorded: rate players with `harness match RUN_A RUN_B`; "
-                            f"evaluations of the runs:\n{text}")
+        for task in known:
+            rows, text = _task_rows(reading, registry, task,
+                                    "csv" if args.format == "csv" else "table")
             if args.format == "json":
-                documents[task] = json.loads(text)
+                documents[task] = json.loads(json.dumps(rows, default=str))
             elif args.format == "csv":
                 tables.append(text.rstrip("\n"))
             else:
                 tables.append(f"{task}\n{text.rstrip()}")
         if args.format == "json":
+            from leaderboard.report import _clean
+
             # One JSON document either way: the rows of --task, else task -> rows.
-            print(json.dumps(documents[args.task] if args.task else documents, indent=2))
+            print(json.dumps(_clean(documents[args.task] if args.task else documents), indent=2,
+                             allow_nan=False))
         else:
             print("\n\n".join(tables))
         if args.report:
-            _write_report(store, registry, [t for t in tasks if t in registry.tasks],
-                          args.report)
+            _write_report(store, registry, known, args.report, reference=reading)
     return 0
+
+
+def _cmd_runs(args, pm, registry) -> int:
+    from harness import run as runner
+    from leaderboard.runs import format_runs, run_rows
+
+    path = runner.store_path(args.results)
+    if args.task:
+        registry.task(args.task)  # unknown name -> UsageError listing valid ones
+    if not path.exists():
+        if args.format == "json":
+            print("[]")
+        else:
+            print(f"no runs recorded in {path.parent} yet; start one with "
+                  f"`harness run --task TASK --algo ALGO`")
+        return 0
+    with _Reading(args.results, reference=False) as reading:
+        rows = run_rows(reading.store, status=args.status, task=args.task,
+                        changed=_changed_options(registry), command=reading.command)
+    if not rows and args.format == "text":
+        what = " ".join(p for p in (args.status, args.task and f"{args.task}") if p)
+        print(f"no {what + ' ' if what else ''}runs recorded in {path.parent}")
+        return 0
+    print(format_runs(rows, args.format), end="")
+    return 0
+
+
+def _changed_options(registry):
+    """``changed(run)``: the options of a recorded run that differ from what the same
+    task, algorithm, backend and variant resolve to today (``{"task.n_robots": 4}``), or
+    None where that cannot be resolved (a task no plugin registers now)."""
+    from harness.run.results import plain
+    from harness.run.spec import RunSpec, resolve
+
+    defaults: dict[tuple, dict | None] = {}
+
+    def changed(run: dict) -> dict | None:
+        config = run.get("config") or {}
+        steps = config.get("steps", run.get("steps_budget"))
+        key = (run["task"], run["algo"], run["backend"], run["variant"], steps)
+        if key not in defaults:
+            try:
+                spec = RunSpec.from_sources(task=run["task"], algo=run["algo"],
+                                            backend=run["backend"], variant=run["variant"],
+                                            seed=run["seed"], steps=steps)
+                defaults[key] = plain(resolve(spec, registry).to_config()["sections"])
+            except Exception:  # unregistered now, or refused by today's checks
+                defaults[key] = None
+        base = defaults[key]
+        if base is None:
+            return None
+        missing = object()
+        return {f"{section}.{k}": v
+                for section, options in plain(config.get("sections") or {}).items()
+                if isinstance(options, dict)
+                for k, v in options.items() if base.get(section, {}).get(k, missing) != v}
+
+    return changed
 
 
 def _print_marl_eval(store, registry, tasks: list[str]) -> int:
@@ -538,6 +738,7 @@ def _add_report_parsers(sub) -> None:
     p.add_argument("--format", choices=("html", "md"), default="html",
                    help="html (default): write the report; md: only print the claims tables "
                         "of --claims as Markdown to stdout, writing nothing")
+    _add_no_reference(p)
 
     from harness.run.protocols import DEFAULT_TRIALS, PROTOCOLS
 
@@ -590,14 +791,18 @@ def task_info(registry, name: str):
 
 
 def _write_report(store, registry, tasks: list[str], out, *, reps: int = 2000,
-                  claims: list | None = None) -> None:
+                  claims: list | None = None, reference: "_Reading | None" = None) -> None:
     from harness.run.progress import Progress
     from leaderboard.page import build_report
 
     infos = [task_info(registry, t) for t in tasks]
+    extra = {} if reference is None else {
+        "reference": reference.reference, "command": reference.command,
+        "thesis": reference.with_reference,
+        "source": str(reference.root / "leaderboard.sqlite")}
     with Progress(len(infos), "report", unit="task") as bar:
         paths = build_report(store, infos, out, reps=reps, claims=claims,
-                             progress=lambda done, total, what: bar.update(done, what))
+                             progress=lambda done, total, what: bar.update(done, what), **extra)
     _err(f"harness: report written to {paths['html']} (Markdown: {paths['markdown']})")
 
 
@@ -627,20 +832,22 @@ def _cmd_report(args, pm, registry) -> int:
     with runner.open_store(args.results) as store:
         from harness.claims import check_claims, markdown
 
+        # The claims are checked on your own runs: a reference run reproduces nothing.
         claims = [(s.name, s.description, check_claims(store, s.claims)) for s in suites]
         if args.format == "md":
             print(markdown(claims), end="")
             return 0
+    with _Reading(args.results, reference=args.reference) as reading:
         if args.task:
             tasks = [args.task]
         else:
-            found = dict.fromkeys([*(r["task"] for r in store.runs()),
-                                   *(m["task"] for m in store.matches())])
+            found = reading.tasks()
             for task in found:
-                if task not in registry.tasks:
+                if task not in registry.tasks and task in reading.mine:
                     _err(f"harness: skipping task {task!r}: no plugin registers it now")
             tasks = [t for t in found if t in registry.tasks]
-        _write_report(store, registry, tasks, out, reps=args.bootstrap, claims=claims or None)
+        _write_report(reading.store, registry, tasks, out, reps=args.bootstrap,
+                      claims=claims or None, reference=reading)
     return 0
 
 
@@ -737,7 +944,7 @@ def _add_sweep_parser(sub) -> None:
                     "override sets; format in harness/sweep.py and the README), skipping "
                     "finished runs and resuming interrupted or failed ones, then its "
                     "follow-ups. Exit 0 all finished, 1 a run failed, 2 a bad suite, "
-                    "130 interrupted.")
+                    "3 points still being run by another process, 130 interrupted.")
     p.add_argument("suite", metavar="SUITE.toml")
     p.add_argument("--workers", type=int, default=1, metavar="N",
                    help="runs at a time, each in a process of its own (default 1; 0: all in "
@@ -753,6 +960,10 @@ def _add_sweep_parser(sub) -> None:
                    help="only the grid of runs, no eval/match/report")
     p.add_argument("--progress-every", type=float, default=30.0, metavar="SECONDS",
                    help="seconds between progress lines (default 30)")
+    p.add_argument("--trust-suite", action="store_true",
+                   help="run a suite that names pettingzoo:MODULE:CALLABLE tasks: such a name "
+                        "imports MODULE and calls CALLABLE, so pass it only for a suite you "
+                        "wrote or trust (without it such a suite is refused, exit 2)")
 
 
 def _cmd_sweep(args, pm, registry) -> int:
@@ -761,7 +972,7 @@ def _cmd_sweep(args, pm, registry) -> int:
     result = sweep(args.suite, workers=args.workers, results=args.results,
                    ray=args.ray is not None, ray_address=args.ray or None, preset=args.preset,
                    pm=pm, registry=registry, progress_every=args.progress_every,
-                   follow_ups=args.follow_ups)
+                   follow_ups=args.follow_ups, trust_suite=args.trust_suite)
     return result.exit_code
 
 
@@ -825,7 +1036,7 @@ def _archived_runs(summary: dict):
 COMMANDS = {"list": _cmd_list, "options": _cmd_options, "run": _cmd_run, "match": _cmd_match,
             "leaderboard": _cmd_leaderboard, "conformance": _cmd_conformance,
             "report": _cmd_report, "eval": _cmd_eval, "render": _cmd_render, "demo": _cmd_demo,
-            "sweep": _cmd_sweep, "archive": _cmd_archive}
+            "sweep": _cmd_sweep, "archive": _cmd_archive, "runs": _cmd_runs}
 
 
 def main(argv: list[str] | None = None, *, plugins: tuple | None = None) -> int:
