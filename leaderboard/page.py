@@ -4,7 +4,12 @@ built only from the results store and the run directories.
 What a page holds, per task and per setting (variant and reward: one ranking each,
 never mixed): the leaderboard with bootstrap 95 % intervals of the mean and of the
 interquartile mean (:mod:`leaderboard.stats`) over seeds and evaluation episodes,
-the ``random`` / ``heuristic`` anchors marked; learning curves (a smoothing window,
+the ``random`` / ``heuristic`` anchors marked, a normalised score per metric (random = 0,
+heuristic = 1) where the setting has both, the reference runs marked as such beside the
+user's own (:mod:`leaderboard.overlay` holds them in memory), and the thesis's figures
+quoted beneath, never ranked (:mod:`leaderboard.thesis`); the task's runs that are not on
+its tables (unfinished, failed, not evaluated, replaced) with the command that puts each
+there; learning curves of the finished runs of each entry (a smoothing window,
 the mean over seeds with the seeds' range shaded, axes with units; against
 agent-steps, or against generations where every run drawn reports ``generation``);
 for competitive tasks the batch Bradley–Terry ratings (Elo scale, bootstrap intervals
@@ -36,12 +41,11 @@ from pathlib import Path
 import numpy as np
 
 from leaderboard import stats
-from leaderboard.report import (RATING_ANCHOR, Metric, leaderboard_rows, setting_key, setting_of,
-                                varying_options)
+from leaderboard.report import (ANCHORS, RATING_ANCHOR, REFERENCE_PLAYER, Metric, algo_label,
+                                default_command, is_reference_player, leaderboard_rows,
+                                setting_key, setting_of, source_label, unranked_rows,
+                                varying_algo_options, varying_options)
 from leaderboard.store import STANDARD_PROTOCOL, Store
-
-ANCHORS = ("random", "heuristic")
-"""Fixed policies that anchor a ranking between chance and a scripted solution."""
 
 UNITS = {
     "length": "episode length (env steps)",
@@ -176,6 +180,7 @@ nav{margin:.5em 0 1.5em 0}
 table{border-collapse:collapse;margin:.5em 0 1em 0;font-size:.92em}
 th,td{border:1px solid #ccc;padding:.25em .6em;text-align:left}
 th{background:#f0f0f0}tr.anchor td{background:#f7f4e8;font-style:italic}
+tr.reference td{background:#eaf1fb}tr.quoted td{background:#f3f3f3;color:#444}
 td{font-variant-numeric:tabular-nums}
 figure{display:inline-block;vertical-align:top;width:49%;margin:.4em 0;box-sizing:border-box;
 padding-right:.5em}img{max-width:100%;border:1px solid #ddd}
@@ -195,6 +200,10 @@ def _fmt(value: float | None) -> str:
     if abs(value) >= 100 and abs(value) < 1e6:
         return f"{value:.0f}"
     return f"{value:.3g}"
+
+
+def _norm(value: float | None) -> str:
+    return "-" if value is None or not math.isfinite(value) else f"{value:.2f}"
 
 
 def _interval(cell: dict | None) -> str:
@@ -240,12 +249,14 @@ def scores_of(store: Store, run_ids: list[str], key: str,
     return out
 
 
-def ranked_settings(store: Store, task: TaskInfo, *, reps: int = stats.DEFAULT_REPS) -> list[dict]:
+def ranked_settings(store: Store, task: TaskInfo, *, reps: int = stats.DEFAULT_REPS,
+                    reference: dict[str, str] | None = None) -> list[dict]:
     """The leaderboard of ``task`` split by setting: ``[{"variant", "reward", "rows"}]``,
-    each row of :func:`leaderboard.report.leaderboard_rows` plus ``intervals[key]``
+    each row of :func:`leaderboard.report.leaderboard_rows` (``reference``: run id ->
+    reference name of the reference runs in ``store``) plus ``intervals[key]``
     (:meth:`stats.Aggregate.as_dict`, or None) and ``anchor`` (a fixed policy)."""
     out: dict[tuple[str, str], dict] = {}
-    for row in leaderboard_rows(store, task.name, task.ranking):
+    for row in leaderboard_rows(store, task.name, task.ranking, reference=reference):
         setting = out.setdefault(setting_key(row),
                                  {"variant": row["variant"], "reward": row["reward"],
                                   "options": row["options"], "rows": []})
@@ -279,10 +290,18 @@ def win_rate_matrix(games: list[tuple[str, str, float]]) -> tuple[list[str], np.
 # --- the builder --------------------------------------------------------------------
 
 class _Builder:
-    def __init__(self, store: Store, out_dir: Path, reps: int):
+    def __init__(self, store: Store, out_dir: Path, reps: int, *,
+                 reference: dict[str, str] | None = None, command=default_command,
+                 thesis: bool = True):
         self.store = store
         self.out = out_dir
         self.reps = reps
+        self.reference = reference or {}
+        """Run id -> reference name of the reference runs in ``store``."""
+        self.command = command
+        self.thesis = thesis
+        """Whether reference material (games against reference players, the thesis's
+        figures) is shown: False for ``--no-reference``."""
         self.images: list[Path] = []
         self.last_caption = ""
         self.rating_of: dict[str, float] = {}  # batch ratings of the task being written
@@ -298,41 +317,101 @@ class _Builder:
     # -- leaderboard ---------------------------------------------------------------
 
     def leaderboard(self, doc: Doc, task: TaskInfo, setting: dict) -> None:
-        ranking = task.ranking
+        ranking, rows = task.ranking, setting["rows"]
+        normalised = [m for m in ranking
+                      if any(r["normalized"].get(m.key) is not None for r in rows)]
+        budgets = len({r["steps_budget"] for r in rows if r["steps_budget"] is not None}) > 1
+        options = any(r["algo_options"] for r in rows)
+        marked = any(r["source"] == "reference" for r in rows)
         header = ["rank", "algo", "backend", "seeds", "episodes"]
         for m in ranking:
             arrow = "↑" if m.higher_is_better else "↓"
             header += [f"{m.label or m.key} {arrow}: mean [95% CI]", "IQM [95% CI]"]
+        header += [f"{m.label or m.key}: normalised" for m in normalised]
+        header += ["budget (agent-steps)"] * budgets + ["algorithm options"] * options
+        header += ["source"] * marked
         body, classes = [], []
-        for row in setting["rows"]:
+        for row in rows:
             n_episodes = max((c["n_scores"] for c in row["intervals"].values() if c), default=0)
             cells = [row["rank"], row["algo"] + (" (anchor)" if row["anchor"] else ""),
                      row["backend"], row["n_seeds"], n_episodes]
             for m in ranking:
                 cell = row["intervals"].get(m.key)
                 cells += [_interval(cell and cell["mean"]), _interval(cell and cell["iqm"])]
+            cells += [_norm(row["normalized"].get(m.key)) for m in normalised]
+            cells += ([f"{row['steps_budget']:,}" if row["steps_budget"] is not None else "-"]
+                      * budgets)
+            cells += [row["algo_options"] or "defaults"] * options
+            cells += [source_label(row)] * marked
             body.append(cells)
-            classes.append("anchor" if row["anchor"] else "")
+            classes.append("anchor" if row["anchor"] else
+                           "reference" if row["source"] == "reference" else "")
         doc.table(header, body, classes)
-        present = {r["algo"] for r in setting["rows"]}
+        present = {r["algo"] for r in rows}
         missing = [a for a in ANCHORS if a not in present]
         if missing:
             variant, reward = setting["variant"], setting["reward"]
             sets = "" if reward == "-" else f" --set task.reward={reward}"
             sets += "".join(f" --set task.{kv.strip()}" for kv in setting["options"].split(",")
                             if kv.strip())
-            doc.para(f"No {' or '.join(missing)} anchor in this setting; add one with "
+            doc.para(f"No {' or '.join(missing)} anchor in this setting, so no normalised "
+                     "score; add one with "
                      + "; ".join(f"`harness run --task {task.name} --algo {a} --variant "
                                  f"{variant}{sets}`" for a in missing) + ".", "note")
+        elif rows and rows[0]["anchors"]:
+            used = rows[0]["anchors"]
+            doc.para("Normalised: (score − random) / (heuristic − random), so random = 0 and "
+                     "heuristic = 1 whatever the metric's direction (Atari's human-normalised "
+                     "score); anchors: " + "; ".join(
+                         f"{a}: " + ("your runs " if u["source"] == "runs" else
+                                     f"reference {', '.join(u['reference'])}: ")
+                         + ", ".join(u["run_ids"]) for a, u in used.items()) + ".", "small")
+        if marked:
+            doc.para("Reference rows: the runs kept in the harness's reference/ folder, "
+                     "recorded beside yours for this page only (your store is not written).",
+                     "small")
         doc.para("Intervals: percentile bootstrap (2,000 resamples of the seeds, then of each "
                  "seed's evaluation episodes); IQM = mean of the middle 50 % of the episode "
                  "scores. A row of one seed shows that policy's evaluation noise only.", "small")
 
+    def quoted(self, doc: Doc, rows: list[dict]) -> None:
+        """The thesis's figures of a task: their own table, never ranked."""
+        if not rows:
+            return
+        doc.heading(3, "The thesis's figures (quoted, not ranked)")
+        doc.table(["algo", "setting", "figure", "where in the thesis", "claim", "note"],
+                  [[r["algo"], _setting_title(r["variant"], r["reward"], r["options"]),
+                    r["label"], r["where"], r["claim"] or "-", r["note"] or ""] for r in rows],
+                  ["quoted"] * len(rows))
+        doc.para("Quoted from the thesis, which ran Unity3D (ML-Agents; Chainer for chapter "
+                 "3): its steps are Unity decision steps and its Elo is ML-Agents' training "
+                 "Elo against the learner's own snapshots, so these read as targets beside "
+                 "the tables, never as rows of a ranking. `harness report --claims "
+                 "suites/chapterN.toml` checks your runs against them.", "small")
+
+    def unranked(self, doc: Doc, rows: list[dict]) -> None:
+        """The task's runs that no table shows, each with what would put it there."""
+        if not rows:
+            return
+        doc.heading(3, f"Not on the tables ({len(rows)} run{'s' if len(rows) > 1 else ''})")
+        doc.table(["run", "algo", "setting", "seed", "status", "why", "command"],
+                  [[r["run_id"] + (" (reference)" if r["reference"] else ""),
+                    r["algo"] + (f" ({r['algo_options']})" if r["algo_options"] else ""),
+                    _setting_title(r["variant"], r["reward"], r["options"]), r["seed"],
+                    r["status"], r["why"] + (f": {r['error']}" if r["error"] else ""),
+                    r["command"] or "-"] for r in rows])
+
     # -- learning curves -----------------------------------------------------------
 
     def curves(self, doc: Doc, task: TaskInfo, variant: str, reward: str, options: str,
-               runs: list[dict], anchors: dict[str, dict[str, float]]) -> None:
-        trained = [r for r in runs if r["steps_done"] > 0 or self.store.metric_keys(r["run_id"])]
+               groups: dict[str, list[dict]], anchors: dict[str, dict[str, float]]) -> None:
+        """The learning curves of one setting: one line per entry (``groups``: its label ->
+        its finished runs, one per seed, as its table row counts them)."""
+        groups = {label: [r for r in runs if r["status"] == "finished" and (
+            r["steps_done"] > 0 or self.store.metric_keys(r["run_id"]))]
+                  for label, runs in groups.items()}
+        groups = {label: runs for label, runs in groups.items() if runs}
+        trained = [r for runs in groups.values() for r in runs]
         if not trained:
             return
         keys_of = {r["run_id"]: set(self.store.metric_keys(r["run_id"])) for r in trained}
@@ -342,7 +421,9 @@ class _Builder:
         wanted = [k for k in dict.fromkeys(wanted) if k in UNITS]
         drawn_any = False
         for key in wanted:
-            with_key = [r for r in trained if key in keys_of[r["run_id"]]]
+            with_key = {label: [r for r in runs if key in keys_of[r["run_id"]]]
+                        for label, runs in groups.items()}
+            with_key = {label: runs for label, runs in with_key.items() if runs}
             if not with_key:
                 continue
             path = self.curve(task, variant, reward, options, key, with_key, anchors)
@@ -360,11 +441,13 @@ class _Builder:
                          f"{', '.join(wanted)}.", "note")
 
     def curve(self, task: TaskInfo, variant: str, reward: str, options: str, key: str,
-              runs: list[dict], anchors: dict[str, dict[str, float]]) -> Path | None:
+              entries: dict[str, list[dict]],
+              anchors: dict[str, dict[str, float]]) -> Path | None:
         # Generations where every run counts them (DNE), else agent-steps for all.
         series = {}
         by_generation = True
-        for r in runs:
+        label_of = {r["run_id"]: label for label, runs in entries.items() for r in runs}
+        for r in (r for runs in entries.values() for r in runs):
             points = [(s, v) for s, v in self.store.metric_series(r["run_id"], key)
                       if math.isfinite(v)]
             if not points:
@@ -377,12 +460,12 @@ class _Builder:
             return None
         plt = _plt()
         fig, ax = plt.subplots(figsize=(8, 4.2))
-        groups: dict[tuple[str, str], list] = {}
+        groups: dict[str, list] = {}
         for run_id, (r, points, gens) in series.items():
-            groups.setdefault((r["algo"], r["backend"]), []).append((r, points, gens))
+            groups.setdefault(label_of[run_id], []).append((r, points, gens))
         colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
         windows = []
-        for g, ((algo, backend), members) in enumerate(groups.items()):
+        for g, (entry, members) in enumerate(groups.items()):
             colour = colours[g % len(colours)]
             lines = []
             for r, points, gens in members:
@@ -400,7 +483,7 @@ class _Builder:
                                        np.interp(grid, x, y), np.nan) for x, y in lines])
             with np.errstate(all="ignore"), _quiet():
                 mean = np.nanmean(stack, axis=0)
-            label = f"{algo}/{backend} ({len(lines)} seed{'s' if len(lines) > 1 else ''})"
+            label = f"{entry} ({len(lines)} seed{'s' if len(lines) > 1 else ''})"
             ax.plot(grid, mean, color=colour, label=label, linewidth=1.6)
             if len(lines) > 1:
                 with _quiet():
@@ -442,8 +525,17 @@ class _Builder:
         runs = {r["run_id"]: r for r in self.store.runs(task=task.name)}
         varying = varying_options(list(runs.values()))
         score = {"a": 1.0, "b": 0.0, "draw": 0.5}
+        # A match names a reference player ref:NAME: the reference run of that name.
+        alias = {f"{REFERENCE_PLAYER}{n}": run_id for run_id, n in self.reference.items()}
         by_setting: dict[tuple[str, str, str], list] = {}
         for m in matches:
+            if not self.thesis and any(is_reference_player(m[p], self.reference)
+                                       for p in ("player_a", "player_b")):
+                continue  # --no-reference: only games between your players and fixed ones
+            a, b = (alias.get(m[p], m[p]) for p in ("player_a", "player_b"))
+            if a == b:
+                continue
+            m = {**m, "player_a": a, "player_b": b}
             settings = {setting_of(runs[p], varying) for p in (m["player_a"], m["player_b"])
                         if p in runs}
             if len(settings) > 1:
@@ -459,6 +551,10 @@ class _Builder:
             r = bradley_terry(games, anchor=RATING_ANCHOR, anchor_rating=INITIAL_RATING,
                               bootstrap=min(self.reps, 1000), seed=0)
             self.rating_of.update(r.rating)
+            normalised = all(a in r.rating for a in ANCHORS) and \
+                r.component["random"] == r.component["heuristic"] and \
+                r.rating["random"] != r.rating["heuristic"]
+            marked = any(is_reference_player(p, self.reference) for p in r.players)
             body, classes = [], []
             for rank, player in enumerate(r.ranked(), 1):
                 run = runs.get(player)
@@ -468,12 +564,26 @@ class _Builder:
                 ci = ("-" if not math.isfinite(r.ci_low[player])
                       else "held (anchor)" if player == RATING_ANCHOR
                       else f"{r.ci_low[player]:.0f} to {r.ci_high[player]:.0f}")
-                body.append([rank, player, algo, f"{r.rating[player]:.0f}", ci, last_elo,
-                             r.games[player], f"{r.wins[player]}-{r.draws[player]}-"
-                                              f"{r.losses[player]}"])
-                classes.append("anchor" if player in ANCHORS or algo in ANCHORS else "")
+                cells = [rank, player, algo, f"{r.rating[player]:.0f}", ci, last_elo,
+                         r.games[player], f"{r.wins[player]}-{r.draws[player]}-"
+                                          f"{r.losses[player]}"]
+                reference = is_reference_player(player, self.reference)
+                if normalised:
+                    cells.append(_norm((r.rating[player] - r.rating["random"])
+                                       / (r.rating["heuristic"] - r.rating["random"])
+                                       if r.component[player] == r.component["random"]
+                                       else None))
+                if marked:
+                    cells.append("reference " + self.reference.get(
+                        player, player[len(REFERENCE_PLAYER):]) if reference
+                        else "fixed" if player in ANCHORS else "yours")
+                body.append(cells)
+                classes.append("anchor" if player in ANCHORS or algo in ANCHORS
+                               else "reference" if reference else "")
             doc.table(["rank", "player", "algo", "batch rating (BT, Elo scale)", "95% CI",
-                       "sequential Elo (training, last)", "games", "W-D-L"], body, classes)
+                       "sequential Elo (training, last)", "games", "W-D-L",
+                       *["normalised (random 0, heuristic 1)"] * normalised,
+                       *["source"] * marked], body, classes)
             doc.para(f"Bradley–Terry maximum a posteriori ratings from {len(games)} games "
                      f"({r.anchor}), bootstrap percentile intervals over the games. The "
                      "sequential Elo is the learner's rating against its own snapshots "
@@ -753,14 +863,14 @@ def task_blocks(builder: _Builder, doc: Doc, task: TaskInfo) -> dict:
         doc.para(f"Ranked by {order}; ties go to the next metric. One ranking per setting "
                  "(variant, reward, and any task option that differs between the runs); "
                  "finished runs, latest standard evaluation.")
-    settings = ranked_settings(store, task, reps=builder.reps)
+    settings = ranked_settings(store, task, reps=builder.reps, reference=builder.reference)
     runs = store.runs(task=task.name)
+    by_id = {r["run_id"]: r for r in runs}
     if task.competitive:
         builder.ratings(doc, task)
-    varying = varying_options(runs)
-    by_setting: dict[tuple[str, str, str], list[dict]] = {}
-    for r in runs:
-        by_setting.setdefault(setting_of(r, varying), []).append(r)
+    varying, varying_algo = varying_options(runs), varying_algo_options(runs)
+    budgets = len({r["steps_budget"] for s in settings for r in s["rows"]
+                   if r["steps_budget"] is not None}) > 1
     seen = set()
     for setting in settings:
         key = (setting["variant"], setting["reward"], setting["options"])
@@ -771,21 +881,52 @@ def task_blocks(builder: _Builder, doc: Doc, task: TaskInfo) -> dict:
         else:
             doc.para("Competitive: ranked by the ratings above; the runs of this setting:")
             doc.table(["algo", "backend", "seeds", "runs"],
-                      [[r["algo"], r["backend"], r["n_seeds"], ", ".join(r["run_ids"])]
+                      [[r["algo"] + (f" ({r['algo_options']})" if r["algo_options"] else ""),
+                        r["backend"], r["n_seeds"], ", ".join(r["run_ids"])
+                        + (" (reference)" if r["source"] == "reference" else "")]
                        for r in setting["rows"]])
-        builder.curves(doc, task, *key, by_setting.get(key, []),
+        # The runs of each row, as its table counts them: one finished run per seed.
+        builder.curves(doc, task, *key,
+                       {_entry_label(r, budgets): [by_id[i] for i in r["run_ids"]]
+                        for r in setting["rows"]},
                        _anchor_means(store, setting["rows"]))
-    for key, members in by_setting.items():  # runs not yet evaluated: their curves only
-        if key not in seen:
-            doc.heading(3, _setting_title(*key).capitalize())
-            doc.para("No finished, evaluated run in this setting yet.", "note")
-            builder.curves(doc, task, *key, members, {})
+    finished: dict[tuple[str, str, str], dict[str, list[dict]]] = {}
+    for r in runs:  # finished runs not yet evaluated: their curves only
+        key = setting_of(r, varying)
+        if r["status"] == "finished" and key not in seen:
+            label = "/".join([r["algo"], r["backend"]]) + (
+                f" {algo_label(r, varying_algo)}" if algo_label(r, varying_algo) else "")
+            finished.setdefault(key, {}).setdefault(label, []).append(r)
+    for key, groups in finished.items():
+        doc.heading(3, _setting_title(*key).capitalize())
+        doc.para("No finished, evaluated run in this setting yet.", "note")
+        builder.curves(doc, task, *key, groups, {})
     if not runs and not task.competitive:
         doc.para("No run of this task is recorded.", "note")
+    quoted = []
+    if builder.thesis:
+        from leaderboard.thesis import quoted_rows
+
+        quoted = quoted_rows(task.name)
+        builder.quoted(doc, quoted)
+    rated = set(builder.rating_of)
+    shown = rated or {i for s in settings for r in s["rows"] for i in r["run_ids"]}
+    unranked = unranked_rows(store, task.name, shown, reference=builder.reference,
+                             rated=bool(rated), command=builder.command)
+    builder.unranked(doc, unranked)
     builder.protocols(doc, task, runs)
     builder.distance_boxes(doc, task, [r for r in runs if r["status"] == "finished"])
     builder.episode_gif(doc, task, settings)
-    return {"task": task.name, "settings": settings}
+    return {"task": task.name, "settings": settings, "quoted": quoted, "unranked": unranked}
+
+
+def _entry_label(row: dict, budgets: bool) -> str:
+    """How a curve names a table row: algo/backend, its algorithm options, its budget
+    where budgets differ, and whether it is a reference row."""
+    label = f"{row['algo']}/{row['backend']}"
+    label += f" {row['algo_options']}" if row["algo_options"] else ""
+    label += f" {row['steps_budget']:,} steps" if budgets and row["steps_budget"] else ""
+    return label + (" (reference)" if row["source"] == "reference" else "")
 
 
 def claims_blocks(doc: Doc, claims: list[tuple[str, str, list[dict]]]) -> None:
@@ -819,10 +960,18 @@ def claims_blocks(doc: Doc, claims: list[tuple[str, str, list[dict]]]) -> None:
 
 def build_report(store: Store, tasks: list[TaskInfo], out_dir: str | os.PathLike, *,
                  reps: int = stats.DEFAULT_REPS, title: str = "harness report",
-                 progress=None, claims: list | None = None) -> dict[str, Path]:
+                 progress=None, claims: list | None = None,
+                 reference: dict[str, str] | None = None, command=default_command,
+                 thesis: bool = True, source: str | None = None) -> dict[str, Path]:
     """Write ``index.html`` (self-contained), ``report.md`` (pictures in ``img/``) and
     ``report.json`` (the numbers) into ``out_dir``; returns their paths.
-    ``progress(done, total, what)`` is called after each task when given. ``claims``
+    ``progress(done, total, what)`` is called after each task when given. ``reference``
+    (run id -> name) marks the reference runs ``store`` holds (a
+    :class:`leaderboard.overlay.StoreCopy` of the user's with them added); ``command(action,
+    run)`` says what puts a run not on the tables there
+    (:func:`leaderboard.report.default_command`); ``thesis`` False leaves out the thesis's
+    figures and the games against reference players; ``source`` is the store named as
+    the page's source (default: ``store.path``). ``claims``
     (see :func:`claims_blocks`) adds the "Thesis claims" section before the tasks, and
     to ``report.json``, after the tasks' entries, one entry ``{"thesis_claims": [{"suite",
     "description", "claims"}]}``."""
@@ -832,10 +981,13 @@ def build_report(store: Store, tasks: list[TaskInfo], out_dir: str | os.PathLike
     for old in (out / "img").glob("*"):
         if old.is_file() and old.name.startswith(("curve_", "protocol_", "episode_", "box_")):
             old.unlink()
-    builder = _Builder(store, out, reps)
+    builder = _Builder(store, out, reps, reference=reference, command=command, thesis=thesis)
     doc = Doc(title)
-    doc.para(f"Built from {store.path}. Every number comes from the store's recorded runs, "
-             "evaluations and matches; `harness report` rebuilds this page.", "small")
+    doc.para(f"Built from {source or store.path}"
+             + (f" and {len(set(reference.values()))} reference run(s)" if reference else "")
+             + ". Every number comes from the store's recorded runs, evaluations and matches "
+             "(the thesis's figures excepted: quoted, never ranked); `harness report` "
+             "rebuilds this page.", "small")
     data: list = []
     if claims:
         claims_blocks(doc, claims)

@@ -277,7 +277,7 @@ def normalise(rows: list[dict], keys: list[str]) -> None:
                 high = anchors["heuristic"]["metrics"].get(key, {}).get("mean")
                 value = row["metrics"].get(key, {}).get("mean")
                 if None not in (low, high, value) and high != low:
-                    row["normalized"][key] = (value - low) / (high - low)
+                    row["normalized"][key] = (value - low) / (high - low) + 0.0  # no -0.0
 
 
 def anchors_note(rows: list[dict]) -> str:
@@ -355,7 +355,8 @@ def unranked_rows(store: Store, task: str, shown: set[str] | list[str], *,
         if status != "finished":
             root = _pipeline_root(store, run)
             resume = next_step = command("resume", root)
-            why = {"running": f"running: {_steps(run)} so far",
+            why = {"running": f"running: {_steps(run)} so far (to resume once its process "
+                              "is gone)",
                    "interrupted": f"interrupted at {_steps(run)}",
                    "failed": f"failed at {_steps(run)}"}[status]
             if root is not run:
@@ -600,7 +601,7 @@ def rating_rows(store: Store, task: str, *, bootstrap: int = 1000, seed: int = 0
                            and x["component"] == row["component"]), None) for a in ANCHORS)
         if low is not None and high is not None and high["rating"] != low["rating"]:
             row["normalized"]["rating"] = ((row["rating"] - low["rating"])
-                                           / (high["rating"] - low["rating"]))
+                                           / (high["rating"] - low["rating"])) + 0.0
             row["anchors"] = {a: {"source": "fixed", "player": a} for a in ANCHORS}
     return rows
 

@@ -22,6 +22,9 @@ from dataclasses import dataclass, field
 
 UNITY = "Unity ML-Agents"
 UNITY_CHAINER = "Unity3D, Chainer"
+METRIC_NAMES = {"length": "episode length", "food_nest_distance": "food–nest distance",
+                "rating": "training Elo"}
+"""How a quoted row names its metric: the thesis's Elo is ML-Agents' training Elo."""
 
 
 @dataclass(frozen=True)
@@ -48,10 +51,10 @@ class Figure:
     note: str = ""
 
     def label(self) -> str:
-        """``thesis (Unity ML-Agents, 90 M steps): length ≈ 500``."""
-        value = f"{self.value:g}"
-        return (f"thesis ({self.simulator}, {self.budget}): {self.metric} "
-                f"{'≈ ' if self.approx else '= '}{value}")
+        """``thesis (Unity ML-Agents, 90 M steps): episode length ≈ 500``."""
+        return (f"thesis ({self.simulator}, {self.budget}): "
+                f"{METRIC_NAMES.get(self.metric, self.metric)} "
+                f"{'≈' if self.approx else '='} {self.value:g}")
 
 
 _CH3 = dict(task="collective_transport", metric="food_nest_distance", simulator=UNITY_CHAINER,
