@@ -358,14 +358,16 @@ class _Builder:
                      "score; add one with "
                      + "; ".join(f"`harness run --task {task.name} --algo {a} --variant "
                                  f"{variant}{sets}`" for a in missing) + ".", "note")
-        elif rows and rows[0]["anchors"]:
-            used = rows[0]["anchors"]
+        elif any(r["anchors"] for r in rows):
+            used = dict.fromkeys(
+                f"{a}: " + ("your runs " if u["source"] == "runs" else
+                            f"reference {', '.join(u['reference'])}: ")
+                + f"{', '.join(u['run_ids'])} ({u['backend']})"
+                for r in rows if r["anchors"] for a, u in r["anchors"].items())
             doc.para("Normalised: (score − random) / (heuristic − random), so random = 0 and "
                      "heuristic = 1 whatever the metric's direction (Atari's human-normalised "
-                     "score); anchors: " + "; ".join(
-                         f"{a}: " + ("your runs " if u["source"] == "runs" else
-                                     f"reference {', '.join(u['reference'])}: ")
-                         + ", ".join(u["run_ids"]) for a, u in used.items()) + ".", "small")
+                     "score), against the anchors of the row's backend where there are; "
+                     "anchors: " + "; ".join(used) + ".", "small")
         if marked:
             doc.para("Reference rows: the runs kept in the harness's reference/ folder, "
                      "recorded beside yours for this page only (your store is not written).",

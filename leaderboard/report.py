@@ -241,12 +241,13 @@ def leaderboard_rows(store: Store, task: str, ranking: tuple[Metric, ...], *,
     return rows
 
 
-def _anchor_row(rows: list[dict], algo: str) -> dict | None:
-    """The row that anchors ``algo`` in one setting: the user's own before a reference
-    one, then one without algorithm options, then the one of most seeds."""
+def _anchor_row(rows: list[dict], algo: str, backend: str) -> dict | None:
+    """The row that anchors ``algo`` for a row on ``backend`` in one setting: one on the
+    same backend before one on another, then the user's own before a reference one, then
+    one without algorithm options, then the one of most seeds."""
     found = [r for r in rows if r["algo"] == algo and r.get("kind", "ranked") == "ranked"]
-    found.sort(key=lambda r: (r["source"] != "runs", bool(r.get("algo_options")),
-                              -r["n_seeds"]))
+    found.sort(key=lambda r: (r["backend"] != backend, r["source"] != "runs",
+                              bool(r.get("algo_options")), -r["n_seeds"]))
     return found[0] if found else None
 
 
@@ -254,19 +255,21 @@ def normalise(rows: list[dict], keys: list[str]) -> None:
     """Give each ranked row ``normalized[key] = (x - random) / (heuristic - random)`` for
     each metric ``key`` (so 0 is the ``random`` anchor's mean and 1 the ``heuristic``'s,
     whatever the metric's direction: 1.2 on episode length is 20 % of the way past the
-    heuristic), and ``anchors``: the ``source``, ``run_ids`` and ``reference`` names of
-    the two rows used, or None where the row's setting lacks one of them (its normalised
-    scores are None then, as where the anchors' means are equal or missing)."""
+    heuristic), and ``anchors``: the ``source``, ``backend``, ``run_ids`` and ``reference``
+    names of the two rows used (:func:`_anchor_row`: of its setting, its backend where
+    there is one), or None where its setting lacks one of them (its normalised scores are
+    None then, as where the anchors' means are equal or missing)."""
     by_setting: dict[tuple, list[dict]] = {}
     for row in rows:
         by_setting.setdefault(setting_key(row), []).append(row)
     for members in by_setting.values():
-        anchors = {a: _anchor_row(members, a) for a in ANCHORS}
-        used = None
-        if all(anchors.values()):
-            used = {a: {"source": r["source"], "run_ids": r["run_ids"],
-                        "reference": r["reference"]} for a, r in anchors.items()}
         for row in members:
+            anchors = {a: _anchor_row(members, a, row["backend"]) for a in ANCHORS}
+            used = None
+            if all(anchors.values()):
+                used = {a: {"source": r["source"], "backend": r["backend"],
+                            "run_ids": r["run_ids"], "reference": r["reference"]}
+                        for a, r in anchors.items()}
             row["anchors"] = used
             row["normalized"] = {}
             for key in keys:
@@ -280,22 +283,24 @@ def normalise(rows: list[dict], keys: list[str]) -> None:
                     row["normalized"][key] = (value - low) / (high - low) + 0.0  # no -0.0
 
 
+def _anchor_text(algo: str, used: dict) -> str:
+    where = ("your runs" if used["source"] == "runs"
+             else "reference " + ", ".join(used["reference"]))
+    return f"{algo} from {where} ({used['backend']})"
+
+
 def anchors_note(rows: list[dict]) -> str:
     """One sentence on the normalised scores of ``rows``: which anchors each setting used,
-    or that none had both."""
+    or that it had not both."""
     parts = []
     for setting in dict.fromkeys(setting_key(r) for r in rows if r.get("kind") == "ranked"):
-        row = next(r for r in rows if setting_key(r) == setting and r.get("kind") == "ranked")
+        members = [r for r in rows if setting_key(r) == setting and r.get("kind") == "ranked"]
         where = "/".join(p for p in setting if p and p != "-")
-        used = row["anchors"]
-        if used is None:
-            parts.append(f"{where}: none (a random and a heuristic run of this setting "
-                         "give it one)")
-        else:
-            parts.append(f"{where}: " + ", ".join(
-                f"{a} from " + ("your runs" if u["source"] == "runs"
-                                else "reference " + ", ".join(u["reference"]))
-                for a, u in used.items()))
+        used = list(dict.fromkeys(_anchor_text(a, u) for r in members if r["anchors"]
+                                  for a, u in r["anchors"].items()))
+        parts.append(f"{where}: " + (", ".join(used) if used else
+                                     "none (a random and a heuristic run of this setting "
+                                     "give it one)"))
     return ("normalised: random = 0, heuristic = 1 (Atari's human-normalised score); "
             "anchors " + "; ".join(parts)) if parts else ""
 

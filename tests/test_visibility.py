@@ -27,13 +27,14 @@ REPO = Path(__file__).resolve().parent.parent
 
 def _run(store, run_id, algo="ppo", *, task="toy_walk", seed=0, status="finished",
          success=None, length=None, algo_options=None, steps=1000, done=None,
-         error=None, parent=None, stage=None, run_dir=None, variant="near"):
+         error=None, parent=None, stage=None, run_dir=None, variant="near",
+         backend="toy_flat"):
     """A run as the runner records it: its config's sections, an evaluation if given."""
-    config = {"task": task, "algo": algo, "backend": "toy_flat", "variant": variant,
+    config = {"task": task, "algo": algo, "backend": backend, "variant": variant,
               "seed": seed, "steps": steps,
               "sections": {"task": {"length": 4}, "run": {"eval_episodes": 2},
                            algo: dict(algo_options or {})}}
-    store.create_run(run_id, task=task, algo=algo, backend="toy_flat", variant=variant,
+    store.create_run(run_id, task=task, algo=algo, backend=backend, variant=variant,
                      seed=seed, config=config, run_dir=run_dir, steps_budget=steps,
                      parent_run=parent, stage=stage)
     if status != "running":
@@ -85,14 +86,31 @@ def test_normalised_scores_put_random_at_0_and_heuristic_at_1(tmp_path):
     # length: lower is better; 2 steps is a quarter of the way past the heuristic's 4
     assert by["near", "ppo"]["normalized"] == {"success": 0.5, "length": pytest.approx(1.25)}
     assert by["near", "ppo"]["anchors"] == {
-        "random": {"source": "runs", "run_ids": ["rnd"], "reference": []},
-        "heuristic": {"source": "runs", "run_ids": ["heur"], "reference": []}}
+        "random": {"source": "runs", "backend": "toy_flat", "run_ids": ["rnd"], "reference": []},
+        "heuristic": {"source": "runs", "backend": "toy_flat", "run_ids": ["heur"],
+                      "reference": []}}
     assert by["far", "ppo"]["normalized"] == {"success": None, "length": None}
     assert by["far", "ppo"]["anchors"] is None
     note = report.anchors_note(rows)
-    assert "near: random from your runs, heuristic from your runs" in note
+    assert ("near: random from your runs (toy_flat), heuristic from your runs (toy_flat)"
+            in note)
     assert "far: none" in note
     assert "length norm" in report.format_rows(rows, RANKING, "table").splitlines()[0]
+
+
+def test_a_row_is_normalised_against_the_anchors_of_its_own_backend(tmp_path):
+    with Store(tmp_path / "s.sqlite") as store:
+        _run(store, "rnd", "random", success=0.0, length=12)
+        _run(store, "heur", "heuristic", success=1.0, length=4)
+        _run(store, "rnd3d", "random", success=0.0, length=20, backend="toy_3d")
+        _run(store, "heur3d", "heuristic", success=0.5, length=10, backend="toy_3d")
+        _run(store, "ppo3d", "ppo", success=0.5, length=10, backend="toy_3d")
+        _run(store, "ppo", "ppo", success=0.5, length=8)
+        rows = report.leaderboard_rows(store, "toy_walk", RANKING)
+    by = {r["run_ids"][0]: r for r in rows}
+    assert by["ppo3d"]["normalized"] == {"success": 1.0, "length": 1.0}
+    assert by["ppo3d"]["anchors"]["random"]["run_ids"] == ["rnd3d"]
+    assert by["ppo"]["normalized"] == {"success": 0.5, "length": 0.5}
 
 
 def test_reference_rows_stand_beside_the_users_and_anchor_where_the_user_has_none(tmp_path):
@@ -108,8 +126,8 @@ def test_reference_rows_stand_beside_the_users_and_anchor_where_the_user_has_non
         ("ppo", "runs", []), ("random", "reference", ["random-toy"])]
     mine = rows[2]
     assert mine["normalized"]["success"] == 0.5 and mine["normalized"]["length"] == 0.5
-    assert mine["anchors"]["random"] == {"source": "reference", "run_ids": ["ref-rnd"],
-                                         "reference": ["random-toy"]}
+    assert mine["anchors"]["random"] == {"source": "reference", "backend": "toy_flat",
+                                         "run_ids": ["ref-rnd"], "reference": ["random-toy"]}
     assert "random from reference random-toy" in report.anchors_note(rows)
     assert report.format_rows(rows, RANKING, "table").splitlines()[0].split()[-1] == "source"
 
