@@ -616,11 +616,11 @@ def _cmd_leaderboard(args, pm, registry) -> int:
             else:
                 tables.append(f"{task}\n{text.rstrip()}")
         if args.format == "json":
-            from leaderboard.report import _clean
+            from leaderboard.report import json_safe
 
             # One JSON document either way: the rows of --task, else task -> rows.
-            print(json.dumps(_clean(documents[args.task] if args.task else documents), indent=2,
-                             allow_nan=False))
+            print(json.dumps(json_safe(documents[args.task] if args.task else documents),
+                             indent=2, allow_nan=False))
         else:
             print("\n\n".join(tables))
         if args.report:

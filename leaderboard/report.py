@@ -305,7 +305,7 @@ def anchors_note(rows: list[dict]) -> str:
             "anchors " + "; ".join(parts)) if parts else ""
 
 
-def _pipeline_root(store: Store, run: dict) -> dict:
+def pipeline_root(store: Store, run: dict) -> dict:
     """The run a resume must start from: the pipeline that ``run`` is a stage of, if any."""
     seen = {run["run_id"]}
     while run.get("parent_run") and run["parent_run"] not in seen:
@@ -327,7 +327,7 @@ def default_command(action: str, run: dict) -> str:
             "match": f"harness match {run_id} random"}[action]
 
 
-def _steps(run: dict) -> str:
+def steps_text(run: dict) -> str:
     done, budget = int(run.get("steps_done") or 0), run.get("steps_budget")
     return f"{done:,} of {budget:,} agent-steps" if budget else f"{done:,} agent-steps"
 
@@ -358,12 +358,12 @@ def unranked_rows(store: Store, task: str, shown: set[str] | list[str], *,
             continue
         resume = next_step = None
         if status != "finished":
-            root = _pipeline_root(store, run)
+            root = pipeline_root(store, run)
             resume = next_step = command("resume", root)
-            why = {"running": f"running: {_steps(run)} so far (to resume once its process "
+            why = {"running": f"running: {steps_text(run)} so far (to resume once its process "
                               "is gone)",
-                   "interrupted": f"interrupted at {_steps(run)}",
-                   "failed": f"failed at {_steps(run)}"}[status]
+                   "interrupted": f"interrupted at {steps_text(run)}",
+                   "failed": f"failed at {steps_text(run)}"}[status]
             if root is not run:
                 why += f" (stage {run.get('stage')} of run {root['run_id']}, which resumes it)"
         elif rated:
@@ -517,14 +517,14 @@ def _csv(rows: list[dict], ranking: tuple[Metric, ...]) -> str:
     return buffer.getvalue()
 
 
-def _clean(value):
+def json_safe(value):
     """JSON has no NaN: None in its place, in nested rows too."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
+        return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, list):
-        return [_clean(v) for v in value]
+        return [json_safe(v) for v in value]
     return value
 
 
@@ -535,7 +535,7 @@ def format_rows(rows: list[dict], ranking: tuple[Metric, ...], fmt: str) -> str:
     if fmt == "csv":
         return _csv(rows, ranking)
     if fmt == "json":
-        return json.dumps(_clean(rows), indent=2, allow_nan=False) + "\n"
+        return json.dumps(json_safe(rows), indent=2, allow_nan=False) + "\n"
     raise ValueError(f"unknown leaderboard format {fmt!r}; valid: {', '.join(FORMATS)}")
 
 
@@ -558,8 +558,9 @@ def rating_rows(store: Store, task: str, *, bootstrap: int = 1000, seed: int = 0
     ``games``, ``wins``, ``draws``, ``losses``, ``component`` (players in different
     components never met, even through others; their ratings do not compare), ``source``
     (``runs``, ``reference`` or ``fixed``: random and heuristic), ``reference`` (its
-    reference name in a list, or ``[]``), ``normalized`` (``{"rating": (R - R_random) / (R_heuristic -
-    R_random)}`` where both fixed players are rated in its component, else None) and
+    reference name in a list, or ``[]``), ``normalized`` (``{"rating": (R - R_random) /
+    (R_heuristic - R_random)}`` where both fixed players are rated in its component, else
+    None) and
     ``anchors``. A reference player a match names ``ref:NAME`` is the reference run of that
     name when ``reference`` (run id -> name) holds it. ``without_reference``: only the
     games between the user's own players and the fixed ones. Empty when no game is left.
@@ -614,7 +615,7 @@ def rating_rows(store: Store, task: str, *, bootstrap: int = 1000, seed: int = 0
 def format_rating_rows(rows: list[dict], fmt: str) -> str:
     """``rows`` from :func:`rating_rows` as ``'table'``, ``'csv'`` or ``'json'``."""
     if fmt == "json":
-        return json.dumps(_clean(rows), indent=2, allow_nan=False) + "\n"
+        return json.dumps(json_safe(rows), indent=2, allow_nan=False) + "\n"
     columns = ["rank", "player", "algo", "rating", "ci_low", "ci_high", "games", "wins",
                "draws", "losses", "component"]
     if fmt == "csv":

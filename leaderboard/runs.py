@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from typing import Callable
 
-from leaderboard.report import _clean, _pipeline_root, _steps, default_command
+from leaderboard.report import default_command, json_safe, pipeline_root, steps_text
 from leaderboard.store import Store
 
 FORMATS = ("text", "json")
@@ -39,7 +39,7 @@ def run_rows(store: Store, *, status: str | None = None, task: str | None = None
             "setting": None if changed is None else changed(run),
             "evaluated": store.latest_evaluation(run["run_id"]) is not None,
             "resume": None if run["status"] == "finished"
-            else command("resume", _pipeline_root(store, run)),
+            else command("resume", pipeline_root(store, run)),
             "error": error[0][:200] if error else None,
             "parent_run": run.get("parent_run"), "stage": run.get("stage"),
             "created_at": run["created_at"], "updated_at": run["updated_at"],
@@ -58,13 +58,13 @@ def format_runs(rows: list[dict], fmt: str) -> str:
     """``rows`` of :func:`run_rows` as ``'text'`` (a table, then the commands that resume
     the unfinished runs and why the failed ones failed) or ``'json'``."""
     if fmt == "json":
-        return json.dumps(_clean(rows), indent=2, allow_nan=False) + "\n"
+        return json.dumps(json_safe(rows), indent=2, allow_nan=False) + "\n"
     if fmt != "text":
         raise ValueError(f"unknown runs format {fmt!r}; valid: {', '.join(FORMATS)}")
     header = ["status", "run", "task", "algo", "variant", "seed", "steps", "setting"]
     body = []
     for r in rows:
-        steps = _steps(r).replace(" agent-steps", "")
+        steps = steps_text(r).replace(" agent-steps", "")
         stage = f" (stage {r['stage']} of {r['parent_run']})" if r["parent_run"] else ""
         evaluated = "" if r["evaluated"] or r["status"] != "finished" else ", not evaluated"
         body.append([r["status"] + evaluated, r["run_id"] + stage, r["task"], r["algo"],
