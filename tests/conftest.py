@@ -27,6 +27,14 @@ def one_torch_thread():
     torch.set_num_threads(threads)
 
 
+@pytest.fixture(autouse=True)
+def no_reference_results(tmp_path_factory, monkeypatch):
+    """The repository's reference/ is left out of every test (each leaderboard read and each
+    rating would verify all of it, and its contents change with the campaign): tests of
+    reference results point $HARNESS_REFERENCE at archives of their own."""
+    monkeypatch.setenv("HARNESS_REFERENCE", str(tmp_path_factory.mktemp("no-reference")))
+
+
 @pytest.fixture
 def toy_plugins():
     """(plugin manager, registry) holding only the toy task, backend and algorithms."""

@@ -64,7 +64,7 @@ def test_a_finished_run_is_archived_with_its_files_and_a_manifest(tmp_path, toy_
     assert files == {"manifest.json", "archive.json", "provenance.json", "store/run.json",
                      "store/metrics.jsonl", "store/evaluations.json", "store/matches.json",
                      "run/config.json", "run/metrics.jsonl", "run/eval.json", "run/log.txt",
-                     "run/final/toy.json"}
+                     "run/provenance.jsonl", "run/final/toy.json"}
     assert (done.run_dir / "checkpoints" / "latest").is_dir()  # left out: final/ is the policy
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["format_version"] == FORMAT_VERSION

@@ -70,7 +70,7 @@ def test_trained_run_plays_matches_and_the_leaderboard_rates_everyone(cli, resul
                "--set", "ppo.batch_size=64", "--set", "ppo.n_epochs=1",
                "--set", "ppo.selfplay_save_steps=100", "--set", "ppo.selfplay_swap_steps=50",
                "--set", "run.n_envs=1", "--set", "run.eval_episodes=2",
-               "--set", "run.progress=false") == 0
+               "--set", "run.progress=false", "--set", "run.rating_games=0") == 0
     with Store(results / "leaderboard.sqlite") as store:
         (run,) = store.runs()
         elo = store.metric_series(run["run_id"], "elo")
