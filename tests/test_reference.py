@@ -240,3 +240,33 @@ def test_render_writes_a_reference_entrys_gif_into_the_results_directory(tmp_pat
     assert (mine / reference.RESULTS_FOLDER / "k2d-heuristic" / "episode.gif").is_file()
     assert _digest(ref) == before
     assert load_archive(ref / "k2d-heuristic").run_id == run_id
+
+
+def test_make_reference_makes_a_group_with_its_matches_and_commands(tmp_path, ref, monkeypatch):
+    import importlib.util
+    import sys
+
+    spec = importlib.util.spec_from_file_location(
+        "make_reference", Path(__file__).resolve().parent.parent / "scripts" / "make_reference.py")
+    make = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "make_reference", make)  # its dataclass looks itself up
+    spec.loader.exec_module(make)
+    pm, registry = toy_task.tug_plugins()
+    (group,) = [g for g in make.groups(registry) if g.task == "toy_tug"]
+    assert group.name == "toy_tug-default-toy_flat"
+    make.make_group(group, ref, pm=pm, registry=registry, episodes=3, games=4, log=lambda m: None)
+    found = {e.name: e for e in reference.entries()}
+    assert set(found) == {"toy_tug-default-toy_flat-random", "toy_tug-default-toy_flat-heuristic"}
+    heuristic = found["toy_tug-default-toy_flat-heuristic"]
+    assert heuristic.command == ("python scripts/make_reference.py --only toy_tug-default-toy_flat "
+                                 "--episodes 3 --games 4")
+    assert set(heuristic.headline) == {"length", reference.WIN_RATE}  # from reference.json
+    info = json.loads((heuristic.path / reference.ENTRY_FILE).read_text())
+    assert [s.split()[1] for s in info["steps"]] == ["run", "match", "match", "archive"]
+    assert set(info["cost_s"]) == {"run", "match against random",
+                                   f"match against {found['toy_tug-default-toy_flat-random'].run_id}"}
+    with Store(":memory:") as store:
+        reference.add_to_store(store)
+        assert len(store.matches()) == 12  # 4 between them, 4 each against random
+    with pytest.raises(UsageError, match="exist"):
+        make.make_group(group, ref, pm=pm, registry=registry, episodes=3, games=4)
