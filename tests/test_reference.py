@@ -270,3 +270,38 @@ def test_make_reference_makes_a_group_with_its_matches_and_commands(tmp_path, re
         assert len(store.matches()) == 12  # 4 between them, 4 each against random
     with pytest.raises(UsageError, match="exist"):
         make.make_group(group, ref, pm=pm, registry=registry, episodes=3, games=4)
+
+
+def test_the_hierarchical_methods_find_reference_subcontrollers_in_place(tmp_path, ref,
+                                                                           results):
+    """``hier.subcontrollers=ref:A,ref:B``: the plugin's own calls (harness.run.load_run,
+    policy_of_run_dir) find the entries and load their policies from reference/. The option's
+    domain is set aside here: the plugin's Pattern takes run ids only (see the report)."""
+    from types import SimpleNamespace
+
+    from toy_task import KeyCorridor, corridor_plugins
+
+    pm, registry = corridor_plugins()
+    small = ["ppo.hidden_units=8", "ppo.buffer_size=64", "ppo.batch_size=32", "run.n_envs=2",
+             "run.eval_episodes=1", *QUIET]
+    for name, (variant, overrides) in KeyCorridor.subtasks.items():
+        done = runner.run(runner.RunSpec.from_sources(
+            task="key_corridor", algo="ppo", variant=variant, steps=64,
+            sets=small + [f"task.{k}={v}" for k, v in overrides.items()]),
+            results=results, pm=pm, registry=registry)
+        archive_run(done.run_id, out=ref / f"corridor-{name}", results=results,
+                    registry=registry)
+    before = _digest(ref)
+    resolved = runner.resolve(runner.RunSpec.from_sources(task="key_corridor", algo="hrl",
+                                                          sets=small), registry)
+    config = dataclasses.replace(resolved.algo_config,
+                                 hier_subcontrollers="ref:corridor-key,ref:corridor-door")
+    hrl = resolved.algo_cls(config, resolved.make_env, 0)
+    subs = hrl._subcontroller_runs(SimpleNamespace(results_dir=str(tmp_path / "mine"),
+                                                   registry=registry))
+    assert [(s[0], s[1], s[2]) for s in subs] == [
+        ("key", "ref:corridor-key", str(ref / "corridor-key" / "run")),
+        ("door", "ref:corridor-door", str(ref / "corridor-door" / "run"))]
+    hrl._subcontrollers = subs
+    assert len(hrl._load_policies(registry)) == 2
+    assert _digest(ref) == before
