@@ -812,7 +812,7 @@ def _cmd_report(args, pm, registry) -> int:
     if args.bootstrap < 1:
         raise UsageError(f"--bootstrap must be at least 1, got {args.bootstrap}")
     path = runner.store_path(args.results)
-    if not path.exists():
+    if not path.exists() and not (args.claims and args.reference):
         raise UsageError(f"no results store at {path}: record runs first "
                          "(`harness run --task TASK --algo ALGO`) or pass --results DIR")
     if args.task:
@@ -829,15 +829,19 @@ def _cmd_report(args, pm, registry) -> int:
         validate_suite_claims(suite, registry)
         suites.append(suite)
     out = args.out or runner.results_dir(args.results) / "report"
-    with runner.open_store(args.results) as store:
-        from harness.claims import check_claims, markdown
+    from harness.claims import check_claims, markdown
 
-        # The claims are checked on your own runs: a reference run reproduces nothing.
-        claims = [(s.name, s.description, check_claims(store, s.claims)) for s in suites]
-        if args.format == "md":
-            print(markdown(claims), end="")
-            return 0
+    if args.format == "md":
+        # The claims are checked on the kept runs of reference/ (the reproduction's
+        # record, docs/reproduction.md) beside your own; --no-reference: yours alone.
+        with _Reading(args.results, reference=args.reference) as reading:
+            claims = [(s.name, s.description, check_claims(reading.store, s.claims))
+                      for s in suites]
+        print(markdown(claims), end="")
+        return 0
     with _Reading(args.results, reference=args.reference) as reading:
+        claims = [(s.name, s.description, check_claims(reading.store, s.claims))
+                  for s in suites]
         if args.task:
             tasks = [args.task]
         else:

@@ -343,3 +343,31 @@ def test_a_coin_toss_is_inconclusive_and_a_clear_win_is_reproduced():
     assert lo > 0.5
     assert _overlap((1190, 1230), (1200, 1240)) and not _overlap((1100, 1150), (1200, 1240))
     assert _overlap((None, 1230), (1300, 1340))  # unknown bounds show nothing
+
+
+def test_claims_are_checked_on_reference_results_without_a_results_directory(
+        tmp_path, monkeypatch, store_dir, capsys):
+    """``harness report --claims SUITE --format md`` in a fresh directory: the verdicts come
+    from the archives of reference/ ($HARNESS_REFERENCE), and nothing is written."""
+    from harness.cli import main
+    from harness.run.archive import archive_run
+
+    root, ids = store_dir
+    reference = tmp_path / "reference"
+    for name in ("learns", "stuck"):
+        run_ids = ids[name] if isinstance(ids[name], list) else [ids[name]]
+        for k, run_id in enumerate(run_ids):
+            archive_run(run_id, out=reference / f"{name}-{k}", results=root)
+    monkeypatch.setenv("HARNESS_REFERENCE", str(reference))
+    suite = tmp_path / "suite.toml"
+    suite.write_text(CLAIMS)
+    fresh = tmp_path / "fresh"
+    pm, registry = toy_task.tug_plugins()
+    assert main(["report", "--claims", str(suite), "--format", "md", "--results", str(fresh)],
+                plugins=(pm, registry)) == 0
+    out = capsys.readouterr().out
+    assert "| learns | the learner reaches the goal | 4 | length within [3, 5] | length 4 | 2 seeds" in out
+    assert "| learns-sooner |" in out and out.count("| reproduced |") >= 2
+    assert not fresh.exists()
+    assert main(["report", "--claims", str(suite), "--format", "md", "--results", str(fresh),
+                 "--no-reference"], plugins=(pm, registry)) == 2
