@@ -1,0 +1,36 @@
+"""docs/reproduction.md is current: generated from reference/, the chapter suites' claims and
+suites/campaign.toml by scripts/reproduction_ledger.py."""
+
+from __future__ import annotations
+
+import importlib.util
+import tomllib
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _ledger():
+    spec = importlib.util.spec_from_file_location("reproduction_ledger",
+                                                  REPO / "scripts" / "reproduction_ledger.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_committed_ledger_is_current():
+    ledger = _ledger()
+    text = ledger.ledger(REPO / "reference")
+    assert (REPO / "docs" / "reproduction.md").read_text(encoding="utf-8") == text, \
+        "docs/reproduction.md is not current: run python scripts/reproduction_ledger.py"
+    for suite in ledger.SUITES:  # every claim of every chapter suite has its row
+        claims = tomllib.loads((REPO / "suites" / f"{suite}.toml").read_text())["claim"]
+        for claim in claims:
+            assert f"| {claim['id']} |" in text
+
+
+def test_every_queue_item_settles_claims_that_exist():
+    ids = {c["id"] for suite in ("chapter3", "chapter4", "chapter5")
+           for c in tomllib.loads((REPO / "suites" / f"{suite}.toml").read_text())["claim"]}
+    queue = tomllib.loads((REPO / "suites" / "campaign.toml").read_text())["queue"]
+    assert queue and all(set(item["settles"]) <= ids for item in queue)
