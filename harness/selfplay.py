@@ -339,6 +339,12 @@ class SelfPlayEnv:
     def unwrapped(self):
         return self.task
 
+    @property
+    def pickles_exactly(self) -> bool:
+        """The task's word: a pickled copy of this view mid-game plays on exactly (the
+        schedule it shares is the caller's to pickle by reference)."""
+        return bool(getattr(self.task, "pickles_exactly", False))
+
     def observation_space(self, agent: str):
         return self.task.observation_space(self._to_task[agent])
 

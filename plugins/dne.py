@@ -92,7 +92,12 @@ Without Ray installed, the run is refused before it starts (``pip install
 Checkpoints (every generation, to ``<run_dir>/checkpoints/latest``): one
 ``population.npz`` (the last evaluated population, its fitnesses and the state
 as JSON: generation, steps, mutation RNG, best fitness, stall count) written
-atomically, and a readable copy of the state in ``state.json``.
+atomically, and a readable copy of the state in ``state.json``. A generation is the
+update boundary: a stop mid-generation drops it, and the checkpoint is the last whole
+one, from which a resumed run evaluates the same generations as an uninterrupted one,
+bit for bit (its episode seeds derive from the run seed and the generation). Where a
+checkpoint is due (``run.checkpoint_every``) the one before is kept as the previous,
+which the runner falls back to when the latest does not load.
 
 Every individual (``<run_dir>/individuals.jsonl``, one line per generation): its fitness
 and its episode summary (the task's metrics, e.g. collective_transport's food–nest
@@ -688,6 +693,9 @@ class DNEAlgorithm(Algorithm):
                 f"{self.fitness.mean():.4g}; {self.steps_done:,} agent-steps; evaluated in {seconds:.1f} s")
         ctx.progress(self.steps_done)
         _append_individuals(ctx.run_dir, self.generation, results, chosen)
+        # Every generation is a boundary and is saved; where one is due the runner keeps the
+        # checkpoint before it as the previous one (checkpoint_due), to fall back to.
+        ctx.checkpoint_due(self.steps_done)
         self.save(ctx.checkpoint_dir)
 
     # -- acting --------------------------------------------------------------------
@@ -732,6 +740,10 @@ class DNEAlgorithm(Algorithm):
 
     def save(self, path: str) -> None:
         os.makedirs(path, exist_ok=True)
+        try:  # the runner's manifest of what is about to be replaced (a resumed run's latest)
+            os.remove(os.path.join(path, "manifest.json"))
+        except FileNotFoundError:
+            pass
         state = self._state()
         arrays = {"state": np.array(json.dumps(state))}
         if self.population is not None:
@@ -744,17 +756,33 @@ class DNEAlgorithm(Algorithm):
             json.dump({**state, "fitness": None if self.fitness is None else self.fitness.tolist()}, f, indent=1)
 
     def load(self, path: str) -> None:
+        """Read and check a generation's checkpoint: every array is read whole (the archive's
+        CRCs catch a flipped or missing byte) and must fit the others, so a damaged one
+        raises here and the runner falls back to the previous checkpoint."""
         with np.load(os.path.join(path, "population.npz")) as data:
             state = json.loads(str(data["state"]))
-            self.population = data["population"] if "population" in data else None
-            self.fitness = data["fitness"] if "fitness" in data else None
-        self.generation = int(state["generation"])
+            population = data["population"] if "population" in data else None
+            fitness = data["fitness"] if "fitness" in data else None
+        generation, elite = int(state["generation"]), state.get("elite_index")
+        if (population is None) != (fitness is None) or (population is None) != (generation == 0):
+            raise ValueError(f"dne checkpoint {path!r}: generation {generation} with "
+                             f"{'no' if population is None else 'a'} population and "
+                             f"{'no' if fitness is None else ''} fitnesses")
+        if population is not None:
+            if population.ndim != 2 or fitness.shape != (len(population),) or population.dtype != np.float32:
+                raise ValueError(f"dne checkpoint {path!r}: a population of shape {population.shape} "
+                                 f"({population.dtype}) with fitnesses of shape {fitness.shape}")
+            if elite is not None and not 0 <= int(elite) < len(population):
+                raise ValueError(f"dne checkpoint {path!r}: elite index {elite} of {len(population)}")
+        rng = np.random.default_rng()
+        rng.bit_generator.state = state["rng"]
+        self.population, self.fitness = population, fitness
+        self.generation = generation
         self.steps_done = int(state["steps_done"])
         self.best_fitness = -math.inf if state["best_fitness"] is None else float(state["best_fitness"])
         self.stall = int(state["stall"])
-        self.elite_index = state.get("elite_index")  # absent in checkpoints from before elite_candidates
-        self.rng = np.random.default_rng()
-        self.rng.bit_generator.state = state["rng"]
+        self.elite_index = elite  # absent in checkpoints from before elite_candidates
+        self.rng = rng
         self._acting_ready = False
 
 

@@ -50,7 +50,9 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3 import DQN
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
+from stable_baselines3.common.save_util import load_from_pkl
 
 from harness.api import RunContext, Task
 from harness.config import option
@@ -100,6 +102,9 @@ class Config:
               "replay buffer stores each frame once at one byte a pixel "
               "(plugins/sb3/replay.py: 16 kB a transition at 128x128x4 frames instead of 393 kB; "
               "the same samples bit for bit); false: SB3's DictReplayBuffer.")
+
+
+REPLAY_FILE = "replay_buffer.pkl"
 
 
 class EpsilonStepDQN(DQN):
@@ -193,8 +198,10 @@ class DQNAlgorithm(SB3Algorithm):
     # -- the replay buffer in checkpoints ---------------------------------------------
 
     def _save_extra(self, path: str) -> dict[str, Any]:
-        target = os.path.join(path, "replay_buffer.pkl")
-        with_buffer = self.config.save_replay_buffer and self.model.replay_buffer is not None
+        target = os.path.join(path, REPLAY_FILE)
+        buffer = self.model.replay_buffer
+        # An empty buffer (a model loaded without one) is not worth its zeros on disk.
+        with_buffer = self.config.save_replay_buffer and buffer is not None and (buffer.full or buffer.pos > 0)
         if with_buffer:
             tmp = os.path.join(path, "replay_buffer.tmp.pkl")
             self.model.save_replay_buffer(tmp)
@@ -203,16 +210,27 @@ class DQNAlgorithm(SB3Algorithm):
             os.remove(target)  # stale: from an older step
         return {"replay_buffer": bool(with_buffer)}
 
+    def _on_load(self, path: str, state: dict) -> None:
+        # Read now, so a damaged buffer fails the load (and the runner falls back), and so a
+        # checkpoint saved again before any training keeps it.
+        self._loaded_buffer = None
+        target = os.path.join(path, REPLAY_FILE)
+        if state.get("replay_buffer") and os.path.exists(target):
+            self._loaded_buffer = load_from_pkl(target)
+            if not isinstance(self._loaded_buffer, ReplayBuffer):
+                raise TypeError(f"{REPLAY_FILE} holds a {type(self._loaded_buffer).__name__}, not a replay buffer")
+            self.model.replay_buffer = self._loaded_buffer
+
     def _on_resume(self, ctx: RunContext, path: str, state: dict) -> None:
-        path = os.path.join(path, "replay_buffer.pkl")
-        if not (state.get("replay_buffer") and os.path.exists(path)):
+        buffer, self._loaded_buffer = getattr(self, "_loaded_buffer", None), None
+        if buffer is None:
             ctx.log("dqn: the checkpoint has no replay buffer; it fills again from here")
             return
-        buffer = self.model.replay_buffer
-        self.model.load_replay_buffer(path)
-        if self.model.replay_buffer.n_envs != buffer.n_envs:  # run.n_envs changed: shapes differ
+        if buffer.n_envs != self.model.replay_buffer.n_envs:  # run.n_envs changed: shapes differ
             ctx.log("dqn: the saved replay buffer has another number of sub-envs; starting an empty one")
-            self.model.replay_buffer = buffer
+            return
+        buffer.device = self.model.device
+        self.model.replay_buffer = buffer
 
 
 @hookimpl

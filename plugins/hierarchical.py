@@ -161,6 +161,12 @@ class SwitchingTask(Task):
             raise AttributeError(item)
         return getattr(self.inner, item)
 
+    @property
+    def pickles_exactly(self) -> bool:
+        """The inner task's word (the frozen sub-controllers are the caller's to pickle by
+        reference: :meth:`HRLAlgorithm._externals`)."""
+        return bool(getattr(self.inner, "pickles_exactly", False))
+
     def reset(self, seed=None, options=None):
         obs, infos = self.inner.reset(seed=seed, options=options)
         self.agents = list(self.inner.agents)
@@ -262,6 +268,13 @@ class HRLAlgorithm(_Hierarchy, gail_plugin.StagedCheckpoints, ppo_plugin.PPOAlgo
 
     def _save_extra(self, path: str) -> dict[str, Any]:
         return {**super()._save_extra(path), "subcontrollers": self._subcontrollers}
+
+    def _externals(self) -> dict[str, Any]:
+        # The switching copies share the frozen sub-controllers: referred to, never copied.
+        out = super()._externals()
+        if self._policies is not None:
+            out["hier.subcontrollers"] = self._policies
+        return out
 
     def _load_extra(self, path: str, state: dict) -> None:
         if state.get("subcontrollers"):

@@ -22,10 +22,18 @@ What it does not do (it refuses the run, saying so, before training): competitiv
 spaces other than Discrete. Its random numbers come from its own generators seeded by
 the run's seed, so a run is reproducible, but it is not SB3's run bit for bit (different
 draws); ``benchmarks/lean_ppo_curve.py`` compares the two learning curves over seeds.
+
+Checkpoints and stops fall on update boundaries, as SB3's (``plugins/sb3/base.py``): at the
+start of each rollout the loop takes its continuation (the generators, the episode counters
+and, where the copies pickle exactly, the copies mid-episode with the last observations); a
+stop mid-rollout saves that, the weights being unchanged since. ``lean_ppo.pt`` carries the
+sha256 of its contents, checked when it is loaded.
 """
 
 from __future__ import annotations
 
+import hashlib
+import io
 import os
 from typing import Any
 
@@ -35,6 +43,7 @@ from gymnasium import spaces
 from torch import nn
 
 from harness.api import RunContext, Task
+from plugins.sb3 import continuation as cont
 from plugins.sb3.vec import SharedPolicyVecEnv
 
 LEAN_FILE = "lean_ppo.pt"
@@ -104,14 +113,16 @@ class LeanPPO:
         self.act_generator = torch.Generator(device=self.device).manual_seed(seed + ACT_SEED_OFFSET)
         """Draws sampled actions (``deterministic=false``), apart from training's generator."""
         self.venv: SharedPolicyVecEnv | None = None
+        self._boundary: dict | None = None
+        """The last update boundary's continuation: what :meth:`save` writes with the weights."""
+        self._pending: dict | None = None
+        """The continuation the next learn() goes on from (loaded, or where the last ended)."""
 
     # -- training --------------------------------------------------------------------
 
     def learn(self, ctx: RunContext) -> None:
         c, dev = self.config, self.device
         venv = SharedPolicyVecEnv(self.make_env, n_envs=ctx.n_envs, seed=self.seed)
-        if self.episode_counts is not None and len(self.episode_counts) == venv.n_copies:
-            venv.episode_counts = list(self.episode_counts)  # resume: no episode seed twice
         if self.venv is not None:
             self.venv.close()
         self.venv = venv
@@ -122,11 +133,17 @@ class LeanPPO:
         act_buf = torch.zeros(shape, dtype=torch.long, device=dev)
         logp_buf, rew_buf, val_buf = (torch.zeros(shape, device=dev) for _ in range(3))
         start_buf = torch.zeros(shape, device=dev)   # 1 where a step starts an episode
-        obs = torch.as_tensor(venv.reset(), device=dev)
-        starts = torch.ones(n_envs, device=dev)
-        stopped = False
-        while self.steps_done < ctx.total_steps and not stopped:
+        obs, starts = self._go_on(venv, ctx)
+        stop_after_update = False
+        while True:
+            # -- an update boundary: the continuation, a checkpoint when one is due ------
+            self._at_boundary(obs, starts)
+            if ctx.checkpoint_due(self.steps_done):
+                self.save(ctx.checkpoint_dir)
+            if self.steps_done >= ctx.total_steps or stop_after_update or ctx.should_stop():
+                break
             # -- rollout: n_steps of every sub-env ------------------------------------
+            dropped = False
             for t in range(n_steps):
                 with torch.inference_mode():
                     logits = self.actor(obs)
@@ -152,12 +169,13 @@ class LeanPPO:
                     if summary is not None:
                         ctx.report(self.steps_done, summary)
                 ctx.progress(self.steps_done)
-                if ctx.checkpoint_due(self.steps_done):
-                    self.save(ctx.checkpoint_dir)
                 if ctx.should_stop():
-                    stopped = True
-                    break
-            if stopped:
+                    if t == n_steps - 1:  # the rollout is whole: its update first
+                        stop_after_update = True
+                    else:  # dropped: the run is where its last update left it
+                        dropped = True
+                        break
+            if dropped:
                 break
             ctx.report(self.steps_done, {"reward_per_agent_step": float(rew_buf.mean())})
             # -- GAE(λ), as SB3's RolloutBuffer.compute_returns_and_advantage ----------
@@ -176,10 +194,47 @@ class LeanPPO:
             returns = advantages + val_buf
             self._update(obs_buf.reshape(-1, obs_buf.shape[-1]).clone(), act_buf.reshape(-1).clone(),
                          logp_buf.reshape(-1).clone(), advantages.reshape(-1), returns.reshape(-1))
-        self.episode_counts = list(venv.episode_counts)
-        if stopped:
-            ctx.log(f"ppo (lean): stopped at {self.steps_done} agent-steps; saving a checkpoint")
+        self.steps_done = self._boundary["steps_done"]
+        self.episode_counts = list(self._boundary["episode_counts"])
+        self._pending = self._boundary
+        if self.steps_done < ctx.total_steps:
+            ctx.log(f"ppo (lean): stopped at {self.steps_done} agent-steps (its last update); "
+                    "saving a checkpoint")
             self.save(ctx.checkpoint_dir)
+
+    def _go_on(self, venv: SharedPolicyVecEnv, ctx: RunContext) -> tuple[torch.Tensor, torch.Tensor]:
+        """The first observations and episode starts: where the pending continuation left
+        the copies (mid-episode where they were pickled), else new episodes."""
+        going_on, dev = self._pending, self.device
+        if going_on is not None:
+            self.steps_done = int(going_on["steps_done"])
+            self.generator.set_state(torch.frombuffer(bytearray(cont.decode(going_on["generator"])),
+                                                      dtype=torch.uint8))
+            cont.set_generator_state(self.rng, going_on["rng"])
+            counts = going_on.get("episode_counts")
+            if counts is not None and len(counts) == venv.n_copies:  # no episode seed twice
+                venv.episode_counts = list(counts)
+            blob = going_on.get("copies")
+            if blob is not None and venv.copies_pickle():
+                saved = cont.loads(blob)
+                if len(saved["venv"]["envs"]) == venv.n_copies:
+                    venv.restore_copies(saved["venv"])
+                    return (torch.as_tensor(saved["obs"], device=dev),
+                            torch.as_tensor(saved["starts"], device=dev))
+                ctx.log("ppo (lean): run.n_envs is not the checkpoint's; the episodes in flight "
+                        "there start again")
+        return torch.as_tensor(venv.reset(), device=dev), torch.ones(venv.num_envs, device=dev)
+
+    def _at_boundary(self, obs: torch.Tensor, starts: torch.Tensor) -> None:
+        venv = self.venv
+        self._boundary = {
+            "steps_done": int(self.steps_done), "episode_counts": list(venv.episode_counts),
+            "generator": cont.encode(self.generator.get_state().numpy().tobytes()),
+            "rng": cont.generator_state(self.rng),
+            "act_generator": cont.encode(self.act_generator.get_state().numpy().tobytes())}
+        if venv.copies_pickle():
+            self._boundary["copies"] = cont.dumps({"venv": venv.copies_state(), "obs": obs.cpu().numpy(),
+                                                   "starts": starts.cpu().numpy()})
 
     def _update(self, obs, actions, old_log_p, advantages, returns) -> None:
         c = self.config
@@ -231,14 +286,23 @@ class LeanPPO:
     # -- checkpoints -------------------------------------------------------------------
 
     def save(self, path: str) -> None:
+        """The weights and the last boundary's continuation, in one file replaced at once,
+        with the sha256 of what it holds."""
         os.makedirs(path, exist_ok=True)
-        counts = self.venv.episode_counts if self.venv is not None else self.episode_counts
+        cont.drop_manifest(path)
+        going_on = self._boundary or {
+            "steps_done": int(self.steps_done),
+            "episode_counts": self.venv.episode_counts if self.venv is not None else self.episode_counts,
+            "generator": cont.encode(self.generator.get_state().numpy().tobytes()),
+            "rng": cont.generator_state(self.rng),
+            "act_generator": cont.encode(self.act_generator.get_state().numpy().tobytes())}
         state = {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
-                 "optimizer": self.optimizer.state_dict(), "steps_done": int(self.steps_done),
-                 "episode_counts": counts, "generator": self.generator.get_state(),
-                 "rng": self.rng.bit_generator.state}
+                 "optimizer": self.optimizer.state_dict(), "continuation": going_on}
+        raw = io.BytesIO()
+        torch.save(state, raw)
+        payload = raw.getvalue()
         tmp = os.path.join(path, LEAN_FILE + ".tmp")
-        torch.save(state, tmp)
+        torch.save({"format": 2, "sha256": hashlib.sha256(payload).hexdigest(), "payload": payload}, tmp)
         os.replace(tmp, os.path.join(path, LEAN_FILE))  # one file, replaced at once
 
     @staticmethod
@@ -246,11 +310,28 @@ class LeanPPO:
         return os.path.exists(os.path.join(path, LEAN_FILE))
 
     def load(self, path: str) -> None:
-        state = torch.load(os.path.join(path, LEAN_FILE), map_location=self.device, weights_only=False)
+        """Read, check and restore what :meth:`save` wrote (a damaged file raises here)."""
+        outer = torch.load(os.path.join(path, LEAN_FILE), map_location=self.device, weights_only=False)
+        if "payload" in outer:
+            payload = outer["payload"]
+            if hashlib.sha256(payload).hexdigest() != outer.get("sha256"):
+                raise ValueError(f"{LEAN_FILE} does not match the sha256 it carries (damaged)")
+            state = torch.load(io.BytesIO(payload), map_location=self.device, weights_only=False)
+            going_on = dict(state["continuation"])
+        else:  # written before continuations
+            state = outer
+            going_on = {"steps_done": state["steps_done"], "episode_counts": state["episode_counts"],
+                        "generator": cont.encode(state["generator"].numpy().tobytes()),
+                        "rng": state["rng"]}
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.optimizer.load_state_dict(state["optimizer"])
-        self.steps_done = int(state["steps_done"])
-        self.episode_counts = state["episode_counts"]
-        self.generator.set_state(state["generator"])
-        self.rng.bit_generator.state = state["rng"]
+        self.steps_done = int(going_on["steps_done"])
+        self.episode_counts = going_on["episode_counts"]
+        self.generator.set_state(torch.frombuffer(bytearray(cont.decode(going_on["generator"])),
+                                                  dtype=torch.uint8))
+        cont.set_generator_state(self.rng, going_on["rng"])
+        if "act_generator" in going_on:
+            self.act_generator.set_state(torch.frombuffer(bytearray(cont.decode(going_on["act_generator"])),
+                                                          dtype=torch.uint8))
+        self._boundary = self._pending = going_on

@@ -271,9 +271,11 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
 
     def _save_extra(self, path: str) -> dict[str, Any]:
         extra = super()._save_extra(path)
-        if self.gail is not None:
+        # The discriminator and its critic; loaded and not trained since, as they were read.
+        gail = self.gail.state_dict() if self.gail is not None else self._gail_state
+        if gail is not None:
             tmp = os.path.join(path, GAIL_FILE + ".tmp")
-            torch.save(self.gail.state_dict(), tmp)
+            torch.save(gail, tmp)
             os.replace(tmp, os.path.join(path, GAIL_FILE))
         if self._demos is not None and self._demos.path:
             extra["demos"] = self._demos.path
@@ -281,6 +283,7 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
 
     def _load_extra(self, path: str, state: dict) -> None:
         gail = os.path.join(path, GAIL_FILE)
+        self.gail = None  # built again, with this state, when training goes on
         if os.path.exists(gail):
             self._gail_state = torch.load(gail, weights_only=False)
         if state.get("demos") and os.path.exists(state["demos"]):

@@ -41,9 +41,9 @@ def test_same_seed_same_run_and_reports(tmp_path):
 def test_stop_saves_checkpoint_and_resume_continues(tmp_path):
     config = lean(hidden_units=32)
     algo = PPOAlgorithm(config, make_env, seed=0)
-    ctx = FakeContext(tmp_path, total_steps=6000, stop_after=1000)
+    ctx = FakeContext(tmp_path, total_steps=6000, stop_after=3000)
     algo.learn(ctx)
-    assert 1000 <= algo.steps_done < 1100
+    assert algo.steps_done == 2046  # its last update: the rollout under way at 3000 is dropped
     latest = tmp_path / "checkpoints" / "latest"
     assert (latest / "lean_ppo.pt").exists()
     resumed = PPOAlgorithm(config, make_env, seed=0)

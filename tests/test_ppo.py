@@ -61,7 +61,7 @@ def test_tiny_training_run_reports_saves_loads_and_acts(tmp_path):
     assert [s for s, _ in rollouts] == [2046, 4092]  # one report per rollout
     # at most 20 steps per episode: every copy finished at least 4092 / 6 / 20 episodes
     assert len(episodes) >= 2 * (4092 // 6 // 20)
-    assert ctx.checkpoints == [2004, 4002]  # the first vec step (6 agent-steps) at or past 2000, 4000
+    assert ctx.checkpoints == [2046, 4092]  # at updates: the first at or past 2000, the end past 4000
     assert os.path.exists(tmp_path / "checkpoints" / "latest" / "model.zip")
     assert os.listdir(tmp_path / "tensorboard")
 
@@ -90,9 +90,9 @@ def test_learns_the_toy_task_better_than_random(tmp_path):
 def test_stop_saves_checkpoint_and_resume_reaches_budget(tmp_path):
     config = Config(hidden_units=32)
     algo = PPOAlgorithm(config, make_env, seed=0)
-    ctx = FakeContext(tmp_path, total_steps=8000, stop_after=1000)
+    ctx = FakeContext(tmp_path, total_steps=8000, stop_after=3000)
     algo.learn(ctx)
-    assert 1000 <= algo.steps_done < 1100  # stopped at the first vec step past 1000
+    assert algo.steps_done == 2046  # its last update: the rollout under way at 3000 is dropped
     assert any("stopped" in m for m in ctx.messages)
     latest = tmp_path / "checkpoints" / "latest"
     assert (latest / "model.zip").exists() and (latest / "state.json").exists()

@@ -228,9 +228,13 @@ def test_ppo_trains_with_self_play_reports_elo_and_resumes_with_snapshots(tmp_pa
     latest = tmp_path / "checkpoints" / "latest"
     assert (latest / "selfplay.json").exists() and (latest / "selfplay_snapshots.pt").exists()
     reloaded = SelfPlay(SelfPlayConfig.from_prefixed(config), ToyTug.TEAMS, seed=123)
-    reloaded.load(str(latest))  # the checkpoint written at the stop holds the schedule as it was
-    assert reloaded.schedule.state() == json.loads(json.dumps(schedule.state()))
-    assert reloaded.schedule.opponent == schedule.opponent
+    reloaded.load(str(latest))
+    # the checkpoint written at the stop holds the schedule as it was at the last update (1024
+    # agent-steps: 4 sub-envs x 64 steps a rollout); the rollout under way is dropped
+    assert algo.steps_done == 1024
+    at = reloaded.schedule
+    assert [s.step for s in at.snapshots] == [0, 400, 800] and at.learning_team == "purple"
+    assert at.games < schedule.games and (at.next_save, at.next_swap) == (1200, 1200)
 
     resumed = PPOAlgorithm(config, lambda seed: ToyTug(), seed=0)
     resumed.load(str(latest))

@@ -103,6 +103,11 @@ class SelfPlay:
         self._views = []
         return make
 
+    def adopt(self, views: list[SelfPlayEnv]) -> None:
+        """The copies a continuation restored (unpickled views of this schedule) are the
+        ones played now."""
+        self._views = list(views)
+
     def attach(self, model, step: int) -> None:
         self.policies = SB3Policies(model)
         if not self.schedule.started:
@@ -145,24 +150,49 @@ class SelfPlay:
     def elo(self) -> float:
         return self.schedule.elo
 
-    def save(self, path: str) -> None:
-        """Write the schedule (``selfplay.json``) and its snapshots' weights into ``path``."""
-        os.makedirs(path, exist_ok=True)
-        # Each file through a temporary, so a Ctrl-C mid-write keeps the previous one.
-        target = os.path.join(path, WEIGHTS_FILE)
-        torch.save(self.schedule.weights(), target + ".tmp")
-        os.replace(target + ".tmp", target)
-        target = os.path.join(path, STATE_FILE)
-        with open(target + ".tmp", "w") as f:
-            json.dump(self.schedule.state(), f)
-        os.replace(target + ".tmp", target)
+    def snapshot(self) -> tuple[dict, dict]:
+        """The schedule as it is now: its JSON state and the weights it holds (references:
+        a snapshot's weights are never changed in place), for :meth:`save` later."""
+        return self.schedule.state(), self.schedule.weights()
+
+    def save(self, path: str) -> list[str]:
+        """Write the schedule as it is now into ``path`` (:func:`save_schedule`)."""
+        return save_schedule(path, *self.snapshot())
 
     @staticmethod
     def saved_in(path: str) -> bool:
         return os.path.exists(os.path.join(path, STATE_FILE))
 
-    def load(self, path: str) -> None:
+    @staticmethod
+    def read(path: str) -> tuple[dict, dict]:
+        """(state, weights) as :meth:`save` wrote them into ``path``; raises when a file does
+        not deserialize or the weights lack a snapshot the state names."""
         with open(os.path.join(path, STATE_FILE)) as f:
             state = json.load(f)
         weights = torch.load(os.path.join(path, WEIGHTS_FILE), map_location="cpu")
-        self.schedule.load_state(state, weights)
+        named = [f"snapshot{s['id']}" for s in state["snapshots"]]
+        o = state.get("opponent")
+        if o is not None:
+            named.append(o["key"] if o["snapshot_id"] is None else f"snapshot{o['snapshot_id']}")
+        missing = [k for k in named if k not in weights]
+        if missing:
+            raise ValueError(f"{WEIGHTS_FILE} lacks {', '.join(missing)}, which {STATE_FILE} names")
+        return state, weights
+
+    def load(self, path: str) -> None:
+        self.schedule.load_state(*self.read(path))
+
+
+def save_schedule(path: str, state: dict, weights: dict) -> list[str]:
+    """Write a schedule's ``state`` (``selfplay.json``) and ``weights`` (its snapshots'
+    weights) into ``path``, as :meth:`SelfPlay.snapshot` gives them; returns the files."""
+    os.makedirs(path, exist_ok=True)
+    # Each file through a temporary, so a Ctrl-C mid-write keeps the previous one.
+    target = os.path.join(path, WEIGHTS_FILE)
+    torch.save(weights, target + ".tmp")
+    os.replace(target + ".tmp", target)
+    target = os.path.join(path, STATE_FILE)
+    with open(target + ".tmp", "w") as f:
+        json.dump(state, f)
+    os.replace(target + ".tmp", target)
+    return [WEIGHTS_FILE, STATE_FILE]

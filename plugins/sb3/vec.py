@@ -261,6 +261,33 @@ class SharedPolicyVecEnv(VecEnv):
         for env in self.envs:
             env.close()
 
+    # -- a continuation: the copies mid-episode ------------------------------------
+
+    def copies_pickle(self) -> bool:
+        """Whether every copy says that a pickled copy of it steps on exactly as it would
+        (``pickles_exactly``: pure-Python state, no engine handle), so a checkpoint can hold
+        the episodes in flight."""
+        return all(getattr(env, "pickles_exactly", False) for env in self.envs)
+
+    def copies_state(self) -> dict[str, Any]:
+        """The copies and this env's bookkeeping of their episodes, to pickle at once (the
+        arrays are this env's own: pickle them before the next step)."""
+        return {"envs": self.envs, "last_obs": self._last_obs, "alive": self._alive,
+                "ep_returns": self._ep_returns, "ep_lengths": self._ep_lengths,
+                "episode_counts": self.episode_counts}
+
+    def restore_copies(self, state: dict[str, Any]) -> None:
+        """Take over the copies of an unpickled :meth:`copies_state` (closing this env's own)."""
+        if len(state["envs"]) != self.n_copies:
+            raise ValueError(f"the saved state has {len(state['envs'])} copies, this env {self.n_copies}")
+        for env in self.envs:
+            env.close()
+        self.envs = list(state["envs"])
+        self._last_obs = state["last_obs"]
+        self._alive, self._ep_returns = state["alive"], state["ep_returns"]
+        self._ep_lengths = state["ep_lengths"]
+        self.episode_counts = list(state["episode_counts"])
+
     # -- attribute access: sub-env i lives in copy i // n_agents ----------------------
 
     def _copies(self, indices: VecEnvIndices) -> tuple[list[int], list[int]]:
