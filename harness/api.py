@@ -412,6 +412,12 @@ class Algorithm(abc.ABC):
         automatic thread count divides the cores among them)."""
         return 1
 
+    def planned_stages(self) -> list[tuple[str, str, int]]:
+        """A pipeline's stage runs, ``(stage, algo, agent-steps)`` in the order ``learn`` will
+        call :meth:`RunContext.run_stage` with them (this run's own training comes after
+        them); the runner says "stage 1 of 3" and how much is left. Default: none."""
+        return []
+
     def learn(self, ctx: RunContext) -> None:
         """Train until ``ctx.total_steps`` agent-steps or ``ctx.should_stop()``."""
         if not self.trains:

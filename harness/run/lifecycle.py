@@ -263,14 +263,13 @@ class _Context(RunContext):
                                 registry=self._registry)
             else:
                 r = self._resolved
+                self.log(self.stage_line(stage, algo, steps))
                 given = {k: dict(v) for k, v in (sections or {}).items()}
                 # The run options (evaluation episodes, env copies, threads) are this run's.
                 given["run"] = {**dataclasses.asdict(r.run_config), **given.get("run", {})}
                 spec = RunSpec(task=r.task, algo=algo, backend=r.backend,
                                variant=variant or r.variant, seed=r.seed, steps=steps,
                                sections=given)
-                self.log(f"stage {stage}: {algo} on {r.task} ({spec.variant}), "
-                         f"{steps:,} agent-steps")
                 result = run(spec, results=self._root, pm=self._pm, registry=self._registry,
                              parent=(self.run_id, stage))
             record = result.record or self._store.get_run(result.run_id)
@@ -278,6 +277,26 @@ class _Context(RunContext):
                 self._stop.set()
         return StageResult(stage=stage, run_id=record["run_id"], run_dir=record["run_dir"],
                            status=record["status"], error=record.get("error"))
+
+    def stage_line(self, stage: str, algo: str, steps: int) -> str:
+        """``stage 1 of 3: expert (ppo, 100,000 agent-steps); then ...``: where a pipeline
+        is, from its :meth:`Algorithm.planned_stages` (without a plan: the stage alone)."""
+        try:
+            plan = list(self._algorithm.planned_stages())
+        except Exception:  # a plan is for the reader: never a reason to fail
+            plan = []
+        names = [p[0] for p in plan]
+        r = self._resolved
+        own = (r.algo, r.steps)
+        if stage not in names:
+            return f"stage {stage} ({algo}, {steps:,} agent-steps), then this run's own " \
+                   f"training ({own[0]}, {own[1]:,} agent-steps)"
+        k = names.index(stage)
+        later = [f"{s} ({a}, {n:,})" for s, a, n in plan[k + 1:]] + \
+                [f"this run's own training ({own[0]}, {own[1]:,})"]
+        left = sum(n for _, _, n in plan[k + 1:]) + own[1]
+        return (f"stage {k + 1} of {len(plan) + 1}: {stage} ({algo}, {steps:,} agent-steps); "
+                f"then {', '.join(later)}: {left:,} agent-steps after this stage")
 
     def close(self) -> None:
         self._bar.close()
@@ -777,8 +796,13 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
             _rate_finished(run_id, resolved, root, registry, logger)
     elif status == "interrupted":
         exit_code = EXIT_INTERRUPTED
-        logger.warning(f"interrupted at {steps_done:,} of {resolved.steps:,} agent-steps; "
-                       f"resume with: {_resume_hint(run_id, root)}")
+        if record.get("parent_run"):  # one resume command: the pipeline's, which follows
+            logger.warning(f"stage {record.get('stage')} interrupted at {steps_done:,} of "
+                           f"{resolved.steps:,} agent-steps; resuming run "
+                           f"{record['parent_run']} resumes it")
+        else:
+            logger.warning(f"interrupted at {steps_done:,} of {resolved.steps:,} agent-steps; "
+                           f"resume with: {_resume_hint(run_id, root)}")
     else:
         exit_code = EXIT_FAILED
         logger.error(f"run {run_id} failed: {error} (traceback in {run_dir / 'log.txt'})")

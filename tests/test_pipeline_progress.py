@@ -1,0 +1,67 @@
+"""A pipeline says where it is: "stage 1 of 2: warmup (...)", and on Ctrl-C in a stage one
+resume command, the pipeline's."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import toy_task
+from harness import plugins
+from harness import run as runner
+from harness.config import option
+from harness.hookspecs import hookimpl
+
+
+@dataclass
+class PlannedConfig(toy_task.ToyLearnerConfig):
+    stage_steps: int = option(40, "Agent-steps of the warm-up stage.")
+    stage_interrupt_at: int = option(-1, "interrupt_at of the warm-up stage.")
+
+
+class PlannedPipeline(toy_task.ToyLearner):
+    """A warm-up stage run, declared in planned_stages, then its own training."""
+
+    name = "toy_planned"
+    Config = PlannedConfig
+
+    def planned_stages(self):
+        return [("warmup", "toy_learner", self.config.stage_steps)]
+
+    def _learn(self, ctx):
+        stage = ctx.run_stage("warmup", algo="toy_learner", steps=self.config.stage_steps,
+                              sections={"toy_learner": {
+                                  "interrupt_at": self.config.stage_interrupt_at}})
+        if stage.status == "finished":
+            super()._learn(ctx)
+
+
+class PlannedPlugin:
+    @staticmethod
+    @hookimpl
+    def harness_register(registry):
+        registry.add_algorithm(PlannedPipeline)
+
+
+def _run(results, *sets):
+    pm, registry = plugins.build(builtin=(), entry_points=False,
+                                 extra=[("toy", toy_task), ("planned", PlannedPlugin)])
+    spec = runner.RunSpec.from_sources(task="toy_walk", algo="toy_planned", steps=60,
+                                       sets=["run.eval_episodes=1", "run.progress=false", *sets])
+    return runner.run(spec, results=results, pm=pm, registry=registry)
+
+
+def test_a_pipeline_names_its_stage_among_all_of_them(results):
+    result = _run(results)
+    assert result.status == "finished"
+    log = (result.run_dir / "log.txt").read_text()
+    assert ("stage 1 of 2: warmup (toy_learner, 40 agent-steps); then this run's own training "
+            "(toy_planned, 60): 60 agent-steps after this stage") in log
+
+
+def test_an_interrupted_stage_gives_one_resume_command_the_pipelines(results, capsys):
+    result = _run(results, "toy_planned.stage_interrupt_at=10")
+    assert result.status == "interrupted"
+    err = capsys.readouterr().err
+    assert err.count("resume with: harness run --resume") == 1
+    assert f"resume with: harness run --resume {result.run_id}" in err
+    assert f"resuming run {result.run_id} resumes it" in err
