@@ -55,7 +55,7 @@ from stable_baselines3.common.preprocessing import is_image_space, is_image_spac
 from stable_baselines3.common.save_util import load_from_pkl
 
 from harness.api import RunContext, Task
-from harness.config import option
+from harness.config import ConfigError, Range, option
 from harness.hookspecs import hookimpl
 from plugins.nets import CameraFeatures
 from plugins.sb3.base import RunCallback, SB3Algorithm
@@ -69,11 +69,12 @@ class Config:
                                   domain="positive")
     buffer_size: int = option(
         50_000, "Replay buffer size in transitions (agent-steps) over all robots and copies; "
-                "about 25 kB each at 32x32 images, 393 kB at 128x128.", domain="at_least_one")
+                "about 25 kB each at 32x32 images, 393 kB at 128x128 (less with compact_buffer); "
+                "at most 10**6, SB3's and ChainerRL's Atari default.", domain=Range(1, 10**6))
     learning_starts: int = option(10_000, "Agent-steps of random actions before the first update.",
                                   domain="non_negative")
-    batch_size: int = option(32, "Transitions per gradient mini-batch (thesis: 32).",
-                             domain="at_least_one")
+    batch_size: int = option(32, "Transitions per gradient mini-batch (thesis: 32); at most "
+                                 "buffer_size.", domain=Range(1, 10**6))
     gamma: float = option(0.99, "Discount factor.", domain="probability")
     train_freq: int = option(1, "Vec steps (n_envs x robots transitions each) between updates.",
                              domain="at_least_one")
@@ -102,6 +103,12 @@ class Config:
               "replay buffer stores each frame once at one byte a pixel "
               "(plugins/sb3/replay.py: 16 kB a transition at 128x128x4 frames instead of 393 kB; "
               "the same samples bit for bit); false: SB3's DictReplayBuffer.")
+
+    def __post_init__(self):
+        if self.batch_size > self.buffer_size:
+            raise ConfigError(f"bad value for dqn.batch_size: {self.batch_size}; expected at most "
+                              f"dqn.buffer_size ({self.buffer_size}): a mini-batch is drawn from "
+                              "the replay buffer")
 
 
 REPLAY_FILE = "replay_buffer.pkl"

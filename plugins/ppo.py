@@ -37,7 +37,7 @@ from gymnasium import spaces
 from stable_baselines3 import PPO
 
 from harness.api import Task
-from harness.config import option
+from harness.config import ConfigError, Range, option
 from harness.hookspecs import hookimpl
 from harness.selfplay import SelfPlayConfig, option_of
 from plugins.sb3.base import RunCallback, SB3Algorithm
@@ -56,10 +56,11 @@ class Config:
     buffer_size: int = option(
         2048, "Agent-steps collected per update, summed over all robots and env copies "
               "(ML-Agents buffer_size; Table 5.2: 2048, Table 4.3: 20480). SB3's per-sub-env "
-              "n_steps is max(1, buffer_size // num_envs), num_envs = n_envs * robots.",
-              domain="at_least_one")
-    batch_size: int = option(128, "Agent-steps per gradient mini-batch (Table 5.2: 128; Table 4.3: 2048).",
-                             domain="at_least_one")
+              "n_steps is max(1, buffer_size // num_envs), num_envs = n_envs * robots. At most "
+              "2**20 (51x Table 4.3's): the rollout holds every observation of it in memory.",
+              domain=Range(1, 2**20))
+    batch_size: int = option(128, "Agent-steps per gradient mini-batch (Table 5.2: 128; Table 4.3: 2048); "
+                                  "at most buffer_size.", domain=Range(1, 2**20))
     n_epochs: int = option(3, "Passes over the buffer per update (ML-Agents num_epoch default).",
                            domain="at_least_one")
     gamma: float = option(0.95, "Discount factor (Table 5.2: 0.95; Table 4.3: 0.96).",
@@ -99,6 +100,10 @@ class Config:
 
     def __post_init__(self):
         SelfPlayConfig.from_prefixed(self)  # a bad selfplay_* value is a ConfigError before training
+        if self.batch_size > self.buffer_size:
+            raise ConfigError(f"bad value for ppo.batch_size: {self.batch_size}; expected at most "
+                              f"ppo.buffer_size ({self.buffer_size}): a mini-batch is drawn from "
+                              "one rollout")
 
 
 TABLE_5_2 = dict(hidden_units=256, num_layers=2, batch_size=128, buffer_size=2048,
