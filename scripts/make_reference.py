@@ -23,24 +23,31 @@ command above that made it, the task's ranking metrics and the seconds each step
     harness match RANDOM_RUN random --games 100 --seed 0
     harness archive RUN --out reference/T-V-B-ALGO
 
-A group whose entries exist is skipped; remove its folders to make it again. What it cost
-(wall seconds on one core of the shared 2-core development machine, another job on the
-other core, so an upper bound; ``reference.json``'s ``cost_s`` holds each step's):
+A group whose entries exist is skipped; remove its folders to make it again. What the
+made ones cost, in wall seconds with CPU seconds in brackets, on one core of the shared
+2-core development machine (another job ran on the other core and others shared this one,
+so wall is an upper bound). Each entry's ``reference.json`` holds these figures in
+``cost_s``, step by step::
 
-=========================================  =====================================
-group                                      cost
-=========================================  =====================================
-volleyball-point-pymunk                    see reference.json (made)
-key_to_door-{full,door_opening,transport}  see reference.json (pymunk: made)
-key_to_door-*-pybullet                     about 20 s an episode of the
-                                           heuristic, 40 s of random: not made
-volleyball-point-pybullet                  about 5 s an episode or game: not made
-collective_transport-*-*                   about 60 s an episode (36 robots,
-                                           cameras, 2000 steps): not made
-=========================================  =====================================
+    group                              random          heuristic       matches
+    volleyball-point-pymunk            8               497             22 + 21 + 6
+                                       (wall only: made before the script recorded CPU)
+    key_to_door-door_opening-pymunk    245 (174)       8 (6)           -
+    key_to_door-full-pymunk            400 (219)       552 (267)       -
 
-The ones not made yet (hours of one core), each its own command::
+The following groups are not made yet. Each one takes from half an hour to hours of one
+core. These estimates come from 2 to 10 timed episodes on the same core, startup
+included::
 
+    key_to_door-transport-pymunk       random ~5 min, heuristic ~30 min (3,300-step episodes)
+    key_to_door-*-pybullet             heuristic ~20 s an episode, random ~40 s: ~35 + 65 min each
+    volleyball-point-pybullet          ~5 s an episode or game: ~10 min + the matches
+    collective_transport-*-*           ~60 s an episode (36 robots, cameras, 2,000 steps):
+                                       ~100 min per policy per setting
+
+The command for each of them::
+
+    python scripts/make_reference.py --only key_to_door-transport-pymunk
     python scripts/make_reference.py --only key_to_door-full-pybullet
     python scripts/make_reference.py --only key_to_door-door_opening-pybullet
     python scripts/make_reference.py --only key_to_door-transport-pybullet
@@ -49,6 +56,8 @@ The ones not made yet (hours of one core), each its own command::
     python scripts/make_reference.py --only collective_transport-obstacles-pymunk
     python scripts/make_reference.py --only collective_transport-standard-pybullet
     python scripts/make_reference.py --only collective_transport-obstacles-pybullet
+
+(or ``python scripts/make_reference.py`` to make every group that is not made yet)
 """
 
 from __future__ import annotations
