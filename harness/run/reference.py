@@ -156,7 +156,7 @@ def _setting(info: dict, config: dict, registry) -> dict:
 
 def _entry(path: Path, registry=None) -> Entry:
     if not NAME.fullmatch(path.name):
-        raise UsageError(f"its name is not one that ref:NAME can spell (letters, digits, "
+        raise UsageError("its name is not one that ref:NAME can spell (letters, digits, "
                          "'_', '.', '-'; no comma, no space)")
     archive = load_archive(path)
     extra = {}
