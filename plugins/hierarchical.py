@@ -49,8 +49,9 @@ from plugins import ppo as ppo_plugin
 from plugins import ppo_gail as gail_plugin
 
 SUBCONTROLLER_FILE = "subcontrollers.json"
-RUN_IDS = Pattern(r"(.+-s[0-9]+-[0-9]{8}-[0-9]{6}-[0-9a-f]{4})(,.+-s[0-9]+-[0-9]{8}-[0-9]{6}-[0-9a-f]{4})*|",
-                  "empty (train them), or run ids separated by commas")
+_RUN = r"(?:.+-s[0-9]+-[0-9]{8}-[0-9]{6}-[0-9a-f]{4}|ref:[A-Za-z0-9][A-Za-z0-9_.-]*)"
+RUN_IDS = Pattern(rf"{_RUN}(,{_RUN})*|",
+                  "empty (train them), or run ids / ref:NAME separated by commas")
 
 
 def _hier_fields():
@@ -89,6 +90,14 @@ class _Hierarchy:
     config: Any
     make_env: Any
     seed: int
+
+    def planned_stages(self) -> list[tuple[str, str, int]]:
+        if [r for r in self.config.hier_subcontrollers.split(",") if r]:
+            return []
+        task = self.make_env(self.seed)
+        subtasks = list(type(task).subtasks)
+        task.close()
+        return [(name, "ppo", self.config.hier_subcontroller_steps) for name in subtasks]
 
     def _subcontroller_runs(self, ctx) -> list[tuple[str, str, str]] | None:
         """(sub-task, run id, run dir) per sub-task; None when a stage was interrupted."""

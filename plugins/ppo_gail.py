@@ -59,11 +59,14 @@ PIPELINE_ONLY = "pipeline_only"
 
 @dataclass
 class Config(ppo_plugin.Config):
-    gail_expert: str = option("auto", "The expert whose demonstrations GAIL imitates: auto (train "
-                              "PPO with task.reward=dense as a stage run where the task has a "
-                              "dense reward, else the heuristic), heuristic, random, or a run id.",
-                              domain=Pattern(r"auto|heuristic|random|.+-s[0-9]+-[0-9]{8}-[0-9]{6}-"
-                                             r"[0-9a-f]{4}", "auto, heuristic, random or a run id"))
+    gail_expert: str = option("auto", "The expert whose demonstrations GAIL imitates: auto (the "
+                              "reference PPO-dense policy of the task's setting where reference/ "
+                              "holds one, else PPO with task.reward=dense trained as a stage run "
+                              "where the task has a dense reward, else the heuristic), heuristic, "
+                              "random, a run id, or ref:NAME (a reference entry).",
+                              domain=Pattern(r"auto|heuristic|random|ref:[A-Za-z0-9][A-Za-z0-9_.-]*|"
+                                             r".+-s[0-9]+-[0-9]{8}-[0-9]{6}-[0-9a-f]{4}",
+                                             "auto, heuristic, random, a run id or ref:NAME"))
     gail_demos: str = option("", "A demonstration file to imitate (harness demo record); when "
                              "given, no expert is trained and nothing is recorded.",
                              domain=Pattern(r"(.+\.npz)?", "a .npz file, or empty for none"))
@@ -167,6 +170,55 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
 
     # -- the pipeline --------------------------------------------------------------------
 
+    def _reference_expert(self) -> str | None:
+        """``ref:NAME`` of the reference PPO-dense policy of this run's task, variant, backend
+        and task options (every one as this run has it, the reward aside), the longest trained
+        if several; None when reference/ holds none."""
+        try:
+            from harness.run import reference
+        except ImportError:
+            return None
+        task = self.make_env(self.seed)
+        try:
+            name = type(task).name
+            variant = getattr(task, "variant", None)  # None: a task that does not say
+            backend = getattr(getattr(task, "backend_cls", None), "name", None)
+            cfg = getattr(task, "cfg", None) or getattr(task, "config", None)
+            mine = {} if cfg is None else {k: v for k, v in dataclasses.asdict(cfg).items()
+                                           if k != "reward"}
+        finally:
+            task.close()
+        fits = []
+        try:
+            found = reference.entries()
+        except Exception:  # reference results are an extra: train the expert instead
+            return None
+        for e in found:
+            if not (e.task == name and variant in (None, e.variant)
+                    and backend in (None, e.backend) and e.algo == "ppo"
+                    and e.status == "finished" and not e.quoted):
+                continue
+            theirs = dict((e.stored().config.get("sections") or {}).get("task") or {})
+            if theirs.pop("reward", None) != EXPERT_REWARD:
+                continue
+            # every task option but the reward as this run has it (JSON keeps tuples as lists)
+            if {k: list(v) if isinstance(v, tuple) else v for k, v in mine.items()} == theirs:
+                fits.append(e)
+        if not fits:
+            return None
+        return f"ref:{max(fits, key=lambda e: e.steps_done or 0).name}"
+
+    def planned_stages(self) -> list[tuple[str, str, int]]:
+        c = self.config
+        if c.gail_demos or c.gail_expert != "auto":
+            return []
+        task = self.make_env(self.seed)
+        dense = EXPERT_REWARD in _reward_choices_of(type(task))
+        task.close()
+        if not dense or self._reference_expert() is not None:
+            return []
+        return [("expert", "ppo", c.gail_expert_steps)]
+
     def _expert_stage(self, ctx) -> str | None:
         """Run id of the expert stage once it has finished; None when it has not."""
         c = self.config
@@ -204,7 +256,12 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
             task.close()
             source = "heuristic"
             if dense:
-                source = self._expert_stage(ctx)
+                source = self._reference_expert()
+                if source is not None:
+                    ctx.log(f"gail.expert=auto: the reference policy {source} of this task's "
+                            "setting is the expert (no expert stage is trained)")
+                else:
+                    source = self._expert_stage(ctx)
                 if source is None:
                     return None
         from harness.run.demonstrations import record_demos

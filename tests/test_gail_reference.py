@@ -1,0 +1,48 @@
+"""gail.expert=auto imitates the reference PPO-dense policy of the task's setting where
+reference/ holds one (no expert stage then), and trains the expert stage where it does not."""
+
+from __future__ import annotations
+
+import sys
+
+import toy_task
+from harness import plugins
+from harness import run as runner
+from harness.run.archive import archive_run
+
+TINY = ["ppo.buffer_size=128", "ppo.batch_size=64", "ppo.n_epochs=1", "ppo.hidden_units=16",
+        "run.eval_episodes=1", "run.progress=false", "run.rating_games=0"]
+
+
+def _registry():
+    return plugins.build(builtin=("plugins.random_policy", "plugins.heuristic", "plugins.ppo",
+                                  "plugins.ppo_gail"), entry_points=False,
+                         extra=[("toy", sys.modules["toy_task"]), ("toy_tug", toy_task.TugPlugin)])
+
+
+def _gail(registry, *sets):
+    spec = runner.RunSpec.from_sources(task="toy_tug", algo="ppo_gail", steps=256,
+                                       sets=[*TINY, *sets])
+    resolved = runner.resolve(spec, registry)
+    return resolved.algo_cls(resolved.algo_config, resolved.make_env, resolved.seed)
+
+
+def test_auto_takes_the_reference_expert_of_the_setting(tmp_path, monkeypatch, results):
+    pm, registry = _registry()
+    reference = tmp_path / "reference"
+    monkeypatch.setenv("HARNESS_REFERENCE", str(reference))
+    assert _gail(registry).planned_stages() == [("expert", "ppo", 100_000)]
+    assert _gail(registry)._reference_expert() is None
+
+    dense = runner.run(runner.RunSpec.from_sources(task="toy_tug", algo="ppo", steps=256,
+                                                   sets=[*TINY, "task.reward=dense"]),
+                       results=results, pm=pm, registry=registry)
+    assert dense.status == "finished"
+    archive_run(dense.run_id, out=reference / "tug-dense", results=results)
+    gail = _gail(registry)
+    assert gail._reference_expert() == "ref:tug-dense"
+    assert gail.planned_stages() == []  # nothing to train first
+    # another setting (a shorter ground) has no reference expert
+    assert _gail(registry, "task.half=2")._reference_expert() is None
+    # an expert named explicitly, or demonstrations given, plan no stage either
+    assert _gail(registry, "gail.expert=heuristic").planned_stages() == []
