@@ -208,7 +208,8 @@ class DQNAlgorithm(SB3Algorithm):
         target = os.path.join(path, REPLAY_FILE)
         buffer = self.model.replay_buffer
         # An empty buffer (a model loaded without one) is not worth its zeros on disk.
-        with_buffer = self.config.save_replay_buffer and buffer is not None and (buffer.full or buffer.pos > 0)
+        with_buffer = (self.config.save_replay_buffer and buffer is not None
+                       and (buffer.full or buffer.pos > 0))
         if with_buffer:
             tmp = os.path.join(path, "replay_buffer.tmp.pkl")
             self.model.save_replay_buffer(tmp)
@@ -225,7 +226,8 @@ class DQNAlgorithm(SB3Algorithm):
         if state.get("replay_buffer") and os.path.exists(target):
             self._loaded_buffer = load_from_pkl(target)
             if not isinstance(self._loaded_buffer, ReplayBuffer):
-                raise TypeError(f"{REPLAY_FILE} holds a {type(self._loaded_buffer).__name__}, not a replay buffer")
+                raise TypeError(f"{REPLAY_FILE} holds a {type(self._loaded_buffer).__name__}, "
+                                "not a replay buffer")
             self.model.replay_buffer = self._loaded_buffer
 
     def _on_resume(self, ctx: RunContext, path: str, state: dict) -> None:

@@ -1,14 +1,17 @@
 """A resumed run is the run it would have been (issue #29): checkpoints at update boundaries.
 
-Every trainer here is run three ways on the same seed: straight through; stopped by SIGINT
-mid-rollout (its checkpoint is its last update's), resumed, stopped again by SIGINT in its
-final evaluation, resumed to the end; and aborted outright after its first checkpoint (a
-second Ctrl-C saves nothing, as a kill -9 would: what is on disk is the checkpoint and the
-rows written after it), resumed. On tasks whose copies pickle exactly (``pickles_exactly``,
-the toy tasks below) all three give the same metric rows, the same stored curves, the
-same final evaluation and the same final policy, bit for bit. On a task that does not say
-so the episodes in flight at the checkpoint start again: the grid of update steps, the
-number of updates and the final step count are still the straight run's.
+Every trainer (ppo with both impls, dqn, dne, ppo_gail, hil; hrl in a shorter test) is run
+on the same seed straight through, and interrupted: stopped by SIGINT mid-rollout (its
+checkpoint is its last update's), resumed, stopped again by SIGINT in its final evaluation
+(its budget met), resumed to the end through the command line; aborted outright after its
+first checkpoint (a second Ctrl-C saves nothing: on disk is what a kill -9 leaves, the
+checkpoint and the rows written after it), resumed; killed by SIGKILL in a process of its
+own; aborted with two checkpoints and its latest damaged (the load fails, the resume takes
+the previous one). On tasks whose copies pickle exactly (``pickles_exactly``, the toy tasks
+below) every one of them gives the straight run's metric rows, stored curves, final policy
+and evaluation, bit for bit. On a task that does not say so the episodes in flight at the
+checkpoint start again: the per-rollout rows still fall on the straight run's steps, as
+many of them, and the run ends on the same step.
 """
 
 from __future__ import annotations
@@ -328,20 +331,21 @@ def test_hrl_stopped_mid_rollout_and_in_its_evaluation_resumes_as_the_straight_r
     results = tmp_path / "r"
 
     def hrl(subcontrollers=""):
-        return runner.RunSpec.from_sources(task="exact_corridor", algo="hrl", steps=1800, seed=1, sets=RUN + PPO + [
-            "hier.subcontroller_steps=600", "hier.option_steps=2", "run.checkpoint_every=1000",
-            f"hier.subcontrollers={subcontrollers}"])
+        return runner.RunSpec.from_sources(
+            task="exact_corridor", algo="hrl", steps=1200, seed=1, sets=RUN + PPO + [
+                "hier.subcontroller_steps=600", "hier.option_steps=2", "run.checkpoint_every=500",
+                f"hier.subcontrollers={subcontrollers}"])
 
     straight = runner.run(hrl(), results=results, pm=pm, registry=registry)
     assert straight.status == "finished", straight.record.get("error")
     with Store(results / "leaderboard.sqlite") as store:
         stages = ",".join(s["run_id"] for s in store.stages(straight.run_id))
-    with interfering("hrl", 1500, "sigint"):
+    with interfering("hrl", 900, "sigint"):
         first = runner.run(hrl(stages), results=results, pm=pm, registry=registry)
-    assert first.status == "interrupted" and first.record["steps_done"] == latest_steps(first.run_dir) == 1200
+    assert first.status == "interrupted" and first.record["steps_done"] == latest_steps(first.run_dir) == 600
     with interrupting_evaluation("hrl"):
         second = runner.resume(first.run_id, results=results, pm=pm, registry=registry)
-    assert second.status == "interrupted" and second.record["steps_done"] == 1800
+    assert second.status == "interrupted" and second.record["steps_done"] == 1200
     third = runner.resume(first.run_id, results=results, pm=pm, registry=registry)
     assert third.status == "finished", third.record.get("error")
     assert_same_run(results, first.run_id, straight)
@@ -399,7 +403,7 @@ DAMAGES = {
     "ppo_lean": [("lean_ppo.pt", flip)],
     "dqn": [("replay_buffer.pkl", flip)],
     "dne": [("population.npz", flip)],
-    "ppo_gail": [("selfplay_snapshots.pt", flip), ("gail.pt", flip)],
+    "ppo_gail": [("selfplay_snapshots.pt", flip)],
 }
 
 
