@@ -49,6 +49,13 @@ class Task(ParallelEnv):
     action_kind: ClassVar[str] = "discrete"
     """'discrete' or 'continuous'."""
     competitive: ClassVar[bool] = False
+    pickles_exactly: ClassVar[bool] = False
+    """True where a pickled copy of the task mid-episode steps on exactly as the original
+    (plain-Python state, no engine handle): a training checkpoint then holds the episodes in
+    flight and a resumed run is the uninterrupted one bit for bit. The physics tasks are
+    False (a pymunk space does not pickle; a pickled pybullet world is broken): their
+    episodes in flight at a checkpoint start again on resume (README, Interrupting and
+    resuming)."""
     ranking: ClassVar[tuple[Metric, ...]] = ()
     """Leaderboard order: first metric first, ties broken by the next."""
     required_features: ClassVar[frozenset[str]] = frozenset()
