@@ -21,6 +21,7 @@ import logging
 import os
 import sys
 import threading
+import time
 import traceback
 import shutil
 import signal
@@ -113,13 +114,30 @@ run is stopped where it is."""
 
 class _StopFlag(threading.Event):
     """The run's stop flag; it remembers whether the run has ever polled it, that is,
-    whether the run is past its set-up and in a phase that acts on a stop by itself."""
+    whether the run is past its set-up and in a phase that acts on a stop by itself,
+    and when it was first set."""
 
     polled = False
+    set_at: float | None = None
+
+    def set(self) -> None:
+        if self.set_at is None:
+            self.set_at = time.time()
+        super().set()
 
     def is_set(self) -> bool:
         self.polled = True
         return super().is_set()
+
+
+def _saved_since(checkpoint: Path, since: float | None) -> bool:
+    """Whether ``checkpoint`` was written after ``since`` (the stop): its directory's entries
+    changed since then (each file of a save is replaced into it)."""
+    try:
+        return since is not None and checkpoint.is_dir() and \
+            checkpoint.stat().st_mtime >= since and any(checkpoint.iterdir())
+    except OSError:
+        return False
 
 
 class _SetupInterrupted(KeyboardInterrupt):
@@ -746,8 +764,11 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
                                           in_flight=1 if render_mode == "human" else IN_FLIGHT)
             if stop.is_set():
                 if resolved.algo_cls.trains:
-                    _rotate_checkpoints(run_dir)
-                    algorithm.save(str(checkpoint))
+                    if not _saved_since(checkpoint, stop.set_at):
+                        _rotate_checkpoints(run_dir)
+                        algorithm.save(str(checkpoint))
+                    # else the algorithm saved its stop checkpoint itself (SB3's, at its last
+                    # update): saving it again would rotate the older checkpoint away
                     write_manifest(checkpoint)  # its save has ended: it is complete
                 status = "interrupted"
             else:
