@@ -30,11 +30,13 @@ Nothing here imports the harness: a task is described by a :class:`TaskInfo`.
 from __future__ import annotations
 
 import base64
+import hashlib
 import html
 import json
 import math
 import os
 import re
+import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -66,6 +68,9 @@ CURVE_KEYS = ("length", "return_mean", "elo", "fitness_best")
 """Drawn after a task's ranking metrics, when some run recorded them."""
 
 PROTOCOLS_DRAWN = ("scalability", "flexibility", "fault_tolerance")
+
+DPI = 90
+"""Pixels an inch of the report's pictures."""
 
 
 @dataclass(frozen=True)
@@ -191,7 +196,12 @@ figcaption{font-size:.85em;color:#555}p.note{color:#7a4b00}p.small{font-size:.85
 # --- small helpers ------------------------------------------------------------------
 
 def _file_part(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", str(text))[:80]
+    """``text`` as a piece of a file name; past 80 characters, cut with a hash of the whole
+    kept, so two long settings that begin alike do not write one picture."""
+    part = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(text))
+    if len(part) <= 80:
+        return part
+    return part[:71] + "_" + hashlib.sha1(str(text).encode()).hexdigest()[:8]
 
 
 def _fmt(value: float | None) -> str:
@@ -218,6 +228,69 @@ def _plt():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _figure(figsize, ncols: int = 1, **kwargs):
+    """A figure laid out by matplotlib's constrained layout, which makes room for every
+    title, label, tick label, colour bar and outside legend (tight_layout leaves a title
+    wider than the figure cut at both ends)."""
+    return _plt().subplots(1, ncols, figsize=figsize, layout="constrained", **kwargs)
+
+
+def _wrapped(text, fig, fontsize: float = 10, inches: float | None = None) -> str:
+    """``text`` broken at spaces into lines no wider than ``inches`` (default: the figure's
+    width less a margin) at ``fontsize`` points, measured as ``fig`` draws them, so a long
+    setting wraps onto a second line rather than run off the picture."""
+    from matplotlib.font_manager import FontProperties
+
+    renderer = fig.canvas.get_renderer()
+    props = FontProperties(size=fontsize)
+    limit = (fig.get_figwidth() - 0.3 if inches is None else inches) * fig.dpi
+    lines: list[str] = []
+    for word in str(text).split(" "):
+        trial = f"{lines[-1]} {word}" if lines else word
+        if lines and renderer.get_text_width_height_descent(trial, props, ismath=False)[0] \
+                <= limit:
+            lines[-1] = trial
+        else:
+            lines.append(word)
+    return "\n".join(lines)
+
+
+def _fit_y_labels(fig) -> None:
+    """A y label taller than its axes (a legend or a wrapped title below or above them
+    leaves less room than the figure's height) wrapped again to the axes as drawn, which
+    constrained layout cannot do by moving things."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        label = ax.yaxis.label
+        room = ax.get_window_extent(renderer).height / fig.dpi
+        if label.get_text() and label.get_window_extent(renderer).height / fig.dpi > room:
+            label.set_text(_wrapped(label.get_text().replace("\n", " "), fig,
+                                    label.get_fontsize(), room))
+
+
+def _legend(ax, fig, count: int) -> None:
+    """The legend inside the axes while its labels are short and few; below them, wrapped,
+    where they would cover the curves."""
+    handles, labels = ax.get_legend_handles_labels()
+    if not handles or count > 12:
+        return
+    if max(len(label) for label in labels) <= 40 and count <= 6:
+        ax.legend(fontsize=8)
+        return
+    columns = 2 if count > 1 else 1
+    fig.legend(handles, [_wrapped(label, fig, 8, fig.get_figwidth() / columns - 1.0)
+                         for label in labels],
+               loc="outside lower center", ncols=columns, fontsize=8)
+
+
+def constant_value(series: list[list[float]]) -> float | None:
+    """The one value every point of every series holds, or None where they differ (or there
+    are none): such a curve is a flat line, said in a sentence instead of drawn."""
+    values = {float(v) for points in series for v in points if math.isfinite(v)}
+    return values.pop() if len(values) == 1 else None
 
 
 def smooth(values: np.ndarray, window: int) -> np.ndarray:
@@ -309,7 +382,9 @@ class _Builder:
     def save(self, fig, name: str) -> Path:
         path = Path("img") / name
         (self.out / "img").mkdir(parents=True, exist_ok=True)
-        fig.savefig(self.out / path, dpi=90)
+        fig.set_dpi(DPI)
+        _fit_y_labels(fig)
+        fig.savefig(self.out / path, dpi=DPI)
         _plt().close(fig)
         self.images.append(path)
         return path
@@ -422,11 +497,20 @@ class _Builder:
         wanted += sorted(k for k in recorded if k in UNITS)  # the rest that have a unit
         wanted = [k for k in dict.fromkeys(wanted) if k in UNITS]
         drawn_any = False
+        flat: list[str] = []   # the curves left out: one flat line each
         for key in wanted:
             with_key = {label: [r for r in runs if key in keys_of[r["run_id"]]]
                         for label, runs in groups.items()}
             with_key = {label: runs for label, runs in with_key.items() if runs}
             if not with_key:
+                continue
+            value = constant_value([[v for _, v in self.store.metric_series(r["run_id"], key)]
+                                    for runs in with_key.values() for r in runs])
+            if value is not None:
+                zero_sum = task.competitive and key == "return_mean" and value == 0
+                flat.append(f"{key} {_fmt(value)}" + (
+                    " (zero-sum: the teams' rewards cancel; the ratings rank the players)"
+                    if zero_sum else ""))
                 continue
             path = self.curve(task, variant, reward, options, key, with_key, anchors)
             if path is not None:
@@ -435,6 +519,9 @@ class _Builder:
                 drawn_any = True
                 doc.image(path, f"{task.name} ({_setting_title(variant, reward, options)}): "
                                 f"{UNITS[key]}; {self.last_caption}")
+        if flat:
+            doc.para("Not drawn, the same value at every report of every run (a flat line): "
+                     + "; ".join(flat) + ".", "small")
         for r in trained:
             if not keys_of[r["run_id"]] & set(wanted):
                 recorded = ", ".join(sorted(keys_of[r["run_id"]])) or "nothing"
@@ -461,7 +548,7 @@ class _Builder:
         if not series:
             return None
         plt = _plt()
-        fig, ax = plt.subplots(figsize=(8, 4.2))
+        fig, ax = _figure((8, 4.2))
         groups: dict[str, list] = {}
         for run_id, (r, points, gens) in series.items():
             groups.setdefault(label_of[run_id], []).append((r, points, gens))
@@ -503,13 +590,11 @@ class _Builder:
                              "dashed: fixed policies' evaluation")
         where = f"{task.name} · {variant} · reward {reward}"
         where += f" · {options}" if options else ""
-        ax.set_title(f"{where}: {key}", fontsize=10)
+        ax.set_title(_wrapped(f"{key}: {where}", fig), fontsize=10)
         ax.set_xlabel("generation" if by_generation else "agent-steps (summed over learners)")
-        ax.set_ylabel(UNITS.get(key, key))
+        ax.set_ylabel(_wrapped(UNITS.get(key, key), fig, 10, fig.get_figheight() - 0.8))
         ax.grid(True, alpha=0.3)
-        if len(groups) + len(anchors) <= 12:
-            ax.legend(fontsize="small")
-        fig.tight_layout()
+        _legend(ax, fig, len(groups) + len(anchors))
         extra = f"_{_file_part(options)}" if options else ""
         return self.save(fig, f"curve_{_file_part(task.name)}_{_file_part(variant)}_"
                               f"{_file_part(reward)}{extra}_{_file_part(key)}.png")
@@ -657,8 +742,13 @@ class _Builder:
         numeric = all(_is_number(v) for v in values)
         if numeric:
             values.sort(key=float)
+        labels = {run_id: f"{by_id[run_id]['algo']} seed {by_id[run_id]['seed']} "
+                          f"({by_id[run_id]['variant']})" for run_id in per_run}
+        twice = {label for label in labels.values() if list(labels.values()).count(label) > 1}
+        labels = {run_id: label + (f": {run_id}" if label in twice else "")
+                  for run_id, label in labels.items()}   # runs of two settings alike
         plt = _plt()
-        fig, ax = plt.subplots(figsize=(7, 3.8))
+        fig, ax = _figure((7, 3.8))
         drawn = False
         for n, (run_id, evs) in enumerate(per_run.items()):
             latest = {v: eps for v, eps in evs}  # the newest evaluation of each value
@@ -674,23 +764,24 @@ class _Builder:
                 hi.append(agg.mean.high - agg.mean.value)
             if not xs:
                 continue
-            r = by_id[run_id]
             offset = 0 if numeric else (n - (len(per_run) - 1) / 2) * 0.08
             ax.errorbar(np.array(xs) + offset, ys, yerr=[lo, hi], marker="o", capsize=3,
-                        label=f"{r['algo']} seed {r['seed']} ({r['variant']})")
+                        label=labels[run_id])
             drawn = True
         if not drawn:
             plt.close(fig)
             return None
         if not numeric:
             ax.set_xticks(range(len(values)))
-            ax.set_xticklabels(values)
-        ax.set_xlabel(factor)
-        ax.set_ylabel(unit)
-        ax.set_title(f"{task.name}: {protocol.replace('_', ' ')}", fontsize=10)
+            long = max(len(str(v)) for v in values) * len(values) > 60
+            ax.set_xticklabels([_wrapped(v, fig, 8, 2.0) for v in values],
+                               rotation=20 if long else 0, ha="right" if long else "center",
+                               fontsize=8 if long else None)
+        ax.set_xlabel(_wrapped(factor, fig))
+        ax.set_ylabel(_wrapped(unit, fig, 10, fig.get_figheight() - 0.8))
+        ax.set_title(_wrapped(f"{task.name}: {protocol.replace('_', ' ')}", fig), fontsize=10)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize="small")
-        fig.tight_layout()
+        _legend(ax, fig, len(per_run))
         return self.save(fig, f"protocol_{_file_part(task.name)}_{protocol}_"
                               f"{_file_part(factor)}_{_file_part(key)}.png")
 
@@ -734,15 +825,17 @@ class _Builder:
             import imageio.v3 as iio
 
             background = iio.imread(gif, index=0)[..., :3]
+            if data.get("view"):   # the top view inside the frame's header and legend bands
+                top, left, height, width = data["view"]
+                background = background[top:top + height, left:left + width]
         except (OSError, ValueError, ImportError) as exc:
             doc.para(f"Could not read the rendered episode: {type(exc).__name__}: {exc}", "note")
             return
         x0, y0, x1, y1 = data["bounds"]
         tracks = data.get("tracks") or []
-        plt = _plt()
         if tracks and tracks[0]:
             path = np.asarray(tracks[0], float)          # (steps, robots, 2)
-            fig, ax = plt.subplots(figsize=(7, 7 * (y1 - y0) / max(x1 - x0, 1e-9) + 0.6))
+            fig, ax = _figure((7, 7 * (y1 - y0) / max(x1 - x0, 1e-9) + 0.6))
             ax.imshow(background, extent=(x0, x1, y0, y1), alpha=0.55)
             for r in range(path.shape[1]):
                 line, = ax.plot(path[:, r, 0], path[:, r, 1], linewidth=1)
@@ -752,9 +845,8 @@ class _Builder:
             ax.set_ylim(y0, y1)
             ax.set_xlabel("x (m)")
             ax.set_ylabel("y (m)")
-            ax.set_title(f"{task.name}: robot trajectories of one episode ({len(path) - 1} "
-                         "steps; o start, x end)", fontsize=10)
-            fig.tight_layout()
+            ax.set_title(_wrapped(f"{task.name}: robot trajectories of one episode "
+                                  f"({len(path) - 1} steps; o start, x end)", fig), fontsize=10)
             doc.image(self.save(fig, f"episode_{_file_part(run_id)}_tracks.png"),
                       f"{run_id}: each robot's path over the top view (the first frame)")
         every_touch = [e for episode in data.get("events") or [] for e in episode
@@ -764,7 +856,7 @@ class _Builder:
             doc.para(f"No passes in the rendered episodes ({len(every_touch)} touches, none a "
                      "pass): no passer or catcher heat map.", "note")
         if touches:
-            fig, axes = plt.subplots(1, 2, figsize=(10, 3.4), sharey=True)
+            fig, axes = _figure((10, 3.6), 2, sharey=True)
             for ax, role in zip(axes, ("passer", "catcher")):
                 xy = np.array([[e["x"], e["y"]] for e in touches if e["role"] == role], float)
                 ax.imshow(background, extent=(x0, x1, y0, y1), alpha=0.35)
@@ -775,7 +867,6 @@ class _Builder:
                 ax.set_title(f"{role}: {len(xy)} touches", fontsize=10)
                 ax.set_xlabel("x (m)")
             axes[0].set_ylabel("y (m)")
-            fig.tight_layout()
             episodes = len(data.get("events") or [])
             doc.image(self.save(fig, f"episode_{_file_part(run_id)}_heat.png"),
                       f"{run_id}: where the passer and the catcher touched the ball, "
@@ -795,18 +886,18 @@ class _Builder:
                     continue
                 values = [e[key] for e in ev["episodes"] if math.isfinite(e.get(key, math.nan))]
                 if values:
-                    boxes.append((f"{r['algo']} s{r['seed']}", values))
+                    mark = " (ref.)" if r["run_id"] in self.reference else ""
+                    boxes.append((f"{r['algo']} s{r['seed']}{mark}", values))
             if not boxes:
                 continue
-            plt = _plt()
-            fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(boxes) + 2), 3.6))
+            fig, ax = _figure((max(4.5, 1.2 * len(boxes) + 2), 3.6))
             ax.boxplot([v for _, v in boxes])
             ax.set_xticks(range(1, len(boxes) + 1))
             ax.set_xticklabels([n for n, _ in boxes], rotation=20, fontsize=8)
-            ax.set_ylabel(label)
+            ax.set_ylabel(_wrapped(label, fig, 10, fig.get_figheight() - 0.8))
             ax.grid(True, alpha=0.3)
-            ax.set_title(f"{task.name}: {key} over evaluation episodes", fontsize=10)
-            fig.tight_layout()
+            ax.set_title(_wrapped(f"{task.name}: {key} over evaluation episodes", fig),
+                         fontsize=10)
             doc.image(self.save(fig, f"box_{_file_part(task.name)}_{key}.png"),
                       f"{task.name}: {label}, one box per run (latest standard evaluation)")
 

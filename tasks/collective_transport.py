@@ -472,6 +472,29 @@ class CollectiveTransport(Task):
     def _top_view(self):
         return self.world.render_top(px_per_m=12.0)
 
+    def render_legend(self):
+        """(label, colour[, dot colour]) of what the top view draws, for ``harness render``."""
+        from harness.sim.render import DEFAULT_COLOURS as c
+
+        obstacles = [("obstacle", c["wall"])] if self.variant == "obstacles" else []
+        return [("robot (dot: heading)", c["robot"], c["robot_heading"]), ("food", c["body"]),
+                ("nest", c["zone"]["nest"]), *obstacles]
+
+    def render_status(self):
+        """The transport in words, from the episode's state (``harness render``'s header)."""
+        c = self.cfg
+        # Computed here, not by food_nest_distances(), which keeps what it measures.
+        d = np.linalg.norm(self.world.body_positions() - NEST_CENTER, axis=1)
+        lines = [f"food in the nest {int((d <= c.in_nest_distance).sum())}/{len(d)}  ·  mean "
+                 f"food-nest distance {d.mean():.1f} m"]
+        if c.failed_robots:
+            lines.append(f"{int(self.failed.sum())} of {c.failed_robots} failing robots stopped "
+                         f"(from step {c.fail_at})")
+        if not self.agents:
+            lines.append("ended: all food in the nest (success)" if (d <= c.in_nest_distance).all()
+                         else "ended: out of time (step limit)")
+        return lines
+
     # ---- metrics ----------------------------------------------------------------
     def episode_summary(self):
         d = self.food_nest_distances()

@@ -406,6 +406,37 @@ class KeyToDoor(Task):
     def _top_view(self):
         return self.world.render_top(px_per_m=40.0)
 
+    def render_legend(self):
+        """(label, colour[, dot colour]) of what the top view draws, for ``harness render``."""
+        from harness.sim.render import DEFAULT_COLOURS as c
+
+        # The door is drawn while it is closed, so not in the transport variant.
+        door = [] if self.variant == "transport" else [("door (closed)", c["barrier"])]
+        return [("robot (dot: heading)", c["robot"], c["robot_heading"]), ("food", c["body"]),
+                ("nest", c["zone"]["nest"]),
+                (f"button ({self.cfg.button_robots_needed} robots open the door)",
+                 c["zone"]["button"]), *door, ("goal", c["zone"]["goal"]), ("wall", c["wall"])]
+
+    def render_status(self):
+        """The episode's progress in words, from its state (``harness render``'s header)."""
+        c, w = self.cfg, self.world
+        on_button = int(w.zones["button"].contains(w.robot_positions()).sum())
+        if self.door_open:
+            door = (f"door open since step {self.door_open_step}" if self.door_open_step > 0
+                    else "door open from the start")
+        else:
+            door = f"door closed: {on_button} of {c.button_robots_needed} robots on the button"
+        lines = [door]
+        if self.variant != "door_opening":
+            d = np.linalg.norm(w.body_positions() - np.asarray(GOAL_CENTER), axis=1)
+            lines.append(f"food in the goal {int(self.delivered.sum())}/{c.n_food}, mean "
+                         f"food-goal distance {d.mean():.1f} m")
+        if not self.agents:
+            done = self.door_open if self.variant == "door_opening" else self.delivered.all()
+            goal = "the door is open" if self.variant == "door_opening" else "all food in the goal"
+            lines.append(f"ended: {goal} (success)" if done else "ended: out of time (step limit)")
+        return lines
+
     # ---- metrics ----------------------------------------------------------------
     def episode_summary(self):
         c = self.cfg

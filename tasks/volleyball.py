@@ -451,6 +451,14 @@ class Volleyball(Task):
         # Ray-major inside each agent: [ray 0 (dist, tags), ray 1, ...] as entity_layout says.
         return out.reshape(4, k * (1 + N_RAY_TAGS))
 
+    # What the top view draws over the world's own picture (blue: the default robot colour).
+    purple_colour = (150, 60, 170)
+
+    @staticmethod
+    def ball_colour(height: float) -> tuple[int, int, int]:
+        """The ball's colour at ``height`` m: lighter the higher it flies."""
+        return int(min(255, 200 + 8 * height)), int(min(255, 120 + 15 * height)), 30
+
     def _top_view(self):
         px = 20.0
         img = self.world.render_top(px_per_m=px)
@@ -459,13 +467,44 @@ class Volleyball(Task):
         gx, gy = (xs + 0.5) / px, COURT[3] - (ys + 0.5) / px
         pos = self.world.robot_positions()
         for i in (2, 3):   # purple agents over the default (blue) robot colour
-            img[(gx - pos[i, 0]) ** 2 + (gy - pos[i, 1]) ** 2 <= (0.7 * AGENT_RADIUS) ** 2] = (150, 60, 170)
+            img[(gx - pos[i, 0]) ** 2 + (gy - pos[i, 1]) ** 2 <= (0.7 * AGENT_RADIUS) ** 2] = \
+                self.purple_colour
         bp, _ = self.world.ball_state()
         # The ball: its shadow on the floor, and the ball drawn lighter the higher it flies.
         r = self.cfg.ball_radius
-        img[(gx - bp[0]) ** 2 + (gy - bp[1]) ** 2 <= r * r] = (
-            int(min(255, 200 + 8 * bp[2])), int(min(255, 120 + 15 * bp[2])), 30)
+        img[(gx - bp[0]) ** 2 + (gy - bp[1]) ** 2 <= r * r] = self.ball_colour(bp[2])
         return img
+
+    def render_legend(self):
+        """(label, colour[, dot colour]) of what the top view draws, for ``harness render``."""
+        from harness.sim.render import DEFAULT_COLOURS as c
+
+        return [("blue team (dot: heading)", c["robot"], c["robot_heading"]),
+                ("purple team", c["robot"], self.purple_colour),
+                ("ball, low", self.ball_colour(0.0)), ("ball, high", self.ball_colour(8.0)),
+                ("net and borders", c["wall"])]
+
+    def render_status(self):
+        """The point in words, from the episode's state (``harness render``'s header): who
+        it was served to, the touches, who touched last, the ball's height; at the end who
+        won it and how."""
+        bp, _ = self.world.ball_state()
+        served = f"dropped over {TEAMS[self.serve_side]}'s half"
+        touches = f"touches blue {self.hits[:2].sum()}, purple {self.hits[2:].sum()}"
+        last = (f"last touch {self.possible_agents[self.last_toucher]}"
+                if self.last_toucher >= 0 else "no touch since the net")
+        lines = [f"{served}  ·  {touches}  ·  {last}  ·  ball {bp[2]:.1f} m up"]
+        if self.end_reason == "time":
+            lines.append("ended: time out, a draw")
+        elif self.end_reason:
+            winner, loser = ("blue", "purple") if self.winner == 1 else ("purple", "blue")
+            how = ("the ball landed on " + loser + "'s side" if self.end_reason == "landed"
+                   else "double hit by " + loser)
+            lines.append(f"point to {winner}: {how}  ·  score blue {int(self.winner == 1)} - "
+                         f"{int(self.winner == -1)} purple")
+        else:
+            lines.append("score blue 0 - 0 purple  ·  one point an episode")
+        return lines
 
     # ---- metrics ------------------------------------------------------------------------------
     def episode_summary(self):

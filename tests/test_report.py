@@ -260,3 +260,94 @@ def test_leaderboard_format_marl_eval_on_the_command_line(toy_cli, capsys):
     data = json.loads(capsys.readouterr().out)
     run = data["toy_walk"]["near"]["toy_random"]["run_0"]
     assert len(run["absolute_metrics"]["success"]) == 2
+
+
+# --- pictures a reader can read -----------------------------------------------------------
+
+LONG = {"max_steps": 100, "n_robots": 6, "button": "random", "food_shape": "pentagram",
+        "door_latch": False, "button_robots_needed": 4, "sensor_range": 2.5}
+
+
+@pytest.fixture
+def saved(monkeypatch):
+    """The names of the pictures the report saves, each checked first: everything drawn
+    (titles, labels, tick labels, legends) lies inside the picture, none cut at its edge."""
+    from leaderboard import page
+
+    names = []
+    original = page._Builder.save
+
+    def save(self, fig, name):
+        savefig = fig.savefig
+
+        def checked(*args, **kwargs):
+            savefig(*args, **kwargs)   # which leaves the figure laid out as it was saved
+            box = fig.get_tightbbox(fig.canvas.get_renderer())   # inches
+            width, height = fig.get_size_inches()
+            assert kwargs["dpi"] == page.DPI and (box.x0 >= 0 and box.y0 >= 0 and box.x1 <= width
+                                                  and box.y1 <= height), \
+                f"{name}: {box} outside {width} x {height} in"
+            names.append(name)
+
+        fig.savefig = checked
+        return original(self, fig, name)
+
+    monkeypatch.setattr(page._Builder, "save", save)
+    return names
+
+
+def test_long_settings_wrap_inside_the_pictures_and_flat_curves_are_said_not_drawn(
+        tmp_path, saved):
+    with Store(tmp_path / "results.sqlite") as store:
+        defaults = {"max_steps": 4000, "n_robots": 9, "button": "fixed", "food_shape": "disc",
+                    "door_latch": True, "button_robots_needed": 5, "sensor_range": 2.5}
+        for options, tag in ((LONG, "long"), (defaults, "defaults")):
+            for seed, rate in enumerate(("0.001", "0.0003")):
+                run_id = f"ppo-{tag}-{seed}"
+                store.create_run(run_id, task="key_to_door", algo="ppo", backend="pymunk",
+                                 variant="door_opening", seed=seed, steps_budget=1000, run_dir=None,
+                                 config={"sections": {"task": {"reward": "opendoor", **options},
+                                                      "ppo": {"learning_rate": rate,
+                                                              "buffer_size": 512 * (seed + 1)}}})
+                store.set_status(run_id, "finished", steps_done=1000)
+                store.add_metrics_many(run_id, [
+                    (s, key, value) for s in range(0, 1000, 50)
+                    for key, value in (("success", s / 2000 + 0.1 * seed), ("length", 100.0),
+                                       ("return_mean", 0.0), ("food_delivered", 0.0))])
+                store.add_evaluation(run_id, _episodes(0.3, 100))
+                for value in ("disc, 0.6 m across", "pentagram, 0.6 m across, five points"):
+                    store.add_evaluation(run_id, _episodes(0.3, 100), protocol="flexibility",
+                                         setting={"food_shape_and_size_of_every_item": value})
+        # a competitive task: the return of self-play, 0 at every report, is zero-sum
+        store.create_run("tug-ppo", task="toy_tug", algo="toy_learner", backend="pymunk",
+                         variant="default", seed=0, steps_budget=1000, run_dir=None,
+                         config={"sections": {}})
+        store.set_status("tug-ppo", "finished", steps_done=1000)
+        store.add_metrics_many("tug-ppo", [(s, key, value) for s in range(0, 1000, 100)
+                                           for key, value in (("return_mean", 0.0),
+                                                              ("elo", 1200 + s / 10))])
+        paths = build_report(store, [KEY_TO_DOOR, TUG], tmp_path / "report", reps=50)
+    page = paths["html"].read_text()
+    images = {p.name for p in (tmp_path / "report" / "img").iterdir()}
+    assert images == {name.removeprefix("img/") for name in map(str, saved)}
+    curves = sorted(n for n in images if n.startswith("curve_key_to_door"))
+    # success rises: drawn, once per setting; length, return and food stay put: said
+    assert len(curves) == 2 and all(n.endswith("_success.png") for n in curves)
+    assert page.count("Not drawn, the same value at every report of every run (a flat line): "
+                      "length 100; return_mean 0; food_delivered 0.") == 2
+    assert "curve_toy_tug_default_-_elo.png" in images
+    assert not any(n.endswith("return_mean.png") for n in images)
+    assert ("return_mean 0 (zero-sum: the teams&#x27; rewards cancel; the ratings rank the "
+            "players)") in page
+    assert sum(n.startswith("protocol_key_to_door_flexibility") for n in images) == 2
+    # the settings' names, alike for 80 characters, are cut for their files with a hash of
+    # the whole: each setting keeps its own picture
+    assert all(re.search(r"_food_shape_[a-z_]+_[0-9a-f]{8}_success\.png$", n) for n in curves)
+
+
+def test_a_constant_series_is_one_value_and_a_varying_one_none():
+    from leaderboard.page import constant_value
+
+    assert constant_value([[0.0, 0.0], [0.0, math.nan]]) == 0.0
+    assert constant_value([[1.0, 1.0], [1.0, 2.0]]) is None
+    assert constant_value([[], [math.nan]]) is None
