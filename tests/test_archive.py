@@ -388,3 +388,27 @@ def test_resume_tells_an_archive_from_a_run_id(tmp_path, monkeypatch):
     (tmp_path / "an-archive" / "manifest.json").write_text("{}")
     assert not is_archive_path("a-run-id") and not is_archive_path("other-run-id")
     assert is_archive_path("an-archive") and is_archive_path("archives/x")
+
+
+def test_large_curves_are_gzipped_and_restored_on_import(tmp_path, results, monkeypatch):
+    """A metrics.jsonl over the threshold goes in as metrics.jsonl.gz (a 20 M-step run's
+    rows are ~120 MB of JSON lines); the import restores it byte for byte."""
+    import harness.run.archive as archive
+
+    monkeypatch.setattr(archive, "COMPRESS_OVER", 100)
+    pm, registry = plugins.build(builtin=(), entry_points=False, extra=[("toy", toy_task)])
+    done = runner.run(runner.RunSpec.from_sources(task="toy_walk", algo="toy_learner",
+                                                  steps=200, sets=FAST),
+                      results=results, pm=pm, registry=registry)
+    out = archive_run(done.run_id, out=tmp_path / "a", results=results)
+    files = _files(out)
+    assert "run/metrics.jsonl.gz" in files and "store/metrics.jsonl.gz" in files
+    assert "run/metrics.jsonl" not in files
+    loaded = load_archive(out)
+    with Store(results / "leaderboard.sqlite") as store:
+        assert loaded.run.metrics == store.export_run(done.run_id)["metrics"]
+    new = tmp_path / "new"
+    import_archive(out, new)
+    assert (new / "runs" / done.run_id / "metrics.jsonl").read_bytes() == \
+        (done.run_dir / "metrics.jsonl").read_bytes()
+    assert not (new / "runs" / done.run_id / "metrics.jsonl.gz").exists()

@@ -25,7 +25,9 @@ as they were), and :func:`resume_archive` imports an unfinished run and continue
                               stages/ as above
 
 Text is JSON with an indent or JSON lines wherever it can be; binaries (a policy's
-``model.zip``, a population's ``.npz``) are copied as the algorithm wrote them.
+``model.zip``, a population's ``.npz``) are copied as the algorithm wrote them. A
+``metrics.jsonl`` or ``individuals.jsonl`` over 1 MiB is gzipped (``metrics.jsonl.gz``,
+deterministic: no name, no time; an import restores the plain file).
 Left out: TensorBoard event files (``metrics.jsonl`` holds the curves), the lock, half-written
 ``*.tmp`` files, GIFs (``harness render`` makes them again), rejected checkpoints, and the
 checkpoints of a finished run (``final/`` is its policy).
@@ -67,6 +69,47 @@ DEFAULT_OUT = "archives"
 PACKAGES = ("numpy", "torch", "stable-baselines3", "gymnasium", "pettingzoo", "pymunk",
             "pybullet")
 """Versions recorded in the provenance (None where not installed)."""
+
+
+COMPRESSED = ("metrics.jsonl", "individuals.jsonl")
+"""Text files an archive gzips (``NAME.gz``) once they pass :data:`COMPRESS_OVER` bytes: a
+20 M-step volleyball run's one row per episode is ~120 MB of JSON lines, ~10 % of that
+gzipped. Everything else stays as it is, readable by a diff."""
+COMPRESS_OVER = 1 << 20
+
+
+def _compress_large(folder: Path) -> None:
+    """Gzip (deterministically: no name, no time) each :data:`COMPRESSED` file under
+    ``folder`` that is larger than :data:`COMPRESS_OVER`."""
+    import gzip
+
+    for path in sorted(folder.rglob("*")):
+        if path.name in COMPRESSED and path.is_file() and path.stat().st_size > COMPRESS_OVER:
+            target = path.with_name(path.name + ".gz")
+            with open(path, "rb") as src, open(target, "wb") as raw, \
+                    gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0) as dst:
+                shutil.copyfileobj(src, dst, 1 << 20)
+            path.unlink()
+
+
+def _decompress(folder: Path) -> None:
+    """Undo :func:`_compress_large` in a run directory imported from an archive."""
+    import gzip
+
+    for path in sorted(folder.rglob("*.gz")):
+        if path.name[:-3] in COMPRESSED:
+            with gzip.open(path, "rb") as src, open(path.with_name(path.name[:-3]), "wb") as dst:
+                shutil.copyfileobj(src, dst, 1 << 20)
+            path.unlink()
+
+
+def _read_text(path: Path) -> str:
+    """``path``, or its gzipped ``path.gz`` where the archive compressed it."""
+    import gzip
+
+    if path.exists():
+        return path.read_text(encoding="utf-8")
+    return gzip.decompress(path.with_name(path.name + ".gz").read_bytes()).decode("utf-8")
 
 
 # --- what of a run directory goes in -------------------------------------------------------
@@ -163,6 +206,8 @@ def _write_run(store, run_id: str, root: Path, dest: Path) -> dict:
         target = dest / "run" / rel
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(stored.run_dir / rel, target)
+    _compress_large(dest / "store")
+    _compress_large(dest / "run")
     stages = [_write_run(store, child["run_id"], root, dest / "stages" / child["run_id"])
               for child in store.stages(run_id)]
     return {"run_id": run_id, "status": record["status"], "stage": record.get("stage"),
@@ -492,7 +537,7 @@ def verify_archive(path: Path) -> dict:
 
 def _read_run(folder: Path, path: Path) -> ArchivedRun:
     metrics = []
-    for line in (folder / "store" / "metrics.jsonl").read_text(encoding="utf-8").splitlines():
+    for line in _read_text(folder / "store" / "metrics.jsonl").splitlines():
         row = json.loads(line)
         step = int(row.pop("step"))
         metrics += [(step, key, value) for key, value in row.items()]
@@ -580,6 +625,7 @@ def import_archive(path: str | os.PathLike | Archive,
                 partial = target.parent / f".{target.name}.partial-{secrets.token_hex(3)}"
                 if run.run_dir.is_dir():
                     shutil.copytree(run.run_dir, partial)
+                    _decompress(partial)
                 else:  # an archive of a run whose directory held nothing it keeps
                     partial.mkdir(parents=True)
                 partial.rename(target)
