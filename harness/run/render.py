@@ -36,6 +36,7 @@ from them.
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -241,6 +242,7 @@ def _counter(step: int, limit, dt, stride: int, episode: int, episodes: int) -> 
 
 # --- the bands around the top view ----------------------------------------------------
 
+@functools.lru_cache(maxsize=8)
 def _font(px: int):
     """DejaVu Sans (matplotlib ships it: the same letters on every machine) at ``px``."""
     from PIL import ImageFont
