@@ -866,7 +866,8 @@ def _add_render_parser(sub) -> None:
     p.add_argument("--out", metavar="FILE.gif", help="where to write the GIF")
     p.add_argument("--episodes", type=_COUNT, default=1, help="episodes to play (default 1)")
     p.add_argument("--every", type=int, metavar="K",
-                   help="one frame every K env steps (default: about 150 frames an episode)")
+                   help="one frame every K env steps (default: the smallest power of two that keeps "
+                        "every episode to 160 frames or fewer)")
     p.add_argument("--seed", type=_SEED, help="seed of the first episode (default: the run's "
                    "run.eval_seed)")
     p.add_argument("--results", metavar="DIR", help="results directory "

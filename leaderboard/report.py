@@ -279,7 +279,8 @@ def normalise(rows: list[dict], keys: list[str]) -> None:
                 low = anchors["random"]["metrics"].get(key, {}).get("mean")
                 high = anchors["heuristic"]["metrics"].get(key, {}).get("mean")
                 value = row["metrics"].get(key, {}).get("mean")
-                if None not in (low, high, value) and high != low:
+                if None not in (low, high, value) and \
+                        abs(high - low) > 1e-9 * max(1.0, abs(low), abs(high)):
                     row["normalized"][key] = (value - low) / (high - low) + 0.0  # no -0.0
 
 
@@ -605,7 +606,9 @@ def rating_rows(store: Store, task: str, *, bootstrap: int = 1000, seed: int = 0
     for row in rows:
         low, high = (next((x for x in rows if x["player"] == a
                            and x["component"] == row["component"]), None) for a in ANCHORS)
-        if low is not None and high is not None and high["rating"] != low["rating"]:
+        # Anchors less than a rating point apart (two fixed players that never met rate
+        # alike) give no scale: the score would be noise over nothing.
+        if low is not None and high is not None and abs(high["rating"] - low["rating"]) >= 1.0:
             row["normalized"]["rating"] = ((row["rating"] - low["rating"])
                                            / (high["rating"] - low["rating"])) + 0.0
             row["anchors"] = {a: {"source": "fixed", "player": a} for a in ANCHORS}
