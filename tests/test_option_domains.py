@@ -125,7 +125,7 @@ def test_resolve_refuses_what_the_declaration_does_not_allow(section, field, tp,
     (["--task", "key_to_door", "--algo", "random", "--set", "task.n_robots=0"], "'task.n_robots': 0"),
     (["--task", "key_to_door", "--algo", "ppo", "--steps", "0"],
      "'steps': 0; algorithm 'ppo' trains"),
-    (["--task", "key_to_door", "--algo", "random", "--seed", "-1"], "'seed': -1"),
+    (["--task", "key_to_door", "--algo", "random", "--seed", "-1"], "argument --seed: -1; expected"),
     (["--task", "key_to_door", "--algo", "random", "--set", "task.max_steps=1e400"],
      "'task.max_steps': '1e400' is not a valid int"),
 ])
