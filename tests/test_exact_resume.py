@@ -509,8 +509,4 @@ def test_a_checkpoint_saved_again_in_place_keeps_no_stale_manifest(case, exact, 
         again = runner.resume(first.run_id, results=results, pm=pm, registry=registry)
     assert again.status == "interrupted" and again.record["steps_done"] < 4096
     assert verify_checkpoint(checkpoints / "latest") is None
-    # A stop checkpoint the algorithm saved itself, at the boundary of the periodic one, is
-    # not rotated again (that made previous a copy of latest): previous may not exist; where
-    # it does, it matches its manifest.
-    previous = checkpoints / "previous"
-    assert not previous.exists() or verify_checkpoint(previous) is None
+    assert verify_checkpoint(checkpoints / "previous") is None

@@ -130,16 +130,6 @@ class _StopFlag(threading.Event):
         return super().is_set()
 
 
-def _saved_since(checkpoint: Path, since: float | None) -> bool:
-    """Whether ``checkpoint`` was written after ``since`` (the stop): its directory's entries
-    changed since then (each file of a save is replaced into it)."""
-    try:
-        return since is not None and checkpoint.is_dir() and \
-            checkpoint.stat().st_mtime >= since and any(checkpoint.iterdir())
-    except OSError:
-        return False
-
-
 class _SetupInterrupted(KeyboardInterrupt):
     """Raised in the main thread when a stop came during set-up, where nothing polls."""
 
@@ -764,11 +754,8 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
                                           in_flight=1 if render_mode == "human" else IN_FLIGHT)
             if stop.is_set():
                 if resolved.algo_cls.trains:
-                    if not _saved_since(checkpoint, stop.set_at):
-                        _rotate_checkpoints(run_dir)
-                        algorithm.save(str(checkpoint))
-                    # else the algorithm saved its stop checkpoint itself (SB3's, at its last
-                    # update): saving it again would rotate the older checkpoint away
+                    _rotate_checkpoints(run_dir)
+                    algorithm.save(str(checkpoint))
                     write_manifest(checkpoint)  # its save has ended: it is complete
                 status = "interrupted"
             else:
