@@ -36,6 +36,10 @@ from typing import Any
 import numpy as np
 import torch
 
+# The runner's record of a complete checkpoint, and its file digest: one of each.
+from harness.run.results import MANIFEST
+from harness.run.results import _sha256 as file_digest
+
 SIGNATURE = "sha256"
 """Key of a signed state: the digests of the state itself and of the files it names."""
 
@@ -123,8 +127,6 @@ def loads(blob: bytes, externals: dict[str, Any] | None = None) -> Any:
 
 # -- checked files ---------------------------------------------------------------------
 
-MANIFEST = "manifest.json"
-"""The runner's record of a complete checkpoint (``harness.run.results.MANIFEST``)."""
 
 
 def drop_manifest(path: str) -> None:
@@ -135,14 +137,6 @@ def drop_manifest(path: str) -> None:
         os.remove(os.path.join(path, MANIFEST))
     except FileNotFoundError:
         pass
-
-
-def file_digest(path: str) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _state_digest(state: dict) -> str:
