@@ -3,6 +3,7 @@ resume command, the pipeline's."""
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import toy_task
@@ -65,3 +66,26 @@ def test_an_interrupted_stage_gives_one_resume_command_the_pipelines(results, ca
     assert err.count("resume with: harness run --resume") == 1
     assert f"resume with: harness run --resume {result.run_id}" in err
     assert f"resuming run {result.run_id} resumes it" in err
+
+
+def test_a_pipeline_counts_all_its_stages_on_one_bar_with_an_eta(results, capsys, monkeypatch):
+    from harness.run import progress
+
+    monkeypatch.setattr(progress, "STATUS_EVERY_S", 0.0)  # every update prints a status line
+    result = _run(results, "run.progress=true")
+    assert result.status == "finished"
+    lines = [line for line in capsys.readouterr().err.splitlines()
+             if "toy_planned pipeline, all stages:" in line]
+    # 40 agent-steps of the warm-up stage then 60 of its own: one count to 100 over both
+    assert lines and all("/100 agent-steps" in line for line in lines)
+    during_stage = [line for line in lines if "(stage 1 of 2: warmup)" in line]
+    own = [line for line in lines if "(own training)" in line]
+    assert during_stage and own
+    assert any("left" in line for line in during_stage)  # an ETA over everything still to do
+    def count(line):
+        return int(re.search(r"all stages: (\d+)/100", line).group(1))
+
+    counts = [count(line) for line in lines]
+    assert counts == sorted(counts) and max(counts) <= 100
+    assert max(count(line) for line in during_stage) <= 40
+    assert min(count(line) for line in own) > 40

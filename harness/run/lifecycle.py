@@ -16,6 +16,7 @@ import dataclasses
 import datetime
 import fcntl
 import functools
+import contextvars
 import json
 import logging
 import os
@@ -191,6 +192,11 @@ def _stop_on_signals(stop: _StopFlag, logger: logging.Logger) -> Iterator[None]:
             signal.signal(signum, old)
 
 
+# The overall bar of the pipeline whose stage is running: (bar, the stage's offset, label).
+_PIPELINE: contextvars.ContextVar[tuple[Progress, int, str] | None] = \
+    contextvars.ContextVar("harness_pipeline", default=None)
+
+
 class _Context(RunContext):
     """The :class:`RunContext` an algorithm trains with."""
 
@@ -217,6 +223,18 @@ class _Context(RunContext):
         self._bar = Progress(resolved.steps, f"{resolved.algo} on {resolved.task}",
                              unit="agent-step", initial=self.steps_done,
                              enabled=resolved.run_config.progress and resolved.steps > 0)
+        # A stage run counts on its pipeline's overall bar (from the offset of its stage).
+        self._overall = _PIPELINE.get()
+        self._pipeline: Progress | None = None
+        plan = self._plan()
+        if plan and resolved.run_config.progress:
+            # A pipeline: one bar over all its stages and its own training, with an ETA.
+            total = sum(n for _, _, n in plan) + resolved.steps
+            self._own_offset = sum(n for _, _, n in plan)
+            finished = {r["stage"]: r for r in store.stages(run_id) if r["status"] == "finished"}
+            initial = sum(n for s, _, n in plan if s in finished) + self.steps_done
+            self._pipeline = Progress(total, f"{resolved.algo} pipeline, all stages",
+                                      unit="agent-step", initial=initial)
 
     @property
     def steps_done(self) -> int:
@@ -232,6 +250,17 @@ class _Context(RunContext):
     def progress(self, step: int) -> None:
         self._algorithm.steps_done = max(self._algorithm.steps_done, int(step))
         self._bar.update(self.steps_done)  # clamped to the budget: never 20.5 k of 20 k
+        if self._overall is not None:
+            bar, offset, what = self._overall
+            bar.update(offset + min(self.steps_done, self.total_steps), what)
+        if self._pipeline is not None:
+            self._pipeline.update(self._own_offset + self.steps_done, "own training")
+
+    def _plan(self) -> list[tuple[str, str, int]]:
+        try:
+            return [(str(s), str(a), int(n)) for s, a, n in self._algorithm.planned_stages()]
+        except Exception:  # a plan is for the reader: never a reason to fail
+            return []
 
     def should_stop(self) -> bool:
         return self._stop.is_set()
@@ -264,22 +293,34 @@ class _Context(RunContext):
             self.log(f"stage {stage}: run {record['run_id']} finished before; not run again")
         else:
             self._bar.clear()  # the stage shows its own progress
-            if done:
-                self.log(f"stage {stage}: resuming run {done[-1]['run_id']} "
-                         f"({done[-1]['status']} at {done[-1]['steps_done']:,} agent-steps)")
-                result = resume(done[-1]["run_id"], results=self._root, pm=self._pm,
-                                registry=self._registry)
-            else:
-                r = self._resolved
-                self.log(self.stage_line(stage, algo, steps))
-                given = {k: dict(v) for k, v in (sections or {}).items()}
-                # The run options (evaluation episodes, env copies, threads) are this run's.
-                given["run"] = {**dataclasses.asdict(r.run_config), **given.get("run", {})}
-                spec = RunSpec(task=r.task, algo=algo, backend=r.backend,
-                               variant=variant or r.variant, seed=r.seed, steps=steps,
-                               sections=given)
-                result = run(spec, results=self._root, pm=self._pm, registry=self._registry,
-                             parent=(self.run_id, stage))
+            token = None
+            if self._pipeline is not None:
+                plan = self._plan()
+                names = [p[0] for p in plan]
+                k = names.index(stage) if stage in names else len(plan)
+                offset = sum(n for _, _, n in plan[:k])
+                token = _PIPELINE.set((self._pipeline, offset,
+                                       f"stage {k + 1} of {len(plan) + 1}: {stage}"))
+            try:
+                if done:
+                    self.log(f"stage {stage}: resuming run {done[-1]['run_id']} "
+                             f"({done[-1]['status']} at {done[-1]['steps_done']:,} agent-steps)")
+                    result = resume(done[-1]["run_id"], results=self._root, pm=self._pm,
+                                    registry=self._registry)
+                else:
+                    r = self._resolved
+                    self.log(self.stage_line(stage, algo, steps))
+                    given = {k: dict(v) for k, v in (sections or {}).items()}
+                    # The run options (evaluation episodes, env copies, threads) are this run's.
+                    given["run"] = {**dataclasses.asdict(r.run_config), **given.get("run", {})}
+                    spec = RunSpec(task=r.task, algo=algo, backend=r.backend,
+                                   variant=variant or r.variant, seed=r.seed, steps=steps,
+                                   sections=given)
+                    result = run(spec, results=self._root, pm=self._pm, registry=self._registry,
+                                 parent=(self.run_id, stage))
+            finally:
+                if token is not None:
+                    _PIPELINE.reset(token)
             record = result.record or self._store.get_run(result.run_id)
             if result.status == "interrupted":
                 self._stop.set()
@@ -289,10 +330,7 @@ class _Context(RunContext):
     def stage_line(self, stage: str, algo: str, steps: int) -> str:
         """``stage 1 of 3: expert (ppo, 100,000 agent-steps); then ...``: where a pipeline
         is, from its :meth:`Algorithm.planned_stages` (without a plan: the stage alone)."""
-        try:
-            plan = list(self._algorithm.planned_stages())
-        except Exception:  # a plan is for the reader: never a reason to fail
-            plan = []
+        plan = self._plan()
         names = [p[0] for p in plan]
         r = self._resolved
         own = (r.algo, r.steps)
@@ -308,6 +346,8 @@ class _Context(RunContext):
 
     def close(self) -> None:
         self._bar.close()
+        if self._pipeline is not None:
+            self._pipeline.close()
         self._metrics.close()
 
 

@@ -34,7 +34,7 @@ class Progress:
     shows nothing."""
 
     def __init__(self, total: int, desc: str, *, unit: str = "episode", enabled: bool = True,
-                 stream=None, every_s: float = STATUS_EVERY_S, tty: bool | None = None,
+                 stream=None, every_s: float | None = None, tty: bool | None = None,
                  initial: int = 0):
         self.total = max(0, int(total))
         self.desc = desc
@@ -42,7 +42,7 @@ class Progress:
         self.done = min(max(0, int(initial)), self.total)
         self._initial = self.done  # a resumed run: the rate counts from here
         self._stream = stream if stream is not None else sys.stderr
-        self._every = every_s
+        self._every = STATUS_EVERY_S if every_s is None else every_s
         self._enabled = enabled and self.total > 0
         self._start = time.monotonic()
         self._last = self._start
