@@ -46,7 +46,7 @@ from harness.run.spec import RunSpec, resolve  # noqa: E402
 def replay(run_dir: Path, resolved) -> tuple[dict[int, np.ndarray], list[dict]]:
     """The elite of every recorded generation 1..G, replayed, and the generations' lines of
     ``individuals.jsonl``."""
-    from plugins.dne import initial_weights, next_generation
+    from plugins.dne import initial_weights, next_generation, saved_population
 
     config = resolved.algo_config
     lines = read(run_dir)
@@ -56,10 +56,8 @@ def replay(run_dir: Path, resolved) -> tuple[dict[int, np.ndarray], list[dict]]:
                       if (d / "population.npz").exists()), None)
     if saved_dir is None:
         raise SystemExit(f"{run_dir} has no saved population (final/ or checkpoints/latest/)")
-    with np.load(saved_dir / "population.npz") as data:
-        saved_generation = int(json.loads(str(data["state"]))["generation"])
-        saved = data["population"]
     env = resolved.make_env(resolved.seed)
+    saved, _, saved_generation = saved_population(saved_dir, env, config)
     rng = np.random.default_rng(resolved.seed)
     population = np.stack([initial_weights(env, config, resolved.seed, i)
                            for i in range(config.population_size)])
@@ -72,7 +70,8 @@ def replay(run_dir: Path, resolved) -> tuple[dict[int, np.ndarray], list[dict]]:
         elites[g] = population[elite_index(line)].copy()
         if g < len(lines):
             chosen = line["elite"]["chosen"] if "elite" in line else None   # dne.elite_candidates
-            population = next_generation(population, fitness, rng, config.parents, config.sigma, chosen)
+            population, _ = next_generation(population, fitness, rng, config.parents, config.sigma,
+                                            chosen)
     if saved_generation > len(lines):
         raise SystemExit(f"the checkpoint is at generation {saved_generation}, "
                          f"individuals.jsonl has {len(lines)}")

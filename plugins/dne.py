@@ -45,9 +45,17 @@ steps, 36 robots) is 1.73 M agent-steps: pass ``--steps`` accordingly.
 Episodes: individual ``i`` of generation ``g`` plays episode ``k`` with reset
 seed ``SeedSequence([seed, g, 0 if common_episodes else i + 1, k])``; with
 ``common_episodes`` (default) all individuals of a generation meet the same
-start layouts, so their fitnesses differ by their weights, not by luck. The
-mutation noise comes from one ``numpy`` Generator seeded with the run seed;
-its state is checkpointed, so an interrupted run resumes on the same stream.
+start layouts, so their fitnesses differ by their weights, not by luck. Each
+child's parent and 32-bit mutation seed come from one ``numpy`` Generator seeded
+with the run seed (its state is checkpointed, so an interrupted run resumes on the
+same stream); its noise ε from ``numpy.random.default_rng(mutation seed)``.
+
+Genomes as seed chains (Such et al.'s encoding): a genome is its initial weights'
+seed followed by the mutation seeds of its lineage, so a checkpoint (and an archive)
+holds ``population_size`` lists of 4-byte seeds and the fitnesses, not the weights:
+24 genomes after 100 generations take about 10 KB, where the thesis's CameraNet
+weights take megabytes. Loading rebuilds the weights (one draw of the network's size
+per seed), bit for bit the trained ones (:func:`genome_from_chain`).
 
 Arithmetic: ``precision=float32`` (default) or ``bfloat16``: the forward passes in
 torch's CPU autocast arithmetic, camera images channels-last (oneDNN's layout for bfloat16
@@ -361,8 +369,12 @@ class RayEvaluator:
 # -- the genetic algorithm ------------------------------------------------------------
 
 def next_generation(population: np.ndarray, fitness: np.ndarray, rng: np.random.Generator,
-                    parents: int, sigma: float, elite: int | None = None) -> np.ndarray:
-    """The elite unchanged at index 0, then children of the ``parents`` best: parent + sigma·ε.
+                    parents: int, sigma: float, elite: int | None = None
+                    ) -> tuple[np.ndarray, list[tuple[int, int | None]]]:
+    """The elite unchanged at index 0, then children of the ``parents`` best: parent + sigma·ε,
+    and each child's lineage: ``(index of its parent in population, mutation seed)`` (the
+    elite's seed None). Such et al.'s encoding: ε is drawn from its own generator seeded with
+    a 32-bit seed that ``rng`` draws (:func:`mutate`), so a genome is its list of seeds.
 
     ``elite``: the index of the individual to carry over (Such et al.'s re-evaluated elite),
     which then ranks first, ahead of the fittest, as Such et al.'s ``P ← [Elite, P − {Elite}]``:
@@ -370,13 +382,36 @@ def next_generation(population: np.ndarray, fitness: np.ndarray, rng: np.random.
     order = np.argsort(-fitness, kind="stable")  # ties: the lower index (the old elite) wins
     if elite is not None:
         order = np.concatenate([[elite], order[order != elite]])
-    best = population[order[:parents]]
+    best = [int(i) for i in order[:parents]]
     children = np.empty_like(population)
-    children[0] = population[order[0]]
+    children[0] = population[best[0]]
+    lineage: list[tuple[int, int | None]] = [(best[0], None)]
     for i in range(1, len(population)):
-        parent = best[rng.integers(parents)]
-        children[i] = parent + sigma * rng.standard_normal(parent.shape, dtype=np.float32)
-    return children
+        parent = best[int(rng.integers(parents))]
+        seed = int(rng.integers(MUTATION_SEEDS))
+        children[i] = mutate(population[parent], seed, sigma)
+        lineage.append((parent, seed))
+    return children, lineage
+
+
+MUTATION_SEEDS = 2 ** 32
+"""Mutation seeds are drawn from [0, 2^32): a genome's chain stores them as uint32."""
+
+
+def mutate(parent: np.ndarray, seed: int, sigma: float) -> np.ndarray:
+    """``parent + sigma·ε``, ε ~ N(0, 1) in float32 from ``numpy.random.default_rng(seed)``:
+    the one place a mutation is computed, so a genome rebuilt from its seeds
+    (:func:`genome_from_chain`) equals the trained one bit for bit."""
+    return parent + sigma * np.random.default_rng(seed).standard_normal(parent.shape, dtype=np.float32)
+
+
+def genome_from_chain(env: Task, config: Config, chain: list[int]) -> np.ndarray:
+    """The flat parameters of the genome whose seed chain is ``chain``: its initial weights'
+    seed (:func:`initial_weights`), then one mutation seed per generation that mutated it."""
+    params = _initial_from_seed(env, config, int(chain[0]))
+    for seed in chain[1:]:
+        params = mutate(params, int(seed), config.sigma)
+    return params
 
 
 INIT, EPISODE, ELITE = 0, 1, 2
@@ -430,8 +465,14 @@ def derived_seed(seed: int, purpose: int, *keys: int) -> int:
 
 def initial_weights(env: Task, config: Config, seed: int, individual: int) -> np.ndarray:
     """The flat parameter vector of individual ``individual`` of generation 0 (``config.init``)."""
+    return _initial_from_seed(env, config, derived_seed(seed, INIT, individual))
+
+
+def _initial_from_seed(env: Task, config: Config, torch_seed: int) -> np.ndarray:
+    """Initial weights (``config.init``) drawn by torch seeded with ``torch_seed``: a chain's
+    first seed (:func:`genome_from_chain`)."""
     with torch.random.fork_rng():  # leave the global torch RNG alone
-        torch.manual_seed(derived_seed(seed, INIT, individual))
+        torch.manual_seed(torch_seed)
         net = build_net(env, config)
         if config.init == "lecun":
             for m in net.modules():
@@ -439,6 +480,18 @@ def initial_weights(env: Task, config: Config, seed: int, individual: int) -> np
                     torch.nn.init.normal_(m.weight, 0.0, 1.0 / math.sqrt(m.weight[0].numel()))
                     torch.nn.init.zeros_(m.bias)
         return parameters_to_vector(net.parameters()).detach().numpy().astype(np.float32)
+
+
+def saved_population(path: str | os.PathLike, env: Task, config: Config
+                     ) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(population, fitness, generation)`` of the checkpoint in ``path`` (a run's
+    ``final/`` or ``checkpoints/latest/``), the weights rebuilt from their seed chains."""
+    algo = DNEAlgorithm(config, lambda seed: env, seed=0)
+    algo.load(str(path))
+    if algo.chains is None:
+        raise ValueError(f"dne checkpoint {str(path)!r} is from generation 0: no population yet")
+    population = np.stack([genome_from_chain(env, config, c) for c in algo.chains])
+    return population, algo.fitness, algo.generation
 
 
 class DNEAlgorithm(Algorithm):
@@ -471,7 +524,12 @@ class DNEAlgorithm(Algorithm):
         self.rng = np.random.default_rng(seed)
         """Mutation noise; its state is checkpointed with each generation."""
         self.population: np.ndarray | None = None
-        """The last evaluated generation, (population_size, n_params) float32."""
+        """The last evaluated generation, (population_size, n_params) float32 (None after
+        :meth:`load` until an env is at hand to rebuild it from ``chains``)."""
+        self.chains: list[list[int]] | None = None
+        """Each individual of ``population`` as Such et al.'s seed chain: its initial
+        weights' seed, then its mutation seeds (:func:`genome_from_chain`); what a checkpoint
+        holds instead of the weights."""
         self.fitness: np.ndarray | None = None
         self.elite_index: int | None = None
         """With ``elite_candidates``: the index in ``population`` of the re-evaluated elite."""
@@ -498,6 +556,19 @@ class DNEAlgorithm(Algorithm):
         return np.stack([initial_weights(env, self.config, self.seed, i)
                          for i in range(self.config.population_size)])
 
+    def _initial_chains(self) -> list[list[int]]:
+        return [[derived_seed(self.seed, INIT, i)] for i in range(self.config.population_size)]
+
+    def _rebuild(self, env: Task) -> None:
+        """The population from its seed chains, after :meth:`load` (bit for bit the one saved)."""
+        if self.population is None and self.chains is not None:
+            self.population = np.stack([genome_from_chain(env, self.config, c) for c in self.chains])
+
+    def _elite_index(self) -> int:
+        if self.elite_index is not None:
+            return int(self.elite_index)
+        return int(np.argsort(-self.fitness, kind="stable")[0])
+
     def _seeds(self, generation: int, individual: int) -> list[int]:
         who = 0 if self.config.common_episodes else individual + 1
         return [derived_seed(self.seed, EPISODE, generation, who, k)
@@ -511,9 +582,10 @@ class DNEAlgorithm(Algorithm):
         ``elite_candidates``: the re-evaluated elite)."""
         if self.fitness is None:
             raise RuntimeError("dne: no generation has been evaluated yet")
-        if self.elite_index is not None:
-            return self.population[self.elite_index]
-        return self.population[int(np.argsort(-self.fitness, kind="stable")[0])]
+        if self.population is None:  # loaded, not rebuilt yet: the elite alone
+            return genome_from_chain(self._env or self.make_env(self.seed), self.config,
+                                     self.chains[self._elite_index()])
+        return self.population[self._elite_index()]
 
     # -- training ------------------------------------------------------------------
 
@@ -532,6 +604,7 @@ class DNEAlgorithm(Algorithm):
         if self._env is None:
             self._env = self.make_env(self.seed)
         n_params = parameters_to_vector(self._network(self._env).parameters()).numel()
+        self._rebuild(self._env)
         if self.population is not None and self.population.shape[1] != n_params:
             raise ValueError(f"dne: the checkpoint's networks have {self.population.shape[1]} parameters, "
                              f"this config's {n_params} (hidden_units, conv_channels or the task changed?)")
@@ -551,9 +624,13 @@ class DNEAlgorithm(Algorithm):
                 rng = np.random.Generator(type(self.rng.bit_generator)())
                 rng.bit_generator.state = self.rng.bit_generator.state
                 carried_over = self.population is not None
-                candidates = (self._initial_population(self._env) if not carried_over else
-                              next_generation(self.population, self.fitness, rng, c.parents, c.sigma,
-                                              self.elite_index))
+                if not carried_over:
+                    candidates, chains = self._initial_population(self._env), self._initial_chains()
+                else:
+                    candidates, lineage = next_generation(self.population, self.fitness, rng,
+                                                          c.parents, c.sigma, self.elite_index)
+                    chains = [self.chains[parent] + ([] if seed is None else [seed])
+                              for parent, seed in lineage]
                 started = time.perf_counter()
                 results = self._evaluate(candidates, pool, ctx)
                 if results is None:  # stopped mid-generation: the checkpoint has the last whole one
@@ -567,6 +644,7 @@ class DNEAlgorithm(Algorithm):
                 # Commit the generation only now, so save() always describes a finished one.
                 self.rng = rng
                 self.population = candidates
+                self.chains = chains
                 self.fitness = fitness
                 self.elite_index = None if chosen is None else chosen["chosen"]
                 self.generation += 1
@@ -715,7 +793,9 @@ class DNEAlgorithm(Algorithm):
         if not self._acting_ready:
             if self.fitness is None:
                 raise RuntimeError("dne: act() before learn() or load()")
-            vector_to_parameters(torch.from_numpy(self.elite().copy()), net.parameters())
+            elite = (self.population[self._elite_index()] if self.population is not None else
+                     genome_from_chain(envs[0], self.config, self.chains[self._elite_index()]))
+            vector_to_parameters(torch.from_numpy(elite.copy()), net.parameters())
             self._acting_net = bfloat16_copy(net) if self.config.precision == "bfloat16" else net
             self._acting_ready = True
         net = self._acting_net
@@ -736,7 +816,8 @@ class DNEAlgorithm(Algorithm):
     def _state(self) -> dict:
         return {"algorithm": self.name, "generation": self.generation, "steps_done": int(self.steps_done),
                 "best_fitness": self.best_fitness if math.isfinite(self.best_fitness) else None,
-                "stall": self.stall, "rng": self.rng.bit_generator.state, "elite_index": self.elite_index}
+                "stall": self.stall, "rng": self.rng.bit_generator.state, "elite_index": self.elite_index,
+                "sigma": self.config.sigma, "genomes": "seed chains"}
 
     def save(self, path: str) -> None:
         os.makedirs(path, exist_ok=True)
@@ -746,8 +827,12 @@ class DNEAlgorithm(Algorithm):
             pass
         state = self._state()
         arrays = {"state": np.array(json.dumps(state))}
-        if self.population is not None:
-            arrays.update(population=self.population, fitness=self.fitness)
+        if self.fitness is not None:
+            # Such et al.'s compact encoding: each genome as its seed chain, all chains
+            # end to end with their lengths (a population's weights are rebuilt on load).
+            arrays.update(chains=np.array([s for c in self.chains for s in c], dtype=np.uint32),
+                          chain_lengths=np.array([len(c) for c in self.chains], dtype=np.int64),
+                          fitness=self.fitness)
         tmp = os.path.join(path, "population.tmp.npz")
         with open(tmp, "wb") as f:  # one file, replaced at once: a crash keeps the old generation
             np.savez(f, **arrays)
@@ -761,22 +846,37 @@ class DNEAlgorithm(Algorithm):
         raises here and the runner falls back to the previous checkpoint."""
         with np.load(os.path.join(path, "population.npz")) as data:
             state = json.loads(str(data["state"]))
-            population = data["population"] if "population" in data else None
+            flat = data["chains"] if "chains" in data else None
+            lengths = data["chain_lengths"] if "chain_lengths" in data else None
             fitness = data["fitness"] if "fitness" in data else None
+            if "population" in data:
+                raise ValueError(f"dne checkpoint {path!r} holds its population as weights: it "
+                                 "was saved before genomes were seed chains (before 2026-12-22), whose "
+                                 "mutations this version cannot continue; start the run again")
         generation, elite = int(state["generation"]), state.get("elite_index")
-        if (population is None) != (fitness is None) or (population is None) != (generation == 0):
+        if (flat is None) != (fitness is None) or (flat is None) != (generation == 0) \
+                or (flat is None) != (lengths is None):
             raise ValueError(f"dne checkpoint {path!r}: generation {generation} with "
-                             f"{'no' if population is None else 'a'} population and "
+                             f"{'no' if flat is None else ''} seed chains and "
                              f"{'no' if fitness is None else ''} fitnesses")
-        if population is not None:
-            if population.ndim != 2 or fitness.shape != (len(population),) or population.dtype != np.float32:
-                raise ValueError(f"dne checkpoint {path!r}: a population of shape {population.shape} "
-                                 f"({population.dtype}) with fitnesses of shape {fitness.shape}")
-            if elite is not None and not 0 <= int(elite) < len(population):
-                raise ValueError(f"dne checkpoint {path!r}: elite index {elite} of {len(population)}")
+        chains = None
+        if flat is not None:
+            if (fitness.ndim != 1 or lengths.shape != fitness.shape or flat.dtype != np.uint32
+                    or int(lengths.sum()) != len(flat) or lengths.min() < 1
+                    or lengths.max() > generation):
+                raise ValueError(f"dne checkpoint {path!r}: {len(fitness)} fitnesses, chain lengths "
+                                 f"{lengths.tolist()} and {len(flat)} seeds do not fit generation "
+                                 f"{generation}")
+            if float(state.get("sigma", self.config.sigma)) != self.config.sigma:
+                raise ValueError(f"dne checkpoint {path!r}: its genomes were mutated with sigma "
+                                 f"{state['sigma']}, this config has {self.config.sigma}")
+            ends = np.cumsum(lengths)
+            chains = [flat[e - n:e].tolist() for e, n in zip(ends, lengths)]
+            if elite is not None and not 0 <= int(elite) < len(chains):
+                raise ValueError(f"dne checkpoint {path!r}: elite index {elite} of {len(chains)}")
         rng = np.random.default_rng()
         rng.bit_generator.state = state["rng"]
-        self.population, self.fitness = population, fitness
+        self.population, self.chains, self.fitness = None, chains, fitness
         self.generation = generation
         self.steps_done = int(state["steps_done"])
         self.best_fitness = -math.inf if state["best_fitness"] is None else float(state["best_fitness"])

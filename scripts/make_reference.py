@@ -34,6 +34,7 @@ so wall is an upper bound). Each entry's ``reference.json`` holds these figures 
                                        (wall only: made before the script recorded CPU)
     key_to_door-door_opening-pymunk    245 (174)       8 (6)           -
     key_to_door-full-pymunk            400 (219)       552 (267)       -
+    volleyball-point-pybullet          16 (16)         463 (291)       32 + 29 + 15
 
 The following groups are not made yet. Each one takes from half an hour to hours of one
 core. These estimates come from 2 to 10 timed episodes on the same core, startup
@@ -41,7 +42,6 @@ included::
 
     key_to_door-transport-pymunk       random ~5 min, heuristic ~30 min (3,300-step episodes)
     key_to_door-*-pybullet             heuristic ~20 s an episode, random ~40 s: ~35 + 65 min each
-    volleyball-point-pybullet          ~5 s an episode or game: ~10 min + the matches
     collective_transport-*-*           ~60 s an episode (36 robots, cameras, 2,000 steps):
                                        ~100 min per policy per setting
 
@@ -51,7 +51,6 @@ The command for each of them::
     python scripts/make_reference.py --only key_to_door-full-pybullet
     python scripts/make_reference.py --only key_to_door-door_opening-pybullet
     python scripts/make_reference.py --only key_to_door-transport-pybullet
-    python scripts/make_reference.py --only volleyball-point-pybullet
     python scripts/make_reference.py --only collective_transport-standard-pymunk
     python scripts/make_reference.py --only collective_transport-obstacles-pymunk
     python scripts/make_reference.py --only collective_transport-standard-pybullet

@@ -15,7 +15,8 @@ from gymnasium import spaces
 
 from harness.config import build
 from harness.plugins import build as build_plugins
-from plugins.dne import (INIT, Config, DNEAlgorithm, build_net, derived_seed, initial_weights, next_generation,
+from plugins.dne import (INIT, Config, DNEAlgorithm, build_net, derived_seed, genome_from_chain, initial_weights,
+                         mutate, next_generation,
                          play)
 from plugins.nets import CameraNet, batch_observations
 from toy_task import CameraGoal, make_env
@@ -59,8 +60,15 @@ def test_next_generation_elite_parents_and_sigma():
     population = rng.normal(size=(24, 5000)).astype(np.float32)
     fitness = rng.normal(size=24)
     top2 = np.argsort(-fitness)[:2]
-    children = next_generation(population, fitness, np.random.default_rng(1), parents=2, sigma=0.02)
+    children, lineage = next_generation(population, fitness, np.random.default_rng(1), parents=2,
+                                        sigma=0.02)
     np.testing.assert_array_equal(children[0], population[top2[0]])  # the elite, bit for bit
+    assert lineage[0] == (int(top2[0]), None)
+    # each child is its parent mutated by its own seed: rebuilt from the lineage, bit for bit
+    for child, (parent, seed) in zip(children[1:], lineage[1:]):
+        assert parent in top2 and 0 <= seed < 2 ** 32
+        np.testing.assert_array_equal(child, mutate(population[parent], seed, 0.02))
+    assert len({seed for _, seed in lineage[1:]}) == len(lineage) - 1
     used, noise = [], []
     for child in children[1:]:
         distances = np.linalg.norm(population - child, axis=1)
@@ -73,11 +81,12 @@ def test_next_generation_elite_parents_and_sigma():
     noise = np.concatenate(noise)
     assert abs(noise.mean()) < 0.01 and abs(noise.std() - 1.0) < 0.01  # epsilon ~ N(0, 1), sigma = 0.02
     assert set(used) == set(top2.tolist())  # a uniform choice picks both (chance of not: 2^-22)
-    again = next_generation(population, fitness, np.random.default_rng(1), parents=2, sigma=0.02)
+    again, _ = next_generation(population, fitness, np.random.default_rng(1), parents=2, sigma=0.02)
     np.testing.assert_array_equal(children, again)
     # a re-evaluated elite (dne.elite_candidates) is carried over and ranks first among the parents
     weak = int(np.argsort(-fitness)[10])
-    chosen = next_generation(population, fitness, np.random.default_rng(1), parents=2, sigma=0.02, elite=weak)
+    chosen, _ = next_generation(population, fitness, np.random.default_rng(1), parents=2, sigma=0.02,
+                                elite=weak)
     np.testing.assert_array_equal(chosen[0], population[weak])
     parents = {int(np.argmin(np.linalg.norm(population - child, axis=1))) for child in chosen[1:]}
     assert parents == {weak, int(top2[0])}
@@ -153,7 +162,17 @@ def test_generation_reports_checkpoints_and_counts_agent_steps(tmp_path, monkeyp
     state = json.loads((latest / "state.json").read_text())
     assert state["generation"] == 2 and state["steps_done"] == algo.steps_done
     with np.load(latest / "population.npz") as data:
-        np.testing.assert_array_equal(data["population"], algo.population)
+        assert "population" not in data  # genomes as seed chains (Such et al.), not weights
+        ends = np.cumsum(data["chain_lengths"])
+        chains = [data["chains"][e - n:e].tolist() for e, n in zip(ends, data["chain_lengths"])]
+        np.testing.assert_array_equal(data["fitness"], algo.fitness)
+    assert chains == algo.chains and len(chains) == SMALL["population_size"]
+    assert all(1 <= len(c) <= 2 for c in chains) and any(len(c) == 2 for c in chains)
+    env = make_env()
+    n_params = algo.population.shape[1]
+    for chain, genome in zip(chains, algo.population):  # rebuilt bit for bit from its seeds
+        np.testing.assert_array_equal(genome_from_chain(env, algo.config, chain), genome)
+    assert (latest / "population.npz").stat().st_size < n_params * 4  # smaller than one genome
     # every individual, each generation: fitness and summary in population order
     lines = [json.loads(x) for x in (tmp_path / "individuals.jsonl").read_text().splitlines()]
     assert [x["generation"] for x in lines] == [1, 2]

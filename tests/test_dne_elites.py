@@ -14,6 +14,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import dne_elites  # noqa: E402
 from harness import run as runner  # noqa: E402
 from harness.plugins import build as build_plugins  # noqa: E402
+from plugins.dne import saved_population  # noqa: E402
 
 PLUGINS = ("plugins.backends.pymunk_backend", "tasks.key_to_door", "plugins.dne")
 
@@ -34,8 +35,7 @@ def test_replay_reproduces_every_generation_and_the_elites_fitness(tmp_path, mon
     run_dir, resolved = _run(tmp_path)
     elites, lines = dne_elites.replay(run_dir, resolved)
     assert sorted(elites) == [1, 2, 3] and [x["generation"] for x in lines] == [1, 2, 3]
-    with np.load(run_dir / "final" / "population.npz") as data:
-        final, fitness = data["population"], data["fitness"]
+    final, fitness, _ = saved_population(run_dir / "final", resolved.make_env(0), resolved.algo_config)
     assert np.array_equal(elites[3], final[int(np.argmax(fitness))])
     assert np.array_equal(final[0], elites[2])   # generation 2's elite, carried over unchanged
 
@@ -74,7 +74,7 @@ def test_replay_follows_the_reevaluated_elite(tmp_path):
     assert result.exit_code == 0
     elites, _ = dne_elites.replay(result.run_dir, runner.resolve(spec, registry))  # checked to the bit
     lines = [json.loads(x) for x in (result.run_dir / "individuals.jsonl").read_text().splitlines()]
-    with np.load(result.run_dir / "final" / "population.npz") as data:
-        final = data["population"]
+    resolved = runner.resolve(spec, registry)
+    final, _, _ = saved_population(result.run_dir / "final", resolved.make_env(0), resolved.algo_config)
     np.testing.assert_array_equal(elites[3], final[lines[-1]["elite"]["chosen"]])
     np.testing.assert_array_equal(final[0], elites[2])

@@ -170,7 +170,7 @@ def policy_bytes(run_dir: Path) -> dict[str, bytes]:
         import numpy as np
 
         with np.load(final / name) as data:
-            return {k: data[k].tobytes() for k in ("population", "fitness")}
+            return {k: data[k].tobytes() for k in ("chains", "chain_lengths", "fitness")}
     import torch
 
     state = torch.load(io_of((final / name).read_bytes()), weights_only=False)
