@@ -230,9 +230,14 @@ class Task(ParallelEnv):
 class RunConfig:
     """Options of the run itself (``--set run.KEY=VALUE``)."""
 
-    eval_episodes: int = option(10, "Evaluation episodes of the final policy.", domain="at_least_one")
-    eval_seed: int = option(10_000, "Seed of the first evaluation episode (then +1 each).",
-                            domain="seed")
+    eval_episodes: int = option(10, "Evaluation episodes of the final policy (at most 2^20).",
+                                domain=Range(1, 2**20))
+    eval_seed: int | None = option(
+        None, "Reset seed of the first evaluation episode (then +1 each). Default (none): "
+              "derived from the run's seed, 2^32 + seed * 2^20, so every seed plays its own "
+              "evaluation episodes, none of them a training reset seed; set it to make every "
+              "seed play the same start layouts (a paired comparison).",
+        domain="seed")
     checkpoint_every: int = option(50_000, "Agent-steps between checkpoints.",
                                    domain=Range(1, 2**53))
     n_envs: int = option(

@@ -545,15 +545,29 @@ class _Reading:
         self.close()
 
 
-def _task_rows(reading: _Reading, registry, task: str, fmt: str) -> tuple[list[dict], str]:
+def _task_rows(reading: _Reading, registry, task: str, fmt: str,
+               intervals: bool = False) -> tuple[list[dict], str]:
     """(every row of ``task``'s leaderboard: ranked or rated, quoted, unranked; its text in
-    ``fmt``: table or csv)."""
+    ``fmt``: table or csv). ``intervals``: each ranked row gains ``intervals[metric]``,
+    rliable's mean and IQM over its runs with stratified-bootstrap intervals
+    (:func:`leaderboard.stats.aggregate`)."""
     from leaderboard import report, thesis
 
     store, reference = reading.store, reading.reference
     task_cls = registry.tasks[task]
     ranking = task_cls.ranking
     rows = report.leaderboard_rows(store, task, ranking, reference=reference)
+    if intervals:
+        from leaderboard import stats
+        from leaderboard.page import distinct_episodes, scores_of
+
+        for row in rows:
+            distinct = distinct_episodes(store, row["run_ids"])
+            row["intervals"] = {}
+            for m in ranking:
+                agg = stats.aggregate(scores_of(store, row["run_ids"], m.key),
+                                      distinct_episodes=distinct)
+                row["intervals"][m.key] = None if agg is None else agg.as_dict()
     text = report.format_rows(rows, ranking, fmt)
     shown: set[str] = {r for row in rows for r in row["run_ids"]}
     rated = None
@@ -608,7 +622,8 @@ def _cmd_leaderboard(args, pm, registry) -> int:
         tables, documents = [], {}
         for task in known:
             rows, text = _task_rows(reading, registry, task,
-                                    "csv" if args.format == "csv" else "table")
+                                    "csv" if args.format == "csv" else "table",
+                                    intervals=args.format == "json")
             if args.format == "json":
                 documents[task] = json.loads(json.dumps(rows, default=str))
             elif args.format == "csv":
@@ -929,9 +944,8 @@ def _cmd_eval(args, pm, registry) -> int:
             continue
         parts = []
         for key in keys:
-            agg = stats.aggregate([[e[key] for e in r.evaluation.episodes if key in e]])
-            if agg is not None:
-                m = agg.mean
+            m = stats.episode_interval([e[key] for e in r.evaluation.episodes if key in e])
+            if m is not None:
                 parts.append(f"{key} {m.value:.4g} [{m.low:.4g}, {m.high:.4g}]")
         print(f"  {r.setting.label}: {', '.join(parts) or 'no ranking metric'}"
               + (f"; GIF {r.gif}" if r.gif else ""))

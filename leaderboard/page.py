@@ -2,8 +2,9 @@
 built only from the results store and the run directories.
 
 What a page holds, per task and per setting (variant and reward: one ranking each,
-never mixed): the leaderboard with bootstrap 95 % intervals of the mean and of the
-interquartile mean (:mod:`leaderboard.stats`) over seeds and evaluation episodes,
+never mixed): the leaderboard with rliable's mean and interquartile mean of the runs'
+scores and their stratified-bootstrap 95 % intervals over runs (:mod:`leaderboard.stats`),
+with how many runs and distinct evaluation episodes stand behind them,
 the ``random`` / ``heuristic`` anchors marked, a normalised score per metric (random = 0,
 heuristic = 1) where the setting has both, the reference runs marked as such beside the
 user's own (:mod:`leaderboard.overlay` holds them in memory), and the thesis's figures
@@ -219,6 +220,8 @@ def _norm(value: float | None) -> str:
 def _interval(cell: dict | None) -> str:
     if cell is None:
         return "-"
+    if cell["low"] == cell["high"] == cell["value"]:  # one run, or runs that all scored alike
+        return _fmt(cell["value"])
     return f"{_fmt(cell['value'])} [{_fmt(cell['low'])}, {_fmt(cell['high'])}]"
 
 
@@ -322,6 +325,29 @@ def scores_of(store: Store, run_ids: list[str], key: str,
     return out
 
 
+def _episodes_cell(row: dict) -> str:
+    """``30`` or, where runs played the same start layouts, ``30 (10 distinct)``."""
+    cells = [c for c in row["intervals"].values() if c]
+    if not cells:
+        return "0"
+    n, distinct = max(c["n_scores"] for c in cells), cells[0].get("distinct_episodes")
+    return f"{n}" if distinct is None or distinct >= n else f"{n} ({distinct} distinct)"
+
+
+def distinct_episodes(store: Store, run_ids: list[str],
+                      protocol: str = STANDARD_PROTOCOL) -> int:
+    """How many distinct evaluation episodes the runs' latest ``protocol`` evaluations
+    hold: distinct reset seeds (an episode without a recorded seed counts as its own).
+    Runs that shared ``run.eval_seed`` played the same start layouts: a deterministic
+    policy then played the same episodes on every seed."""
+    seen: set = set()
+    for run_id in run_ids:
+        ev = store.latest_evaluation(run_id, protocol=protocol)
+        if ev is not None:
+            seen.update(s if s is not None else (run_id, i) for i, s in enumerate(ev["seeds"]))
+    return len(seen)
+
+
 def ranked_settings(store: Store, task: TaskInfo, *, reps: int = stats.DEFAULT_REPS,
                     reference: dict[str, str] | None = None) -> list[dict]:
     """The leaderboard of ``task`` split by setting: ``[{"variant", "reward", "rows"}]``,
@@ -335,8 +361,10 @@ def ranked_settings(store: Store, task: TaskInfo, *, reps: int = stats.DEFAULT_R
                                   "options": row["options"], "rows": []})
         row["anchor"] = row["algo"] in ANCHORS
         row["intervals"] = {}
+        distinct = distinct_episodes(store, row["run_ids"])
         for metric in task.ranking:
-            agg = stats.aggregate(scores_of(store, row["run_ids"], metric.key), reps=reps)
+            agg = stats.aggregate(scores_of(store, row["run_ids"], metric.key), reps=reps,
+                                  distinct_episodes=distinct)
             row["intervals"][metric.key] = None if agg is None else agg.as_dict()
         setting["rows"].append(row)
     return list(out.values())
@@ -407,9 +435,8 @@ class _Builder:
         header += ["source"] * marked
         body, classes = [], []
         for row in rows:
-            n_episodes = max((c["n_scores"] for c in row["intervals"].values() if c), default=0)
             cells = [row["rank"], row["algo"] + (" (anchor)" if row["anchor"] else ""),
-                     row["backend"], row["n_seeds"], n_episodes]
+                     row["backend"], row["n_seeds"], _episodes_cell(row)]
             for m in ranking:
                 cell = row["intervals"].get(m.key)
                 cells += [_interval(cell and cell["mean"]), _interval(cell and cell["iqm"])]
@@ -447,9 +474,12 @@ class _Builder:
             doc.para("Reference rows: the runs kept in the harness's reference/ folder, "
                      "recorded beside yours for this page only (your store is not written).",
                      "small")
-        doc.para("Intervals: percentile bootstrap (2,000 resamples of the seeds, then of each "
-                 "seed's evaluation episodes); IQM = mean of the middle 50 % of the episode "
-                 "scores. A row of one seed shows that policy's evaluation noise only.", "small")
+        doc.para(f"Each run (seed) is scored by the mean of its evaluation episodes; mean and "
+                 f"IQM (the mean of the middle 50 % of the runs' scores) and their 95 % "
+                 f"intervals are rliable's: a stratified bootstrap over runs "
+                 f"({self.reps:,} resamples). A row of one run has no interval (nothing is "
+                 "known of the spread between seeds). Episodes: evaluation episodes in all, "
+                 "with the distinct start layouts among them where runs shared some.", "small")
 
     def quoted(self, doc: Doc, rows: list[dict]) -> None:
         """The thesis's figures of a task: their own table, never ranked."""
@@ -755,13 +785,13 @@ class _Builder:
             xs, ys, lo, hi = [], [], [], []
             for i, v in enumerate(values):
                 scores = [e[key] for e in latest.get(v, []) if key in e]
-                agg = stats.aggregate([scores], reps=min(self.reps, 1000))
-                if agg is None:
+                mean = stats.episode_interval(scores, reps=min(self.reps, 1000))
+                if mean is None:
                     continue
                 xs.append(float(v) if numeric else i)
-                ys.append(agg.mean.value)
-                lo.append(agg.mean.value - agg.mean.low)
-                hi.append(agg.mean.high - agg.mean.value)
+                ys.append(mean.value)
+                lo.append(mean.value - mean.low)
+                hi.append(mean.high - mean.value)
             if not xs:
                 continue
             offset = 0 if numeric else (n - (len(per_run) - 1) / 2) * 0.08

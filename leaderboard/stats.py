@@ -1,38 +1,55 @@
-"""Aggregate scores with bootstrap confidence intervals: the mean and the interquartile mean.
+"""Aggregate scores with bootstrap confidence intervals, as rliable computes them.
 
-The method is rliable's (Agarwal et al., "Deep RL at the edge of the statistical
-precipice", NeurIPS 2021), written out in numpy so that the leaderboard needs no
-other package:
+rliable (Agarwal et al., "Deep RL at the edge of the statistical precipice", NeurIPS
+2021) scores each **run** (one training seed) by one number, here the mean of its
+evaluation episodes, and aggregates the runs' scores, a ``(runs, tasks)`` matrix:
 
-- the **interquartile mean** (IQM) is the mean of the middle 50 % of the scores,
-  cutting ``floor(n / 4)`` from each end as ``scipy.stats.trim_mean(x, 0.25)`` does:
-  robust to an outlier seed, yet far less noisy than the median;
-- the interval is a **percentile bootstrap**: ``reps`` resamples, each drawing the
-  runs (training seeds) with replacement, as rliable's stratified bootstrap
-  resamples runs within a task, and then, inside each drawn run, its evaluation
-  episodes with replacement, so the interval holds both the spread between seeds and
-  the noise of a finite evaluation. With one seed only the episodes are resampled;
-  the interval is then about that one policy, not about the algorithm, and the report
-  says how many seeds stand behind each row.
+- :func:`aggregate_mean`: the mean over tasks of the mean over runs;
+- :func:`aggregate_iqm`: the **interquartile mean**, ``scipy.stats.trim_mean(scores,
+  0.25, axis=None)``: the mean of the middle 50 % of all run scores, cutting
+  ``floor(n / 4)`` from each end;
+- :func:`aggregate_median`: the median over tasks of the mean over runs (with one
+  task it is the mean, so the leaderboard, which aggregates one task at a time, does
+  not show it);
+- :func:`aggregate_optimality_gap`: ``gamma - mean(min(scores, gamma))``, for
+  normalised scores (gamma = 1: the heuristic anchor);
+- the interval is rliable's **stratified bootstrap**: each of ``reps`` resamples draws,
+  within every task, as many runs as it has, with replacement; the interval is the
+  ``level`` percentile interval of the statistic over the resamples (rliable's
+  ``get_interval_estimates``, 50,000 resamples by default, its method
+  ``"percentile"``).
+
+These are rliable's definitions written out in numpy (so the leaderboard needs no
+other package); ``tests/test_report.py`` checks them against rliable's formulas and
+``benchmarks/marl_eval_check.py`` against rliable itself, in a Python 3.10 venv.
+
+One run gives one score: its interval has no width, because nothing is known of the
+spread between seeds; the report says how many runs and how many distinct evaluation
+episodes stand behind each interval. The spread of one policy's own episodes (one run,
+a protocol's setting) is a different question with a different name:
+:func:`episode_interval`, a bootstrap over the episodes of that one policy.
 
 Nothing here knows about runs, tasks or the store: :func:`aggregate` takes one list
-of episode scores per seed.
+of episode scores per run.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
-DEFAULT_REPS = 2000
+DEFAULT_REPS = 50_000
+"""rliable's default number of bootstrap resamples."""
 LEVEL = 0.95
 
 
 def iqm(values) -> float:
     """Interquartile mean of ``values`` (nan for none): the mean after cutting
-    ``floor(n / 4)`` values from each end of the sorted scores."""
+    ``floor(n / 4)`` values from each end of the sorted scores (``scipy.stats.trim_mean``
+    with ``proportiontocut=0.25``)."""
     x = np.sort(np.asarray(values, dtype=float).ravel())
     if x.size == 0:
         return math.nan
@@ -40,12 +57,62 @@ def iqm(values) -> float:
     return float(x[cut:x.size - cut].mean())
 
 
-def _iqm_rows(x: np.ndarray) -> np.ndarray:
-    """IQM of each row of a 2-D array (all rows the same length)."""
-    n = x.shape[1]
-    cut = int(0.25 * n)
-    return np.sort(x, axis=1)[:, cut:n - cut].mean(axis=1)
+# --- rliable's aggregates of a (runs, tasks) score matrix ----------------------------
 
+def aggregate_mean(scores: np.ndarray) -> float:
+    return float(np.mean(np.mean(scores, axis=0)))
+
+
+def aggregate_median(scores: np.ndarray) -> float:
+    return float(np.median(np.mean(scores, axis=0)))
+
+
+def aggregate_iqm(scores: np.ndarray) -> float:
+    return iqm(scores)
+
+
+def aggregate_optimality_gap(scores: np.ndarray, gamma: float = 1.0) -> float:
+    return float(gamma - np.mean(np.minimum(scores, gamma)))
+
+
+def _batched(statistic: str, samples: np.ndarray) -> np.ndarray:
+    """``statistic`` of each resample, ``samples`` of shape (reps, runs, tasks)."""
+    reps = samples.shape[0]
+    if statistic == "mean":
+        return samples.mean(axis=1).mean(axis=1)
+    if statistic == "median":
+        return np.median(samples.mean(axis=1), axis=1)
+    if statistic == "iqm":
+        flat = np.sort(samples.reshape(reps, -1), axis=1)
+        cut = int(0.25 * flat.shape[1])
+        return flat[:, cut:flat.shape[1] - cut].mean(axis=1)
+    raise ValueError(f"unknown statistic {statistic!r}")
+
+
+STATISTICS: dict[str, Callable[[np.ndarray], float]] = {
+    "mean": aggregate_mean, "median": aggregate_median, "iqm": aggregate_iqm}
+
+
+def stratified_bootstrap(scores: np.ndarray, statistic: str, *, reps: int = DEFAULT_REPS,
+                         level: float = LEVEL, seed: int = 0) -> tuple[float, float]:
+    """rliable's percentile interval of ``statistic`` (``mean``, ``median``, ``iqm``) of
+    ``scores`` (runs, tasks): every resample draws each task's runs with replacement."""
+    scores = np.asarray(scores, dtype=float)
+    runs, tasks = scores.shape
+    rng = np.random.default_rng(seed)
+    out = np.empty(reps)
+    chunk = max(1, 2_000_000 // max(1, runs * tasks))  # bounded memory, whatever reps is
+    for start in range(0, reps, chunk):
+        n = min(chunk, reps - start)
+        idx = rng.integers(0, runs, size=(n, runs, tasks))
+        out[start:start + n] = _batched(statistic, np.take_along_axis(
+            np.broadcast_to(scores, (n, runs, tasks)), idx, axis=1))
+    tail = (1 - level) / 2 * 100
+    low, high = np.percentile(out, [tail, 100 - tail])
+    return float(low), float(high)
+
+
+# --- the leaderboard's rows ---------------------------------------------------------
 
 @dataclass(frozen=True)
 class Interval:
@@ -61,77 +128,76 @@ class Interval:
 
 @dataclass(frozen=True)
 class Aggregate:
-    """Mean and IQM of the scores of several seeds, each with its interval."""
+    """rliable's mean and IQM of the runs' scores, each with its stratified-bootstrap
+    interval; ``n_seeds`` runs, ``n_scores`` evaluation episodes in all, of which
+    ``distinct_episodes`` distinct (None: not known; fewer than ``n_scores`` when runs
+    played the same episodes, e.g. a shared ``run.eval_seed``)."""
 
     mean: Interval
     iqm: Interval
     n_seeds: int
     n_scores: int
     level: float
+    run_scores: tuple[float, ...] = ()
+    distinct_episodes: int | None = None
 
     def as_dict(self) -> dict:
         return {"mean": self.mean.as_dict(), "iqm": self.iqm.as_dict(),
-                "n_seeds": self.n_seeds, "n_scores": self.n_scores, "level": self.level}
+                "n_seeds": self.n_seeds, "n_runs": self.n_seeds, "n_scores": self.n_scores,
+                "distinct_episodes": self.distinct_episodes,
+                "run_scores": list(self.run_scores), "level": self.level,
+                "method": "rliable: per-run means, stratified bootstrap over runs"}
 
 
-def _resample(per_seed: list[np.ndarray], reps: int, rng: np.random.Generator) -> np.ndarray:
-    """``reps`` bootstrap samples as one ``(reps, n_scores)`` array: seeds drawn with
-    replacement, then each drawn seed's scores drawn with replacement. Seeds whose
-    score counts differ give samples of varying size; they are padded with nan and the
-    statistics below skip it."""
-    k = len(per_seed)
-    counts = np.array([len(s) for s in per_seed])
-    chosen = rng.integers(0, k, size=(reps, k)) if k > 1 else np.zeros((reps, 1), int)
-    if np.all(counts == counts[0]):
-        n = int(counts[0])
-        scores = np.stack(per_seed)                                   # (k, n)
-        within = rng.integers(0, n, size=(reps, k, n))
-        return scores[chosen[:, :, None], within].reshape(reps, k * n)
-    width = int(counts.max()) * k
-    out = np.full((reps, width), np.nan)
-    for r in range(reps):  # ragged seeds: rare (a rerun with another episode count)
-        parts = [per_seed[s][rng.integers(0, counts[s], counts[s])] for s in chosen[r]]
-        flat = np.concatenate(parts)
-        out[r, :flat.size] = flat
-    return out
-
-
-def _nan_iqm_rows(x: np.ndarray) -> np.ndarray:
-    if not np.isnan(x).any():
-        return _iqm_rows(x)
-    return np.array([iqm(row[~np.isnan(row)]) for row in x])
-
-
-def aggregate(per_seed: list, *, reps: int = DEFAULT_REPS, level: float = LEVEL,
-              seed: int = 0) -> Aggregate | None:
-    """Mean and IQM over all scores of ``per_seed`` (one sequence of episode scores
-    per training seed), each with a ``level`` percentile-bootstrap interval from
-    ``reps`` resamples (see the module docstring). Non-finite scores are dropped, and
-    seeds left without one; None when no score is left. Seeded: the same input gives
-    the same interval."""
+def _check(reps: int, level: float) -> None:
     if not 0 < level < 1:
         raise ValueError(f"level must lie in (0, 1), not {level}")
     if reps < 1:
         raise ValueError(f"reps must be at least 1, not {reps}")
-    cleaned = []
-    for scores in per_seed:
-        x = np.asarray(scores, dtype=float).ravel()
-        x = x[np.isfinite(x)]
-        if x.size:
-            cleaned.append(x)
+
+
+def _finite(scores) -> np.ndarray:
+    x = np.asarray(scores, dtype=float).ravel()
+    return x[np.isfinite(x)]
+
+
+def aggregate(per_run: list, *, reps: int = DEFAULT_REPS, level: float = LEVEL,
+              seed: int = 0, distinct_episodes: int | None = None) -> Aggregate | None:
+    """rliable's mean and IQM of the runs in ``per_run`` (one sequence of evaluation
+    episode scores per run, i.e. per training seed), each run scored by the mean of its
+    episodes, with ``level`` stratified-bootstrap intervals from ``reps`` resamples over
+    the runs. Non-finite scores are dropped, and runs left without one; None when no
+    run is left. Seeded: the same input gives the same interval."""
+    _check(reps, level)
+    cleaned = [x for x in (_finite(s) for s in per_run) if x.size]
     if not cleaned:
         return None
-    everything = np.concatenate(cleaned)
-    mean, middle = float(everything.mean()), iqm(everything)
-    n = everything.size
-    if n == 1:
-        return Aggregate(Interval(mean, mean, mean), Interval(middle, middle, middle),
-                         len(cleaned), n, level)
-    samples = _resample(cleaned, reps, np.random.default_rng(seed))
+    scores = np.array([[x.mean()] for x in cleaned])   # (runs, 1 task)
+    n = sum(x.size for x in cleaned)
+    out = {}
+    for name in ("mean", "iqm"):
+        value = STATISTICS[name](scores)
+        low, high = ((value, value) if len(cleaned) == 1 else
+                     stratified_bootstrap(scores, name, reps=reps, level=level, seed=seed))
+        out[name] = Interval(value, low, high)
+    return Aggregate(out["mean"], out["iqm"], len(cleaned), n, level,
+                     tuple(float(v) for v in scores[:, 0]), distinct_episodes)
+
+
+def episode_interval(scores, *, reps: int = 2000, level: float = LEVEL,
+                     seed: int = 0) -> Interval | None:
+    """The mean of one policy's episode ``scores`` with a percentile bootstrap over the
+    episodes: the spread of its own evaluation, not of an algorithm over seeds (that
+    is :func:`aggregate`). None when no finite score is left."""
+    _check(reps, level)
+    x = _finite(scores)
+    if not x.size:
+        return None
+    value = float(x.mean())
+    if x.size == 1:
+        return Interval(value, value, value)
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, x.size, size=(reps, x.size))].mean(axis=1)
     tail = (1 - level) / 2 * 100
-    means = np.nanmean(samples, axis=1)
-    iqms = _nan_iqm_rows(samples)
-    lo_m, hi_m = np.percentile(means, [tail, 100 - tail])
-    lo_i, hi_i = np.percentile(iqms, [tail, 100 - tail])
-    return Aggregate(Interval(mean, float(lo_m), float(hi_m)),
-                     Interval(middle, float(lo_i), float(hi_i)), len(cleaned), n, level)
+    low, high = np.percentile(means, [tail, 100 - tail])
+    return Interval(value, float(low), float(high))

@@ -45,7 +45,9 @@ def test_render_writes_a_gif_of_the_top_view_that_the_report_embeds(tmp_path, ca
 
     results = str(tmp_path / "results")
     run_id = cli_run(capsys, "--task", "key_to_door", "--algo", "heuristic", "--variant", "door_opening",
-                     "--set", "task.max_steps=120", "--set", "run.eval_episodes=1", "--results", results)
+                     "--set", "task.max_steps=120", "--set", "run.eval_episodes=1",
+                     "--set", "run.eval_seed=10000",   # layouts the heuristic opens in 120 steps
+                     "--results", results)
 
     gif = tmp_path / "out" / "ep.gif"
     assert main(["render", run_id, "--out", str(gif), "--every", "10", "--episodes", "2",

@@ -32,32 +32,82 @@ def test_iqm_cuts_a_quarter_from_each_end():
     assert stats.iqm(x) == pytest.approx(scipy.trim_mean(x, 0.25))
 
 
-def test_bootstrap_intervals_hold_the_estimate_shrink_with_data_and_repeat():
+def _rliable_reference(scores, statistic, reps, level, seed):
+    """rliable's stratified bootstrap written the plain way (one task: draw the runs with
+    replacement), statistic by statistic, to check the vectorised one against."""
+    scipy = pytest.importorskip("scipy.stats")
+    fns = {"mean": lambda x: np.mean(np.mean(x, axis=0)),
+           "median": lambda x: np.median(np.mean(x, axis=0)),
+           "iqm": lambda x: scipy.trim_mean(x, proportiontocut=0.25, axis=None)}
+    scores = np.asarray(scores, float)
+    rng = np.random.default_rng(seed)
+    values = [fns[statistic](scores[rng.integers(0, len(scores), len(scores))])
+              for _ in range(reps)]
+    return fns[statistic](scores), np.percentile(values, [(1 - level) * 50, 100 - (1 - level) * 50])
+
+
+def test_point_estimates_are_rliables_of_the_per_run_means():
+    scipy = pytest.importorskip("scipy.stats")
+    rng = np.random.default_rng(3)
+    runs = [rng.normal(50 + 3 * k, 4.0, 8) for k in range(5)]   # five seeds x 8 episodes
+    per_run = np.array([r.mean() for r in runs])
+    agg = stats.aggregate(runs, reps=4000)
+    # the IQM is the 25 %-trimmed mean of the five per-run means, not of the 40 episodes
+    assert agg.iqm.value == pytest.approx(scipy.trim_mean(per_run, 0.25))
+    assert agg.iqm.value == pytest.approx(np.mean(np.sort(per_run)[1:4]))
+    assert agg.iqm.value != pytest.approx(stats.iqm(np.concatenate(runs)))
+    assert agg.mean.value == pytest.approx(per_run.mean())
+    assert agg.run_scores == pytest.approx(tuple(per_run)) and agg.n_seeds == 5 and agg.n_scores == 40
+    matrix = per_run[:, None]
+    assert stats.aggregate_median(matrix) == pytest.approx(per_run.mean())  # one task: the mean
+    assert stats.aggregate_optimality_gap(np.array([[0.5], [1.5], [0.8]])) == pytest.approx(
+        1 - np.mean([0.5, 1.0, 0.8]))
+    for name in ("mean", "iqm", "median"):
+        value, (low, high) = _rliable_reference(matrix, name, 4000, 0.95, seed=11)
+        assert stats.STATISTICS[name](matrix) == pytest.approx(value)
+        got = stats.stratified_bootstrap(matrix, name, reps=4000, seed=11)
+        spread = high - low
+        # another random stream of the same bootstrap: the ends agree within its noise
+        assert abs(got[0] - low) < 0.1 * spread and abs(got[1] - high) < 0.1 * spread
+
+
+def test_bootstrap_intervals_hold_the_estimate_shrink_with_runs_and_repeat():
     rng = np.random.default_rng(0)
-    small = [rng.normal(1.0, 1.0, 5) for _ in range(3)]
-    large = [rng.normal(1.0, 1.0, 200) for _ in range(3)]
-    a, b = stats.aggregate(small), stats.aggregate(large)
+    few = [rng.normal(1.0, 1.0, 5) for _ in range(4)]
+    many = [rng.normal(1.0, 1.0, 5) for _ in range(60)]
+    a, b = stats.aggregate(few, reps=3000), stats.aggregate(many, reps=3000)
     for agg in (a, b):
         assert agg.mean.low < agg.mean.value < agg.mean.high
         assert agg.iqm.low < agg.iqm.value < agg.iqm.high
-    assert (b.mean.high - b.mean.low) < (a.mean.high - a.mean.low) / 3
-    assert 0.7 < b.mean.value < 1.3 and b.n_seeds == 3 and b.n_scores == 600
-    assert stats.aggregate(small) == a  # seeded
-    assert stats.aggregate(small, seed=5) != a
+    assert (b.mean.high - b.mean.low) < (a.mean.high - a.mean.low) / 2
+    assert 0.7 < b.mean.value < 1.3 and b.n_seeds == 60 and b.n_scores == 300
+    assert stats.aggregate(few, reps=3000) == a  # seeded
+    assert stats.aggregate(few, reps=3000, seed=5) != a
+
+
+def test_runs_that_scored_alike_get_no_spread_and_one_run_no_interval():
+    # a deterministic policy on the same layouts on every seed: no fake spread across seeds
+    same = stats.aggregate([[3.0, 5.0, 7.0]] * 3, reps=500)
+    assert same.mean.as_dict() == {"value": 5.0, "low": 5.0, "high": 5.0}
+    one = stats.aggregate([[1.0, 2.0, 9.0]], reps=500)
+    assert one.iqm.low == one.iqm.high == one.iqm.value == 4.0
+    # the spread of one policy's own episodes has its own name and function
+    own = stats.episode_interval([1.0, 2.0, 9.0, 4.0, 3.0], reps=500)
+    assert own.low < own.value < own.high and own.value == pytest.approx(3.8)
 
 
 def test_a_seed_far_from_the_others_widens_the_interval_of_the_mean_more_than_the_iqm():
     seeds = [np.full(10, 1.0 + 0.01 * k) for k in range(11)] + [np.full(10, 50.0)]
-    agg = stats.aggregate(seeds)
-    assert agg.iqm.value == pytest.approx(1.05, abs=0.01)
+    agg = stats.aggregate(seeds, reps=5000)
+    assert agg.iqm.value == pytest.approx(1.055, abs=0.01)
     assert agg.mean.value == pytest.approx(5.13, abs=0.1)
     assert agg.mean.high - agg.mean.low > 3 * (agg.iqm.high - agg.iqm.low)
 
 
-def test_aggregate_drops_non_finite_scores_and_ragged_seeds_work():
-    agg = stats.aggregate([[1.0, math.nan, 3.0], [2.0], [math.inf]])
+def test_aggregate_drops_non_finite_scores_and_ragged_runs_work():
+    agg = stats.aggregate([[1.0, math.nan, 3.0], [2.0], [math.inf]], reps=500)
     assert agg.n_seeds == 2 and agg.n_scores == 3 and agg.mean.value == pytest.approx(2.0)
-    assert agg.mean.low >= 1.0 and agg.mean.high <= 3.0
+    assert agg.mean.low >= 2.0 and agg.mean.high <= 2.0   # both runs' means are 2
     assert stats.aggregate([[math.nan]]) is None
     one = stats.aggregate([[4.0]])
     assert one.mean.as_dict() == {"value": 4.0, "low": 4.0, "high": 4.0}

@@ -144,7 +144,9 @@ def test_finished_run_records_everything(toy_plugins, results, capsys):
         assert record["steps_budget"] == 200 and 200 <= record["steps_done"] <= 201
         assert record["config"] == config
         evaluation = store.latest_evaluation(out.run_id)
-    assert evaluation["n_episodes"] == 3 and evaluation["seeds"] == [10_000, 10_001, 10_002]
+    # evaluation seeds derived from the run's seed (2): a block of its own, above training's
+    first = 2 ** 32 + 2 * 2 ** 20
+    assert evaluation["n_episodes"] == 3 and evaluation["seeds"] == [first, first + 1, first + 2]
     assert evaluation["summary"]["mean"]["success"] == 1.0
 
     saved = json.loads((out.run_dir / "eval.json").read_text())

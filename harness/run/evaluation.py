@@ -24,6 +24,20 @@ import numpy as np
 from harness.api import Algorithm, Task
 
 IN_FLIGHT = 64
+
+EVAL_SEEDS_FROM = 2 ** 32
+"""Derived evaluation seeds start here: above every training reset seed (a run seed below
+2^31 plus an env copy's index, or a 32-bit derived seed)."""
+EVAL_SEEDS_PER_RUN = 2 ** 20
+"""Each run seed's block of evaluation seeds (``run.eval_episodes`` is at most this)."""
+
+
+def eval_seed_of(resolved) -> int:
+    """The reset seed of a run's first evaluation episode: ``run.eval_seed`` where it is
+    set, else ``2^32 + seed * 2^20``: disjoint blocks for different run seeds, so seeds are
+    independent samples, and none of them a training seed."""
+    given = resolved.run_config.eval_seed
+    return int(given) if given is not None else EVAL_SEEDS_FROM + int(resolved.seed) * EVAL_SEEDS_PER_RUN
 """Most evaluation episodes stepped together by default (each holds one world)."""
 
 
@@ -173,6 +187,6 @@ def evaluate_run(run_id: str, *, results=None, registry=None, episodes: int | No
     run_config = resolved.run_config
     evaluation = evaluate(policy, make_env,
                           episodes=run_config.eval_episodes if episodes is None else episodes,
-                          seed=run_config.eval_seed if seed is None else seed,
+                          seed=eval_seed_of(resolved) if seed is None else seed,
                           in_flight=1 if render_mode == "human" else IN_FLIGHT)
     return resolved, evaluation

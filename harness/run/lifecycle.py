@@ -34,7 +34,7 @@ from typing import Iterator
 
 from harness.api import Algorithm, RunContext, StageResult
 from harness.errors import UsageError
-from harness.run.evaluation import IN_FLIGHT, Evaluation, evaluate
+from harness.run.evaluation import IN_FLIGHT, Evaluation, eval_seed_of, evaluate
 from harness.run.progress import Progress
 from harness.run.results import (MANIFEST, NO_MANIFEST, check_writable, checkpoint_dir,
                                  drop_metrics_after, final_dir, load_run, lock_path,
@@ -671,7 +671,7 @@ def _rate_finished(run_id: str, resolved: Resolved, root: Path, registry, logger
     from harness.run.matches import match
     from leaderboard.ratings import bradley_terry, games_from_matches, wilson_interval
 
-    seed = resolved.run_config.eval_seed
+    seed = eval_seed_of(resolved)
     results = {}
     try:
         for opponent in rating_opponents(resolved, registry):
@@ -788,7 +788,7 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
                               enabled=resolved.run_config.progress) as bar:
                     evaluation = evaluate(algorithm, _evaluation_envs(resolved, render_mode),
                                           episodes=resolved.run_config.eval_episodes,
-                                          seed=resolved.run_config.eval_seed,
+                                          seed=eval_seed_of(resolved),
                                           should_stop=stop.is_set, on_episode=bar.update,
                                           # one window, not one per episode in flight
                                           in_flight=1 if render_mode == "human" else IN_FLIGHT)

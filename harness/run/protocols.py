@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from harness.errors import UsageError
-from harness.run.evaluation import Evaluation, evaluate
+from harness.run.evaluation import Evaluation, eval_seed_of, evaluate
 from harness.run.progress import Progress
 from harness.run.results import (check_writable, load_run, open_store, plain, store_of_run,
                                  write_json)
@@ -181,7 +181,7 @@ def run_protocol(run_id: str, protocol: str, *, trials: int = DEFAULT_TRIALS,
         settings = settings_for(protocol, resolved.task, resolved.task_config, resolved.variant)
         if only:
             settings = _only(settings, only, protocol)
-        first_seed = resolved.run_config.eval_seed if seed is None else int(seed)
+        first_seed = eval_seed_of(resolved) if seed is None else int(seed)
         env = resolved.make_env()
         try:
             trained_spaces = _spaces(env)

@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.errors import UsageError
+from harness.run.evaluation import eval_seed_of
 from harness.run.progress import Progress
 from harness.run.results import open_store, results_dir, store_of_run, write_json
 
@@ -193,7 +194,7 @@ def render_episodes(algorithm, resolved, target: Path, *, run_id: str, episodes:
         env.step, env.reset = stepped, restarted
         return env
 
-    first = resolved.run_config.eval_seed if seed is None else int(seed)
+    first = eval_seed_of(resolved) if seed is None else int(seed)
     with Progress(episodes, "render", enabled=progress) as bar:
         # one episode at a time: frames in order, through each copy's own (wrapped) step
         played = evaluate(algorithm, make_env, episodes=episodes, seed=first,
