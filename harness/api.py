@@ -238,6 +238,13 @@ class RunConfig:
               "evaluation episodes, none of them a training reset seed; set it to make every "
               "seed play the same start layouts (a paired comparison).",
         domain="seed")
+    eval_every: int = option(
+        0, "Agent-steps between evaluations of the current policy during training, on the "
+           "run's evaluation seeds (run.eval_episodes episodes each; 0: none). Each is "
+           "recorded at its grid step (k * eval_every), as BenchMARL's evaluation interval, "
+           "for the report's evaluation curves and the marl-eval export; the training itself "
+           "is the same with or without them.",
+        domain=Range(0, 2**53))
     checkpoint_every: int = option(50_000, "Agent-steps between checkpoints.",
                                    domain=Range(1, 2**53))
     n_envs: int = option(

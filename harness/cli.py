@@ -144,6 +144,12 @@ def _parser() -> argparse.ArgumentParser:
                    help="table (default); csv: the ranked rows of one task; json: every row "
                         "(kind ranked, rated, quoted or unranked); marl-eval: your runs' "
                         "data for marl-eval")
+    p.add_argument("--seeds", metavar="S,S,...",
+                   help="marl-eval: only these run seeds (each algorithm of a setting must "
+                        "have them; default: the seeds every algorithm has)")
+    p.add_argument("--metric-names", metavar="KEY=NAME,...",
+                   help="marl-eval: metric names over the default ones (return_mean=return, "
+                        "success=success_rate, length=episode_length)")
     p.add_argument("--results", metavar="DIR", help="results directory "
                    "(default: $HARNESS_RESULTS, else ./results)")
     p.add_argument("--report", metavar="DIR",
@@ -615,7 +621,7 @@ def _cmd_leaderboard(args, pm, registry) -> int:
                   f"`harness run --task TASK --algo ALGO`")
             return 0
         if args.format == "marl-eval":
-            return _print_marl_eval(store, registry, known)
+            return _print_marl_eval(store, registry, known, args.seeds, args.metric_names)
         if args.format == "csv" and len(known) > 1:
             raise UsageError(f"--format csv shows one task at a time; pick one with --task "
                              f"(tasks with runs: {', '.join(known)})")
@@ -701,15 +707,36 @@ def _changed_options(registry):
     return changed
 
 
-def _print_marl_eval(store, registry, tasks: list[str]) -> int:
+def _print_marl_eval(store, registry, tasks: list[str], seeds: str | None = None,
+                     names: str | None = None) -> int:
     """``leaderboard --format marl-eval``: the raw-data JSON of marl-eval
-    (:mod:`leaderboard.export`): the ranking metrics, episode length and return."""
+    (:mod:`leaderboard.export`): the ranking metrics, episode length and return; what is
+    left out (seeds not every algorithm has) on stderr."""
     from leaderboard.export import marl_eval
 
+    wanted = None
+    if seeds is not None:
+        try:
+            wanted = sorted({int(s) for s in seeds.split(",") if s.strip()})
+        except ValueError:
+            raise UsageError(f"--seeds takes run seeds separated by commas (0,1,2), "
+                             f"not {seeds!r}") from None
+    renamed = {}
+    for pair in (names or "").split(","):
+        if not pair.strip():
+            continue
+        key, sep, name = pair.partition("=")
+        if not sep or not key.strip() or not name.strip():
+            raise UsageError(f"--metric-names takes KEY=NAME pairs separated by commas "
+                             f"(return_mean=return), not {pair!r}")
+        renamed[key.strip()] = name.strip()
     known = [t for t in tasks if t in registry.tasks]
     metrics = {t: [*(m.key for m in registry.tasks[t].ranking), "success", "length",
                    "return_mean"] for t in known}
-    print(json.dumps(marl_eval(store, known, metrics), indent=2, allow_nan=False))
+    doc, notes = marl_eval(store, known, metrics, seeds=wanted, names=renamed)
+    for note in notes:
+        _err(f"harness: marl-eval export: {note}")
+    print(json.dumps(doc, indent=2, allow_nan=False))
     return 0
 
 

@@ -1,6 +1,6 @@
 """Exports of the store for other tools: :func:`marl_eval` writes the raw-data JSON that
-InstaDeep's marl-eval (``marl_eval.utils.data_processing_utils.data_process_pipeline``)
-reads::
+InstaDeep's marl-eval (``marl_eval.utils.data_processing_utils.data_process_pipeline``,
+``create_matrices_for_rliable``, ``DiagnoseData``) reads as it is::
 
     {env: {task: {algorithm: {run: {"step_k": {"step_count": int, metric: [values]},
                                     "absolute_metrics": {metric: [values]}}}}}}
@@ -12,72 +12,133 @@ How the harness maps onto it:
   values differ between the task's runs (``n_robots=12``), then the backend where the
   task was run on more than one (``door_opening_opendoor``), so no entry mixes settings;
 - ``algorithm`` is the harness algorithm; ``run`` is ``run_<seed>`` (a seed run twice
-  counts with its newest run, as on the leaderboard); finished runs only;
-- ``absolute_metrics``: the episodes of the run's latest standard evaluation;
-- ``step_k``: the training episodes the run reported, in :data:`STEP_BINS` windows
-  holding equally many report steps, ``step_count`` the window's last agent-step. A
-  fixed policy (random, heuristic) has one ``step_0`` holding its evaluation episodes. These are training
-  episodes, not separate evaluations: marl-eval's sample-efficiency curves then show
-  training performance.
+  counts with its newest run, as on the leaderboard); finished runs only. marl-eval
+  needs **the same runs for every algorithm** of a task: only the seeds that every
+  algorithm of the setting has are written (or those of ``seeds``), and what is left
+  out is said in the notes (the command prints them on stderr);
+- ``step_k``: **evaluations during training** (``run.eval_every``), on the grid of
+  steps that every trained run of the setting has (k-th grid step, ``step_count`` the
+  agent-steps done when it was made); a fixed policy (random, heuristic) is the same at
+  every step, so its evaluation is written at each grid step with the grid's step
+  count. Where the trained runs share no such evaluations (or the setting has none),
+  one ``step_0`` holds each run's final evaluation, at its budget;
+- ``absolute_metrics``: the episodes of the run's final (standard) evaluation.
 
-Metric names: ``return_mean`` is written as ``episode_return`` (marl-eval's usual name,
-to normalise), ``length`` as ``episode_length``; the others keep their names.
+Metric names as marl-eval's README uses them (:data:`MARL_EVAL_NAMES`): ``return_mean``
+is ``return``, ``success`` is ``success_rate``, ``length`` is ``episode_length``; the
+others keep their names; ``names`` overrides any (the command's ``--metric-names``).
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from leaderboard.report import setting_of, varying_options
-from leaderboard.store import Store
+from leaderboard.store import STANDARD_PROTOCOL, TRAINING_PROTOCOL, Store
 
-STEP_BINS = 20
-RENAMED = {"return_mean": "episode_return", "length": "episode_length"}
-
-
-def _metric_name(key: str) -> str:
-    return RENAMED.get(key, key)
+MARL_EVAL_NAMES = {"return_mean": "return", "success": "success_rate",
+                   "length": "episode_length"}
+FIXED = ("random", "heuristic")
 
 
 def _finite(values) -> list[float]:
     return [float(v) for v in values if v is not None and math.isfinite(v)]
 
 
-def marl_eval(store: Store, tasks: list[str], metrics: dict[str, list[str]]) -> dict:
-    """The marl-eval document of ``tasks``; ``metrics[task]`` names the episode values to
-    export (a task's ranking metrics plus length and return, say)."""
+def _setting_name(run: dict, varying, several_backends: bool) -> str:
+    variant, reward, options = setting_of(run, varying)
+    name = variant + ("" if reward == "-" else f"_{reward}")
+    name += f"_{options.replace(', ', '_')}" if options else ""
+    return name + (f"_{run['backend']}" if several_backends else "")
+
+
+def marl_eval(store: Store, tasks: list[str], metrics: dict[str, list[str]], *,
+              seeds: list[int] | None = None, names: dict[str, str] | None = None
+              ) -> tuple[dict, list[str]]:
+    """(the marl-eval document of ``tasks``, notes on what was left out and why).
+    ``metrics[task]`` names the episode values to export (a task's ranking metrics plus
+    length and return, say); ``seeds``: only these run seeds; ``names``: metric names
+    over :data:`MARL_EVAL_NAMES`."""
+    rename = {**MARL_EVAL_NAMES, **(names or {})}
     out: dict = {}
+    notes: list[str] = []
     for task in tasks:
         keys = list(dict.fromkeys(metrics.get(task, [])))
         runs = [r for r in store.runs(task=task) if r["status"] == "finished"]
         several_backends = len({r["backend"] for r in runs}) > 1
         varying = varying_options(store.runs(task=task))
+        settings: dict[str, dict[str, dict[int, dict]]] = {}
         for run in runs:  # creation order: a newer run of the same seed replaces the older
-            evaluation = store.latest_evaluation(run["run_id"])
-            if evaluation is None:
+            if store.latest_evaluation(run["run_id"]) is None:
                 continue
-            variant, reward, options = setting_of(run, varying)
-            name = variant + ("" if reward == "-" else f"_{reward}")
-            name += f"_{options.replace(', ', '_')}" if options else ""
-            name += f"_{run['backend']}" if several_backends else ""
-            entry = {"absolute_metrics": {
-                _metric_name(k): _finite(e.get(k) for e in evaluation["episodes"])
-                for k in keys}}
-            series = {k: store.metric_series(run["run_id"], k) for k in keys}
-            steps = sorted({s for points in series.values() for s, _ in points})
-            if not steps:
-                entry["step_0"] = {"step_count": int(run["steps_done"]),
-                                   **entry["absolute_metrics"]}
+            name = _setting_name(run, varying, several_backends)
+            settings.setdefault(name, {}).setdefault(run["algo"], {})[int(run["seed"])] = run
+        for name, by_algo in settings.items():
+            doc, said = _setting(store, task, name, by_algo, keys, rename, seeds)
+            notes += said
+            if doc:
+                out.setdefault(task, {})[name] = doc
+    return out, notes
+
+
+def _setting(store: Store, task: str, name: str, by_algo: dict[str, dict[int, dict]],
+             keys: list[str], rename: dict[str, str], wanted: list[int] | None):
+    where = f"{task}/{name}"
+    notes = []
+    shared = set.intersection(*(set(s) for s in by_algo.values()))
+    if wanted is not None:
+        missing = {a: sorted(set(wanted) - set(s)) for a, s in by_algo.items()
+                   if set(wanted) - set(s)}
+        if missing:
+            notes.append(f"{where}: left out, as --seeds {','.join(map(str, wanted))} are not "
+                         "all finished for " + "; ".join(
+                             f"{a} (no seed {', '.join(map(str, m))})" for a, m in missing.items()))
+            return None, notes
+        shared = set(wanted)
+    if not shared:
+        notes.append(f"{where}: left out: no seed is finished for every algorithm ("
+                     + "; ".join(f"{a}: {', '.join(map(str, sorted(s)))}"
+                                 for a, s in by_algo.items()) + ")")
+        return None, notes
+    dropped = {a: sorted(set(s) - shared) for a, s in by_algo.items() if set(s) - shared}
+    if dropped:
+        notes.append(f"{where}: only seeds {', '.join(map(str, sorted(shared)))}, which every "
+                     "algorithm has (marl-eval needs the same runs for all); left out: "
+                     + "; ".join(f"{a} seed {', '.join(map(str, d))}" for a, d in dropped.items()))
+    chosen = {a: {s: by_algo[a][s] for s in sorted(shared)} for a in by_algo}
+    trained = [r for a, rs in chosen.items() if a not in FIXED for r in rs.values()]
+    during = {r["run_id"]: {int(e["setting"]["step"]): e
+                            for e in store.evaluations(r["run_id"], protocol=TRAINING_PROTOCOL)
+                            if "step" in e["setting"]}
+              for r in trained}
+    grid = sorted(set.intersection(*(set(d) for d in during.values()))) if trained else []
+    if trained and not grid:
+        notes.append(f"{where}: the trained runs share no evaluation during training "
+                     "(run.eval_every): one step, each run's final evaluation at its budget")
+    elif trained and any(set(d) != set(grid) for d in during.values()):
+        notes.append(f"{where}: only the grid steps every trained run evaluated at "
+                     f"({len(grid)} of them)")
+
+    def values(episodes) -> dict[str, list[float]]:  # a metric the task never reports: none
+        found = {rename.get(k, k): _finite(e.get(k) for e in episodes) for k in keys}
+        return {k: v for k, v in found.items() if v}
+
+    budget = max((int(r["steps_done"]) for r in trained), default=0)
+    doc: dict = {}
+    for algo, rs in chosen.items():
+        for seed, run in rs.items():
+            final = store.latest_evaluation(run["run_id"], protocol=STANDARD_PROTOCOL)
+            entry = {"absolute_metrics": values(final["episodes"])}
+            if grid:
+                for k, step in enumerate(grid):
+                    if algo in FIXED:   # the same policy at every step: its one evaluation
+                        entry[f"step_{k}"] = {"step_count": int(step), **values(final["episodes"])}
+                    else:
+                        ev = during[run["run_id"]][step]
+                        entry[f"step_{k}"] = {"step_count": int(ev["setting"]["agent_steps"]),
+                                              **values(ev["episodes"])}
             else:
-                # Windows of equal report counts, so that none is empty.
-                for b, window in enumerate(np.array_split(np.array(steps), min(STEP_BINS,
-                                                                               len(steps)))):
-                    lo, hi = window[0], window[-1]
-                    entry[f"step_{b}"] = {"step_count": int(hi), **{
-                        _metric_name(k): _finite(v for s, v in series[k] if lo <= s <= hi)
-                        for k in keys}}
-            (out.setdefault(task, {}).setdefault(name, {}).setdefault(run["algo"], {})
-             [f"run_{run['seed']}"]) = entry
-    return out
+                entry["step_0"] = {"step_count": int(run["steps_done"]) if algo not in FIXED
+                                   else budget, **values(final["episodes"])}
+            doc.setdefault(algo, {})[f"run_{seed}"] = entry
+    return doc, notes

@@ -140,6 +140,9 @@ _MIGRATIONS: dict[int, tuple[str, ...]] = {
         "CREATE INDEX IF NOT EXISTS demos_task ON demos (task, demo_id)"),
 }
 STANDARD_PROTOCOL = "standard"
+TRAINING_PROTOCOL = "training"
+"""Evaluations of the current policy during training (``run.eval_every``); their setting is
+``{"step": grid step, "agent_steps": steps done when it was made}``."""
 """The protocol of the evaluation a run makes when it finishes; the leaderboard ranks by it."""
 
 
@@ -520,6 +523,23 @@ class Store:
                                 (run_id, int(step))).rowcount
 
         return self._write(delete)
+
+    def drop_evaluations_after(self, run_id: str, protocol: str, step: int) -> int:
+        """Delete ``run_id``'s ``protocol`` evaluations whose setting's ``step`` is past
+        ``step`` (evaluations during training, :data:`TRAINING_PROTOCOL`); returns how
+        many went. A run resumed from a checkpoint at ``step`` makes them again."""
+        rows = self._read("SELECT eval_id, setting_json FROM evaluations WHERE run_id = ? "
+                          "AND protocol = ?", (run_id, str(protocol)))
+        gone = [r["eval_id"] for r in rows
+                if int(json.loads(r["setting_json"] or "{}").get("step", -1)) > int(step)]
+
+        def delete(conn: sqlite3.Connection) -> int:
+            for eval_id in gone:
+                conn.execute("DELETE FROM eval_episodes WHERE eval_id = ?", (eval_id,))
+                conn.execute("DELETE FROM evaluations WHERE eval_id = ?", (eval_id,))
+            return len(gone)
+
+        return self._write(delete) if gone else 0
 
     def metric_series(self, run_id: str, key: str) -> list[tuple[int, float]]:
         """``(step, value)`` of one metric, by step (then by insertion); NULL reads as nan."""

@@ -35,19 +35,18 @@ so wall is an upper bound). Each entry's ``reference.json`` holds these figures 
     key_to_door-door_opening-pymunk    245 (174)       8 (6)           -
     key_to_door-full-pymunk            400 (219)       552 (267)       -
     volleyball-point-pybullet          16 (16)         463 (291)       32 + 29 + 15
+    key_to_door-transport-pymunk       402 (232)       481 (173)       -
 
 The following groups are not made yet. Each one takes from half an hour to hours of one
 core. These estimates come from 2 to 10 timed episodes on the same core, startup
 included::
 
-    key_to_door-transport-pymunk       random ~5 min, heuristic ~30 min (3,300-step episodes)
     key_to_door-*-pybullet             heuristic ~20 s an episode, random ~40 s: ~35 + 65 min each
     collective_transport-*-*           ~60 s an episode (36 robots, cameras, 2,000 steps):
                                        ~100 min per policy per setting
 
 The command for each of them::
 
-    python scripts/make_reference.py --only key_to_door-transport-pymunk
     python scripts/make_reference.py --only key_to_door-full-pybullet
     python scripts/make_reference.py --only key_to_door-door_opening-pybullet
     python scripts/make_reference.py --only key_to_door-transport-pybullet

@@ -284,22 +284,62 @@ def test_the_report_renders_in_headless_chromium_with_every_image(store, tmp_pat
 def test_marl_eval_export_has_marl_evals_layout_per_setting(store):
     from leaderboard.export import marl_eval
 
-    data = marl_eval(store, ["key_to_door"], {"key_to_door": ["success", "length"]})
+    data, notes = marl_eval(store, ["key_to_door"], {"key_to_door": ["success", "length"]})
     assert list(data) == ["key_to_door"]
     assert sorted(data["key_to_door"]) == ["door_opening_opendoor", "full_sparse"]
-    ppo = data["key_to_door"]["full_sparse"]["ppo"]
-    assert sorted(ppo) == ["run_0", "run_1", "run_2"]
-    run = ppo["run_1"]
-    assert run["absolute_metrics"] == {"success": [1.0] * 4 + [0.0] * 2,
+    full = data["key_to_door"]["full_sparse"]
+    # the same runs for every algorithm: random and heuristic have seed 0 only
+    assert {a: sorted(runs) for a, runs in full.items()} == {
+        "ppo": ["run_0"], "random": ["run_0"], "heuristic": ["run_0"]}
+    assert any("full_sparse: only seeds 0" in n and "ppo seed 1, 2" in n for n in notes)
+    run = full["ppo"]["run_0"]
+    assert run["absolute_metrics"] == {"success_rate": [1.0] * 3 + [0.0] * 3,
                                        "episode_length": [100.0 + 7 * i for i in range(6)]}
-    steps = [run[f"step_{k}"] for k in range(20)]
-    assert len(run) == 21 and all(len(s["success"]) >= 2 for s in steps)
-    counts = [s["step_count"] for s in steps]
-    assert counts == sorted(counts) and counts[-1] == 980
-    assert sum(len(s["success"]) for s in steps) == 50  # every training report, once
-    random = data["key_to_door"]["full_sparse"]["random"]["run_0"]
-    assert sorted(random) == ["absolute_metrics", "step_0"]  # a fixed policy: its evaluation
-    assert random["step_0"]["success"] == random["absolute_metrics"]["success"]
+    # no evaluations during training: one step, the final evaluation at the run's budget
+    assert sorted(run) == ["absolute_metrics", "step_0"]
+    assert run["step_0"]["step_count"] == 1000
+    assert full["random"]["run_0"]["step_0"]["step_count"] == 1000   # at the trained runs' step
+    assert any("share no evaluation during training" in n for n in notes)
+
+
+def test_marl_eval_export_steps_are_the_evaluations_during_training(tmp_path):
+    from leaderboard.export import marl_eval
+    from leaderboard.store import TRAINING_PROTOCOL
+
+    with Store(tmp_path / "s.sqlite") as store:
+        for algo, seeds in (("random", range(3)), ("heuristic", range(3)), ("ppo", range(2))):
+            for seed in seeds:
+                run_id = f"{algo}{seed}"
+                _run(store, run_id, algo, seed)
+                store.add_evaluation(run_id, _episodes(0.5, 100 + seed))
+                grid = (200, 400, 600) if (algo, seed) == ("ppo", 1) else (200, 400)
+                for step in grid * (algo == "ppo"):
+                    store.add_evaluation(run_id, _episodes(step / 1000, 300 - step / 10),
+                                         protocol=TRAINING_PROTOCOL,
+                                         setting={"step": step, "agent_steps": step + 8})
+        data, notes = marl_eval(store, ["key_to_door"],
+                                {"key_to_door": ["success", "length", "return_mean"]})
+        full = data["key_to_door"]["full_sparse"]
+        assert {a: sorted(r) for a, r in full.items()} == {a: ["run_0", "run_1"] for a in full}
+        assert any("left out: random seed 2; heuristic seed 2" in n for n in notes)
+        for algo, runs in full.items():
+            for run in runs.values():
+                assert sorted(run) == ["absolute_metrics", "step_0", "step_1"]
+        ppo = full["ppo"]["run_1"]
+        assert [ppo[f"step_{k}"]["step_count"] for k in range(2)] == [208, 408]
+        assert ppo["step_1"]["success_rate"] == [1.0] * 3 + [0.0] * 3   # its 400 evaluation
+        fixed = full["heuristic"]["run_0"]
+        assert [fixed[f"step_{k}"]["step_count"] for k in range(2)] == [200, 400]
+        assert fixed["step_1"]["episode_length"] == fixed["absolute_metrics"]["episode_length"]
+        assert set(fixed["absolute_metrics"]) == {"success_rate", "episode_length"}
+        assert any("only the grid steps every trained run evaluated at" in n for n in notes)
+        # --seeds: a seed not every algorithm has leaves the setting out, saying why
+        data, notes = marl_eval(store, ["key_to_door"], {"key_to_door": ["success"]}, seeds=[0, 2])
+        assert data == {} and any("ppo (no seed 2)" in n for n in notes)
+        data, _ = marl_eval(store, ["key_to_door"], {"key_to_door": ["success"]}, seeds=[1],
+                            names={"success": "win_rate"})
+        assert list(data["key_to_door"]["full_sparse"]["ppo"]["run_1"]["step_0"]) == \
+            ["step_count", "win_rate"]
 
 
 def test_leaderboard_format_marl_eval_on_the_command_line(toy_cli, capsys):
@@ -309,7 +349,7 @@ def test_leaderboard_format_marl_eval_on_the_command_line(toy_cli, capsys):
     assert toy_cli("leaderboard", "--format", "marl-eval") == 0
     data = json.loads(capsys.readouterr().out)
     run = data["toy_walk"]["near"]["toy_random"]["run_0"]
-    assert len(run["absolute_metrics"]["success"]) == 2
+    assert len(run["absolute_metrics"]["success_rate"]) == 2
 
 
 # --- pictures a reader can read -----------------------------------------------------------

@@ -192,6 +192,27 @@ def _stop_on_signals(stop: _StopFlag, logger: logging.Logger) -> Iterator[None]:
             signal.signal(signum, old)
 
 
+@contextmanager
+def _random_states_kept():
+    """Put back the global random states (torch's CPU generator, numpy's, Python's) that
+    the code inside may draw from: an evaluation during training leaves the training's
+    streams where they were."""
+    import random
+
+    import numpy as np
+
+    python_state, numpy_state = random.getstate(), np.random.get_state()
+    torch = sys.modules.get("torch")  # an algorithm that draws from torch imported it
+    torch_state = torch.random.get_rng_state() if torch is not None else None
+    try:
+        yield
+    finally:
+        random.setstate(python_state)
+        np.random.set_state(numpy_state)
+        if torch is not None:
+            torch.random.set_rng_state(torch_state)
+
+
 # The overall bar of the pipeline whose stage is running: (bar, the stage's offset, label).
 _PIPELINE: contextvars.ContextVar[tuple[Progress, int, str] | None] = \
     contextvars.ContextVar("harness_pipeline", default=None)
@@ -223,6 +244,9 @@ class _Context(RunContext):
         self._bar = Progress(resolved.steps, f"{resolved.algo} on {resolved.task}",
                              unit="agent-step", initial=self.steps_done,
                              enabled=resolved.run_config.progress and resolved.steps > 0)
+        self._eval_every = int(resolved.run_config.eval_every)
+        self._next_eval = ((self.steps_done // self._eval_every + 1) * self._eval_every
+                           if self._eval_every and algorithm.trains else None)
         # A stage run counts on its pipeline's overall bar (from the offset of its stage).
         self._overall = _PIPELINE.get()
         self._pipeline: Progress | None = None
@@ -255,6 +279,40 @@ class _Context(RunContext):
             bar.update(offset + min(self.steps_done, self.total_steps), what)
         if self._pipeline is not None:
             self._pipeline.update(self._own_offset + self.steps_done, "own training")
+        if self._next_eval is not None and self.steps_done >= self._next_eval:
+            self._evaluate_during_training()
+
+    def _evaluate_during_training(self) -> None:
+        """``run.eval_every``: the current policy's evaluation on the run's evaluation seeds,
+        recorded at the last grid step reached (one evaluation however many grid steps an
+        update passed). Every random state the training uses is put back afterwards, so the
+        training is the same with or without these evaluations."""
+        from leaderboard.store import TRAINING_PROTOCOL
+
+        grid = self.steps_done // self._eval_every * self._eval_every
+        self._next_eval = grid + self._eval_every
+        r = self._resolved
+        with _random_states_kept():
+            evaluation = evaluate(self._algorithm, r.make_env,
+                                  episodes=r.run_config.eval_episodes, seed=eval_seed_of(r),
+                                  should_stop=self._stop.is_set)
+        if not evaluation.complete:
+            return  # stopped meanwhile: the resumed run evaluates this grid step again
+        try:
+            self._store.add_evaluation(self.run_id, evaluation.episodes, evaluation.seeds,
+                                       protocol=TRAINING_PROTOCOL,
+                                       setting={"step": int(grid),
+                                                "agent_steps": int(self.steps_done)})
+        except sqlite3.Error as exc:  # a busy store must not stop the training
+            self._logger.warning(f"could not record the evaluation at {grid:,} agent-steps: "
+                                 f"{type(exc).__name__}: {exc}")
+            return
+        means = evaluation.mean()
+        shown = [m.key for m in r.task_cls.ranking] + ["length", "return_mean"]
+        parts = [f"{k} {means[k]:.4g}" for k in dict.fromkeys(shown)
+                 if k in means and means[k] == means[k]]
+        self.log(f"evaluation at {grid:,} agent-steps ({self.steps_done:,} done): "
+                 f"{', '.join(parts)} ({len(evaluation.episodes)} episodes)")
 
     def _plan(self) -> list[tuple[str, str, int]]:
         try:
@@ -625,6 +683,12 @@ def _continue_from(step: int, *, run_dir: Path, store, run_id: str, logger) -> N
     """
     dropped = drop_metrics_after(run_dir, step)
     dropped_rows = store.drop_metrics_after(run_id, step)
+    from leaderboard.store import TRAINING_PROTOCOL
+
+    evaluations = store.drop_evaluations_after(run_id, TRAINING_PROTOCOL, step)
+    if evaluations:
+        logger.info(f"dropped {evaluations} evaluation(s) during training past the "
+                    f"checkpoint's {step:,} agent-steps; training makes them again")
     store.set_steps_done(run_id, step)
     if dropped or dropped_rows:
         logger.info(f"dropped {dropped} report(s) past the checkpoint's {step:,} agent-steps "
