@@ -56,6 +56,10 @@ class Task(ParallelEnv):
     False (a pymunk space does not pickle; a pickled pybullet world is broken): their
     episodes in flight at a checkpoint start again on resume (README, Interrupting and
     resuming)."""
+    same_results_options: ClassVar[tuple[str, ...]] = ()
+    """Options that change how the task computes, not what: every observation and reward
+    is the same whatever their value (collective_transport's ``ray_casts``). Runs that
+    differ only in them share a leaderboard setting (the run's config records them)."""
     ranking: ClassVar[tuple[Metric, ...]] = ()
     """Leaderboard order: first metric first, ties broken by the next."""
     required_features: ClassVar[frozenset[str]] = frozenset()

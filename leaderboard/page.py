@@ -552,6 +552,16 @@ class _Builder:
         if flat:
             doc.para("Not drawn, the same value at every report of every run (a flat line): "
                      + "; ".join(flat) + ".", "small")
+        drawn_eval = False
+        for metric in task.ranking:
+            path = self.evaluation_curve(task, variant, reward, options, metric.key, groups,
+                                         anchors)
+            if path is not None:
+                if not drawn_eval:
+                    doc.heading(4, "Evaluations during training")
+                drawn_eval = True
+                doc.image(path, f"{task.name} ({_setting_title(variant, reward, options)}): "
+                                f"{UNITS.get(metric.key, metric.key)}; {self.last_caption}")
         for r in trained:
             if not keys_of[r["run_id"]] & set(wanted):
                 recorded = ", ".join(sorted(keys_of[r["run_id"]])) or "nothing"
@@ -627,6 +637,61 @@ class _Builder:
         _legend(ax, fig, len(groups) + len(anchors))
         extra = f"_{_file_part(options)}" if options else ""
         return self.save(fig, f"curve_{_file_part(task.name)}_{_file_part(variant)}_"
+                              f"{_file_part(reward)}{extra}_{_file_part(key)}.png")
+
+    def evaluation_curve(self, task: TaskInfo, variant: str, reward: str, options: str,
+                         key: str, entries: dict[str, list[dict]],
+                         anchors: dict[str, dict[str, float]]) -> Path | None:
+        """``key``'s evaluations during training (``run.eval_every``): per entry, the mean
+        over seeds of each run's evaluation mean at every grid step all its seeds share,
+        the seeds' range shaded; None where no run of the setting has any."""
+        from leaderboard.store import TRAINING_PROTOCOL
+
+        curves = {}
+        for label, runs in entries.items():
+            per_run = []
+            for r in runs:
+                at = {}
+                for e in self.store.evaluations(r["run_id"], protocol=TRAINING_PROTOCOL):
+                    values = [v[key] for v in e["episodes"]
+                              if key in v and math.isfinite(v[key])]
+                    if values and "step" in e["setting"]:
+                        at[int(e["setting"]["step"])] = float(np.mean(values))
+                if at:
+                    per_run.append(at)
+            steps = sorted(set.intersection(*(set(a) for a in per_run))) if per_run else []
+            if steps:
+                curves[label] = (steps, np.array([[a[s] for s in steps] for a in per_run]))
+        if not curves:
+            return None
+        plt = _plt()
+        fig, ax = _figure((8, 4.2))
+        colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+        for g, (label, (steps, values)) in enumerate(curves.items()):
+            colour = colours[g % len(colours)]
+            n = len(values)
+            ax.plot(steps, values.mean(axis=0), color=colour, marker="o", markersize=3,
+                    linewidth=1.6, label=f"{label} ({n} seed{'s' if n > 1 else ''})")
+            if n > 1:
+                ax.fill_between(steps, values.min(axis=0), values.max(axis=0), color=colour,
+                                alpha=0.2, linewidth=0)
+        for a, (algo, means) in enumerate(anchors.items()):
+            value = means.get(key)
+            if value is not None and math.isfinite(value):
+                ax.axhline(value, color="0.3", linestyle=("--", ":")[a % 2], linewidth=1,
+                           label=f"{algo} (evaluation)")
+        self.last_caption = ("points: the mean over seeds of each run's evaluation on its "
+                             "held-out evaluation seeds (run.eval_every); band: range over "
+                             "seeds; dashed: fixed policies' evaluation")
+        where = f"{task.name} · {variant} · reward {reward}"
+        where += f" · {options}" if options else ""
+        ax.set_title(_wrapped(f"{key} in evaluation during training: {where}", fig), fontsize=10)
+        ax.set_xlabel("agent-steps (summed over learners)")
+        ax.set_ylabel(_wrapped(UNITS.get(key, key), fig, 10, fig.get_figheight() - 0.8))
+        ax.grid(True, alpha=0.3)
+        _legend(ax, fig, len(curves) + len(anchors))
+        extra = f"_{_file_part(options)}" if options else ""
+        return self.save(fig, f"evalcurve_{_file_part(task.name)}_{_file_part(variant)}_"
                               f"{_file_part(reward)}{extra}_{_file_part(key)}.png")
 
     # -- competitive tasks -----------------------------------------------------------

@@ -71,8 +71,14 @@ def reward_of(run: dict) -> str:
 
 
 def _task_options(run: dict) -> dict:
+    """The run's task options that make its setting: the reward aside (a setting of its
+    own), and those its task declared not to change the results (``same_results_options``
+    in its config: how rays are cast, say) left out."""
     task = _sections(run).get("task", {})
-    return {k: v for k, v in task.items() if k != "reward"} if isinstance(task, dict) else {}
+    config = run.get("config") if isinstance(run.get("config"), dict) else {}
+    same = set(config.get("same_results_options") or ())
+    return ({k: v for k, v in task.items() if k != "reward" and k not in same}
+            if isinstance(task, dict) else {})
 
 
 def algo_options(run: dict) -> dict:

@@ -42,8 +42,10 @@ core. These estimates come from 2 to 10 timed episodes on the same core, startup
 included::
 
     key_to_door-*-pybullet             heuristic ~20 s an episode, random ~40 s: ~35 + 65 min each
-    collective_transport-*-*           ~60 s an episode (36 robots, cameras, 2,000 steps):
-                                       ~100 min per policy per setting
+    collective_transport-*-*           ~40 s an episode with numpy's ray casts (36 robots,
+                                       cameras, 2,000 steps); made with task.ray_casts=compiled
+                                       (the same images and rewards, 2.6x faster, the same
+                                       leaderboard setting): ~25 min per policy per setting
 
 The command for each of them::
 
@@ -128,6 +130,20 @@ def _run_sets(episodes: int) -> list[str]:
     return sets
 
 
+def _same_results_sets(task_cls) -> list[str]:
+    """The faster value of options that do not change a task's results
+    (``Task.same_results_options``): collective_transport's rays cast by the compiled
+    kernels (2.6 times the steps a second, the same images and rewards), where numba is
+    installed. The leaderboard puts such runs in the setting of the default value."""
+    if "ray_casts" not in getattr(task_cls, "same_results_options", ()):
+        return []
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return []
+    return ["task.ray_casts=compiled"]
+
+
 def _finish_entry(archived: Path, target: Path, info: dict) -> None:
     """``reference.json`` into the archive, its manifest again, then the folder into place
     whole (copied beside the target, then renamed)."""
@@ -155,7 +171,7 @@ def make_group(group: Group, out: Path, *, pm, registry, episodes: int = EPISODE
         results = Path(scratch) / "results"
         ids, steps, cost = {}, {a: [] for a in FIXED}, {a: {} for a in FIXED}
         for algo in FIXED:
-            sets = _run_sets(episodes)
+            sets = _run_sets(episodes) + _same_results_sets(task_cls)
             log(f"{group.entry(algo)}: {episodes} episodes")
             began = _clock()
             done = runner.run(runner.RunSpec.from_sources(

@@ -276,6 +276,7 @@ class CollectiveTransport(Task):
     }
     action_kind = "discrete"
     competitive = False
+    same_results_options = ("ray_casts",)  # compiled kernels: numpy's images and sensors
     ranking = (Metric("food_nest_distance", False, "mean food–nest distance"),
                Metric("length", False, "episode length"))
     Config = CollectiveTransportConfig

@@ -86,3 +86,14 @@ def test_an_interrupted_run_resumed_makes_the_same_evaluations(exact, straight, 
     # the one past the checkpoint (3000) was dropped and made again: the same as straight
     assert _training_evaluations(results, record["run_id"]) == \
         _training_evaluations(evaluated.run_dir.parent.parent, evaluated.run_id)
+
+
+def test_the_report_draws_the_evaluations_during_training(exact, straight, tmp_path):
+    _, evaluated = straight
+    results = evaluated.run_dir.parent.parent
+    out = tmp_path / "report"
+    assert main(["report", "--results", str(results), "--out", str(out), "--no-reference"],
+                plugins=exact) == 0
+    markdown = (out / "report.md").read_text()
+    assert "Evaluations during training" in markdown
+    assert any(p.name.startswith("evalcurve_") for p in (out / "img").iterdir())

@@ -285,9 +285,10 @@ def test_marl_eval_export_has_marl_evals_layout_per_setting(store):
     from leaderboard.export import marl_eval
 
     data, notes = marl_eval(store, ["key_to_door"], {"key_to_door": ["success", "length"]})
-    assert list(data) == ["key_to_door"]
-    assert sorted(data["key_to_door"]) == ["door_opening_opendoor", "full_sparse"]
-    full = data["key_to_door"]["full_sparse"]
+    # one env per setting: marl-eval needs the same algorithms and runs in all of an env's tasks
+    assert sorted(data) == ["key_to_door_door_opening_opendoor", "key_to_door_full_sparse"]
+    assert list(data["key_to_door_full_sparse"]) == ["full_sparse"]
+    full = data["key_to_door_full_sparse"]["full_sparse"]
     # the same runs for every algorithm: random and heuristic have seed 0 only
     assert {a: sorted(runs) for a, runs in full.items()} == {
         "ppo": ["run_0"], "random": ["run_0"], "heuristic": ["run_0"]}
@@ -319,7 +320,7 @@ def test_marl_eval_export_steps_are_the_evaluations_during_training(tmp_path):
                                          setting={"step": step, "agent_steps": step + 8})
         data, notes = marl_eval(store, ["key_to_door"],
                                 {"key_to_door": ["success", "length", "return_mean"]})
-        full = data["key_to_door"]["full_sparse"]
+        full = data["key_to_door_full_sparse"]["full_sparse"]
         assert {a: sorted(r) for a, r in full.items()} == {a: ["run_0", "run_1"] for a in full}
         assert any("left out: random seed 2; heuristic seed 2" in n for n in notes)
         for algo, runs in full.items():
@@ -338,7 +339,7 @@ def test_marl_eval_export_steps_are_the_evaluations_during_training(tmp_path):
         assert data == {} and any("ppo (no seed 2)" in n for n in notes)
         data, _ = marl_eval(store, ["key_to_door"], {"key_to_door": ["success"]}, seeds=[1],
                             names={"success": "win_rate"})
-        assert list(data["key_to_door"]["full_sparse"]["ppo"]["run_1"]["step_0"]) == \
+        assert list(data["key_to_door_full_sparse"]["full_sparse"]["ppo"]["run_1"]["step_0"]) == \
             ["step_count", "win_rate"]
 
 
@@ -348,7 +349,7 @@ def test_leaderboard_format_marl_eval_on_the_command_line(toy_cli, capsys):
     capsys.readouterr()
     assert toy_cli("leaderboard", "--format", "marl-eval") == 0
     data = json.loads(capsys.readouterr().out)
-    run = data["toy_walk"]["near"]["toy_random"]["run_0"]
+    run = data["toy_walk_near"]["near"]["toy_random"]["run_0"]
     assert len(run["absolute_metrics"]["success_rate"]) == 2
 
 
@@ -441,3 +442,20 @@ def test_a_constant_series_is_one_value_and_a_varying_one_none():
     assert constant_value([[0.0, 0.0], [0.0, math.nan]]) == 0.0
     assert constant_value([[1.0, 1.0], [1.0, 2.0]]) is None
     assert constant_value([[], [math.nan]]) is None
+
+
+def test_options_that_do_not_change_results_share_a_setting():
+    from leaderboard.report import varying_options
+
+    def run(ray_casts, n_robots=36, declared=True):
+        config = {"sections": {"task": {"ray_casts": ray_casts, "n_robots": n_robots}}}
+        if declared:
+            config["same_results_options"] = ["ray_casts"]
+        return {"config": config, "variant": "standard", "algo": "random"}
+
+    # how the rays are cast: the same images and rewards, so one setting
+    assert varying_options([run("numpy"), run("compiled")]) == ()
+    assert varying_options([run("numpy"), run("compiled", 12)]) == ("n_robots",)
+    # a run whose task did not declare it (or another task): its options all count
+    assert varying_options([run("numpy", declared=False), run("compiled", declared=False)]) \
+        == ("ray_casts",)

@@ -136,8 +136,11 @@ class Resolved:
         return env
 
     def to_config(self) -> dict:
-        """What ``config.json`` holds: enough to rebuild this exact run."""
-        return {
+        """What ``config.json`` holds: enough to rebuild this exact run (and, where the task
+        has any, the options that do not change its results: the leaderboard reads them)."""
+        same = {"same_results_options": list(self.task_cls.same_results_options)} \
+            if self.task_cls.same_results_options else {}
+        return {**same,
             "harness_version": harness.__version__,
             "task": self.task, "algo": self.algo, "backend": self.backend,
             "variant": self.variant, "seed": self.seed, "steps": self.steps,
