@@ -291,6 +291,22 @@ def test_the_command_spells_every_option_without_plugins():
                     "--set", "run.x=1e-05"]
 
 
+def test_a_run_from_before_an_option_existed_gets_the_short_command():
+    """A config without an option added since (run.eval_every, say): the short command
+    (the options that differ from today's defaults) still rebuilds every option it has."""
+    from harness import plugins
+    from harness.run.spec import RunSpec, resolve
+
+    registry = plugins.build(entry_points=False)[1]
+    config = resolve(RunSpec.from_sources(task="key_to_door", algo="random", steps=0, seed=2,
+                                          sets=["run.eval_seed=10000", "task.max_steps=300"]),
+                     registry).to_config()
+    del config["sections"]["run"]["eval_every"]          # not an option when it was made
+    argv, checked = reproduce_command(config, registry)
+    assert checked is True
+    assert [a for a in argv if "=" in a] == ["task.max_steps=300", "run.eval_seed=10000"]
+
+
 # --- a pipeline: a run with a stage run of its own -------------------------------------------
 
 @dataclass

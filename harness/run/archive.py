@@ -319,11 +319,19 @@ def reproduce_command(config: dict, registry=None) -> tuple[list[str], bool | No
         except Exception:  # a task no plugin registers now, a value --set cannot spell
             return None
 
+    def known(got: dict | None) -> dict | None:
+        """``got`` on the options ``wanted`` has: an option added since the run was made
+        did not exist for it (the run went as its default goes)."""
+        if got is None:
+            return None
+        return {s: {k: v for k, v in got.get(s, {}).items() if k in kv}
+                for s, kv in wanted.items()}
+
     defaults = sections([]) or {}
     changed = [f"{s}.{k}={_flag_value(v)}" for s, kv in wanted.items() for k, v in kv.items()
                if defaults.get(s, {}).get(k, object()) != v]
     for sets in (changed, every):
-        if sections(sets) == wanted:
+        if known(sections(sets)) == wanted:
             return argv(sets), True
     return argv(every), False
 
