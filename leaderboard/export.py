@@ -7,10 +7,13 @@ InstaDeep's marl-eval (``marl_eval.utils.data_processing_utils.data_process_pipe
 
 How the harness maps onto it:
 
-- ``env`` is the harness task (``key_to_door``); ``task`` its setting: the variant,
-  then the reward setting where the task has one, then the other task options whose
-  values differ between the task's runs (``n_robots=12``), then the backend where the
-  task was run on more than one (``door_opening_opendoor``), so no entry mixes settings;
+- ``task`` is the harness task's setting: the variant, then the reward setting where
+  the task has one, then the other task options whose values differ between the task's
+  runs (``n_robots=12``), then the backend where the task was run on more than one
+  (``door_opening_opendoor``), so no entry mixes settings; ``env`` is the harness task
+  and its setting (``key_to_door_door_opening_opendoor``): marl-eval needs the same
+  algorithms, runs and steps in every task of an env, which different settings seldom
+  have, so each setting is an env of its own;
 - ``algorithm`` is the harness algorithm; ``run`` is ``run_<seed>`` (a seed run twice
   counts with its newest run, as on the leaderboard); finished runs only. marl-eval
   needs **the same runs for every algorithm** of a task: only the seeds that every
@@ -22,7 +25,9 @@ How the harness maps onto it:
   every step, so its evaluation is written at each grid step with the grid's step
   count. Where the trained runs share no such evaluations (or the setting has none),
   one ``step_0`` holds each run's final evaluation, at its budget;
-- ``absolute_metrics``: the episodes of the run's final (standard) evaluation.
+- ``absolute_metrics``: the episodes of the run's final (standard) evaluation;
+- the same metrics in every step and in ``absolute_metrics`` (marl-eval's check): a
+  metric that some evaluation of the setting lacks is left out of it, with a note.
 
 Metric names as marl-eval's README uses them (:data:`MARL_EVAL_NAMES`): ``return_mean``
 is ``return``, ``success`` is ``success_rate``, ``length`` is ``episode_length``; the
@@ -77,7 +82,7 @@ def marl_eval(store: Store, tasks: list[str], metrics: dict[str, list[str]], *,
             doc, said = _setting(store, task, name, by_algo, keys, rename, seeds)
             notes += said
             if doc:
-                out.setdefault(task, {})[name] = doc
+                out[f"{task}_{name}"] = {name: doc}
     return out, notes
 
 
@@ -119,9 +124,17 @@ def _setting(store: Store, task: str, name: str, by_algo: dict[str, dict[int, di
         notes.append(f"{where}: only the grid steps every trained run evaluated at "
                      f"({len(grid)} of them)")
 
-    def values(episodes) -> dict[str, list[float]]:  # a metric the task never reports: none
-        found = {rename.get(k, k): _finite(e.get(k) for e in episodes) for k in keys}
-        return {k: v for k, v in found.items() if v}
+    used = [store.latest_evaluation(r["run_id"], protocol=STANDARD_PROTOCOL)["episodes"]
+            for rs in chosen.values() for r in rs.values()]
+    used += [during[r["run_id"]][step]["episodes"] for r in trained for step in grid]
+    kept = [k for k in keys if all(_finite(e.get(k) for e in eps) for eps in used)]
+    lacking = [k for k in keys if k not in kept]
+    if lacking and any(_finite(e.get(k) for eps in used for e in eps) for k in lacking):
+        notes.append(f"{where}: left out {', '.join(lacking)}: not in every evaluation (marl-eval "
+                     "needs the same metrics in every step)")
+
+    def values(episodes) -> dict[str, list[float]]:
+        return {rename.get(k, k): _finite(e.get(k) for e in episodes) for k in kept}
 
     budget = max((int(r["steps_done"]) for r in trained), default=0)
     doc: dict = {}
