@@ -451,7 +451,7 @@ class _Builder:
         doc.table(header, body, classes)
         present = {r["algo"] for r in rows}
         missing = [a for a in ANCHORS if a not in present]
-        if missing:
+        if missing and not any(r["anchors"] for r in rows):
             variant, reward = setting["variant"], setting["reward"]
             sets = "" if reward == "-" else f" --set task.reward={reward}"
             sets += "".join(f" --set task.{kv.strip()}" for kv in setting["options"].split(",")
@@ -464,7 +464,9 @@ class _Builder:
             used = dict.fromkeys(
                 f"{a}: " + ("your runs " if u["source"] == "runs" else
                             f"reference {', '.join(u['reference'])}: ")
-                + f"{', '.join(u['run_ids'])} ({u['backend']})"
+                + f"{', '.join(u['run_ids'])} ({u['backend']}"
+                + (f", reward {u['reward']}: a fixed policy plays the same episodes under "
+                   "any reward)" if u.get("reward") else ")")
                 for r in rows if r["anchors"] for a, u in r["anchors"].items())
             doc.para("Normalised: (score − random) / (heuristic − random), so random = 0 and "
                      "heuristic = 1 whatever the metric's direction (Atari's human-normalised "

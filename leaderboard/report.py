@@ -266,15 +266,23 @@ def normalise(rows: list[dict], keys: list[str]) -> None:
     there is one), or None where its setting lacks one of them (its normalised scores are
     None then, as where the anchors' means are equal or missing)."""
     by_setting: dict[tuple, list[dict]] = {}
+    by_scene: dict[tuple, list[dict]] = {}   # the same variant and options, any reward
     for row in rows:
         by_setting.setdefault(setting_key(row), []).append(row)
+        by_scene.setdefault((row["variant"], row.get("options", "")), []).append(row)
     for members in by_setting.values():
         for row in members:
-            anchors = {a: _anchor_row(members, a, row["backend"]) for a in ANCHORS}
+            # A fixed policy does not learn from the reward: its episodes, and so the
+            # ranking metrics, are the same under every reward setting. Where a setting has
+            # no anchor of its own, the one of the same scene under another reward serves.
+            anchors = {a: _anchor_row(members, a, row["backend"])
+                       or _anchor_row(by_scene[(row["variant"], row.get("options", ""))], a,
+                                      row["backend"]) for a in ANCHORS}
             used = None
             if all(anchors.values()):
                 used = {a: {"source": r["source"], "backend": r["backend"],
-                            "run_ids": r["run_ids"], "reference": r["reference"]}
+                            "run_ids": r["run_ids"], "reference": r["reference"],
+                            **({"reward": r["reward"]} if r["reward"] != row["reward"] else {})}
                         for a, r in anchors.items()}
             row["anchors"] = used
             row["normalized"] = {}
@@ -293,7 +301,9 @@ def normalise(rows: list[dict], keys: list[str]) -> None:
 def _anchor_text(algo: str, used: dict) -> str:
     where = ("your runs" if used["source"] == "runs"
              else "reference " + ", ".join(used["reference"]))
-    return f"{algo} from {where} ({used['backend']})"
+    reward = (f", reward {used['reward']}: a fixed policy plays the same episodes under any "
+              "reward" if used.get("reward") else "")
+    return f"{algo} from {where} ({used['backend']}{reward})"
 
 
 def anchors_note(rows: list[dict]) -> str:

@@ -28,11 +28,12 @@ REPO = Path(__file__).resolve().parent.parent
 def _run(store, run_id, algo="ppo", *, task="toy_walk", seed=0, status="finished",
          success=None, length=None, algo_options=None, steps=1000, done=None,
          error=None, parent=None, stage=None, run_dir=None, variant="near",
-         backend="toy_flat"):
+         backend="toy_flat", reward=None):
     """A run as the runner records it: its config's sections, an evaluation if given."""
     config = {"task": task, "algo": algo, "backend": backend, "variant": variant,
               "seed": seed, "steps": steps,
-              "sections": {"task": {"length": 4}, "run": {"eval_episodes": 2},
+              "sections": {"task": {"length": 4, **({"reward": reward} if reward else {})},
+                           "run": {"eval_episodes": 2},
                            algo: dict(algo_options or {})}}
     store.create_run(run_id, task=task, algo=algo, backend=backend, variant=variant,
                      seed=seed, config=config, run_dir=run_dir, steps_budget=steps,
@@ -96,6 +97,23 @@ def test_normalised_scores_put_random_at_0_and_heuristic_at_1(tmp_path):
             in note)
     assert "far: none" in note
     assert "length norm" in report.format_rows(rows, RANKING, "table").splitlines()[0]
+
+
+def test_fixed_policies_anchor_every_reward_setting_of_their_scene(tmp_path):
+    """A fixed policy plays the same episodes whatever the reward: anchors made under one
+    reward setting normalise a run trained under another, and say so."""
+    with Store(tmp_path / "s.sqlite") as store:
+        _run(store, "rnd", "random", success=0.0, length=12, reward="sparse")
+        _run(store, "heur", "heuristic", success=1.0, length=4, reward="sparse")
+        _run(store, "ppo", "ppo", success=0.5, length=8, reward="opendoor")
+        _run(store, "far", "ppo", success=0.5, length=8, reward="opendoor", variant="far")
+        rows = report.leaderboard_rows(store, "toy_walk", RANKING)
+    by = {r["run_ids"][0]: r for r in rows}
+    assert by["ppo"]["normalized"] == {"success": 0.5, "length": 0.5}
+    assert by["ppo"]["anchors"]["random"]["reward"] == "sparse"
+    assert "reward" not in by["rnd"]["anchors"]["random"]   # its own setting's
+    assert by["far"]["anchors"] is None                      # another scene: none
+    assert "reward sparse: a fixed policy plays the same episodes" in report.anchors_note(rows)
 
 
 def test_a_row_is_normalised_against_the_anchors_of_its_own_backend(tmp_path):
