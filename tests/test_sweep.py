@@ -137,7 +137,11 @@ def test_an_unknown_preset_lists_the_suites_presets(tmp_path):
 
 
 DRIVER = f"""
+import signal
 import sys
+# As from a terminal: a test suite started in the background (a shell's '&') hands its
+# children SIGINT ignored, which the sweep keeps ignored, as it should.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 sys.path.insert(0, {str(TESTS)!r})
 import toy_task
 from harness.sweep import sweep
