@@ -564,16 +564,10 @@ def _task_rows(reading: _Reading, registry, task: str, fmt: str,
     ranking = task_cls.ranking
     rows = report.leaderboard_rows(store, task, ranking, reference=reference)
     if intervals:
-        from leaderboard import stats
-        from leaderboard.page import distinct_episodes, scores_of
+        from leaderboard.page import row_intervals
 
         for row in rows:
-            distinct = distinct_episodes(store, row["run_ids"])
-            row["intervals"] = {}
-            for m in ranking:
-                agg = stats.aggregate(scores_of(store, row["run_ids"], m.key),
-                                      distinct_episodes=distinct)
-                row["intervals"][m.key] = None if agg is None else agg.as_dict()
+            row["intervals"] = row_intervals(store, row["run_ids"], ranking)
     text = report.format_rows(rows, ranking, fmt)
     shown: set[str] = {r for row in rows for r in row["run_ids"]}
     rated = None

@@ -124,8 +124,9 @@ def _setting(store: Store, task: str, name: str, by_algo: dict[str, dict[int, di
         notes.append(f"{where}: only the grid steps every trained run evaluated at "
                      f"({len(grid)} of them)")
 
-    used = [store.latest_evaluation(r["run_id"], protocol=STANDARD_PROTOCOL)["episodes"]
-            for rs in chosen.values() for r in rs.values()]
+    final = {r["run_id"]: store.latest_evaluation(r["run_id"], protocol=STANDARD_PROTOCOL)
+             for rs in chosen.values() for r in rs.values()}
+    used = [ev["episodes"] for ev in final.values()]
     used += [during[r["run_id"]][step]["episodes"] for r in trained for step in grid]
     kept = [k for k in keys if all(_finite(e.get(k) for e in eps) for eps in used)]
     lacking = [k for k in keys if k not in kept]
@@ -140,18 +141,18 @@ def _setting(store: Store, task: str, name: str, by_algo: dict[str, dict[int, di
     doc: dict = {}
     for algo, rs in chosen.items():
         for seed, run in rs.items():
-            final = store.latest_evaluation(run["run_id"], protocol=STANDARD_PROTOCOL)
-            entry = {"absolute_metrics": values(final["episodes"])}
+            episodes = final[run["run_id"]]["episodes"]
+            entry = {"absolute_metrics": values(episodes)}
             if grid:
                 for k, step in enumerate(grid):
                     if algo in FIXED:   # the same policy at every step: its one evaluation
-                        entry[f"step_{k}"] = {"step_count": int(step), **values(final["episodes"])}
+                        entry[f"step_{k}"] = {"step_count": int(step), **values(episodes)}
                     else:
                         ev = during[run["run_id"]][step]
                         entry[f"step_{k}"] = {"step_count": int(ev["setting"]["agent_steps"]),
                                               **values(ev["episodes"])}
             else:
                 entry["step_0"] = {"step_count": int(run["steps_done"]) if algo not in FIXED
-                                   else budget, **values(final["episodes"])}
+                                   else budget, **values(episodes)}
             doc.setdefault(algo, {})[f"run_{seed}"] = entry
     return doc, notes

@@ -348,6 +348,20 @@ def distinct_episodes(store: Store, run_ids: list[str],
     return len(seen)
 
 
+def row_intervals(store: Store, run_ids: list[str], ranking, *,
+                  reps: int = stats.DEFAULT_REPS) -> dict[str, dict | None]:
+    """Per ranking metric, rliable's mean and IQM over the runs ``run_ids`` with their
+    intervals (:meth:`stats.Aggregate.as_dict`, None without a score) and how many
+    distinct evaluation episodes stand behind them."""
+    distinct = distinct_episodes(store, run_ids)
+    out = {}
+    for metric in ranking:
+        agg = stats.aggregate(scores_of(store, run_ids, metric.key), reps=reps,
+                              distinct_episodes=distinct)
+        out[metric.key] = None if agg is None else agg.as_dict()
+    return out
+
+
 def ranked_settings(store: Store, task: TaskInfo, *, reps: int = stats.DEFAULT_REPS,
                     reference: dict[str, str] | None = None) -> list[dict]:
     """The leaderboard of ``task`` split by setting: ``[{"variant", "reward", "rows"}]``,
@@ -360,12 +374,7 @@ def ranked_settings(store: Store, task: TaskInfo, *, reps: int = stats.DEFAULT_R
                                  {"variant": row["variant"], "reward": row["reward"],
                                   "options": row["options"], "rows": []})
         row["anchor"] = row["algo"] in ANCHORS
-        row["intervals"] = {}
-        distinct = distinct_episodes(store, row["run_ids"])
-        for metric in task.ranking:
-            agg = stats.aggregate(scores_of(store, row["run_ids"], metric.key), reps=reps,
-                                  distinct_episodes=distinct)
-            row["intervals"][metric.key] = None if agg is None else agg.as_dict()
+        row["intervals"] = row_intervals(store, row["run_ids"], task.ranking, reps=reps)
         setting["rows"].append(row)
     return list(out.values())
 
@@ -620,25 +629,35 @@ class _Builder:
                 with _quiet():
                     ax.fill_between(grid, np.nanmin(stack, axis=0), np.nanmax(stack, axis=0),
                                     color=colour, alpha=0.2, linewidth=0)
-        for a, (algo, means) in enumerate(anchors.items()):
-            value = means.get(key)
-            if value is not None and math.isfinite(value):
-                ax.axhline(value, color="0.3", linestyle=("--", ":")[a % 2], linewidth=1,
-                           label=f"{algo} (evaluation)")
         window = max(windows) if windows else 1
         smoothing = (f"a trailing mean over {window} reports" if window > 1
                      else "unsmoothed (few reports)")
         self.last_caption = (f"line: mean over seeds of {smoothing}; band: range over seeds; "
                              "dashed: fixed policies' evaluation")
+        return self._finish_curve(
+            fig, ax, "curve", task, variant, reward, options, key, anchors, len(groups),
+            title=key, xlabel="generation" if by_generation else
+            "agent-steps (summed over learners)")
+
+    def _finish_curve(self, fig, ax, prefix: str, task: TaskInfo, variant: str, reward: str,
+                      options: str, key: str, anchors: dict[str, dict[str, float]],
+                      entries: int, *, title: str, xlabel: str) -> Path:
+        """A curve's fixed policies as dashed lines, its title, axes, legend, and its file
+        ``PREFIX_TASK_VARIANT_REWARD[_OPTIONS]_KEY.png``."""
+        for a, (algo, means) in enumerate(anchors.items()):
+            value = means.get(key)
+            if value is not None and math.isfinite(value):
+                ax.axhline(value, color="0.3", linestyle=("--", ":")[a % 2], linewidth=1,
+                           label=f"{algo} (evaluation)")
         where = f"{task.name} · {variant} · reward {reward}"
         where += f" · {options}" if options else ""
-        ax.set_title(_wrapped(f"{key}: {where}", fig), fontsize=10)
-        ax.set_xlabel("generation" if by_generation else "agent-steps (summed over learners)")
+        ax.set_title(_wrapped(f"{title}: {where}", fig), fontsize=10)
+        ax.set_xlabel(xlabel)
         ax.set_ylabel(_wrapped(UNITS.get(key, key), fig, 10, fig.get_figheight() - 0.8))
         ax.grid(True, alpha=0.3)
-        _legend(ax, fig, len(groups) + len(anchors))
+        _legend(ax, fig, entries + len(anchors))
         extra = f"_{_file_part(options)}" if options else ""
-        return self.save(fig, f"curve_{_file_part(task.name)}_{_file_part(variant)}_"
+        return self.save(fig, f"{prefix}_{_file_part(task.name)}_{_file_part(variant)}_"
                               f"{_file_part(reward)}{extra}_{_file_part(key)}.png")
 
     def evaluation_curve(self, task: TaskInfo, variant: str, reward: str, options: str,
@@ -677,24 +696,13 @@ class _Builder:
             if n > 1:
                 ax.fill_between(steps, values.min(axis=0), values.max(axis=0), color=colour,
                                 alpha=0.2, linewidth=0)
-        for a, (algo, means) in enumerate(anchors.items()):
-            value = means.get(key)
-            if value is not None and math.isfinite(value):
-                ax.axhline(value, color="0.3", linestyle=("--", ":")[a % 2], linewidth=1,
-                           label=f"{algo} (evaluation)")
         self.last_caption = ("points: the mean over seeds of each run's evaluation on its "
                              "held-out evaluation seeds (run.eval_every); band: range over "
                              "seeds; dashed: fixed policies' evaluation")
-        where = f"{task.name} · {variant} · reward {reward}"
-        where += f" · {options}" if options else ""
-        ax.set_title(_wrapped(f"{key} in evaluation during training: {where}", fig), fontsize=10)
-        ax.set_xlabel("agent-steps (summed over learners)")
-        ax.set_ylabel(_wrapped(UNITS.get(key, key), fig, 10, fig.get_figheight() - 0.8))
-        ax.grid(True, alpha=0.3)
-        _legend(ax, fig, len(curves) + len(anchors))
-        extra = f"_{_file_part(options)}" if options else ""
-        return self.save(fig, f"evalcurve_{_file_part(task.name)}_{_file_part(variant)}_"
-                              f"{_file_part(reward)}{extra}_{_file_part(key)}.png")
+        return self._finish_curve(fig, ax, "evalcurve", task, variant, reward, options, key,
+                                  anchors, len(curves),
+                                  title=f"{key} in evaluation during training",
+                                  xlabel="agent-steps (summed over learners)")
 
     # -- competitive tasks -----------------------------------------------------------
 

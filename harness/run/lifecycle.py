@@ -192,6 +192,16 @@ def _stop_on_signals(stop: _StopFlag, logger: logging.Logger) -> Iterator[None]:
             signal.signal(signum, old)
 
 
+def _means_text(resolved: Resolved, evaluation: Evaluation) -> str:
+    """``success 0.5, length 33, return_mean 0``: an evaluation's means of the task's ranking
+    metrics, then success, length and return, those the task reported."""
+    means = evaluation.mean()
+    shown = [m.key for m in resolved.task_cls.ranking]
+    shown += [k for k in ("success", "length", "return_mean") if k not in shown]
+    # NaN: a metric the task did not report (a PettingZoo env without a success flag)
+    return ", ".join(f"{k} {means[k]:.4g}" for k in shown if k in means and means[k] == means[k])
+
+
 @contextmanager
 def _random_states_kept():
     """Put back the global random states (torch's CPU generator, numpy's, Python's) that
@@ -307,12 +317,8 @@ class _Context(RunContext):
             self._logger.warning(f"could not record the evaluation at {grid:,} agent-steps: "
                                  f"{type(exc).__name__}: {exc}")
             return
-        means = evaluation.mean()
-        shown = [m.key for m in r.task_cls.ranking] + ["length", "return_mean"]
-        parts = [f"{k} {means[k]:.4g}" for k in dict.fromkeys(shown)
-                 if k in means and means[k] == means[k]]
         self.log(f"evaluation at {grid:,} agent-steps ({self.steps_done:,} done): "
-                 f"{', '.join(parts)} ({len(evaluation.episodes)} episodes)")
+                 f"{_means_text(r, evaluation)} ({len(evaluation.episodes)} episodes)")
 
     def _plan(self) -> list[tuple[str, str, int]]:
         try:
@@ -895,14 +901,9 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
 
     if status == "finished":
         exit_code = EXIT_OK
-        means = evaluation.mean()
-        shown = [m.key for m in resolved.task_cls.ranking]
-        shown += [k for k in ("success", "length", "return_mean") if k not in shown]
-        # NaN: a metric the task did not report (a PettingZoo env without a success flag)
-        parts = [f"{k} {means[k]:.4g}" for k in shown if k in means and means[k] == means[k]]
-        logger.debug(f"evaluation means: {means}")
-        print(f"{run_id}: finished; {', '.join(parts)} (mean of {len(evaluation.episodes)} "
-              f"evaluation episodes); results in {run_dir}", flush=True)
+        logger.debug(f"evaluation means: {evaluation.mean()}")
+        print(f"{run_id}: finished; {_means_text(resolved, evaluation)} (mean of "
+              f"{len(evaluation.episodes)} evaluation episodes); results in {run_dir}", flush=True)
         if (resolved.task_cls.competitive and resolved.algo_cls.trains
                 and not record.get("parent_run")):
             _rate_finished(run_id, resolved, root, registry, logger)
