@@ -10,6 +10,8 @@ Usage (the repository's venv; run it on an idle core: ``taskset -c 1 env OMP_NUM
     python scripts/make_reference.py                        # every group not made yet
     python scripts/make_reference.py --run RUN_ID --name NAME [--results DIR]
                                                             # any recorded run as an entry
+    python scripts/make_reference.py --upgrade              # entries of an older archive
+                                                            # format rewritten in place
 
 A group (TASK-VARIANT-BACKEND) is made in a scratch results directory, as these commands
 would make it (``reference.json`` of each entry records them with their run ids, the
@@ -78,7 +80,8 @@ from harness import run as runner
 from harness.api import RunConfig
 from harness.errors import UsageError
 from harness.run import reference
-from harness.run.archive import archive_run, archive_size, write_archive_manifest
+from harness.run.archive import (archive_run, archive_size, upgrade_archive,
+                                 write_archive_manifest)
 
 FIXED = ("random", "heuristic")
 EPISODES = 100
@@ -252,6 +255,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--run", metavar="RUN_ID", help="instead: archive this recorded run")
     parser.add_argument("--name", help="the entry name of --run")
     parser.add_argument("--results", help="the results directory of --run")
+    parser.add_argument("--upgrade", action="store_true",
+                        help="instead: rewrite every entry of an older archive format version "
+                             "as the current one, in place (harness.run.archive.upgrade_archive)")
     args = parser.parse_args(argv)
     from harness import plugins
 
@@ -259,6 +265,13 @@ def main(argv: list[str] | None = None) -> int:
     out = (args.out or reference.reference_dir()).resolve()
     out.mkdir(parents=True, exist_ok=True)
     try:
+        if args.upgrade:
+            for entry in sorted(p for p in out.iterdir() if (p / "manifest.json").is_file()):
+                before = archive_size(entry)
+                if upgrade_archive(entry):
+                    print(f"{entry.name}: {before / 1e6:.1f} MB -> "
+                          f"{archive_size(entry) / 1e6:.1f} MB")
+            return 0
         if args.run:
             if not args.name:
                 raise UsageError("--run needs --name NAME")

@@ -61,8 +61,9 @@ def test_a_finished_run_is_archived_with_its_files_and_a_manifest(tmp_path, toy_
     assert toy_cli("archive", done.run_id, "--out", str(out), "--results", str(results)) == 0
     assert f"{out}: run {done.run_id} (finished)" in capsys.readouterr().out
     files = _files(out)
+    # store/metrics.jsonl is left out: run/metrics.jsonl holds the same rows.
     assert files == {"manifest.json", "archive.json", "provenance.json", "store/run.json",
-                     "store/metrics.jsonl", "store/evaluations.json", "store/matches.json",
+                     "store/evaluations.json", "store/matches.json",
                      "run/config.json", "run/metrics.jsonl", "run/eval.json", "run/log.txt",
                      "run/provenance.jsonl", "run/final/toy.json"}
     assert (done.run_dir / "checkpoints" / "latest").is_dir()  # left out: final/ is the policy
@@ -231,9 +232,9 @@ def test_an_archive_of_another_format_version_is_refused(tmp_path, toy_plugins, 
     done = _toy_run(results, pm, registry)
     out = archive_run(done.run_id, out=tmp_path / "a", results=results)
     manifest = json.loads((out / "manifest.json").read_text())
-    (out / "manifest.json").write_text(json.dumps({**manifest, "format_version": 2}))
+    (out / "manifest.json").write_text(json.dumps({**manifest, "format_version": 3}))
     assert toy_cli("archive", "--import", str(out), "--results", str(tmp_path / "new")) == 2
-    assert (f"archive {out} is refused: it is of archive format version 2, and this harness"
+    assert (f"archive {out} is refused: it is of archive format version 3, and this harness"
             in capsys.readouterr().err)
     assert toy_cli("run", "--resume", str(tmp_path / "nothing"), results_dir=tmp_path / "n") == 2
     assert "is not a directory" in capsys.readouterr().err
@@ -418,8 +419,8 @@ def test_large_curves_are_gzipped_and_restored_on_import(tmp_path, results, monk
                       results=results, pm=pm, registry=registry)
     out = archive_run(done.run_id, out=tmp_path / "a", results=results)
     files = _files(out)
-    assert "run/metrics.jsonl.gz" in files and "store/metrics.jsonl.gz" in files
-    assert "run/metrics.jsonl" not in files
+    assert "run/metrics.jsonl.gz" in files and "run/metrics.jsonl" not in files
+    assert not any(f.startswith("store/metrics") for f in files)  # the same rows: once
     loaded = load_archive(out)
     with Store(results / "leaderboard.sqlite") as store:
         assert loaded.run.metrics == store.export_run(done.run_id)["metrics"]
@@ -428,3 +429,46 @@ def test_large_curves_are_gzipped_and_restored_on_import(tmp_path, results, monk
     assert (new / "runs" / done.run_id / "metrics.jsonl").read_bytes() == \
         (done.run_dir / "metrics.jsonl").read_bytes()
     assert not (new / "runs" / done.run_id / "metrics.jsonl.gz").exists()
+
+
+def _as_version_1(out: Path, rows: str) -> None:
+    """Make the archive ``out`` what format version 1 wrote: ``store/metrics.jsonl`` beside
+    the run's (``rows``), version 1 in archive.json and the manifest."""
+    import harness.run.archive as archive
+
+    (out / "store" / "metrics.jsonl").write_text(rows)
+    info = json.loads((out / "archive.json").read_text())
+    (out / "archive.json").write_text(json.dumps({**info, "format_version": 1}))
+    archive.write_archive_manifest(out)
+    manifest = json.loads((out / "manifest.json").read_text())
+    (out / "manifest.json").write_text(json.dumps({**manifest, "format_version": 1}))
+
+
+def test_curves_that_differ_from_the_stores_travel_twice_and_version_1_still_reads(
+        tmp_path, toy_plugins, results):
+    """The store's metric rows are left out only where the run's metrics.jsonl holds them
+    exactly; an archive of version 1 (which always held both) reads and upgrades in place."""
+    from harness.run.archive import READS, upgrade_archive
+
+    pm, registry = toy_plugins
+    done = _toy_run(results, pm, registry)
+    stored = _stored(results, done.run_id)["metrics"]
+    lines = (done.run_dir / "metrics.jsonl").read_text().splitlines(keepends=True)
+    (done.run_dir / "metrics.jsonl").write_text("".join(lines[:-1]))  # one report short
+    out = archive_run(done.run_id, out=tmp_path / "a", results=results)
+    assert "store/metrics.jsonl" in _files(out)
+    assert load_archive(out).run.metrics == stored  # the store's rows, not the file's
+
+    same = tmp_path / "same"
+    (done.run_dir / "metrics.jsonl").write_text("".join(lines))
+    out = archive_run(done.run_id, out=same, results=results)
+    assert "store/metrics.jsonl" not in _files(out)
+    assert load_archive(out).run.metrics == stored
+    _as_version_1(out, (tmp_path / "a" / "store" / "metrics.jsonl").read_text())
+    assert 1 in READS and json.loads((out / "manifest.json").read_text())["format_version"] == 1
+    assert load_archive(out).run.metrics == stored
+    assert upgrade_archive(out) is True
+    assert "store/metrics.jsonl" not in _files(out)
+    assert load_archive(out).info["format_version"] == FORMAT_VERSION
+    assert load_archive(out).run.metrics == stored
+    assert upgrade_archive(out) is False

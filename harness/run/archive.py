@@ -15,7 +15,9 @@ as they were), and :func:`resume_archive` imports an unfinished run and continue
                               wall time, budget) and the code and machine that archived it
       store/run.json          the run's row in the results store (status, steps_done,
                               steps_budget, error, times, parent_run and stage, config)
-      store/metrics.jsonl     its metric rows, one object per step, in the order recorded
+      store/metrics.jsonl     its metric rows, one object per step, in the order recorded;
+                              absent (version 2) where ``run/metrics.jsonl`` holds exactly
+                              these rows in this order: a reader takes them from there
       store/evaluations.json  its evaluations (every protocol), episode by episode
       store/matches.json      the matches it played
       run/                    its run directory: config.json, metrics.jsonl, eval.json,
@@ -61,8 +63,12 @@ from harness.run.results import (NO_MANIFEST, _sha256, check_writable, checkpoin
                                  verify_checkpoint, write_json)
 
 FORMAT = "harness-archive"
-FORMAT_VERSION = 1
-"""Version of the layout above; :func:`load_archive` reads this version only."""
+FORMAT_VERSION = 2
+"""Version of the layout above, the one :func:`archive_run` writes. Version 2 differs from 1
+only in leaving ``store/metrics.jsonl`` out where the run directory's ``metrics.jsonl`` holds
+the same rows (they were the larger half of a 20 M-step run's archive)."""
+READS = (1, 2)
+"""The format versions :func:`load_archive` reads (a version-1 archive is read as written)."""
 MANIFEST = "manifest.json"
 DEFAULT_OUT = "archives"
 """Where ``harness archive RUN_ID`` writes without ``--out``: ``./archives/RUN_ID``."""
@@ -173,6 +179,25 @@ def _dump(path: Path, data) -> None:
     write_json(path, data)
 
 
+def _rows_of_jsonl(text: str) -> list[tuple[int, str, float]]:
+    """The ``(step, key, value)`` rows of a ``metrics.jsonl`` in the order written, as the
+    store exports them (floats; NaN where the file has null)."""
+    rows = []
+    for line in text.splitlines():
+        row = json.loads(line)
+        step = int(row.pop("step"))
+        rows += [(step, key, float("nan") if value is None else float(value))
+                 for key, value in row.items()]
+    return rows
+
+
+def _same_rows(a: list[tuple[int, str, float]], b: list[tuple[int, str, float]]) -> bool:
+    """Whether two lists of metric rows are equal, NaN equal to NaN."""
+    def key(rows):
+        return [(s, k, None if v != v else v) for s, k, v in rows]
+    return len(a) == len(b) and key(a) == key(b)
+
+
 def _jsonl_by_step(rows: list[tuple[int, str, float]]) -> str:
     """Metric rows as ``metrics.jsonl`` writes them, one object per step; a key met again at
     the same step starts a new line, so the rows read back in the order recorded."""
@@ -194,8 +219,11 @@ def _write_run(store, run_id: str, root: Path, dest: Path) -> dict:
                          "there is nothing to archive")
     record = {k: v for k, v in exported["record"].items() if k != "run_dir"}
     _dump(dest / "store" / "run.json", record)
-    (dest / "store" / "metrics.jsonl").write_text(_jsonl_by_step(exported["metrics"]),
-                                                  encoding="utf-8")
+    run_metrics = stored.run_dir / "metrics.jsonl"
+    if not (run_metrics.is_file() and _same_rows(
+            _rows_of_jsonl(run_metrics.read_text(encoding="utf-8")), exported["metrics"])):
+        (dest / "store" / "metrics.jsonl").write_text(_jsonl_by_step(exported["metrics"]),
+                                                      encoding="utf-8")
     _dump(dest / "store" / "evaluations.json",
           [{k: v for k, v in ev.items() if k not in ("eval_id", "run_id")}
            for ev in exported["evaluations"]])
@@ -266,6 +294,33 @@ def archive_run(run_id: str, *, out: str | os.PathLike | None = None,
             shutil.rmtree(partial, ignore_errors=True)
             raise
     return target
+
+
+def upgrade_archive(path: str | os.PathLike) -> bool:
+    """Rewrite the version-1 archive folder ``path`` as version 2, in place, once it verifies:
+    each run's ``store/metrics.jsonl`` goes where its run directory's ``metrics.jsonl`` holds
+    the same rows; every other byte stays. Returns whether anything changed (False for an
+    archive of version 2 already)."""
+    path = Path(path).expanduser().resolve()
+    manifest = verify_archive(path)
+    if manifest["format_version"] == FORMAT_VERSION:
+        return False
+    info = _read_json(path / "archive.json", path)
+    folders = [path, *sorted(p.parent for p in path.glob("**/stages/*/store"))]
+    for folder in folders:
+        store_metrics = folder / "store" / "metrics.jsonl"
+        stored = next((p for p in (store_metrics, store_metrics.with_name("metrics.jsonl.gz"))
+                       if p.exists()), None)
+        run_metrics = folder / "run" / "metrics.jsonl"
+        if stored is None or not (run_metrics.exists()
+                                  or run_metrics.with_name("metrics.jsonl.gz").exists()):
+            continue
+        if _same_rows(_rows_of_jsonl(_read_text(run_metrics)),
+                      _rows_of_jsonl(_read_text(store_metrics))):
+            stored.unlink()
+    _dump(path / "archive.json", {**info, "format_version": FORMAT_VERSION})
+    write_archive_manifest(path)
+    return True
 
 
 def write_archive_manifest(folder: Path) -> None:
@@ -517,9 +572,10 @@ def verify_archive(path: Path) -> dict:
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         _refuse(path, f"its {MANIFEST} is not that of a {FORMAT}")
     version = manifest.get("format_version")
-    if version != FORMAT_VERSION:
+    if version not in READS:
         _refuse(path, f"it is of archive format version {version}, and this harness "
-                      f"({harness.__version__}) reads version {FORMAT_VERSION} only")
+                      f"({harness.__version__}) reads versions "
+                      f"{', '.join(map(str, READS))} only")
     files = manifest.get("files")
     if not isinstance(files, dict):
         _refuse(path, f"its {MANIFEST} lists no files")
@@ -544,11 +600,10 @@ def verify_archive(path: Path) -> dict:
 
 
 def _read_run(folder: Path, path: Path) -> ArchivedRun:
-    metrics = []
-    for line in _read_text(folder / "store" / "metrics.jsonl").splitlines():
-        row = json.loads(line)
-        step = int(row.pop("step"))
-        metrics += [(step, key, value) for key, value in row.items()]
+    store_metrics = folder / "store" / "metrics.jsonl"
+    there = store_metrics.exists() or store_metrics.with_name("metrics.jsonl.gz").exists()
+    metrics = _rows_of_jsonl(_read_text(store_metrics if there
+                                        else folder / "run" / "metrics.jsonl"))
     evaluations = _read_json(folder / "store" / "evaluations.json", path)
     for ev in evaluations:  # null in JSON: a value that was not finite
         ev["episodes"] = [{k: float("nan") if v is None else v for k, v in e.items()}
@@ -559,7 +614,7 @@ def _read_run(folder: Path, path: Path) -> ArchivedRun:
             m[key] = float("nan") if m[key] is None else m[key]
     stages = sorted((folder / "stages").iterdir()) if (folder / "stages").is_dir() else []
     return ArchivedRun(folder=folder, record=_read_json(folder / "store" / "run.json", path),
-                       metrics=[(s, k, float("nan") if v is None else v) for s, k, v in metrics],
+                       metrics=metrics,
                        evaluations=evaluations, matches=matches,
                        stages=[_read_run(d, path) for d in stages])
 
@@ -570,9 +625,10 @@ def load_archive(path: str | os.PathLike) -> Archive:
     path = Path(path).expanduser().resolve()
     verify_archive(path)
     info = _read_json(path / "archive.json", path)
-    if info.get("format_version") != FORMAT_VERSION:
+    manifest_version = json.loads((path / MANIFEST).read_text())["format_version"]
+    if info.get("format_version") != manifest_version:
         _refuse(path, f"its archive.json says format version {info.get('format_version')}, "
-                      f"its manifest {FORMAT_VERSION}")
+                      f"its manifest {manifest_version}")
     try:
         run = _read_run(path, path)
     except (OSError, ValueError, KeyError, TypeError) as exc:
@@ -673,6 +729,7 @@ def archive_size(path: Path) -> int:
     return sum(p.stat().st_size for p in Path(path).rglob("*") if p.is_file())
 
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "Archive", "ArchivedRun", "Imported", "archive_run",
-           "archive_size", "import_archive", "is_archive_path", "load_archive", "provenance",
-           "reproduce_command", "resume_archive", "verify_archive", "wall_time"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "READS", "Archive", "ArchivedRun", "Imported",
+           "archive_run", "archive_size", "import_archive", "is_archive_path", "load_archive", "provenance",
+           "reproduce_command", "resume_archive", "upgrade_archive", "verify_archive",
+           "wall_time"]
