@@ -24,7 +24,7 @@ Rewards            ``distance`` (Table 3.1), per robot and step: −0.1, plus 0.
                    nest (faster than 0.05 m/s along the line to the nest
                    centre; ``push_reward=progress``: if it comes 0.05 m/s × dt
                    nearer the nest than it has been before in the episode);
-                   the rows add. See "Learning signal" below.
+                   the rows add. See "Choices" below.
                    ``image`` (Table 3.2): 1.5 if food covers more than 45 % of
                    its image; 2.5 instead if nest pixels are in view as well
                    (the larger applies: the second row restates the first's
@@ -58,48 +58,14 @@ traction: the thesis only says one robot cannot move it; by default two robots
 pushing together can (within about ±20° of each other; three within ±60°), one
 cannot. One env step is 0.1 s.
 
-Learning signal (issue #16; measurements in docs/RESULTS.md, probes in
-benchmarks/ct_probe.py). Robots start in the nest, inside the ring of food, so
-whatever a controller that has learned nothing does first reaches food from
-its nest side: a random genome of DNE's first generation mostly repeats one
-action whatever it sees (it spins, or it drives straight out; ``dne.init``),
-and of 36 robots driving straight out 4 to 8 end on a food item's nest side,
-pressing on it or, with others, pushing it outward to the wall; nestward pushes
-need robots that have come back from outside the ring. Two choices where the thesis is
-silent follow from that, both made so that DNE's selection points at the nest,
-as the thesis's DNE curve does (Fig. 3.4, "decreases gradually"):
-
-- ``touch_reward=contact``: Table 3.1's 0.2 "if agent touches food" is paid once
-  per contact, not on every step of it. Paid every step it nets +0.1 a step
-  for as long as a robot presses on a food item, from any side: in generation 0
-  the fitter genomes were those pushing food away (correlation of fitness
-  with the final food-nest distance +0.88 over 24 genomes), and DNE followed
-  them (the elite's distance rose from 20 to 29 m in 10 generations). Once per
-  contact the only lasting income is the nestward push (+2).
-- ``food_robots_needed=2`` (was 3): "too heavy to be moved by one robot alone"
-  read as its minimum. The one genome of 24 whose robots came back from
-  outside the ring moved food 0.08 m toward the nest with three, 1.2 m with two.
-
-In DNE runs of the thesis's size (10-12 generations, docs/RESULTS.md) the elite still
-moves food outward more than in: its robots meet food from the nest side, and most of
-its +2 is paid in a tug of war, an item pushed out and back, paid on every step it moves
-nestward. ``push_reward=progress`` pays the +2 only for ground an item has not covered
-before in the episode (a steady push earns as before: the heuristic 58.8 per robot against
-59.0); with it the tug of war pays nothing, and the 0.2 per contact, earned from the nest
-side, is what selection follows: the elite's food went outward all the same. ``velocity``
-stays the default (the reading every earlier result used). In a smaller version (1000-step
-episodes, 16 × 16 cameras, 120 generations, one seed) the velocity reading's elite pushed food
-out for 40 generations, came below the start from generation 45 to 70 (10-block means 13-15
-m), then rose to about 17 m again by generation 120. Measured on five fixed layouts
-(benchmarks/dne_elites.py) the elites of generations 51-71 ended at 14-15.5 m and those of
-81-125 at 18-22 m: one genome's fitness varies more over layouts than a generation's does
-on one, so the good line was displaced. Under the velocity reading a swarm that jostles
-food for the whole episode can also out-earn one that brings it all in and ends the
-episode (up to 4411 against the heuristic's 1837-3028 on those layouts, 1000-step episodes).
-With the food ring at 9 m and 500-step episodes DNE's elites earned twice the heuristic's
-fitness on five fixed layouts (generations 31-61) and left food farther out than it started;
-``touch_reward=first`` with ``push_reward=progress`` makes bringing food in the optimum, but
-then generation 0 and the 30 generations after it had almost nothing to select on.
+Choices where the thesis is silent (issue #16; why, with the measurements:
+docs/notes/2026-12-collective-transport.md, "From tasks/collective_transport.py's
+docstring"): Table 3.1's 0.2 "if agent touches food" is paid once per contact
+(``touch_reward=contact``), not on every step of it; "too heavy to be moved by
+one robot alone" is read as its minimum (``food_robots_needed=2``);
+``push_reward=velocity`` (the default, the reading every earlier result used)
+pays the +2 while a touched item moves nestward, ``progress`` only for ground
+it has not covered before in the episode.
 
 Camera: a pinhole on the robot's top (1 m) looking along its heading, drawn by
 the backend's ray-cast fast path (``World.robot_cameras``, one call for all
@@ -113,9 +79,9 @@ could never be met; with it a robot touching a food and facing its centre sees
 within a few metres of it shows through the food's top. Labels come with every
 image, so the image reward counts food and nest pixels exactly. With
 ``ray_casts=compiled`` the cameras, the food tops and the IR sensors are cast by
-numba kernels (:mod:`harness.sim.compiled`, the ``fast`` extra): the same rules and
-formulas, 2.6× the env steps a second, and in every episode compared the same
-images, observations and rewards (docs/RESULTS.md, "Fourth round: compiled ray casts").
+numba kernels (:mod:`harness.sim.compiled`, the ``fast`` extra) with the same
+rules and formulas (docs/notes/2026-12-speed.md, "Fourth round: compiled ray
+casts").
 
 The same geometry makes Table 3.2's second row, read literally, all but
 unreachable: food fills more than 45 % of an image only within ~0.3 m of a food
@@ -135,17 +101,10 @@ counts them).
 
 Heuristic (``CollectiveTransport.heuristic``:
 tasks/collective_transport_heuristic.py, privileged state): the swarm splits into four
-groups by where robots stand in the nest, one per food item. Each group keeps
-its robots' order round its food, sends them round it (two lanes, never across
-it) to slots in two rows on its back arc relative to the nest, and pushes; a
-group whose food is in helps at the nearest food item still out. Each item is
-pushed to a spot of its own 3.6 m from the nest centre (with obstacles: to the
-centre, first round the obstacle's end that has more room). Evaluated with
-``python -m harness run --task collective_transport --algo heuristic`` (10
-episodes, seeds 10000-10009, pymunk): success in 10 of 10, mean length 422 steps,
-mean food-nest distance 4.17 m at the end (about 15 m at the start); with
-``--variant obstacles``: success in 7 of 10, mean distance 3.92 m (the misses end
-with one item at 6-7 m).
+groups by where robots stand in the nest, one per food item, and each group pushes
+its item to a spot of its own 3.6 m from the nest centre (with obstacles: to the
+centre, first round the obstacle's end that has more room). Its numbers:
+docs/reference-results.md.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ it) to slots in two rows on its back arc relative to the nest, and pushes; a
 group whose food is in helps at the nearest food item still out. Each item is
 pushed to a spot of its own 3.6 m from the nest centre (with obstacles: to the
 centre, first round the obstacle's end that has more room). Results: the task's
-docstring (tasks/collective_transport.py) and docs/RESULTS.md.
+docstring (tasks/collective_transport.py) and docs/reference-results.md.
 """
 
 from __future__ import annotations

@@ -5,7 +5,8 @@ delivered): crowd the button until the door opens, then push the food, one item
 at a time, through the door into the goal. Robots jammed for a while take a few
 random moves from the policy's own generator, seeded by the task every episode
 (``KeyToDoor.heuristic_seed``), so an episode plays the same whoever else draws.
-Results: docs/RESULTS.md ("Anchors"); ``tests/test_key_to_door.py`` runs it.
+Results: docs/reference-results.md (earlier ones, frozen: docs/notes/2026-12-key-to-door.md,
+"Anchors"); ``tests/test_key_to_door.py`` runs it.
 """
 
 from __future__ import annotations

@@ -74,43 +74,16 @@ net and the agents. At each reset it is dropped at rest from a height drawn in
 uniformly 3.5–6.5 m from the net and 3–7 m across: the middle of the half,
 where a defender can reach it.
 
-The ball's gravity is a quarter of Earth's (``gravity`` = 2.45 m/s²); the
-thesis gives none. At Earth's gravity a ball dropped from 6 m lands in 1.1 s,
-in which an agent running 1.5 m/s (the thesis's speed) covers 1.6 m, so a
-defender could reach only drops that fall on it. A quarter g doubles the
-ball's time scales while its heights stay (the drop, the 3 m net) — the floaty
-ball of game-engine volleyball scenes. With dt = 0.1 s (ML-Agents' decision
-period of 5 physics steps of 0.02 s) an unhit ball lands after about 22 steps,
-as the thesis's sparse-reward PPO agents' ≈ 20-step episodes (they never hit
-the ball).
-
-Agents jump at Earth's gravity (``agent_gravity`` = 9.81 m/s²), not the
-ball's: a 2 m jump takes off at 6.3 m/s and is over in 1.3 s (13 steps), within
-the ball's 2.0–2.4 s fall from the drop height to an agent's top. Game-engine
-volleyball scenes do the same: Ultimate Volleyball (the ML-Agents scene with
-the thesis's action branches and run speed) pulls falling agents down with an
-extra force "to make jumps look less floaty" while its ball falls with the
-scene's gravity. Under the ball's quarter g a jump would take off at 3.1 m/s
-and last 2.6 s, longer than a whole unhit point; uniform random actions press
-jump on half the steps, so a random agent was airborne from the first step or
-two and sinking when the ball arrived, and none of its touches sent the ball
-over the net: not one dense reward in 1500 random points (issue #16). With the
-agents' own g, 13 % of such touches go over and about 3 % of random points
-earn a dense reward, a signal PPO can learn from, while the heuristic still
-wins nearly every point against random (``benchmarks/volleyball_probe.py``,
-``benchmarks/learning_signal.py``; docs/RESULTS.md). Every height and speed
-the thesis gives stays as it is; ``agent_gravity=2.45`` is the old jump.
-
-The direction to the ball (observations 7–9) is a unit vector by default
-(``ball_direction="unit"``). The thesis lists "the direction from the agent to the
-ball" among its 11 values, without the distance, and the ML-Agents scene with its
-action branches and run speed (Ultimate Volleyball) observes ``toBall.normalized``.
-Until issue #16's diagnosis (docs/RESULTS.md, experiment 9) the task gave the vector
-divided by 20 m, so a ball within reach read ±0.05; PPO-dense against a random
-opponent then stayed at random play for 2 M steps and reached 0.28 touches per
-episode only after 8 M, where with the unit vector it passes that in 1.5 M. A run
-recorded before the option existed keeps ``scaled`` (``Volleyball.stored_defaults``),
-so its policy sees what it was trained on.
+Two choices where the thesis is silent (why: docs/notes/2026-12-volleyball.md,
+"From tasks/volleyball.py's docstring"): the ball's gravity is a quarter of
+Earth's (``gravity`` = 2.45 m/s²), so a defender running 1.5 m/s can reach a
+drop; agents jump at Earth's gravity (``agent_gravity`` = 9.81 m/s²), so a jump
+is over within the ball's fall (``agent_gravity=2.45`` is the old jump). The
+direction to the ball (observations 7–9) is a unit vector by default
+(``ball_direction="unit"``, as the ML-Agents scene observes
+``toBall.normalized``); ``scaled`` is the vector divided by 20 m, the earlier
+observation, which a run recorded before the option existed keeps
+(``Volleyball.stored_defaults``), so its policy sees what it was trained on.
 
 Mirroring: purple's observations are those of blue in the court turned half a
 turn about its centre (10, 5). Every vector is in the agent's own frame, the

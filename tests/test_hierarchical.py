@@ -20,8 +20,8 @@ def corridor(tmp_path_factory):
     them, and flat PPO with the sparse reward given at least as many agent-steps of the
     full task as either high-level controller: hrl 10,000 high-level steps of 6-step
     options (60,000 task steps), hil 40,000 (D(s, a): state-only GAIL solves seed 0 but not
-    1-3 at this budget, docs/RESULTS.md), flat PPO 60,000. Measured: hrl and hil 1.0
-    success, flat PPO 0.0 (it never sees the reward). About a minute on one core."""
+    1-3 at this budget, docs/notes/2026-12-key-to-door.md), flat PPO 60,000. Measured: hrl
+    and hil 1.0 success, flat PPO 0.0 (it never sees the reward). About a minute on one core."""
     pm, registry = corridor_plugins()
     results = tmp_path_factory.mktemp("corridor")
 

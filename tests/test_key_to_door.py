@@ -133,7 +133,8 @@ def test_transport_reward_rewards_pushing_toward_goal(backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_heuristic_completes_full_task(backend):
-    # The scripted swarm succeeds in about two thirds of episodes (docs/RESULTS.md);
+    # The scripted swarm succeeds in about two thirds of episodes
+    # (docs/notes/2026-12-key-to-door.md);
     # two of these three must be complete successes, and every door must open.
     wins = 0
     for seed in (3, 7, 11):

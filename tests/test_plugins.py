@@ -235,17 +235,18 @@ def test_sigint_interrupts_a_subprocess_run(ext_site, tmp_path):
 
 
 def test_readme_plugin_example_registers_and_runs(tmp_path, monkeypatch):
-    """The README's plugin module, taken verbatim, registers its algorithm and runs a task."""
+    """The plugin module of docs/guide/writing-plugins.md, taken verbatim, registers its algorithm
+    and runs a task."""
     from harness import run as runner
 
-    readme = (REPO / "README.md").read_text()
-    section = readme.split("## Write a plugin in a separate package", 1)[1]
+    page = REPO / "docs" / "guide" / "writing-plugins.md"
+    section = page.read_text().split("# Write a plugin in a separate package", 1)[1]
     toml_block = section.split("```toml", 1)[1].split("```", 1)[0]
     assert 'myalgo = "my_pkg.plugin"' in toml_block
     code = section.split("```python", 1)[1].split("```", 1)[0]
     module = types.ModuleType("my_pkg.plugin")
     monkeypatch.setitem(sys.modules, module.__name__, module)  # dataclasses look it up
-    exec(compile(code, "README.md", "exec"), module.__dict__)
+    exec(compile(code, str(page), "exec"), module.__dict__)
     pm, registry = plugins.build(builtin=(), entry_points=False,
                                  extra=[("toy", toy_task), ("myalgo", module)])
     assert registry.provider("algorithm", "sticky_random") == "myalgo"

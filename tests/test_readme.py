@@ -1,4 +1,5 @@
-"""The README's task plugin example runs as written, on every backend, with random and ppo."""
+"""The task plugin example of docs/guide/writing-plugins.md (the README's until 2026-12-24) runs as
+written, on every backend, with random and ppo."""
 
 from __future__ import annotations
 
@@ -12,11 +13,11 @@ from harness import plugins
 from harness.config import ConfigError
 from harness.run import RunSpec, resolve, run
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+PAGE = Path(__file__).resolve().parents[1] / "docs" / "guide" / "writing-plugins.md"
 
 
 def _example_module(tmp_path):
-    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
+    blocks = re.findall(r"```python\n(.*?)```", PAGE.read_text(), re.S)
     (code,) = [b for b in blocks if b.startswith("# my-harness-plugin/my_pkg/gather.py")]
     path = tmp_path / "readme_gather.py"
     path.write_text(code)
