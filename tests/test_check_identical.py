@@ -1,15 +1,10 @@
-"""benchmarks/check_identical.py stays a tiny check: every staged method gets tiny stages."""
+"""benchmarks/checks/check_identical.py stays a tiny check: every staged method gets tiny stages."""
 
 import dataclasses
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-
-import check_identical  # noqa: E402
-
-from harness.plugins import build as build_plugins  # noqa: E402
-from harness.run import RunSpec, resolve  # noqa: E402
+from benchmarks.checks import check_identical
+from harness.plugins import build as build_plugins
+from harness.run import RunSpec, resolve
 
 STAGE_BUDGETS = ("subcontroller_steps", "expert_steps")
 

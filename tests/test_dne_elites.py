@@ -1,20 +1,16 @@
-"""``benchmarks/dne_elites.py`` replays a DNE run's populations from its seed and
-``individuals.jsonl`` and plays the elites on fixed layouts (docs/RESULTS.md, "DNE's elites
-on fixed layouts")."""
+"""``benchmarks/investigations/dne_elites.py`` replays a DNE run's populations from its seed and
+``individuals.jsonl`` and plays the elites on fixed layouts
+(docs/notes/2026-12-collective-transport.md, "DNE's elites on fixed layouts")."""
 
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-
-import dne_elites  # noqa: E402
-from harness import run as runner  # noqa: E402
-from harness.plugins import build as build_plugins  # noqa: E402
-from plugins.dne import saved_population  # noqa: E402
+from benchmarks.investigations import dne_elites
+from harness import run as runner
+from harness.plugins import build as build_plugins
+from plugins.dne import saved_population
 
 PLUGINS = ("plugins.backends.pymunk_backend", "tasks.key_to_door", "plugins.dne")
 

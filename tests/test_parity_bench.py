@@ -1,15 +1,11 @@
-"""benchmarks/parity.py: its intervals and verdicts, and one tiny real run (docs/RESULTS.md,
-"Backend parity")."""
+"""benchmarks/checks/parity.py: its intervals and verdicts, and one tiny real run
+(docs/notes/2026-12-restructure-and-parity.md, "Backend parity")."""
 
 import math
-import sys
-from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-
-import parity  # noqa: E402
+from benchmarks.checks import parity
 
 
 def test_wilson_interval_for_success_and_normal_interval_otherwise():

@@ -1,15 +1,11 @@
-"""The probes of ``benchmarks/volleyball_diagnose.py`` (docs/RESULTS.md, "volleyball PPO-dense:
-why it learns nothing"): the ``onto`` serve drops the ball onto a blue agent, and
-``dist_scale`` rescales only the ball's relative position."""
-
-import sys
-from pathlib import Path
+"""The probes of ``benchmarks/investigations/volleyball_diagnose.py``
+(docs/notes/2026-12-volleyball.md, "volleyball PPO-dense: why it learns nothing"): the ``onto``
+serve drops the ball onto a blue agent, and ``dist_scale`` rescales only the ball's relative
+position."""
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-
-from volleyball_diagnose import make_env_fn  # noqa: E402
+from benchmarks.investigations.volleyball_diagnose import make_env_fn
 
 
 def test_onto_serve_drops_the_ball_onto_a_blue_agent():
