@@ -285,8 +285,8 @@ def test_the_readme_suite_resolves(tmp_path):
 
     from harness import plugins
 
-    text = (REPO / "README.md").read_text()
-    section = text[text.index("## Sweeps"):]
+    text = (REPO / "docs" / "guide" / "sweeps.md").read_text()  # the README's until 2026-12-24
+    section = text[text.index("# Sweeps"):]
     block = re.search(r"```toml\n(.*?)```", section, re.S).group(1)
     for preset in (None, "full"):
         suite = load_suite(_write(tmp_path, block), preset=preset)
