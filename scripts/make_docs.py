@@ -105,11 +105,21 @@ def _reflow(paragraph: str) -> str:
 
 # --- what the pages are made of -----------------------------------------------------
 
+class PluginsMissing(RuntimeError):
+    """A built-in plugin did not load here (pybullet not installed, say): the pages would
+    lose what it registers, so none is written or checked."""
+
+
 def _registry():
     from harness import plugins
 
     # Built-in plugins only: an installed third-party plugin must not change the pages.
-    return plugins.build(entry_points=False)[1]
+    registry = plugins.build(entry_points=False)[1]
+    failed = sorted(k for k in registry.errors if not k.endswith(".traceback"))
+    if failed:
+        raise PluginsMissing("built-in plugins that did not load: " + "; ".join(
+            f"{k} ({registry.errors[k]})" for k in failed))
+    return registry
 
 
 def _options(cls, section: str, presets: list[tuple[str, str, dict]] = ()) -> list[str]:
@@ -511,7 +521,12 @@ def main(argv=None) -> int:
     ap.add_argument("--reference", type=Path, default=REPO / "reference",
                     help="the reference directory (default: the repository's reference/)")
     args = ap.parse_args(argv)
-    generated = pages(args.reference)
+    try:
+        generated = pages(args.reference)
+    except PluginsMissing as exc:
+        print(f"make_docs: {exc}; install them (bash scripts/setup.sh) and run again",
+              file=sys.stderr)
+        return 2
     if args.check:
         found, links = stale(generated), broken_links()
         if found:

@@ -21,12 +21,13 @@ def make_docs():
 
 
 def test_the_committed_pages_are_current(make_docs):
-    generated = make_docs.pages(REPO / "reference")
+    try:
+        generated = make_docs.pages(REPO / "reference")
+    except make_docs.PluginsMissing as exc:  # the pages hold every built-in plugin's part
+        pytest.skip(str(exc))
     assert not make_docs.stale(generated), (
         f"not current: {', '.join(make_docs.stale(generated))}; run python scripts/make_docs.py")
-    from harness import plugins
-
-    registry = plugins.build(entry_points=False)[1]
+    registry = make_docs._registry()
     for name in registry.tasks:  # a page per task and per algorithm, each option on it
         page = generated[f"tasks/{name}.md"]
         config = registry.tasks[name].Config
