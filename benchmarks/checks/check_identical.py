@@ -11,7 +11,7 @@ refactor and compare after::
     .venv/bin/python -m benchmarks.checks.check_identical > after.txt
     diff before.txt after.txt && echo identical
 
-Takes under a minute on one idle core (34 hashes in 2 min 11 s on a shared one, 2026-12-24).
+Takes under a minute on one idle core (34 hashes in 2-5 min on a shared one, 2026-12-24).
 ``ALGO ...`` limits it to those algorithms, e.g. ``random heuristic ppo dne dqn``. The hash
 lines are those ending in ``: <16 hex digits>``; the runner's own lines name run ids.
 """
