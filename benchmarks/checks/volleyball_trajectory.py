@@ -9,7 +9,7 @@
 from a fixed generator, each episode reset with its own seed, and writes every step's ball
 position and velocity, robot heights and positions, rewards and observations (``.npy``)
 and the episode summaries (``.json``). ``compare`` prints the largest difference of each
-and how many summaries agree. Made for issue #11's free-flight step (docs/RESULTS.md).
+and how many summaries agree. Made for issue #11's free-flight step (docs/notes/2026-12-speed.md).
 """
 
 from __future__ import annotations

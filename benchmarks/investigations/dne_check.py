@@ -15,7 +15,7 @@ food-nest distance at the end of the episode (m, lower is better; ≈4: all food
 ≈15.5 where it starts): of the elite (the fittest individual, what DNE keeps), the
 population's mean and its best (smallest), and the elite's food items in the nest. Every
 individual of a generation plays the same episode seed (``dne.common_episodes``), a fresh
-one each generation. Results: docs/RESULTS.md, "collective_transport: the cause, and the fix".
+one each generation. Results: docs/notes/2026-12-learning-signal.md, "collective_transport: the cause, and the fix".
 
 Extra ``--set`` pairs go to the run (``task.*``, ``dne.*``, ``run.*``).
 """

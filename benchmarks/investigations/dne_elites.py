@@ -15,7 +15,7 @@ integers), greedy, in the run's precision, on the run's task options.
         [--span FIRST LAST] [--compiled] [--cache FILE]
 
 ``--compiled``: play with ``task.ray_casts=compiled`` (numpy's episodes to the bit,
-docs/RESULTS.md "Fourth round"; faster). ``--cache``: a JSON-lines file of the episodes
+docs/notes/2026-12-speed.md, "Fourth round"; faster). ``--cache``: a JSON-lines file of the episodes
 played so far (default ``RUN_DIR/elites_fixed.jsonl``); a second call plays only what is
 missing, so it can follow a run that goes on.
 

@@ -1,5 +1,5 @@
 """Why does PPO with the dense reward learn nothing on volleyball? Small, decisive experiments
-(issue #16, item 3; docs/RESULTS.md "volleyball PPO-dense: why it learns nothing").
+(issue #16, item 3; docs/notes/2026-12-volleyball.md, "volleyball PPO-dense: why it learns nothing").
 
     python -m benchmarks.investigations.volleyball_diagnose obs                     # observations and actions
     python -m benchmarks.investigations.volleyball_diagnose gaps                    # touch → crossing delays

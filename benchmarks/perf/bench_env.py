@@ -3,7 +3,7 @@
     .venv/bin/python -m pytest benchmarks/perf/bench_env.py --benchmark-columns=mean,ops,rounds
 
 ``extra_info`` of each benchmark carries agent-steps/s or rays/s. Run it on an
-otherwise idle machine: the figures in docs/RESULTS.md came from this command.
+otherwise idle machine: the figures in docs/notes/2026-12-speed.md came from this command.
 """
 
 import math
