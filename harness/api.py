@@ -16,7 +16,7 @@ from typing import Any, Callable, ClassVar, Sequence
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from harness.config import ConfigError, Range, build, option
+from harness.config import Range, build, option
 from harness.heuristic import HeuristicPolicy
 
 
@@ -27,6 +27,15 @@ class Metric:
     key: str
     higher_is_better: bool
     label: str = ""
+
+
+class NoPhysics:
+    """Stands in for a physics backend where a task needs none (``Task.own_backend``): its
+    runs, listings and run ids say backend ``none``, and ``--backend`` names no other."""
+
+    name = "none"
+    description = "no physics: the task simulates itself"
+    features: frozenset[str] = frozenset()
 
 
 class Task(ParallelEnv):
@@ -47,6 +56,9 @@ class Task(ParallelEnv):
     variants: ClassVar[dict[str, str]] = {}
     """Variant name -> one-line description; the first is the default."""
     action_kind: ClassVar[str] = "discrete"
+    """:func:`action_kind_of` the agents' action space, which algorithms' ``action_kinds``
+    are checked against before a run; tests/test_task_kinds.py builds every registered
+    task and checks that it says what its spaces are."""
     """'discrete' or 'continuous'."""
     competitive: ClassVar[bool] = False
     pickles_exactly: ClassVar[bool] = False
@@ -54,12 +66,17 @@ class Task(ParallelEnv):
     (plain-Python state, no engine handle): a training checkpoint then holds the episodes in
     flight and a resumed run is the uninterrupted one bit for bit. The physics tasks are
     False (a pymunk space does not pickle; a pickled pybullet world is broken): their
-    episodes in flight at a checkpoint start again on resume (README, Interrupting and
-    resuming)."""
+    episodes in flight at a checkpoint start again on resume (docs/guide/resuming-and-archives.md)."""
     same_results_options: ClassVar[tuple[str, ...]] = ()
     """Options that change how the task computes, not what: every observation and reward
     is the same whatever their value (collective_transport's ``ray_casts``). Runs that
     differ only in them share a leaderboard setting (the run's config records them)."""
+    setting_options: ClassVar[tuple[str, ...]] = ("reward",)
+    """Task options that make a leaderboard setting of their own, beside the variant: runs
+    that differ in one are ranked apart whether or not their other options agree, and the
+    leaderboard's ``reward`` column shows their values (a task's reward mode, where it has
+    one: an option it lacks is left out). Other options split a ranking only where they
+    differ between its runs. A task that declares others has them in its runs' configs."""
     ranking: ClassVar[tuple[Metric, ...]] = ()
     """Leaderboard order: first metric first, ties broken by the next."""
     required_features: ClassVar[frozenset[str]] = frozenset()
@@ -81,11 +98,14 @@ class Task(ParallelEnv):
     """Whether every agent has the same observation and action space: what one network
     shared by all agents needs (see :func:`shared_policy_refusal`)."""
     observation_kind: ClassVar[str] = "box"
-    """'box' (a Box), 'dict' (a Dict of Boxes), or the space's name for anything else."""
+    """:func:`observation_kind_of` the agents' observation space: 'box' (a Box), 'dict' (a
+    Dict of Boxes), or the space's name for anything else (checked as ``action_kind``)."""
     own_backend: ClassVar[type | None] = None
-    """A task that brings its own simulation (a PettingZoo env through
-    :mod:`harness.pettingzoo_adapter`) names the stand-in backend class here; None: the
-    task runs on the registered physics backends."""
+    """The backends a task needs: None (the default), any registered physics backend that
+    offers its ``required_features``; else the one stand-in backend class named here, and
+    no other: :class:`NoPhysics` for a task that needs no physics (a grid, a matrix game:
+    its runs say backend ``none``), the adapter's ``native`` for a PettingZoo env that
+    brings its own simulation (:mod:`plugins.pettingzoo_adapter`)."""
     steps: int = 0
     """Env steps of the current episode: :meth:`reset` sets 0, a task's ``step`` adds 1."""
 
@@ -268,12 +288,7 @@ class RunConfig:
         0, "Torch/BLAS threads of the training process (and of worker processes it starts). "
            "0: automatic, usable cores // (2 x the algorithm's worker processes), at least 1, "
            "so a neighbouring job on the machine does not make the threads fight "
-           "(see README, Threads).", domain="non_negative")
-
-    def __post_init__(self):
-        if self.threads < 0:
-            raise ConfigError(f"bad value for run.threads: {self.threads}; expected 0 (automatic) "
-                              "or a number of threads >= 1")
+           "(see docs/guide/threads.md).", domain="non_negative")
 
 
 class RunContext(abc.ABC):
@@ -344,6 +359,34 @@ class StageResult:
     status: str
     """``finished``, ``interrupted`` or ``failed``."""
     error: str | None = None
+
+
+def action_kind_of(space) -> str:
+    """What ``Task.action_kind`` says of an action space: ``discrete`` (Discrete),
+    ``continuous`` (Box), ``multi_discrete`` (MultiDiscrete), else the space's class name."""
+    from gymnasium import spaces
+
+    if isinstance(space, spaces.Discrete):
+        return "discrete"
+    if isinstance(space, spaces.Box):
+        return "continuous"
+    if isinstance(space, spaces.MultiDiscrete):
+        return "multi_discrete"
+    return type(space).__name__.lower()
+
+
+def observation_kind_of(space) -> str:
+    """What ``Task.observation_kind`` says of an observation space: ``box``, ``dict`` (a
+    Dict of Boxes), ``dict_of_other`` (a Dict holding anything else), else the space's
+    class name."""
+    from gymnasium import spaces
+
+    if isinstance(space, spaces.Box):
+        return "box"
+    if isinstance(space, spaces.Dict):
+        boxes = all(isinstance(s, spaces.Box) for s in space.spaces.values())
+        return "dict" if boxes else "dict_of_other"
+    return type(space).__name__.lower()
 
 
 def shared_policy_refusal(algorithm: str, task_cls: type[Task]) -> str | None:

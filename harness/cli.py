@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import shlex
 import sys
 
 from harness import __version__
@@ -173,7 +172,7 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("conformance", help="run the backend conformance suite (needs pytest)",
                        description="Check physics backends against the conformance suite "
-                                   "(harness/sim/conformance.py): the same checks every built-in "
+                                   "(harness/sim/conformance/): the same checks every built-in "
                                    "backend passes.")
     p.add_argument("backends", nargs="*", metavar="BACKEND",
                    help="backends to check (default: every registered backend)")
@@ -273,6 +272,8 @@ def _err(message: str) -> None:
 def _report_plugin_errors(registry) -> None:
     for name, error in registry.plugin_errors().items():
         _err(f"harness: plugin {name!r} failed to load: {error}")
+    for message in registry.warnings:  # the plugin author's contract, kept softly
+        _err(f"harness: warning: {message}")
 
 
 def _cmd_list(args, pm, registry) -> int:
@@ -294,7 +295,7 @@ def _cmd_list(args, pm, registry) -> int:
             algorithms = ", ".join(registry.fitting_algorithms(cls)) or "(none)"
             lines.append(f"  {'':<{w}} backends: {backends}")
             lines.append(f"  {'':<{w}} algorithms: {algorithms}")
-        lines += _adapter_lines(w)
+        lines += _scheme_lines(registry, w)
         blocks.append(lines)
     if what in (None, "algos"):
         lines = ["algorithms:"]
@@ -330,7 +331,7 @@ def _list_reference(registry) -> int:
     for warning in caught:
         _err(f"harness: {warning.message}")
     if not found:
-        print(f"no reference entries in {folder} (README: Reference results)")
+        print(f"no reference entries in {folder} (docs/guide/reference-results.md)")
         return 0
     rows = [("NAME", "TASK", "VARIANT/BACKEND", "ALGO", "SETTING", "BUDGET", "HEADLINE")]
     for e in found:
@@ -358,11 +359,15 @@ def _headline_text(headline: dict) -> str:
     return ", ".join(p.replace(WIN_RATE, "vs random") for p in parts) or "-"
 
 
-def _adapter_lines(w: int) -> list[str]:
-    """`harness list tasks` names the PettingZoo adapter after the registered tasks."""
-    return [f"  {'pettingzoo:MODULE:CALLABLE':<{w}} any PettingZoo ParallelEnv, no plugin needed "
-            "(README: Benchmark your own PettingZoo environment)",
-            f"  {'':<{w}} e.g. pettingzoo:mpe2.simple_spread_v3:parallel_env"]
+def _scheme_lines(registry, w: int) -> list[str]:
+    """`harness list tasks` names the plugins' task name schemes (the PettingZoo adapter's)
+    after the registered tasks."""
+    lines = []
+    for t in registry.task_schemes:
+        lines.append(f"  {t.pattern:<{w}} {t.what}" + (f", {t.note}" if t.note else ""))
+        if t.example:
+            lines.append(f"  {'':<{w}} e.g. {t.example}")
+    return lines
 
 
 def _cmd_options(args, pm, registry) -> int:
@@ -422,7 +427,8 @@ def _cmd_run(args, pm, registry) -> int:
         if given:
             raise UsageError(f"--resume takes its options from the run's config.json; "
                              f"drop {', '.join(given)}")
-        from harness.run.archive import is_archive_path, resume_archive
+        from harness.run.archive import is_archive_path
+        from harness.run.lifecycle import resume_archive
 
         resume = resume_archive if is_archive_path(args.resume) else runner.resume
         result = resume(args.resume, results=args.results, pm=pm, registry=registry,
@@ -462,143 +468,16 @@ def _cmd_match(args, pm, registry) -> int:
     return 0
 
 
-def _reference_runs(store) -> dict[str, str]:
-    """Record the reference entries (harness.run.reference) into ``store``, an in-memory
-    copy; returns run id -> entry name, their stage runs (an expert, sub-controllers)
-    included. Reference results are an extra: what cannot be read is named on stderr and
-    left out, never a reason to fail."""
-    import warnings
-
-    try:
-        from harness.run import reference
-    except ImportError:  # a harness without reference results
-        return {}
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", reference.ReferenceWarning)
-            named = dict(reference.add_to_store(store))
-        for warning in caught:
-            _err(f"harness: {warning.message}")
-    except Exception as exc:
-        _err(f"harness: reference runs left out: {type(exc).__name__}: {exc}")
-        return {}
-    todo = list(named)
-    while todo:  # a stage run belongs to its pipeline's entry
-        parent = todo.pop()
-        for child in store.stages(parent):
-            if child["run_id"] not in named:
-                named[child["run_id"]] = named[parent]
-                todo.append(child["run_id"])
-    return named
-
-
-class _Reading:
-    """The results as ``leaderboard`` and ``report`` read them: an in-memory copy of the
-    store (leaderboard.overlay; the file is only read, beyond recording runs whose process
-    is gone as failed, as every command does) with the reference entries' runs recorded
-    beside the user's unless ``reference`` is False."""
-
-    def __init__(self, results, *, reference: bool):
-        from harness import run as runner
-        from harness.run.lifecycle import reap_crashed
-        from leaderboard.overlay import StoreCopy
-
-        self.root = runner.results_dir(results)
-        if runner.store_path(results).exists():
-            with runner.open_store(results) as user:
-                for run_id in reap_crashed(user, self.root):
-                    _err(f"harness: run {run_id} was left running by a process that is gone; "
-                         f"recorded as failed (crashed), resumable with --resume")
-                self.store = StoreCopy(user)
-        else:
-            self.store = StoreCopy(None, root=self.root)
-        self.mine = {r["task"] for r in self.store.runs()} | {
-            m["task"] for m in self.store.matches()}
-        self.reference = _reference_runs(self.store) if reference else {}
-        self.with_reference = reference
-        self.flag = "" if self.root == runner.results_dir(None) else \
-            f" --results {shlex.quote(str(self.root))}"
-
-    def command(self, action: str, run: dict) -> str:
-        """What puts ``run`` on the table (leaderboard.report.default_command), with
-        ``--results`` where this is not the default results directory; a reference run's
-        from its archive."""
-        from pathlib import Path
-
-        from leaderboard.report import default_command
-
-        name = self.reference.get(run["run_id"])
-        if name is not None:  # read in place from its archive, reference/NAME/run
-            if action == "resume" and run.get("run_dir"):
-                archive = shlex.quote(str(Path(run["run_dir"]).parent))
-                return f"harness run --resume {archive}{self.flag}"
-            return default_command(action, {**run, "run_id": f"ref:{name}"}) + self.flag
-        return default_command(action, run) + self.flag
-
-    def tasks(self) -> list[str]:
-        """Tasks of the user's runs and matches first, then those of reference runs only."""
-        found = [*(r["task"] for r in self.store.runs()), *(m["task"] for m in
-                                                           self.store.matches())]
-        return sorted(dict.fromkeys(found), key=lambda t: t not in self.mine)
-
-    def close(self) -> None:
-        self.store.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
-def _task_rows(reading: _Reading, registry, task: str, fmt: str,
-               intervals: bool = False) -> tuple[list[dict], str]:
-    """(every row of ``task``'s leaderboard: ranked or rated, quoted, unranked; its text in
-    ``fmt``: table or csv). ``intervals``: each ranked row gains ``intervals[metric]``,
-    rliable's mean and IQM over its runs with stratified-bootstrap intervals
-    (:func:`leaderboard.stats.aggregate`)."""
-    from leaderboard import report, thesis
-
-    store, reference = reading.store, reading.reference
-    task_cls = registry.tasks[task]
-    ranking = task_cls.ranking
-    rows = report.leaderboard_rows(store, task, ranking, reference=reference)
-    if intervals:
-        from leaderboard.page import row_intervals
-
-        for row in rows:
-            row["intervals"] = row_intervals(store, row["run_ids"], ranking)
-    text = report.format_rows(rows, ranking, fmt)
-    shown: set[str] = {r for row in rows for r in row["run_ids"]}
-    rated = None
-    if task_cls.competitive:  # ranked by ratings from head-to-head games
-        rated = report.rating_rows(store, task, reference=reference,
-                                   without_reference=not reading.with_reference)
-        if rated:
-            rows, text = rated, report.format_rating_rows(rated, fmt)
-            shown = {r["player"] for r in rated}
-        elif fmt == "table":
-            text = (f"no matches recorded: rate players with `harness match RUN_A RUN_B`; "
-                    f"evaluations of the runs:\n{text}")
-    quoted = thesis.quoted_rows(task) if reading.with_reference else []
-    unranked = report.unranked_rows(store, task, shown, reference=reference,
-                                    rated=bool(rated), command=reading.command)
-    if fmt == "table":
-        notes = [report.anchors_note(rows) if not rated else "",
-                 report.format_quoted(quoted), report.format_unranked(unranked)]
-        text = "\n".join([text.rstrip("\n"), *(n.rstrip("\n") for n in notes if n)]) + "\n"
-    return [*rows, *quoted, *unranked], text
-
-
 def _cmd_leaderboard(args, pm, registry) -> int:
     from harness import run as runner
+    from harness.experiments.report import Reading, task_rows, write_report
     from leaderboard.thesis import figures
 
     path = runner.store_path(args.results)
     if args.task:
         registry.task(args.task)  # unknown name -> UsageError listing valid ones
     # marl-eval is the user's data for another tool: no reference runs mixed in.
-    with _Reading(args.results,
+    with Reading(args.results,
                   reference=args.reference and args.format != "marl-eval") as reading:
         store = reading.store
         tasks = [args.task] if args.task else reading.tasks()
@@ -621,7 +500,7 @@ def _cmd_leaderboard(args, pm, registry) -> int:
                              f"(tasks with runs: {', '.join(known)})")
         tables, documents = [], {}
         for task in known:
-            rows, text = _task_rows(reading, registry, task,
+            rows, text = task_rows(reading, registry, task,
                                     "csv" if args.format == "csv" else "table",
                                     intervals=args.format == "json")
             if args.format == "json":
@@ -639,12 +518,13 @@ def _cmd_leaderboard(args, pm, registry) -> int:
         else:
             print("\n\n".join(tables))
         if args.report:
-            _write_report(store, registry, known, args.report, reference=reading)
+            write_report(store, registry, known, args.report, reference=reading)
     return 0
 
 
 def _cmd_runs(args, pm, registry) -> int:
     from harness import run as runner
+    from harness.experiments.report import Reading, changed_options
     from leaderboard.runs import format_runs, run_rows
 
     path = runner.store_path(args.results)
@@ -657,48 +537,15 @@ def _cmd_runs(args, pm, registry) -> int:
             print(f"no runs recorded in {path.parent} yet; start one with "
                   f"`harness run --task TASK --algo ALGO`")
         return 0
-    with _Reading(args.results, reference=False) as reading:
+    with Reading(args.results, reference=False) as reading:
         rows = run_rows(reading.store, status=args.status, task=args.task,
-                        changed=_changed_options(registry), command=reading.command)
+                        changed=changed_options(registry), command=reading.command)
     if not rows and args.format == "text":
         what = " ".join(p for p in (args.status, args.task and f"{args.task}") if p)
         print(f"no {what + ' ' if what else ''}runs recorded in {path.parent}")
         return 0
     print(format_runs(rows, args.format), end="")
     return 0
-
-
-def _changed_options(registry):
-    """``changed(run)``: the options of a recorded run that differ from what the same
-    task, algorithm, backend and variant resolve to today (``{"task.n_robots": 4}``), or
-    None where that cannot be resolved (a task no plugin registers now)."""
-    from harness.run.results import plain
-    from harness.run.spec import RunSpec, resolve
-
-    defaults: dict[tuple, dict | None] = {}
-
-    def changed(run: dict) -> dict | None:
-        config = run.get("config") or {}
-        steps = config.get("steps", run.get("steps_budget"))
-        key = (run["task"], run["algo"], run["backend"], run["variant"], steps)
-        if key not in defaults:
-            try:
-                spec = RunSpec.from_sources(task=run["task"], algo=run["algo"],
-                                            backend=run["backend"], variant=run["variant"],
-                                            seed=run["seed"], steps=steps)
-                defaults[key] = plain(resolve(spec, registry).to_config()["sections"])
-            except Exception:  # unregistered now, or refused by today's checks
-                defaults[key] = None
-        base = defaults[key]
-        if base is None:
-            return None
-        missing = object()
-        return {f"{section}.{k}": v
-                for section, options in plain(config.get("sections") or {}).items()
-                if isinstance(options, dict)
-                for k, v in options.items() if base.get(section, {}).get(k, missing) != v}
-
-    return changed
 
 
 def _print_marl_eval(store, registry, tasks: list[str], seeds: str | None = None,
@@ -735,20 +582,11 @@ def _print_marl_eval(store, registry, tasks: list[str], seeds: str | None = None
 
 
 def _cmd_conformance(args, pm, registry) -> int:
-    import importlib.util
-    import os
-    import subprocess
+    from harness.sim import conformance
 
     for name in args.backends:
         registry.backend(name)  # UsageError listing the valid names
-    if importlib.util.find_spec("pytest") is None:
-        raise UsageError("the conformance suite needs pytest: pip install pytest")
-    import harness.sim.conformance as suite  # noqa: F401  (only its path is needed)
-
-    env = dict(os.environ, HARNESS_BACKENDS=",".join(args.backends))
-    extra = ["-k", args.select] if args.select else []
-    return subprocess.call([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                            suite.__file__, *extra], env=env)
+    return conformance.run(args.backends, args.select)
 
 
 # --- report -------------------------------------------------------------------------
@@ -807,43 +645,11 @@ def _add_report_parsers(sub) -> None:
     _add_render_parser(sub)
 
 
-def task_info(registry, name: str):
-    """A :class:`leaderboard.page.TaskInfo` of a registered task (its default setting
-    from its options' defaults)."""
-    from harness import config as hconfig
-    from harness.registry import config_class
-    from leaderboard.page import TaskInfo
-
-    cls = registry.task(name)
-    try:
-        reward = getattr(hconfig.build(config_class(cls), {}, "task"), "reward", None)
-    except Exception:  # a task whose options need values: no default setting
-        reward = None
-    variants = list(getattr(cls, "variants", {}) or {})
-    return TaskInfo(name=cls.name, ranking=tuple(cls.ranking), competitive=bool(cls.competitive),
-                    description=getattr(cls, "description", ""),
-                    default_setting=(variants[0] if variants else "default",
-                                     "-" if reward is None else str(reward)))
-
-
-def _write_report(store, registry, tasks: list[str], out, *, reps: int = 2000,
-                  claims: list | None = None, reference: "_Reading | None" = None) -> None:
-    from harness.run.progress import Progress
-    from leaderboard.page import build_report
-
-    infos = [task_info(registry, t) for t in tasks]
-    extra = {} if reference is None else {
-        "reference": reference.reference, "command": reference.command,
-        "thesis": reference.with_reference,
-        "source": str(reference.root / "leaderboard.sqlite")}
-    with Progress(len(infos), "report", unit="task") as bar:
-        paths = build_report(store, infos, out, reps=reps, claims=claims,
-                             progress=lambda done, total, what: bar.update(done, what), **extra)
-    _err(f"harness: report written to {paths['html']} (Markdown: {paths['markdown']})")
-
-
 def _cmd_report(args, pm, registry) -> int:
     from harness import run as runner
+    from harness.experiments import claims
+    from harness.experiments.report import Reading, suite_claims, write_report
+    from harness.experiments.sweep import load_claim_suites
 
     if args.bootstrap < 1:
         raise UsageError(f"--bootstrap must be at least 1, got {args.bootstrap}")
@@ -855,29 +661,15 @@ def _cmd_report(args, pm, registry) -> int:
         registry.task(args.task)  # unknown name -> UsageError listing the valid ones
     if args.format == "md" and not args.claims:
         raise UsageError("--format md prints the claims tables: pass --claims SUITE.toml")
-    suites = []
-    for path in args.claims or []:
-        from harness.sweep import load_suite, validate_suite_claims
-
-        suite = load_suite(path)
-        if not suite.claims:
-            raise UsageError(f"suite {path!r} has no [[claim]] blocks")
-        validate_suite_claims(suite, registry)
-        suites.append(suite)
+    suites = load_claim_suites(args.claims or [], registry)
     out = args.out or runner.results_dir(args.results) / "report"
-    from harness.claims import check_claims, markdown
-
-    if args.format == "md":
-        # The claims are checked on the kept runs of reference/ (the reproduction's
-        # record, docs/reproduction.md) beside your own; --no-reference: yours alone.
-        with _Reading(args.results, reference=args.reference) as reading:
-            claims = [(s.name, s.description, check_claims(reading.store, s.claims))
-                      for s in suites]
-        print(markdown(claims), end="")
-        return 0
-    with _Reading(args.results, reference=args.reference) as reading:
-        claims = [(s.name, s.description, check_claims(reading.store, s.claims))
-                  for s in suites]
+    # The claims are checked on the kept runs of reference/ (the reproduction's record,
+    # docs/reproduction.md) beside your own; --no-reference: yours alone.
+    with Reading(args.results, reference=args.reference) as reading:
+        checked = suite_claims(reading.store, suites)
+        if args.format == "md":
+            print(claims.markdown(checked), end="")
+            return 0
         if args.task:
             tasks = [args.task]
         else:
@@ -886,8 +678,8 @@ def _cmd_report(args, pm, registry) -> int:
                 if task not in registry.tasks and task in reading.mine:
                     _err(f"harness: skipping task {task!r}: no plugin registers it now")
             tasks = [t for t in found if t in registry.tasks]
-        _write_report(reading.store, registry, tasks, out, reps=args.bootstrap,
-                      claims=claims or None, reference=reading)
+        write_report(reading.store, registry, tasks, out, reps=args.bootstrap,
+                     claims=checked or None, reference=reading)
     return 0
 
 
@@ -923,7 +715,7 @@ def _cmd_render(args, pm, registry) -> int:
 
 def _cmd_watch(args, registry) -> int:
     """``harness eval RUN_ID --render human``: play the run's policy in a live window."""
-    from harness.run.evaluation import evaluate_run
+    from harness.run.protocols import evaluate_run
 
     if args.protocol != "standard":
         raise UsageError(f"--render human plays the standard protocol only, not "
@@ -981,7 +773,7 @@ def _add_sweep_parser(sub) -> None:
     p = sub.add_parser(
         "sweep", help="run an experiment suite: a grid of runs, then evals, matches, a report",
         description="Run every point of SUITE.toml (tasks x variants x algorithms x seeds x "
-                    "override sets; format in harness/sweep.py and the README), skipping "
+                    "override sets; format in harness/experiments/sweep.py and docs/guide/sweeps.md), skipping "
                     "finished runs and resuming interrupted or failed ones, then its "
                     "follow-ups. Exit 0 all finished, 1 a run failed, 2 a bad suite, "
                     "3 points still being run by another process, 130 interrupted.")
@@ -1007,7 +799,7 @@ def _add_sweep_parser(sub) -> None:
 
 
 def _cmd_sweep(args, pm, registry) -> int:
-    from harness.sweep import sweep
+    from harness.experiments.sweep import sweep
 
     result = sweep(args.suite, workers=args.workers, results=args.results,
                    ray=args.ray is not None, ray_address=args.ray or None, preset=args.preset,

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import abc
 import importlib
+import inspect
 from typing import Any
 
 
@@ -68,6 +69,25 @@ class HeuristicPolicy(abc.ABC):
         """Actions for every live agent of ``env`` in its current state."""
 
 
+def heuristic_refusal(policy) -> str | None:
+    """Why ``policy`` (a task's ``heuristic``) cannot play, or None: it must be a class with
+    ``act(env, observations)`` and its own ``actions(env)`` (:class:`HeuristicPolicy`); ``heuristic_action``, the old name, is not read."""
+    if not inspect.isclass(policy):
+        return f"its heuristic must be a HeuristicPolicy class, not {policy!r}"
+    actions = getattr(policy, "actions", None)
+    abstract = actions is None or getattr(actions, "__isabstractmethod__", False)
+    if abstract and hasattr(policy, "heuristic_action"):
+        return (f"its heuristic {policy.__name__} implements heuristic_action, an old name "
+                "that nothing calls any more; rename it actions(self, env) -> {agent: action}")
+    if abstract:
+        return (f"its heuristic {policy.__name__} does not implement actions(self, env) -> "
+                "{agent: action}, the one step a HeuristicPolicy must have")
+    if not callable(getattr(policy, "act", None)):
+        return (f"its heuristic {policy.__name__} has no act(env, observations); derive it "
+                "from harness.heuristic.HeuristicPolicy")
+    return None
+
+
 class lazy_policy:
     """``Task.heuristic`` given as ``"module:Class"``: reading the attribute (on the class or
     an instance) imports the module and returns the class. It breaks the import circle
@@ -80,4 +100,9 @@ class lazy_policy:
         self.module, self.name = module, name
 
     def __get__(self, obj, owner=None) -> type[HeuristicPolicy]:
-        return getattr(importlib.import_module(self.module), self.name)
+        policy = getattr(importlib.import_module(self.module), self.name)
+        why = heuristic_refusal(policy)
+        if why is not None:
+            task = getattr(owner, "name", None) or getattr(owner, "__name__", "?")
+            raise TypeError(f"task {task!r}: {why}")
+        return policy

@@ -26,6 +26,20 @@ def harness_register(registry) -> None:
     """
 
 
+@hookspec(firstresult=True)
+def harness_resolve_task(name: str, registry):
+    """Called for a task name that no plugin registered (``registry.task(name)``,
+    ``name in registry.tasks``): a plugin with a name scheme of its own (the PettingZoo
+    adapter's ``pettingzoo:MODULE:CALLABLE``) returns the task class ``name`` stands for,
+    or None when ``name`` is not of its scheme. The first answer that is not None wins.
+
+    A name of the plugin's scheme that cannot be made (a module that does not import) is
+    a :class:`harness.errors.UsageError` with a sentence, raised here. Declare the scheme
+    in ``harness_register`` with ``registry.add_task_scheme(pattern, what)``, so that
+    ``harness list tasks`` and the refusal of an unknown name mention it.
+    """
+
+
 @hookspec
 def harness_run_finished(run_dir: str, record: dict) -> None:
     """Called after a run ended (finished, interrupted or failed) and was recorded.

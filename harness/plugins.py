@@ -31,6 +31,7 @@ BUILTIN_PLUGINS = (
     "tasks.key_to_door",
     "tasks.volleyball",
     "tasks.collective_transport",
+    "plugins.pettingzoo_adapter",
 )
 
 ENTRY_POINT_GROUP = "harness"
@@ -85,6 +86,7 @@ def build(builtin=BUILTIN_PLUGINS, entry_points: bool = True, extra=()) -> tuple
             registry.errors[name + ".traceback"] = traceback.format_exc()
     pm.check_pending()
     registry.current_plugin = "?"
+    registry.resolver = pm.hook.harness_resolve_task
     return pm, registry
 
 

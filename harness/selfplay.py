@@ -20,8 +20,8 @@ Departures from ML-Agents, each for a reason:
   reward, which a dense reward makes meaningless). It plays the opponent's
   rating: a snapshot keeps the rating it had when saved and moves opposite to
   the learner; the latest policy counts as rated like the learner.
-* K is explicit (``elo_k``, default 16; the rule is :mod:`leaderboard.ratings`'s,
-  restated here: :func:`elo_update`).
+* K is explicit (``elo_k``, default 16); the rule is :mod:`leaderboard.ratings`'s
+  (:func:`elo_update` is its ``update``).
 
 What lives here: :class:`SelfPlayConfig`; :class:`SelfPlaySchedule`, the
 clock-driven bookkeeping, which holds policy weights as opaque objects and
@@ -49,30 +49,13 @@ import numpy as np
 
 from harness.config import ConfigError, option
 
+# One Elo rule, leaderboard.ratings's (SPEC 4.3.4): the learner's rating during self-play
+# uses the same formula and constants as the leaderboard's incremental Elo.
+from leaderboard.ratings import DEFAULT_K, INITIAL_RATING  # noqa: F401 (this module's API too)
+from leaderboard.ratings import expected as elo_expected  # noqa: F401
+from leaderboard.ratings import update as elo_update
+
 LEARNER, OPPONENT = "learner", "opponent"
-
-# --- Elo -------------------------------------------------------------------------
-# The same rule and constants as leaderboard.ratings (SPEC 4.3.4), kept here so
-# that the core does not import the leaderboard; tests/test_ratings.py checks
-# that the two agree.
-
-INITIAL_RATING = 1200.0
-"""Rating of a new player, and the learner's at the start."""
-DEFAULT_K = 16.0
-"""Elo K factor (ML-Agents' self-play docs; see :mod:`leaderboard.ratings` for why not 1)."""
-
-
-def elo_expected(ra: float, rb: float) -> float:
-    """Expected score of a player rated ``ra`` against one rated ``rb``."""
-    return 1.0 / (1.0 + 10.0 ** ((rb - ra) / 400.0))
-
-
-def elo_update(ra: float, rb: float, score_a: float, k: float = DEFAULT_K) -> tuple[float, float]:
-    """Both ratings after one game in which A scored ``score_a``; what A gains, B loses."""
-    if not 0.0 <= score_a <= 1.0:
-        raise ValueError(f"score_a must be in [0, 1] (1 win, 0.5 draw, 0 loss), got {score_a}")
-    change = k * (score_a - elo_expected(ra, rb))
-    return ra + change, rb - change
 
 
 @dataclass

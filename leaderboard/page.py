@@ -46,7 +46,7 @@ import numpy as np
 from leaderboard import stats
 from leaderboard.report import (ANCHORS, RATING_ANCHOR, REFERENCE_PLAYER, Metric, algo_label,
                                 default_command, is_reference_player, leaderboard_rows,
-                                setting_key, setting_of, source_label, unranked_rows,
+                                number, setting_key, setting_of, source_label, unranked_rows,
                                 varying_algo_options, varying_options)
 from leaderboard.store import STANDARD_PROTOCOL, Store
 
@@ -205,14 +205,6 @@ def _file_part(text: str) -> str:
     return part[:71] + "_" + hashlib.sha1(str(text).encode()).hexdigest()[:8]
 
 
-def _fmt(value: float | None) -> str:
-    if value is None or not math.isfinite(value):
-        return "-"
-    if abs(value) >= 100 and abs(value) < 1e6:
-        return f"{value:.0f}"
-    return f"{value:.3g}"
-
-
 def _norm(value: float | None) -> str:
     return "-" if value is None or not math.isfinite(value) else f"{value:.2f}"
 
@@ -221,8 +213,8 @@ def _interval(cell: dict | None) -> str:
     if cell is None:
         return "-"
     if cell["low"] == cell["high"] == cell["value"]:  # one run, or runs that all scored alike
-        return _fmt(cell["value"])
-    return f"{_fmt(cell['value'])} [{_fmt(cell['low'])}, {_fmt(cell['high'])}]"
+        return number(cell["value"])
+    return f"{number(cell['value'])} [{number(cell['low'])}, {number(cell['high'])}]"
 
 
 def _plt():
@@ -549,7 +541,7 @@ class _Builder:
                                     for runs in with_key.values() for r in runs])
             if value is not None:
                 zero_sum = task.competitive and key == "return_mean" and value == 0
-                flat.append(f"{key} {_fmt(value)}" + (
+                flat.append(f"{key} {number(value)}" + (
                     " (zero-sum: the teams' rewards cancel; the ratings rank the players)"
                     if zero_sum else ""))
                 continue
@@ -752,7 +744,7 @@ class _Builder:
                 run = runs.get(player)
                 algo = run["algo"] if run else player
                 elo = self.store.metric_series(player, "elo") if run else []
-                last_elo = _fmt(elo[-1][1]) if elo else "-"
+                last_elo = number(elo[-1][1]) if elo else "-"
                 ci = ("-" if not math.isfinite(r.ci_low[player])
                       else "held (anchor)" if player == RATING_ANCHOR
                       else f"{r.ci_low[player]:.0f} to {r.ci_high[player]:.0f}")
@@ -1127,13 +1119,13 @@ def _entry_label(row: dict, budgets: bool) -> str:
     return label + (" (reference)" if row["source"] == "reference" else "")
 
 
-def claims_blocks(doc: Doc, claims: list[tuple[str, str, list[dict]]]) -> None:
+def claims_blocks(doc: Doc, claims: list[dict]) -> None:
     """The "Thesis claims" section: per suite (chapter) one line per claim, the thesis's
     number next to the measured one with its verdict, n and budget, then the selected
-    runs' numbers. ``claims``: (suite name, description, results of
-    ``harness.claims.check_claims``)."""
-    from harness.claims import VERDICTS, runs_table, summary_table
-
+    runs' numbers. ``claims``: one dict a suite, as the experiments wing makes them
+    (``harness.experiments.claims.section``): ``suite``, ``description``, ``claims`` (one
+    result a claim, each with its ``verdict``), ``counts`` (verdict -> how many),
+    ``summary`` and ``runs`` (each ``{"header", "rows"}``, the summary's rows one a claim)."""
     doc.heading(2, "Thesis claims", anchor="claims")
     doc.para("Each claim selects finished runs by task, algorithm, variant and stored "
              "options, at the largest budget the store holds for it, and checks the "
@@ -1142,18 +1134,18 @@ def claims_blocks(doc: Doc, claims: list[tuple[str, str, list[dict]]]) -> None:
              "measured (no finished, evaluated run or no game).", "small")
     colour = {"reproduced": "background:#e3f4e1", "not reproduced": "background:#f8e0e0",
               "inconclusive": "background:#fdf3d0", "not measured": "background:#eeeeee"}
-    for name, description, results in claims:
-        doc.heading(3, f"Suite {name}")
-        if description:
-            doc.para(description, "small")
-        doc.para(", ".join(f"{sum(r['verdict'] == v for r in results)} {v}" for v in VERDICTS))
-        header, rows = summary_table(results)
-        styles = [[""] * (len(header) - 1) + [colour[r["verdict"]]] for r in results]
+    for sec in claims:
+        doc.heading(3, f"Suite {sec['suite']}")
+        if sec["description"]:
+            doc.para(sec["description"], "small")
+        doc.para(", ".join(f"{n} {v}" for v, n in sec["counts"].items()))
+        header, rows = sec["summary"]["header"], sec["summary"]["rows"]
+        styles = [[""] * (len(header) - 1) + [colour.get(r["verdict"], "")]
+                  for r in sec["claims"]]
         doc.table(header, rows, cell_styles=styles)
-        header, rows = runs_table(results)
         doc.para("The selected runs, with the thesis's numbers of the claims that use them:",
                  "small")
-        doc.table(header, rows)
+        doc.table(sec["runs"]["header"], sec["runs"]["rows"])
 
 
 def build_report(store: Store, tasks: list[TaskInfo], out_dir: str | os.PathLike, *,
@@ -1196,8 +1188,8 @@ def build_report(store: Store, tasks: list[TaskInfo], out_dir: str | os.PathLike
     if not tasks:
         doc.para("No task has recorded runs or matches yet.", "note")
     if claims:
-        data.append({"thesis_claims": [{"suite": n, "description": d, "claims": r}
-                                       for n, d, r in claims]})
+        data.append({"thesis_claims": [{k: sec[k] for k in ("suite", "description", "claims")}
+                                       for sec in claims]})
     paths = {"html": out / "index.html", "markdown": out / "report.md",
              "json": out / "report.json"}
     paths["html"].write_text(doc.html(out), encoding="utf-8")

@@ -62,22 +62,43 @@ def _sections(run: dict) -> dict:
     return sections if isinstance(sections, dict) else {}
 
 
+DEFAULT_SETTING_OPTIONS = ("reward",)
+"""The task options that make a setting of their own where a run's config names none
+(``Task.setting_options``' default; runs from before tasks declared them)."""
+
+
+def setting_options(run: dict) -> tuple[str, ...]:
+    """The task options that make the run's setting besides its variant, as its task
+    declared them (``setting_options`` in its config, else the reward alone)."""
+    config = run.get("config") if isinstance(run.get("config"), dict) else {}
+    return tuple(config.get("setting_options") or DEFAULT_SETTING_OPTIONS)
+
+
+def setting_value(options: Mapping, names: tuple[str, ...] = DEFAULT_SETTING_OPTIONS) -> str:
+    """The values of the setting options ``names`` among task ``options``, as the
+    ``reward`` column shows them: the reward's value bare, any other as ``name=value``,
+    joined by ``", "``; ``'-'`` where the task has none of them."""
+    parts = [str(options[k]) if k == "reward" else f"{k}={_plain(options[k])}"
+             for k in names if k in options and options[k] is not None]
+    return ", ".join(parts) or "-"
+
+
 def reward_of(run: dict) -> str:
-    """The reward setting a run trained under (its ``task.reward`` option), or ``'-'`` for
-    a task without one. Runs of different reward settings never share a ranking."""
+    """The setting a run trained under beside its variant: its task's ``setting_options``
+    (:func:`setting_value`; the ``task.reward`` option unless the task declared others), or
+    ``'-'`` for a task without them. Runs of different settings never share a ranking."""
     task = _sections(run).get("task", {})
-    reward = task.get("reward") if isinstance(task, dict) else None
-    return "-" if reward is None else str(reward)
+    return setting_value(task, setting_options(run)) if isinstance(task, dict) else "-"
 
 
 def _task_options(run: dict) -> dict:
-    """The run's task options that make its setting: the reward aside (a setting of its
-    own), and those its task declared not to change the results (``same_results_options``
-    in its config: how rays are cast, say) left out."""
+    """The run's task options that make its setting: its setting options aside (a setting
+    of their own, :func:`reward_of`), and those its task declared not to change the results
+    (``same_results_options`` in its config: how rays are cast, say) left out."""
     task = _sections(run).get("task", {})
     config = run.get("config") if isinstance(run.get("config"), dict) else {}
-    same = set(config.get("same_results_options") or ())
-    return ({k: v for k, v in task.items() if k != "reward" and k not in same}
+    left_out = set(config.get("same_results_options") or ()) | set(setting_options(run))
+    return ({k: v for k, v in task.items() if k not in left_out}
             if isinstance(task, dict) else {})
 
 
@@ -439,12 +460,14 @@ def format_quoted(rows: list[dict]) -> str:
     return "\n".join(out) + "\n"
 
 
-def _number(value: float | None) -> str:
-    """Three significant figures, but whole numbers up to 10^6 in full (episode lengths)."""
-    if value is None:
+def number(value: float | None) -> str:
+    """A measured number as every table here writes it (the leaderboard, the report, the
+    claims): three significant figures, but whole numbers from 100 up to 10^7 in full with
+    thousands separators (episode lengths, budgets); ``-`` for none or a non-finite value."""
+    if value is None or not math.isfinite(value):
         return "-"
-    if abs(value) >= 100 and abs(value) < 1e6:
-        return f"{value:.0f}"
+    if abs(value) >= 100 and abs(value) < 1e7:
+        return f"{value:,.0f}"
     return f"{value:.3g}"
 
 
@@ -452,7 +475,7 @@ def _metric_cell(row: dict, key: str) -> str:
     cell = row["metrics"].get(key, {"mean": None, "std": None})
     if cell["mean"] is None:
         return "-"
-    return f"{_number(cell['mean'])} ± {_number(cell['std'])}"
+    return f"{number(cell['mean'])} ± {number(cell['std'])}"
 
 
 def _normalized_cell(row: dict, key: str) -> str:

@@ -21,7 +21,7 @@ evaluation episodes, and aggregates the runs' scores, a ``(runs, tasks)`` matrix
 
 These are rliable's definitions written out in numpy (so the leaderboard needs no
 other package); ``tests/test_report.py`` checks them against rliable's formulas and
-``benchmarks/marl_eval_check.py`` against rliable itself, in a Python 3.10 venv.
+``benchmarks/checks/marl_eval_check.py`` against rliable itself, in a Python 3.10 venv.
 
 One run gives one score: its interval has no width, because nothing is known of the
 spread between seeds; the report says how many runs and how many distinct evaluation

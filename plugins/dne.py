@@ -11,7 +11,7 @@ Learning", as the thesis uses it (SPEC task 1, 3.3.1 and 3.3.5):
   defaults, U(±1/√fan_in) weights and biases, which leave a random network all
   but blind to its input: on collective_transport its action scores move over
   observations by 17 % of its fixed offsets between actions, 51 % with lecun,
-  and 9 of 24 such genomes never change action, 4 with lecun; docs/RESULTS.md,
+  and 9 of 24 such genomes never change action, 4 with lecun; docs/notes/2026-12-learning-signal.md,
   "collective_transport: the cause, and the fix");
 - its fitness is the episode's reward summed over all robots (the mean over
   ``episodes_per_individual`` episodes); every robot of an individual runs that
@@ -33,7 +33,7 @@ Learning", as the thesis uses it (SPEC task 1, 3.3.1 and 3.3.5):
   typically do on one layout (one elite: −2155 to +3534 over 5 layouts; the
   median range within a generation: 3279), so with C = 0 the
   elite that one layout picks is mostly luck, and a good genome is soon displaced
-  (docs/RESULTS.md, "DNE's elites on fixed layouts"). Default 0: the earlier runs'
+  (docs/notes/2026-12-collective-transport.md, "DNE's elites on fixed layouts"). Default 0: the earlier runs'
   behaviour. The extra episodes count as agent-steps.
 
 Budget: ``ctx.total_steps`` agent-steps (each episode adds its robots' steps,
@@ -64,10 +64,10 @@ convolutions); each individual's weights are rounded to bfloat16 once for its ep
 with AVX-512 BF16 or AMX that halves the forward pass of the thesis's CameraNet (36 robots,
 32×32×12 images: 8.8 → 4.5 ms a step here under autocast, a quarter to a third less again with the
 weights rounded once), two thirds of an episode step; a thesis-size generation on 2 cores
-took 291 s in float32 and 223 s in bfloat16 (``benchmarks/dne_generation.py``,
-docs/RESULTS.md; about 6 % less since). On a CPU without them bfloat16 is emulated and far
+took 291 s in float32 and 223 s in bfloat16 (``benchmarks/perf/dne_generation.py``,
+docs/notes/2026-12-speed.md; about 6 % less since). On a CPU without them bfloat16 is emulated and far
 slower (an AVX2 AMD EPYC: 27.1 ms a step against float32's 7.8 ms at 16×16 images,
-``benchmarks/dne_generation.py --profile``), and
+``benchmarks/perf/dne_generation.py --profile``), and
 the run logs a warning (:func:`native_bfloat16`). The scores are float32's
 rounded (about 3 significant digits), so a genome's greedy actions, and so its fitness,
 can differ from float32's; selection and the elite's acting both use the run's precision.
@@ -95,7 +95,7 @@ own evaluations (checked on a 2-CPU instance, tests/test_ray.py). On a cluster,
 every node needs harness, its plugins and whatever ``make_env`` imports. The
 fitnesses and the elite are those of ``executor=processes`` for the same seed.
 Without Ray installed, the run is refused before it starts (``pip install
-'harness[ray]'``).
+'harness-marl[ray]'``).
 
 Checkpoints (every generation, to ``<run_dir>/checkpoints/latest``): one
 ``population.npz`` (the last evaluated population, its fitnesses and the state
@@ -111,7 +111,7 @@ Every individual (``<run_dir>/individuals.jsonl``, one line per generation): its
 and its episode summary (the task's metrics, e.g. collective_transport's food–nest
 distance), in population order, index 0 the elite carried over (in generation 1,
 individual 0); so what selection rewarded can be read afterwards, e.g. the correlation
-of fitness with the distance in each generation (``benchmarks/dne_selection.py``). A resumed
+of fitness with the distance in each generation (``benchmarks/investigations/dne_selection.py``). A resumed
 run drops lines of generations its checkpoint does not have.
 """
 
@@ -162,7 +162,7 @@ class Config:
                                 domain="at_least_one")
     progress: bool = option(True, "Show a bar over each generation's individuals (on a terminal only).")
     executor: str = option("processes", "Where the population is evaluated: processes (dne.workers local "
-                           "processes) or ray (one Ray task per individual; needs pip install 'harness[ray]').",
+                           "processes) or ray (one Ray task per individual; needs pip install 'harness-marl[ray]').",
                            choices=("processes", "ray"))
     ray_address: str = option("", "Ray cluster for executor=ray when this process has none yet "
                               "('': $RAY_ADDRESS, else a new local instance).",
@@ -221,7 +221,7 @@ def action_scores(net: CameraNet, x, precision: str = "float32") -> torch.Tensor
 def native_bfloat16() -> bool:
     """Whether oneDNN runs bfloat16 natively on this CPU (AVX-512 BF16 or AMX). Without it
     bfloat16 is emulated: on an AVX2 AMD EPYC the thesis's CameraNet (36 robots, 16x16x12
-    images) took 27.1 ms a step against float32's 7.8 ms (``benchmarks/dne_generation.py
+    images) took 27.1 ms a step against float32's 7.8 ms (``benchmarks/perf/dne_generation.py
     --profile``)."""
     try:
         return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
@@ -311,7 +311,7 @@ def _ray_play(token: str, make_env: Callable[[int], Task], seed: int, config: Co
     return play(env, net, params, seeds, config.sample_actions, config.precision)
 
 
-RAY_MISSING = ("dne.executor=ray needs Ray, which is not installed: pip install 'harness[ray]' "
+RAY_MISSING = ("dne.executor=ray needs Ray, which is not installed: pip install 'harness-marl[ray]' "
                "(or pip install 'ray>=2.9'), or use dne.executor=processes")
 
 

@@ -25,7 +25,7 @@ class Heuristic(Algorithm):
     name = "heuristic"
     description = "the task's scripted policy (privileged state; anchors the leaderboard)"
     Config = HeuristicConfig
-    action_kinds = ("discrete", "continuous")
+    action_kinds = ("discrete", "continuous", "multi_discrete")
     competitive_ok = True
     trains = False
 
@@ -39,7 +39,11 @@ class Heuristic(Algorithm):
         reason = super().supports(task_cls, task_config, config)
         if reason:
             return reason
-        if task_cls.heuristic is None:
+        try:
+            policy = task_cls.heuristic
+        except TypeError as exc:  # a lazy_policy whose class breaks the contract
+            return str(exc)
+        if policy is None:
             return f"task {task_cls.name!r} ships no scripted heuristic"
         return None
 

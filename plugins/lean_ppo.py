@@ -21,7 +21,7 @@ What it does not do (it refuses the run, saying so, before training): competitiv
 (self-play lives in the SB3 path), camera (Dict) observations, attention, and action
 spaces other than Discrete. Its random numbers come from its own generators seeded by
 the run's seed, so a run is reproducible, but it is not SB3's run bit for bit (different
-draws); ``benchmarks/lean_ppo_curve.py`` compares the two learning curves over seeds.
+draws); ``benchmarks/checks/lean_ppo_curve.py`` compares the two learning curves over seeds.
 
 Checkpoints and stops fall on update boundaries, as SB3's (``plugins/sb3/base.py``): at the
 start of each rollout the loop takes its continuation (the generators, the episode counters
@@ -43,6 +43,7 @@ from gymnasium import spaces
 from torch import nn
 
 from harness.api import RunContext, Task
+from plugins.nets import ACTIVATIONS
 from plugins.sb3 import continuation as cont
 from plugins.sb3.vec import SharedPolicyVecEnv
 
@@ -85,8 +86,6 @@ class LeanPPO:
     """Actor, critic, optimiser and the training loop; ``PPOAlgorithm`` delegates to it."""
 
     def __init__(self, config, make_env, seed: int):
-        from plugins.ppo import ACTIVATIONS
-
         self.config, self.make_env, self.seed = config, make_env, seed
         self.steps_done = 0
         self.episode_counts: list[int] | None = None

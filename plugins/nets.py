@@ -20,6 +20,8 @@ What lives here:
   architecture as :class:`CameraNet`.
 - :func:`batch_observations` — per-agent observations stacked into one batch
   of tensors (one forward pass for all robots).
+- :data:`ACTIVATIONS` — the hidden layers' activations by option name (``ppo.activation``,
+  both of PPO's implementations).
 
 Padding 1 makes each conv layer halve an even side: 32 → 16 → 8 → 4 → 2 (the
 default camera; 256 conv features) and 128 → … → 8 (the thesis's camera; 4,096
@@ -36,6 +38,8 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
+
+ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "swish": torch.nn.SiLU}
 
 CONV_LAYERS = 4
 KERNEL, STRIDE, PADDING = 4, 2, 1

@@ -27,12 +27,12 @@ splitting observations by the task's ``entity_layout()``.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import torch
 from gymnasium import spaces
 from stable_baselines3 import PPO
 
@@ -40,13 +40,12 @@ from harness.api import Task
 from harness.config import ConfigError, Range, option
 from harness.hookspecs import hookimpl
 from harness.selfplay import SelfPlayConfig, option_of
+from plugins.nets import ACTIVATIONS
 from plugins.sb3.base import RunCallback, SB3Algorithm
 
 # SB3 warns when batch_size does not divide the rollout (2048 agent-steps over 36 sub-envs
 # is 2016): it only means one smaller mini-batch per epoch, so keep the logs readable.
 warnings.filterwarnings("ignore", message="You have specified a mini-batch size", category=UserWarning)
-
-ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "swish": torch.nn.SiLU}
 
 
 @dataclass
@@ -106,9 +105,15 @@ class Config:
                               "one rollout")
 
 
-TABLE_5_2 = dict(hidden_units=256, num_layers=2, batch_size=128, buffer_size=2048,
-                 learning_rate=3e-4, gamma=0.95, clip_range=0.2)
-"""The thesis's PPO settings for key-to-door (Table 5.2), which are also the built-in defaults."""
+THESIS_KEYS = ("hidden_units", "num_layers", "batch_size", "buffer_size", "learning_rate",
+               "gamma", "clip_range")
+"""The options the thesis's PPO tables give."""
+TABLE_5_2 = {f.name: f.default for f in sorted(
+    (f for f in dataclasses.fields(Config) if f.name in THESIS_KEYS),
+    key=lambda f: THESIS_KEYS.index(f.name))}
+"""The thesis's PPO settings for key-to-door (Table 5.2): the built-in defaults, read from
+:class:`Config` (256 units, 2 layers, batch 128, buffer 2048, learning rate 3e-4, gamma
+0.95, clip 0.2)."""
 TABLE_4_3 = dict(hidden_units=256, num_layers=2, batch_size=2048, buffer_size=20480,
                  learning_rate=2e-4, gamma=0.96, clip_range=0.15)
 """The thesis's PPO settings for volleyball (Table 4.3)."""
@@ -128,7 +133,7 @@ class PPOAlgorithm(SB3Algorithm):
     name = "ppo"
     description = "PPO (Stable-Baselines3), one policy shared by all robots."
     Config = Config
-    action_kinds = ("discrete", "continuous")
+    action_kinds = ("discrete", "continuous", "multi_discrete")
     competitive_ok = True
     sb3_class = PPO
     Callback = PPOCallback
@@ -148,38 +153,30 @@ class PPOAlgorithm(SB3Algorithm):
             why = refusal(task_cls, task_config, config)
         return why
 
-    # -- ppo.impl=lean: plugins/lean_ppo.py does the work; SB3's life cycle otherwise ------
+    # -- ppo.impl: the implementation that trains, acts, saves and loads -------------------
 
-    def _lean(self):
-        if getattr(self.config, "impl", "sb3") != "lean":
-            return None
-        if getattr(self, "_lean_ppo", None) is None:
-            from plugins.lean_ppo import LeanPPO
-
-            self._lean_ppo = LeanPPO(self.config, self.make_env, self.seed)
-        return self._lean_ppo
+    def _engine(self):
+        """The implementation ``ppo.impl`` picks, made once: SB3's life cycle (``sb3``) or
+        plugins/lean_ppo.py (``lean``); the methods below hand their work to it."""
+        if self.__dict__.get("_impl") is None:
+            self._impl = IMPLEMENTATIONS[getattr(self.config, "impl", "sb3")](self)
+        return self._impl
 
     def _learn(self, ctx) -> None:
-        lean = self._lean()
-        if lean is None:
-            return super()._learn(ctx)
-        lean.learn(ctx)
-        self.steps_done = lean.steps_done
+        engine = self._engine()
+        engine.learn(ctx)
+        self.steps_done = engine.steps_done
 
     def act_batch(self, envs, observations):
-        lean = self._lean()
-        return super().act_batch(envs, observations) if lean is None else lean.act_batch(envs, observations)
+        return self._engine().act_batch(envs, observations)
 
     def save(self, path: str) -> None:
-        lean = self._lean()
-        return super().save(path) if lean is None else lean.save(path)
+        return self._engine().save(path)
 
     def load(self, path: str) -> None:
-        lean = self._lean()
-        if lean is None:
-            return super().load(path)
-        lean.load(path)
-        self.steps_done = lean.steps_done
+        engine = self._engine()
+        engine.load(path)
+        self.steps_done = engine.steps_done
 
     def _hyperparameters(self, num_envs: int) -> dict[str, Any]:
         c = self.config
@@ -212,6 +209,44 @@ class PPOAlgorithm(SB3Algorithm):
                           features_extractor_kwargs=dict(layout=layout_of(task),
                                                          units=self.config.attention_units))
         return kwargs
+
+
+class SB3Engine:
+    """``ppo.impl=sb3``: Stable-Baselines3's PPO through :class:`SB3Algorithm`'s life cycle,
+    on the algorithm itself (its model, callbacks and checkpoints)."""
+
+    def __init__(self, algo: PPOAlgorithm):
+        self.algo = algo
+
+    @property
+    def steps_done(self) -> int:
+        return self.algo.steps_done
+
+    def learn(self, ctx) -> None:
+        SB3Algorithm._learn(self.algo, ctx)
+
+    def act_batch(self, envs, observations):
+        return SB3Algorithm.act_batch(self.algo, envs, observations)
+
+    def save(self, path: str) -> None:
+        SB3Algorithm.save(self.algo, path)
+
+    def load(self, path: str) -> None:
+        SB3Algorithm.load(self.algo, path)
+
+
+def _lean_engine(algo: PPOAlgorithm):
+    """``ppo.impl=lean``: plugins/lean_ppo.py, the same PPO in plain torch (imported only
+    when asked for)."""
+    from plugins.lean_ppo import LeanPPO
+
+    return LeanPPO(algo.config, algo.make_env, algo.seed)
+
+
+IMPLEMENTATIONS = {"sb3": SB3Engine, "lean": _lean_engine}
+"""``ppo.impl`` -> what makes its implementation of an algorithm: an object with
+``steps_done``, ``learn(ctx)``, ``act_batch(envs, observations)``, ``save(path)`` and
+``load(path)``. The option's choices are these names (tests/test_lean_ppo.py checks)."""
 
 
 @hookimpl

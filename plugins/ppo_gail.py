@@ -139,6 +139,17 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
         if why is None and "camera_width" in _option_names(task_cls):
             why = (f"ppo_gail's discriminator takes vector observations, and task "
                    f"{task_cls.name!r} observes through cameras")
+        auto = config is None or (config.gail_expert == "auto" and not config.gail_demos)
+        if why is None and auto and EXPERT_REWARD not in _reward_choices_of(task_cls):
+            try:
+                heuristic = task_cls.heuristic
+            except TypeError:  # one that breaks the contract: the heuristic plugin says why
+                heuristic = None
+            if heuristic is None:
+                why = (f"ppo_gail with gail.expert=auto imitates a PPO expert trained on "
+                       f"task.reward={EXPERT_REWARD} or else the task's heuristic, and task "
+                       f"{task_cls.name!r} has neither; name an expert (gail.expert=RUN_ID "
+                       "or ref:NAME) or demonstrations (gail.demos=FILE)")
         return why
 
     @classmethod

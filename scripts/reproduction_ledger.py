@@ -27,7 +27,7 @@ QUEUE = REPO / "suites" / "campaign.toml"
 
 
 def _cell(text) -> str:
-    from harness.claims import _md
+    from harness.experiments.claims import _md
 
     return _md(text)
 
@@ -45,9 +45,9 @@ def _steps(n) -> str:
 
 def ledger(reference: Path, queue_file: Path = QUEUE) -> str:
     from harness import plugins
-    from harness.claims import VERDICTS, check_claims
+    from harness.experiments.claims import VERDICTS, check_claims
+    from harness.experiments.sweep import load_suite
     from harness.run import reference as ref
-    from harness.sweep import load_suite
     from leaderboard.overlay import StoreCopy
 
     registry = plugins.get()[1]

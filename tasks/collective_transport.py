@@ -120,6 +120,7 @@ from harness.api import Metric, Task
 from harness.config import ConfigError, Range, option
 from harness.heuristic import lazy_policy
 from harness.hookspecs import hookimpl
+from harness.run.spec import task_entry_points
 from harness.sim import compiled
 from harness.sim.camera import FLOOR, FOOD, NEST, PALETTE, CameraSpec, _pinhole, pixel_fractions
 from harness.sim.physics import BodySpec, RobotSpec, ray_origins
@@ -234,6 +235,7 @@ class CollectiveTransport(Task):
         "obstacles": "three walls between foods and nest, none in front of thesis Food 3 (index 2)",
     }
     action_kind = "discrete"
+    observation_kind = "dict"   # camera images and sensor values
     competitive = False
     same_results_options = ("ray_casts",)  # compiled kernels: numpy's images and sensors
     ranking = (Metric("food_nest_distance", False, "mean food–nest distance"),
@@ -519,17 +521,7 @@ def _paint_food_tops(labels, pos, head, spec, cam_z, food_pos, food_radius, food
     return labels
 
 
-def parallel_env(**kwargs):
-    """PettingZoo's entry point: ``parallel_env(backend="pymunk", variant=..., config={...})``,
-    checked as a run's options are (:func:`harness.run.make_task`)."""
-    from harness.run import make_task
-
-    return make_task(CollectiveTransport, **kwargs)
-
-
-def env(**kwargs):
-    from pettingzoo.utils.conversions import parallel_to_aec
-    return parallel_to_aec(parallel_env(**kwargs))
+parallel_env, env = task_entry_points(CollectiveTransport)  # PettingZoo's entry points
 
 
 @hookimpl

@@ -56,6 +56,7 @@ from harness.api import Metric, Task
 from harness.config import ConfigError, option
 from harness.heuristic import lazy_policy
 from harness.hookspecs import hookimpl
+from harness.run.spec import task_entry_points
 from harness.sim import compiled
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_ROBOT, HIT_WALL
 from harness.sim.physics import (BodySpec, RobotSpec, in_zone_worlds, ray_cast_worlds, ray_origins,
@@ -456,17 +457,7 @@ for _hit, _col in _TAG_OF_HIT.items():
     _TAG_ONEHOT[_hit, _col] = 1.0
 
 
-def parallel_env(**kwargs):
-    """PettingZoo's entry point: ``parallel_env(backend="pymunk", variant=..., config={...})``,
-    checked as a run's options are (:func:`harness.run.make_task`)."""
-    from harness.run import make_task
-
-    return make_task(KeyToDoor, **kwargs)
-
-
-def env(**kwargs):
-    from pettingzoo.utils.conversions import parallel_to_aec
-    return parallel_to_aec(parallel_env(**kwargs))
+parallel_env, env = task_entry_points(KeyToDoor)  # PettingZoo's entry points
 
 
 @hookimpl

@@ -118,6 +118,7 @@ from harness.api import Task
 from harness.config import ConfigError, Range, option
 from harness.heuristic import lazy_policy
 from harness.hookspecs import hookimpl
+from harness.run.spec import task_entry_points
 from harness.sim import geometry
 from harness.sim.hits import HIT_ROBOT, HIT_WALL
 from harness.sim.physics import RobotSpec
@@ -193,7 +194,7 @@ class Volleyball(Task):
     name = "volleyball"
     description = "2 v 2 beach volleyball over a 3 m net, one point per episode (thesis ch. 4)"
     variants = {"point": "one point per episode: the ball drops above a random half"}
-    action_kind = "discrete"
+    action_kind = "multi_discrete"
     competitive = True
     stored_defaults = {"ball_direction": "scaled"}   # what runs recorded before the option saw
     ranking = ()   # competitive: ranked by ratings from matches
@@ -524,17 +525,7 @@ def _mirror(p):
     return np.array([COURT[2], COURT[3]]) - np.asarray(p, float)
 
 
-def parallel_env(**kwargs):
-    """PettingZoo's entry point: ``parallel_env(backend="pymunk", variant=..., config={...})``,
-    checked as a run's options are (:func:`harness.run.make_task`)."""
-    from harness.run import make_task
-
-    return make_task(Volleyball, **kwargs)
-
-
-def env(**kwargs):
-    from pettingzoo.utils.conversions import parallel_to_aec
-    return parallel_to_aec(parallel_env(**kwargs))
+parallel_env, env = task_entry_points(Volleyball)  # PettingZoo's entry points
 
 
 @hookimpl

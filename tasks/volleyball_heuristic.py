@@ -47,7 +47,7 @@ class VolleyballHeuristic(HeuristicPolicy):
 
         Against ``random`` it wins 98 of 100 games, sides swapped every game
         (``harness match heuristic random --task volleyball --games 100``, pymunk;
-        docs/RESULTS.md); ``tests/test_volleyball.py::test_heuristic_beats_random`` plays
+        docs/notes/2026-12-volleyball.md); ``tests/test_volleyball.py::test_heuristic_beats_random`` plays
         10 a side. The points it loses it could not reach in time, or the contact went
         otherwise than its model said."""
         c, w = self.cfg, env.world

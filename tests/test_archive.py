@@ -20,7 +20,8 @@ from harness.config import option
 from harness.errors import UsageError
 from harness.hookspecs import hookimpl
 from harness.run.archive import (FORMAT_VERSION, archive_run, archive_size, import_archive,
-                                 load_archive, reproduce_command, resume_archive)
+                                 load_archive, reproduce_command)
+from harness.run.lifecycle import resume_archive
 from leaderboard.store import Store
 
 FAST = ["run.eval_episodes=2", "run.progress=false", "toy_learner.learn_rate=0.05"]

@@ -1,7 +1,7 @@
 """Backend-free camera maths: the pinhole model, labels and their colours.
 
 What a camera sees in a world is a backend check and lives in the conformance
-suite (harness/sim/conformance.py), which every backend runs.
+suite (harness/sim/conformance/), which every backend runs.
 """
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Thesis claims (harness/claims.py): checked on a store of real tiny runs and matches,
+"""Thesis claims (harness/experiments/claims.py): checked on a store of real tiny runs and matches,
 each verdict kind, selection by stored options (not by sweep keys), the report's section
 and the Markdown print, and bad claims refused with exit 2."""
 
@@ -12,8 +12,8 @@ import pytest
 
 import toy_task
 from harness import run as runner
-from harness.claims import check_claims
-from harness.sweep import SuiteError, load_suite, validate_suite_claims
+from harness.experiments.claims import check_claims
+from harness.experiments.sweep import SuiteError, load_suite, validate_suite_claims
 from leaderboard.store import Store
 
 COMMON = ["run.eval_episodes=3", "run.progress=false"]
@@ -33,7 +33,7 @@ def store_dir(tmp_path_factory):
         assert result.status == "finished"
         return result.run_id
 
-    # Seed 1 also sets an option no claim names (as benchmarks/key_to_door_table51.py's
+    # Seed 1 also sets an option no claim names (as the retired benchmarks/key_to_door_table51.py's
     # hier runs pass hier.subcontrollers): another sweep key, the same selection.
     ids = {"learns": [go("toy_walk", "toy_learner", 60, seed=s, variant="near", sets=sets)
                       for s, sets in ((0, ()), (1, ["toy_learner.step_sleep=0.0001"]))],
@@ -292,7 +292,7 @@ def test_where_matches_stored_options_not_sweep_keys(tmp_path, store_dir):
 
 
 def test_the_sweeps_report_follow_up_has_the_claims(tmp_path):
-    from harness.sweep import sweep
+    from harness.experiments.sweep import sweep
 
     suite = _write(tmp_path, """
         [suite]
@@ -334,7 +334,7 @@ def test_the_sweeps_report_follow_up_has_the_claims(tmp_path):
 def test_a_coin_toss_is_inconclusive_and_a_clear_win_is_reproduced():
     """Direction alone is no reproduction: 52 of 100 games won is inside the Wilson
     interval of 0.5, 80 of 100 is not; two ratings whose intervals overlap tell nothing."""
-    from harness.claims import _overlap
+    from harness.experiments.claims import _overlap
     from leaderboard.ratings import wilson_interval
 
     lo, hi = wilson_interval(52, 100)

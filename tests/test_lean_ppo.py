@@ -68,3 +68,14 @@ def test_refuses_what_it_lacks():
     why = PPOAlgorithm.supports(Volleyball, None, lean())
     assert why and "self-play" in why and "ppo.impl=sb3" in why
     assert PPOAlgorithm.supports(GoToGoal, None, lean()) is None
+
+
+def test_each_implementation_is_one_choice_of_ppo_impl():
+    """ppo.impl picks one strategy object (plugins.ppo.IMPLEMENTATIONS); the option offers
+    exactly those names."""
+    import dataclasses
+
+    from plugins import ppo
+
+    impl = next(f for f in dataclasses.fields(ppo.Config) if f.name == "impl")
+    assert set(impl.metadata["choices"]) == set(ppo.IMPLEMENTATIONS)

@@ -1,4 +1,4 @@
-"""Any PettingZoo ParallelEnv as a task (harness.pettingzoo_adapter): mpe2 and a toy env."""
+"""Any PettingZoo ParallelEnv as a task (plugins.pettingzoo_adapter): mpe2 and a toy env."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pickle
 
 import pytest
 
-from harness import pettingzoo_adapter as pz
+from plugins import pettingzoo_adapter as pz
 from harness import plugins
 from harness.cli import main
 from harness.config import ConfigError

@@ -27,7 +27,7 @@ def test_elo_expected_and_update_known_values():
 
 
 def test_self_play_restates_the_same_elo_rule():
-    """harness.selfplay keeps its own copy (the core does not import the leaderboard)."""
+    """harness.selfplay rates the learner with the leaderboard's Elo rule, constants and all."""
     from harness import selfplay
 
     assert (selfplay.INITIAL_RATING, selfplay.DEFAULT_K) == (ratings.INITIAL_RATING, ratings.DEFAULT_K)

@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 
 import toy_task
-from harness.sweep import sweep
+from harness.experiments.sweep import sweep
 from leaderboard.store import Store
 
-ray = pytest.importorskip("ray", reason="Ray is an optional extra: pip install 'harness[ray]' "
+ray = pytest.importorskip("ray", reason="Ray is an optional extra: pip install 'harness-marl[ray]' "
                                         "(scripts/setup.sh installs it when it can)")
 
 TESTS = Path(__file__).resolve().parent

@@ -195,7 +195,7 @@ def test_eval_demo_record_and_load_run_take_a_reference_entry(tmp_path, ref, res
         assert [e["n_episodes"] for e in store.evaluations(run_id)] == [3, 2]
     assert toy_cli("eval", "ref:walk-learner", "--trials", "2", results_dir=mine) == 0  # again
 
-    from harness.run.evaluation import evaluate_run
+    from harness.run.protocols import evaluate_run
 
     _, played = evaluate_run("ref:walk-learner", registry=toy_plugins[1], episodes=2)
     assert len(played.episodes) == 2

@@ -196,7 +196,7 @@ def test_report_holds_tables_curves_ratings_protocols_and_names_a_run_without_cu
     assert re.search(r"Run lossy \(ppo, seed 0\) has no plottable training metric: it recorded "
                      r"loss", page)
     assert "batch rating (BT, Elo scale)" in page and "Win-rate matrix" in page
-    assert "sequential Elo (training, last)" in page and ">1290<" in page  # tugger's last elo
+    assert "sequential Elo (training, last)" in page and ">1,290<" in page  # tugger's last elo
     images = sorted(p.name for p in (tmp_path / "report" / "img").iterdir())
     assert "curve_key_to_door_full_sparse_success.png" in images
     assert "curve_key_to_door_full_sparse_length.png" in images

@@ -47,7 +47,7 @@ def test_resume_of_a_live_run_is_refused_naming_its_pid(tmp_path, toy_plugins, t
     finally:
         _kill(proc)
     # The dead process's lock is stale: the next writer takes it.
-    from harness.run.lifecycle import _one_writer
+    from harness.run.results import one_writer as _one_writer
 
     with _one_writer(run_dir, run_dir.name):
         assert lock.read_text().strip() == str(os.getpid())
@@ -191,7 +191,7 @@ def test_a_live_run_is_not_reaped(tmp_path):
     import fcntl
     import os
 
-    from harness.run.lifecycle import reap_crashed
+    from harness.run.results import reap_crashed
 
     run_dir = tmp_path / "runs" / "r1"
     run_dir.mkdir(parents=True)

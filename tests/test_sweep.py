@@ -15,7 +15,9 @@ from pathlib import Path
 import pytest
 
 import toy_task
-from harness.sweep import EXIT_LIVE, SuiteError, config_key, load_suite, plan, sweep, validate
+from harness import plugins
+from harness.experiments.sweep import (EXIT_LIVE, SuiteError, config_key, load_suite, plan, sweep,
+                                       validate)
 from leaderboard.store import Store
 
 TESTS = Path(__file__).resolve().parent
@@ -144,7 +146,7 @@ import sys
 signal.signal(signal.SIGINT, signal.default_int_handler)
 sys.path.insert(0, {str(TESTS)!r})
 import toy_task
-from harness.sweep import sweep
+from harness.experiments.sweep import sweep
 if __name__ == "__main__":  # spawn's workers import this module again
     sys.exit(sweep(sys.argv[1], workers=int(sys.argv[3]) if len(sys.argv) > 3 else 1,
                    results=sys.argv[2], plugins_factory=toy_task.toy_plugins,
@@ -475,12 +477,16 @@ sets = ["task.command=touch {marker}"]
     ("[[grid]]\nalgos = [\"toy_random\"]\n", "grid #2.tasks"),
     ("[preset.evil.grid.walk]\n", "preset.evil.grid.walk.tasks"),
 ])
-def test_a_suite_naming_a_pettingzoo_task_is_refused_unless_trusted(tmp_path, toy_plugins,
-                                                                    capsys, block, where):
+def test_a_suite_naming_a_pettingzoo_task_is_refused_unless_trusted(tmp_path, capsys, block,
+                                                                    where):
     """The name imports and calls code (here os.system with the suite's own command): refused
     with exit 2 before anything is imported or called, wherever in the file it sits; run
-    when trusted, and then refused as no ParallelEnv, after the call."""
+    when trusted, and then refused as no ParallelEnv, after the call. (The toy plugins with
+    the PettingZoo adapter, the plugin that resolves such names.)"""
     from harness.cli import main
+
+    toy_plugins = plugins.build(builtin=("plugins.pettingzoo_adapter",), entry_points=False,
+                                extra=[("toy", toy_task)])
 
     marker = tmp_path / "ran"
     suite = _write(tmp_path, CODE + block + SYSTEM.format(marker=marker))

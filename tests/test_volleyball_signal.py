@@ -1,6 +1,6 @@
 """The dense reward's learning signal (issue #16): uniform random actions, where a learner
 starts, send the ball over the net now and then, so PPO with ``reward=dense`` has something to
-learn from. How often is measured by ``benchmarks/learning_signal.py``
+learn from. How often is measured by ``benchmarks/checks/learning_signal.py``
 (docs/notes/2026-12-learning-signal.md), not asserted here; these runs are seeded and
 deterministic."""
 

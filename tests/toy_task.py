@@ -726,7 +726,7 @@ def corridor_plugins():
 
 def toy_plugins():
     """Plugin manager and registry with only this module's toy plugins (a picklable factory
-    for worker processes, e.g. of ``harness.sweep``)."""
+    for worker processes, e.g. of ``harness.experiments.sweep``)."""
     import sys
 
     from harness import plugins

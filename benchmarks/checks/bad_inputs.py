@@ -3,8 +3,9 @@
     python -m benchmarks.checks.bad_inputs [--out docs/RELIABILITY.md]
 
 Every case is a fresh process in a fresh results directory. Most use the toy
-plugins of tests/toy_task.py (a command line that registers only them: it starts
-in a fraction of a second); the cases marked "built-in" run ``python -m harness``
+plugins of tests/toy_task.py (a command line that registers only them and the PettingZoo
+adapter: it starts in a fraction of a second); the cases marked "built-in" run
+``python -m harness``
 with the built-in tasks. The table records the exit code and the first line the
 command wrote on stderr (stdout if stderr was empty), with the temporary
 directory shown as ``<tmp>``. The script exits 1 if a case crashed (a traceback,
@@ -32,7 +33,9 @@ sys.path.insert(0, {str(TESTS)!r})
 import toy_task
 from harness import plugins
 from harness.cli import main
-sys.exit(main(sys.argv[1:], plugins=plugins.build(builtin=(), entry_points=False,
+# the toy plugins, and the PettingZoo adapter (the plugin that resolves pettingzoo: names)
+sys.exit(main(sys.argv[1:], plugins=plugins.build(builtin=("plugins.pettingzoo_adapter",),
+                                                  entry_points=False,
                                                   extra=[("toy", toy_task)])))
 """
 

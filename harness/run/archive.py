@@ -4,8 +4,8 @@ directory.
 :func:`archive_run` writes it; :func:`load_archive` reads and verifies it without any
 results directory (a leaderboard over reference archives reads it so);
 :func:`import_archive` adds it to a results directory (its store rows and run directory,
-as they were), and :func:`resume_archive` imports an unfinished run and continues it with
-:func:`harness.run.lifecycle.resume`. Layout of format version :data:`FORMAT_VERSION`::
+as they were), and :func:`harness.run.lifecycle.resume_archive` imports an unfinished run
+and continues it. Layout of format version :data:`FORMAT_VERSION`::
 
     ARCHIVE/
       manifest.json           format, format version, size and sha256 of every other file
@@ -58,9 +58,9 @@ from typing import Iterator
 import harness
 from harness.errors import UsageError
 from harness.run.results import (NO_MANIFEST, _sha256, check_writable, checkpoint_dir,
-                                 load_run, open_store, plain, previous_checkpoint_dir,
-                                 results_dir, run_dir_of, store_of_run, store_path,
-                                 verify_checkpoint, write_json)
+                                 load_run, one_writer, open_store, plain,
+                                 previous_checkpoint_dir, reap_crashed, results_dir, run_dir_of,
+                                 store_of_run, store_path, verify_checkpoint, write_json)
 
 FORMAT = "harness-archive"
 FORMAT_VERSION = 2
@@ -257,8 +257,6 @@ def archive_run(run_id: str, *, out: str | os.PathLike | None = None,
     UsageError when there is no such run, ``out`` exists, or the run is being written by a
     live process. The folder appears whole or not at all (written beside it, then renamed).
     """
-    from harness.run.lifecycle import _one_writer, reap_crashed
-
     root = store_of_run(results, run_id)
     target = Path(out) if out else Path(DEFAULT_OUT) / run_id
     target = target.expanduser().resolve()
@@ -274,7 +272,7 @@ def archive_run(run_id: str, *, out: str | os.PathLike | None = None,
             # Every run of the archive stays still while it is copied: its writer's lock.
             with contextlib.ExitStack() as locks:
                 for rid in _runs_of(store, run_id):
-                    locks.enter_context(_one_writer(load_run(store, rid, root).run_dir, rid))
+                    locks.enter_context(one_writer(load_run(store, rid, root).run_dir, rid))
                 summary = _write_run(store, run_id, root, partial)
                 stored = load_run(store, run_id, root)
             argv, checked = reproduce_command(stored.config, registry)
@@ -703,22 +701,6 @@ def import_archive(path: str | os.PathLike | Archive,
     return Imported(archive, root, [r.run_id for r in missing])
 
 
-def resume_archive(path: str | os.PathLike, *, results: str | os.PathLike | None = None,
-                   pm=None, registry=None, render_mode: str | None = None):
-    """Import the archive of an unfinished run (:func:`import_archive`) and continue it from
-    its checkpoint (:func:`harness.run.lifecycle.resume`); a finished one is a UsageError."""
-    from harness.run.lifecycle import resume
-
-    archive = load_archive(path)
-    if archive.run.status == "finished":
-        raise UsageError(f"run {archive.run_id!r} of archive {archive.path} is finished: there "
-                         f"is nothing to resume (`harness archive --import {archive.path}` adds "
-                         "it to the leaderboard)")
-    imported = import_archive(archive, results)
-    return resume(archive.run_id, results=imported.root, pm=pm, registry=registry,
-                  render_mode=render_mode)
-
-
 def is_archive_path(value: str) -> bool:
     """Whether ``harness run --resume VALUE`` names an archive folder rather than a run id:
     a path (a run id never holds a separator), or a folder here with a manifest."""
@@ -730,6 +712,5 @@ def archive_size(path: Path) -> int:
 
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "READS", "Archive", "ArchivedRun", "Imported",
-           "archive_run", "archive_size", "import_archive", "is_archive_path", "load_archive", "provenance",
-           "reproduce_command", "resume_archive", "upgrade_archive", "verify_archive",
-           "wall_time"]
+           "archive_run", "archive_size", "import_archive", "is_archive_path", "load_archive",
+           "provenance", "reproduce_command", "upgrade_archive", "verify_archive", "wall_time"]

@@ -6,7 +6,7 @@ mark the run ``interrupted``), the run's log, and the :class:`RunContext` an
 algorithm trains with. ``steps_done`` has one owner, the algorithm (it is part
 of its checkpoint); the context reads it, and the store gets it at each
 checkpoint and when the run is recorded. A run has one writer, the process
-holding its lock file (:func:`_one_writer`); a resumed run continues from its
+holding its lock file (:func:`harness.run.results.one_writer`); a resumed run continues from its
 checkpoint as if it had never stopped (:func:`_continue_from`).
 """
 
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import fcntl
 import functools
 import contextvars
 import json
@@ -42,7 +41,8 @@ from harness.run.results import (MANIFEST, NO_MANIFEST, check_writable, checkpoi
                                  previous_checkpoint_dir, rejected_checkpoint_dir, results_dir,
                                  run_dir_of, store_path, verify_checkpoint, write_json,
                                  write_manifest)
-from harness.run.spec import Resolved, RunSpec, resolve
+from harness.run.results import one_writer, reap_crashed
+from harness.run.spec import Resolved, RunSpec, check_render_mode, resolve
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
@@ -429,76 +429,6 @@ def _rotate_checkpoints(run_dir: Path) -> None:
     latest.rename(previous)
 
 
-@contextmanager
-def _one_writer(run_dir: Path, run_id: str) -> Iterator[None]:
-    """Hold the run's lock file for as long as this process writes the run.
-
-    ``flock`` ties the lock to this process's open file, so the kernel drops it
-    when the process dies however it dies (kill -9 included): a lock left by a
-    dead process is simply taken. A live holder is named by the pid it wrote.
-    """
-    path = lock_path(run_dir)
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
-            raise UsageError(f"run {run_id!r} is being written by process {pid}, which is still "
-                             f"alive (it holds {path}); wait for it to end, or stop it "
-                             f"(kill -INT {pid}: it saves a checkpoint) and resume then") from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        try:
-            yield
-        finally:
-            fcntl.flock(fd, fcntl.LOCK_UN)
-    finally:
-        os.close(fd)
-
-
-CRASHED = "crashed: its process ended without recording how the run went"
-
-
-def reap_crashed(store, root: Path) -> list[str]:
-    """Record the runs that say ``running`` but whose process is gone as failed, crashed.
-
-    A live writer holds its run's lock (:func:`_one_writer`); the kernel drops it when
-    the process dies, however it dies (kill -9, a native abort in an engine). A run
-    whose lock can be taken is therefore not being written: it becomes ``failed`` with
-    the error :data:`CRASHED` and the last lines of its log, and stays resumable with
-    ``--resume``. A run without a lock file (none yet, or from before locks) is left
-    as it is. Returns the run ids recorded.
-    """
-    reaped = []
-    for record in store.runs(status="running"):
-        run_dir = Path(record["run_dir"] or run_dir_of(root, record["run_id"]))
-        path = lock_path(run_dir)
-        if not path.exists():
-            continue
-        fd = os.open(path, os.O_RDWR)
-        try:
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                continue  # a live writer
-            try:
-                current = store.get_run(record["run_id"])
-                if current["status"] != "running":
-                    continue  # it ended between the two reads
-                log = run_dir / "log.txt"
-                tail = log.read_text(errors="replace").splitlines()[-3:] if log.exists() else []
-                error = CRASHED + (f"; last log lines: {' | '.join(tail)}" if tail else "")
-                store.set_status(record["run_id"], "failed", error=error,
-                                 steps_done=current["steps_done"])
-                reaped.append(record["run_id"])
-            finally:
-                fcntl.flock(fd, fcntl.LOCK_UN)
-        finally:
-            os.close(fd)
-    return reaped
-
-
 @dataclass
 class RunResult:
     run_id: str
@@ -515,14 +445,6 @@ def _plugins(pm, registry):
 
         pm, registry = plugins.get()
     return pm, registry
-
-
-def check_render_mode(resolved: Resolved, render_mode: str | None) -> None:
-    """UsageError unless the task draws in ``render_mode`` (None: no drawing, always fine)."""
-    modes = list(resolved.task_cls.metadata.get("render_modes", []) or [])
-    if render_mode is not None and render_mode not in modes:
-        raise UsageError(f"task {resolved.task!r} cannot render {render_mode!r}; its render "
-                         f"modes: {', '.join(modes) or '(none)'}")
 
 
 def run(spec: RunSpec, *, results: str | os.PathLike | None = None, pm=None,
@@ -547,7 +469,7 @@ def run(spec: RunSpec, *, results: str | os.PathLike | None = None, pm=None,
         run_id = new_run_id(resolved.task, resolved.algo, resolved.backend, resolved.seed)
         run_dir = run_dir_of(root, run_id)
         run_dir.mkdir(parents=True)
-        with _one_writer(run_dir, run_id):
+        with one_writer(run_dir, run_id):
             config = resolved.to_config()
             try:
                 write_json(run_dir / "config.json", config)
@@ -585,7 +507,7 @@ def resume(run_id: str, *, results: str | os.PathLike | None = None, pm=None,
         # The lock first: a run that another process is writing says "running" and may
         # finish meanwhile; its status is read once it is ours.
         reap_crashed(store, root)
-        with _one_writer(stored.run_dir, run_id):
+        with one_writer(stored.run_dir, run_id):
             record = store.get_run(run_id)
             if record["status"] == "finished":
                 raise UsageError(f"run {run_id!r} is already finished; start a new run instead")
@@ -927,3 +849,19 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
         logger.debug(traceback.format_exc())
     _close_log(logger)
     return RunResult(run_id, run_dir, status, exit_code, record, evaluation)
+
+
+def resume_archive(path: str | os.PathLike, *, results: str | os.PathLike | None = None,
+                   pm=None, registry=None, render_mode: str | None = None):
+    """Import the archive of an unfinished run (:func:`import_archive`) and continue it from
+    its checkpoint (:func:`resume`); a finished one is a UsageError."""
+    from harness.run.archive import import_archive, load_archive
+
+    archive = load_archive(path)
+    if archive.run.status == "finished":
+        raise UsageError(f"run {archive.run_id!r} of archive {archive.path} is finished: there "
+                         f"is nothing to resume (`harness archive --import {archive.path}` adds "
+                         "it to the leaderboard)")
+    imported = import_archive(archive, results)
+    return resume(archive.run_id, results=imported.root, pm=pm, registry=registry,
+                  render_mode=render_mode)

@@ -11,8 +11,8 @@ from harness.api import Algorithm
 from harness.errors import UsageError
 from harness.run.progress import Progress
 from harness.registry import config_class
-from harness.run.results import (check_writable, checkpoint_dir, final_dir, open_store,
-                                 results_dir, store_of_run)
+from harness.run.results import (check_writable, checkpoint_dir, final_dir, load_run,
+                                 open_store, results_dir, store_of_run)
 from harness.run.spec import Resolved, RunSpec, resolve
 from harness.selfplay import learner_score
 
@@ -64,6 +64,15 @@ def policy_of_run_dir(run_dir: str | os.PathLike, registry, *, config: dict | No
                              f"checkpoints/latest/ in {run_dir})")
         algorithm.load(str(saved[0]))
     return algorithm, resolved
+
+
+def load_policy(store, run_id: str, registry, root: Path):
+    """(algorithm with the run's policy loaded, the run's Resolved): its final policy, else
+    its latest checkpoint; a fixed policy (random, heuristic) needs neither."""
+    stored = load_run(store, run_id, root, note=" (pass --results DIR where it was recorded)")
+    algorithm, resolved = policy_of_run_dir(stored.run_dir, registry, config=stored.config,
+                                            name=run_id)
+    return algorithm, resolved, stored
 
 
 def match(player_a: str, player_b: str, *, games: int, seed: int = 0, task: str | None = None,

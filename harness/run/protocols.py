@@ -27,6 +27,9 @@ them. A task that a protocol does not apply to is refused with a sentence naming
 tasks it does apply to. Episodes use seeds ``seed, seed + 1, ...`` in every setting, so
 settings differ in their options only.
 
+:func:`evaluate_run` (``harness eval RUN_ID`` without a protocol) plays the run's own
+options again and records nothing.
+
 What must not live here: the episode loop (that is :func:`~harness.run.evaluation.evaluate`).
 """
 
@@ -38,11 +41,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from harness.errors import UsageError
-from harness.run.evaluation import Evaluation, eval_seed_of, evaluate
+from harness.run.evaluation import IN_FLIGHT, Evaluation, eval_seed_of, evaluate
 from harness.run.progress import Progress
 from harness.run.results import (check_writable, load_run, open_store, plain, store_of_run,
                                  write_json)
-from harness.run.spec import RunSpec, resolve
+from harness.run.matches import load_policy, policy_of_run_dir
+from harness.run.spec import RunSpec, check_render_mode, resolve
 
 PROTOCOLS = {
     "standard": "the run's own task options, N trials (replaces its leaderboard entry)",
@@ -120,17 +124,6 @@ def settings_for(protocol: str, task: str, task_config, variant: str) -> list[Se
         fail_at = int(task_config.max_steps) // 2
     return [Setting({"failed_robots": k, "fail_at": fail_at},
                     f"{k} of {n} robots fail at step {fail_at}") for k in counts]
-
-
-def load_policy(store, run_id: str, registry, root: Path):
-    """(algorithm with the run's policy loaded, the run's Resolved): its final policy, else
-    its latest checkpoint; a fixed policy (random, heuristic) needs neither."""
-    from harness.run.matches import policy_of_run_dir
-
-    stored = load_run(store, run_id, root, note=" (pass --results DIR where it was recorded)")
-    algorithm, resolved = policy_of_run_dir(stored.run_dir, registry, config=stored.config,
-                                            name=run_id)
-    return algorithm, resolved, stored
 
 
 def _spaces(env) -> tuple:
@@ -242,3 +235,37 @@ def run_protocol(run_id: str, protocol: str, *, trials: int = DEFAULT_TRIALS,
                               "episodes": None if r.evaluation is None else r.evaluation.episodes}
                              for r in out.results]}))
         return out
+
+
+def evaluate_run(run_id: str, *, results=None, registry=None, episodes: int | None = None,
+                 seed: int | None = None, render_mode: str | None = None):
+    """``harness eval RUN_ID`` without ``--protocol``: play the recorded policy of ``run_id``
+    (or of a reference entry, ``ref:NAME``) again, ``episodes`` episodes (default the run's
+    ``run.eval_episodes``) from ``seed`` (default its ``run.eval_seed``), drawn in
+    ``render_mode`` (``"human"``: a live window). Returns (the run's resolved spec, the
+    :class:`Evaluation`); nothing is recorded: the run's own evaluation stays."""
+    if registry is None:
+        from harness import plugins
+
+        registry = plugins.get()[1]
+    from harness.run import reference
+
+    if reference.is_reference(run_id):  # read in place: nothing recorded, no store needed
+        stored = reference.resolve(run_id).stored()
+    else:
+        root = store_of_run(results, run_id)
+        with open_store(root) as store:
+            stored = load_run(store, run_id, root)
+    policy, resolved = policy_of_run_dir(stored.run_dir, registry, config=stored.config,
+                                         name=run_id)
+    check_render_mode(resolved, render_mode)
+
+    def make_env(s):
+        return resolved.make_env(s, render_mode=render_mode)
+
+    run_config = resolved.run_config
+    evaluation = evaluate(policy, make_env,
+                          episodes=run_config.eval_episodes if episodes is None else episodes,
+                          seed=eval_seed_of(resolved) if seed is None else seed,
+                          in_flight=1 if render_mode == "human" else IN_FLIGHT)
+    return resolved, evaluation

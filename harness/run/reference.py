@@ -213,7 +213,7 @@ def resolve(name: str, root: str | os.PathLike | None = None, *, registry=None) 
         warnings.simplefilter("ignore", ReferenceWarning)
         known = [e.name for e in entries(folder)]
     listed = (f"valid: {', '.join(known)}" if known else
-              f"it holds none (README: Reference results; ${REFERENCE_ENV} points elsewhere)")
+              f"it holds none (docs/guide/reference-results.md; ${REFERENCE_ENV} points elsewhere)")
     raise UsageError(f"no reference entry {bare!r} in {folder}; {listed}")
 
 

@@ -109,7 +109,7 @@ def render_run(run_id: str, *, out: str | os.PathLike | None = None, episodes: i
                progress: bool = True) -> Rendered:
     """Play ``episodes`` episodes of ``run_id``'s policy (seeds from the run's
     ``run.eval_seed``, or ``seed``) and write them as one GIF; returns what was written."""
-    from harness.run.protocols import load_policy
+    from harness.run.matches import load_policy
 
     if episodes < 1:
         raise UsageError(f"--episodes must be at least 1, got {episodes}")

@@ -20,6 +20,7 @@ Every path of that layout is built here and nowhere else.
 from __future__ import annotations
 
 import datetime
+import fcntl
 import hashlib
 import json
 import math
@@ -27,9 +28,10 @@ import os
 import re
 import secrets
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -252,3 +254,75 @@ def load_run(store, run_id: str, root: Path, *, note: str = "") -> StoredRun:
     config_file = run_dir / "config.json"
     config = json.loads(config_file.read_text()) if config_file.exists() else record["config"]
     return StoredRun(record, run_dir, config)
+
+
+# --- one writer a run, and runs whose writer is gone ---------------------------------------
+
+@contextmanager
+def one_writer(run_dir: Path, run_id: str) -> Iterator[None]:
+    """Hold the run's lock file for as long as this process writes the run.
+
+    ``flock`` ties the lock to this process's open file, so the kernel drops it
+    when the process dies however it dies (kill -9 included): a lock left by a
+    dead process is simply taken. A live holder is named by the pid it wrote.
+    """
+    path = lock_path(run_dir)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            raise UsageError(f"run {run_id!r} is being written by process {pid}, which is still "
+                             f"alive (it holds {path}); wait for it to end, or stop it "
+                             f"(kill -INT {pid}: it saves a checkpoint) and resume then") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        try:
+            yield
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
+
+
+CRASHED = "crashed: its process ended without recording how the run went"
+
+
+def reap_crashed(store, root: Path) -> list[str]:
+    """Record the runs that say ``running`` but whose process is gone as failed, crashed.
+
+    A live writer holds its run's lock (:func:`one_writer`); the kernel drops it when
+    the process dies, however it dies (kill -9, a native abort in an engine). A run
+    whose lock can be taken is therefore not being written: it becomes ``failed`` with
+    the error :data:`CRASHED` and the last lines of its log, and stays resumable with
+    ``--resume``. A run without a lock file (none yet, or from before locks) is left
+    as it is. Returns the run ids recorded.
+    """
+    reaped = []
+    for record in store.runs(status="running"):
+        run_dir = Path(record["run_dir"] or run_dir_of(root, record["run_id"]))
+        path = lock_path(run_dir)
+        if not path.exists():
+            continue
+        fd = os.open(path, os.O_RDWR)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                continue  # a live writer
+            try:
+                current = store.get_run(record["run_id"])
+                if current["status"] != "running":
+                    continue  # it ended between the two reads
+                log = run_dir / "log.txt"
+                tail = log.read_text(errors="replace").splitlines()[-3:] if log.exists() else []
+                error = CRASHED + (f"; last log lines: {' | '.join(tail)}" if tail else "")
+                store.set_status(record["run_id"], "failed", error=error,
+                                 steps_done=current["steps_done"])
+                reaped.append(record["run_id"])
+            finally:
+                fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
+    return reaped

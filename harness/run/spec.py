@@ -20,7 +20,8 @@ from typing import Any
 
 import harness
 from harness import config as hconfig
-from harness.api import Algorithm, RunConfig, Task
+from harness.api import Algorithm, NoPhysics, RunConfig, Task
+from leaderboard.report import DEFAULT_SETTING_OPTIONS
 from harness.config import ConfigError, read_toml
 from harness.errors import UsageError
 from harness.registry import backend_supports, config_class
@@ -137,9 +138,13 @@ class Resolved:
 
     def to_config(self) -> dict:
         """What ``config.json`` holds: enough to rebuild this exact run (and, where the task
-        has any, the options that do not change its results: the leaderboard reads them)."""
+        has any, the options that do not change its results and those that make a setting
+        other than the reward: the leaderboard reads them)."""
         same = {"same_results_options": list(self.task_cls.same_results_options)} \
             if self.task_cls.same_results_options else {}
+        setting = self.task_cls.setting_options
+        if tuple(setting) != DEFAULT_SETTING_OPTIONS:  # the default goes unsaid (older runs)
+            same["setting_options"] = list(setting)
         return {**same,
             "harness_version": harness.__version__,
             "task": self.task, "algo": self.algo, "backend": self.backend,
@@ -192,6 +197,28 @@ def make_task(task_cls: type[Task], *, backend: str | type = "pymunk", variant: 
                     backend_config=backend_config, render_mode=render_mode)
 
 
+def task_entry_points(task_cls: type[Task]):
+    """PettingZoo's two entry points of a task's module, made once for every task::
+
+        parallel_env, env = task_entry_points(MyTask)
+
+    ``parallel_env(backend="pymunk", variant=..., config={...})`` is checked as a run's
+    options are (:func:`make_task`); ``env(...)`` is the same task as an AEC env."""
+    def parallel_env(**kwargs) -> Task:
+        return make_task(task_cls, **kwargs)
+
+    def env(**kwargs):
+        from pettingzoo.utils.conversions import parallel_to_aec
+
+        return parallel_to_aec(parallel_env(**kwargs))
+
+    parallel_env.__doc__ = (f"PettingZoo's entry point of {task_cls.name}: ``parallel_env("
+                            f"backend=\"pymunk\", variant=..., config={{...}})``, checked as a "
+                            "run's options are (harness.run.make_task).")
+    env.__doc__ = f"{task_cls.name} as a PettingZoo AEC env (parallel_to_aec of parallel_env)."
+    return parallel_env, env
+
+
 def algo_sections(given: dict[str, dict], algo_cls: type[Algorithm],
                   task_cls: type[Task]) -> dict[str, dict]:
     """The config sections with the algorithm's gathered into one: ``algo.KEY`` and the
@@ -224,9 +251,10 @@ def resolve(spec: RunSpec, registry) -> Resolved:
     algo_cls = registry.algorithm(spec.algo)
 
     own = getattr(task_cls, "own_backend", None)
-    if own is not None:  # a PettingZoo env brings its own simulation
+    if own is not None:  # no physics (NoPhysics), or a PettingZoo env's own simulation
         if spec.backend and spec.backend != own.name:
-            raise UsageError(f"task {task_cls.name!r} brings its own simulation: its backend is "
+            what = "needs no physics" if own is NoPhysics else "brings its own simulation"
+            raise UsageError(f"task {task_cls.name!r} {what}: its backend is "
                              f"{own.name!r}, not {spec.backend!r}; leave --backend out")
         backend_cls = own
     elif spec.backend:
@@ -276,3 +304,11 @@ def resolve(spec: RunSpec, registry) -> Resolved:
     if why:
         raise UsageError(why)
     return resolved
+
+
+def check_render_mode(resolved: Resolved, render_mode: str | None) -> None:
+    """UsageError unless the task draws in ``render_mode`` (None: no drawing, always fine)."""
+    modes = list(resolved.task_cls.metadata.get("render_modes", []) or [])
+    if render_mode is not None and render_mode not in modes:
+        raise UsageError(f"task {resolved.task!r} cannot render {render_mode!r}; its render "
+                         f"modes: {', '.join(modes) or '(none)'}")

@@ -13,8 +13,8 @@ products, which BLAS may round with fused multiply-adds; here each is the plain 
 sum. Distances agree to about 1e-12 m, not always to the bit, so a pixel could differ
 where a ray grazes an edge or two shapes lie at the same distance. None has in any scene
 tried: the conformance suite (test_compiled_renderer_draws_what_raycast_draws, every
-backend and body shape) asserts equal images, and ``benchmarks/compiled_ray_casts.py``
-and ``benchmarks/obs_digest.py --compiled`` compare whole episodes. Everything else (which
+backend and body shape) asserts equal images, and ``benchmarks/perf/compiled_ray_casts.py``
+and ``benchmarks/checks/obs_digest.py --compiled`` compare whole episodes. Everything else (which
 shape a ray meets, layers, floor zones, the camera's range, the row tests) is numpy's
 arithmetic, operation for operation. A backend whose ``ray_cast`` asks its engine
 (pybullet) keeps it: :func:`ray_cast` then calls it unchanged.
@@ -116,9 +116,7 @@ def ray_cast(world, origins, angles, max_range: float, exclude_robot=None, robot
 
     Only the geometric ray cast is compiled: a backend that casts with its engine (pybullet's
     ``rayTestBatch``) keeps its own method, called here unchanged."""
-    from harness.sim.physics import World
-
-    if type(world).ray_cast is not World.ray_cast:
+    if not world.geometric_ray_cast:
         return world.ray_cast(origins, angles, max_range, exclude_robot, robot_positions)
     o = np.ascontiguousarray(origins, float).reshape(-1, 2)
     ang = np.asarray(angles, float).reshape(-1)
@@ -141,7 +139,7 @@ def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=Non
 
     The same cases as there: worlds of different layouts, or a backend with its own ray
     cast, are cast one world at a time (here with :func:`ray_cast`)."""
-    from harness.sim.physics import ray_shapes_worlds, sweeps_together
+    from harness.sim.batch import ray_shapes_worlds, sweeps_together
 
     first = worlds[0]
     o = np.ascontiguousarray(origins, float).reshape(len(worlds), -1, 2)

@@ -36,6 +36,7 @@ import numpy as np
 
 from harness.config import option
 from harness.sim import ballistic, geometry
+from harness.sim.batch import ray_shapes_worlds, sweeps_together
 from harness.sim.camera import CameraSpec, render_raycast
 from harness.sim.hits import HIT_BARRIER, HIT_BODY, HIT_NONE, HIT_ROBOT, HIT_WALL
 from harness.sim.render import draw_top
@@ -644,6 +645,13 @@ class World(abc.ABC):
             idx = np.where(hit, t_ids[j], idx)
         return best, cls, idx
 
+    @property
+    def geometric_ray_cast(self) -> bool:
+        """Whether this world casts rays with the shared geometry (:meth:`World.ray_cast`),
+        not with an engine's own (pybullet's ``rayTestBatch``): then its rays can be swept
+        with other worlds' (:func:`ray_cast_worlds`) or by compiled kernels."""
+        return type(self).ray_cast is World.ray_cast
+
     def same_layout(self, other: World) -> bool:
         """True when ``other`` has this world's robots, bodies, walls and barriers (where they
         are may differ): then :func:`ray_cast_worlds` sweeps both in one set of array calls."""
@@ -696,50 +704,6 @@ def ray_origins(positions: np.ndarray, headings: np.ndarray, n_rays: int, spread
     owner = np.repeat(np.arange(n), n_rays)
     o = positions[owner] + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
     return o, ang, owner
-
-
-def sweeps_together(worlds) -> bool:
-    """Whether :func:`ray_cast_worlds` casts these worlds in one set of array calls: more than
-    one world, all of one layout (:meth:`World.same_layout`), with the geometric ray cast
-    (not an engine's own, as pybullet's)."""
-    first = worlds[0]
-    return (len(worlds) > 1 and type(first).ray_cast is World.ray_cast
-            and all(first.same_layout(w) for w in worlds[1:]))
-
-
-def ray_shapes_worlds(worlds, robot_positions=None) -> dict:
-    """:meth:`World.ray_shapes` of N worlds of one layout, stacked on a leading world axis:
-    ``{"boxes": ((uv (N, 2, 2b), c_uv (N, 2b), h (N, 2b)), class, id, absent (N, b)),
-    "edges": (edges (N, e, 2, 2), class, body id), "circles": (centers (N, c, 2), radii, class,
-    id)}``. Every barrier is in every world's boxes; ``absent`` marks those a world has
-    removed (never hit). ``robot_positions`` (N, n, 2) overrides the robots' positions."""
-    first = worlds[0]
-    n_w = len(worlds)
-    n_barriers = len(first._barrier_frames)
-    tables = [w._box_table((True,) * n_barriers) for w in worlds]
-    b_cls, b_ids = tables[0][1], tables[0][2]
-    stacked = tuple(np.array([t[0][k] for t in tables]) for k in range(3))
-    absent = np.zeros((n_w, len(b_cls)), bool)
-    if n_barriers:
-        absent[:, len(b_cls) - n_barriers:] = ~np.array([w._barrier_present for w in worlds])
-    g = first._bodies_geometry()
-    if first.body_specs:
-        bpos = np.array([w.body_positions() for w in worlds])
-        bang = np.array([w.body_angles() for w in worlds])
-    eb = g["edge_body"]
-    if len(eb):
-        edges = np.stack([geometry.transform(g["edge_local"], bpos[i][eb], bang[i][eb])
-                          for i in range(n_w)])                          # (N, e, 2, 2)
-    else:
-        edges = np.zeros((n_w, 0, 2, 2))
-    radii, c_cls, c_ids, _ = first._circle_table()
-    rp = (np.array([w.robot_positions() for w in worlds]) if robot_positions is None
-          else np.asarray(robot_positions, float).reshape(n_w, -1, 2))
-    centers = (np.concatenate([rp, bpos[:, g["disc_ids"]]], axis=1) if len(g["disc_ids"])
-               else rp)
-    return {"boxes": (stacked, b_cls, b_ids, absent),
-            "edges": (edges, np.full(len(eb), HIT_BODY), eb),
-            "circles": (np.asarray(centers, float).reshape(n_w, -1, 2), radii, c_cls, c_ids)}
 
 
 def ray_cast_worlds(worlds, origins, angles, max_range: float, exclude_robot=None,

@@ -28,8 +28,8 @@ class _Canvas:
     """The image and its pixel centres in world metres (row 0 at the top: y up). Each shape
     is tested against the pixels of its bounding box only, so a frame costs about the
     shapes' area rather than shapes x image: collective_transport's 600 x 600 view took
-    1.6 s when every shape met every pixel, 9 ms so (benchmarks/bench_top_view.py,
-    docs/RESULTS.md), and a live window at 10 frames a second needs under 100 ms."""
+    1.6 s when every shape met every pixel, 9 ms so (benchmarks/perf/bench_top_view.py,
+    docs/notes/2026-12-speed.md), and a live window at 10 frames a second needs under 100 ms."""
 
     def __init__(self, bounds, px_per_m: float, floor):
         self.x0, self.y0, x1, self.y1 = bounds

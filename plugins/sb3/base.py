@@ -52,7 +52,7 @@ A stop in a rollout's last step waits for its update, and where dropping the rol
 would leave its steps in a replay buffer (DQN) the stop waits for the next boundary.
 A resumed run takes the continuation at its first boundary, so it goes on as the run
 that was never stopped would have: bit for bit where the copies pickle; elsewhere the
-episodes in flight start again (README, "Interrupting and resuming").
+episodes in flight start again (docs/guide/resuming-and-archives.md).
 """
 
 from __future__ import annotations

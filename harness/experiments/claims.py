@@ -66,6 +66,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from harness.errors import UsageError
+from leaderboard.report import number as fmt
 
 CLAIM_KEYS = {"id", "text", "thesis", "check", "select", "metric", "op", "value", "a", "b",
               "note"}
@@ -347,14 +348,6 @@ def _holds(value: float, op: str, bound) -> bool:
             ">=": value >= bound}[op]
 
 
-def fmt(value: float | None) -> str:
-    if value is None or not math.isfinite(value):
-        return "-"
-    if abs(value) >= 100 and abs(value) < 1e7:
-        return f"{value:,.0f}"
-    return f"{value:.3g}"
-
-
 def _budget_text(runs: list[dict]) -> str:
     budgets = sorted({_budget(r) for r in runs})
     return " / ".join(f"{b:,}" for b in budgets) if budgets else "-"
@@ -525,14 +518,6 @@ def check_claims(store, claims: list[Claim]) -> list[dict]:
     return out
 
 
-def load_claims(path) -> tuple[str, str, list[Claim]]:
-    """(suite name, description, claims) of a suite file, without resolving its grid."""
-    from harness.sweep import load_suite
-
-    suite = load_suite(path)
-    return suite.name, suite.description, suite.claims
-
-
 # --- printing -----------------------------------------------------------------------------
 
 def summary_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
@@ -567,6 +552,19 @@ def runs_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
     return header, out
 
 
+def section(name: str, description: str, results: list[dict]) -> dict:
+    """One suite's claims as data for a report (:func:`leaderboard.page.claims_blocks`)
+    and for :func:`markdown`: ``suite``, ``description``, ``claims`` (the results of
+    :func:`check_claims`), ``counts`` (verdict -> how many, every verdict in
+    :data:`VERDICTS`' order), ``summary`` and ``runs`` (header and rows of
+    :func:`summary_table` and :func:`runs_table`)."""
+    summary, runs = summary_table(results), runs_table(results)
+    return {"suite": name, "description": description, "claims": results,
+            "counts": {v: sum(r["verdict"] == v for r in results) for v in VERDICTS},
+            "summary": {"header": summary[0], "rows": summary[1]},
+            "runs": {"header": runs[0], "rows": runs[1]}}
+
+
 def _md(text) -> str:
     """A table cell's text for Markdown that stays readable as plain text: ``|``, ``\\``,
     backticks and ``*`` escaped, ``<`` escaped only where it could open an HTML tag."""
@@ -574,17 +572,16 @@ def _md(text) -> str:
     return re.sub(r"<(?=[A-Za-z/!?])", "&lt;", text)
 
 
-def markdown(suites: list[tuple[str, str, list[dict]]]) -> str:
-    """The claims tables of each suite as Markdown (what ``harness report --claims ...
-    --format md`` prints)."""
+def markdown(sections: list[dict]) -> str:
+    """The claims tables of each suite (:func:`section`) as Markdown (what ``harness report
+    --claims ... --format md`` prints)."""
     out = []
-    for name, description, results in suites:
-        counts = {v: sum(r["verdict"] == v for r in results) for v in VERDICTS}
-        out += [f"### Thesis claims: {name}", ""]
-        if description:
-            out += [_md(description), ""]
-        out += [", ".join(f"{n} {v}" for v, n in counts.items()), ""]
-        for header, rows in (summary_table(results), runs_table(results)):
+    for sec in sections:
+        out += [f"### Thesis claims: {sec['suite']}", ""]
+        if sec["description"]:
+            out += [_md(sec["description"]), ""]
+        out += [", ".join(f"{n} {v}" for v, n in sec["counts"].items()), ""]
+        for header, rows in ((sec[t]["header"], sec[t]["rows"]) for t in ("summary", "runs")):
             out.append("| " + " | ".join(_md(h) for h in header) + " |")
             out.append("|" + "|".join("---" for _ in header) + "|")
             out += ["| " + " | ".join(_md(c) for c in row) + " |" for row in rows]

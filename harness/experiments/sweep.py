@@ -38,7 +38,7 @@ A **suite** is a TOML file::
     out = "report/chapter3"       # relative to the results directory
     tasks = ["collective_transport"]  # optional
 
-    [[claim]]                     # a thesis claim checked on the results (harness/claims.py)
+    [[claim]]                     # a thesis claim checked on the results (harness/experiments/claims.py)
     id = "5.1-exp3"
     text = "HRL solves; episode length about 500"
     thesis = "≈500"
@@ -98,7 +98,7 @@ every node, with harness and its plugins installed there too. Nothing is shipped
 back: the store is the result.
 
 **A suite can name code.** A task ``pettingzoo:MODULE:CALLABLE``
-(:mod:`harness.pettingzoo_adapter`) imports MODULE and calls CALLABLE while the suite is
+(:mod:`plugins.pettingzoo_adapter`) imports MODULE and calls CALLABLE while the suite is
 checked, as a Hydra ``_target_`` does (``pettingzoo:os:system`` with
 ``task.command=...`` runs a shell command). A suite file may come from someone else, so
 :func:`sweep` refuses one that names such a task anywhere (grid, match, claims, any
@@ -150,7 +150,7 @@ EXIT_LIVE = 3
 DEATH_GRACE = 30.0
 """Seconds a worker whose sweep died may take to save its checkpoint before it is stopped
 harder (a second SIGTERM, then SIGKILL)."""
-ADAPTER_PREFIX = "pettingzoo:"  # harness.pettingzoo_adapter.PREFIX, without importing gymnasium
+ADAPTER_PREFIX = "pettingzoo:"  # plugins.pettingzoo_adapter.PREFIX, without importing gymnasium
 
 
 class SuiteError(UsageError):
@@ -193,7 +193,7 @@ class Suite:
     report: dict | None = None
     description: str = ""
     claims: list = field(default_factory=list)
-    """The suite's ``[[claim]]`` blocks (:mod:`harness.claims`)."""
+    """The suite's ``[[claim]]`` blocks (:mod:`harness.experiments.claims`)."""
     code_names: list[tuple[str, str]] = field(default_factory=list)
     """(where, name) of every ``pettingzoo:MODULE:CALLABLE`` string in the file, presets
     included: names that import and call code (see :func:`refuse_untrusted`)."""
@@ -389,7 +389,7 @@ def load_suite(path: str | os.PathLike, *, preset: str | None = None) -> Suite:
     report = data.get("report")
     if report is not None:
         _unknown(f"{where} [report]", report, REPORT_KEYS)
-    from harness.claims import ClaimError, parse_claims
+    from harness.experiments.claims import ClaimError, parse_claims
 
     try:
         claims = parse_claims(where, data.get("claim", []))
@@ -447,7 +447,7 @@ def validate(suite: Suite, registry) -> None:
 
 def validate_suite_claims(suite: Suite, registry) -> None:
     """The suite's claims checked against the plugins (SuiteError naming the claim)."""
-    from harness.claims import ClaimError, validate_claims
+    from harness.experiments.claims import ClaimError, validate_claims
 
     try:
         validate_claims(str(suite.path), suite.claims, registry)
@@ -455,7 +455,21 @@ def validate_suite_claims(suite: Suite, registry) -> None:
         raise SuiteError(str(exc)) from None
 
 
+def load_claim_suites(paths, registry) -> list[Suite]:
+    """The suites of ``paths`` (:func:`load_suite`), each with claims checked against
+    ``registry`` (:func:`validate_suite_claims`); a UsageError for a suite without claims."""
+    suites = []
+    for path in paths:
+        suite = load_suite(path)
+        if not suite.claims:
+            raise UsageError(f"suite {path!r} has no [[claim]] blocks")
+        validate_suite_claims(suite, registry)
+        suites.append(suite)
+    return suites
+
+
 # --- which points need what --------------------------------------------------------------
+
 
 def _holder(run_dir: Path) -> str | None:
     """The pid of the live process that holds the run's lock (it is writing the run right
@@ -492,7 +506,7 @@ def runs_by_key(store) -> dict[str, list[dict]]:
 def plan(suite: Suite, store, root: Path) -> list[tuple[Point, str, str | None]]:
     """(point, action, run id) for every point: action is ``skip`` (finished), ``live``
     (another process is writing it: :func:`live_holders` names it), ``resume`` or ``start``."""
-    from harness.run.lifecycle import reap_crashed
+    from harness.run.results import reap_crashed
     from harness.run.results import run_dir_of
 
     reap_crashed(store, root)
@@ -656,7 +670,7 @@ class _RayPool:
         try:
             import ray
         except ImportError:
-            raise UsageError("--ray needs Ray: pip install 'harness[ray]' (or pip install "
+            raise UsageError("--ray needs Ray: pip install 'harness-marl[ray]' (or pip install "
                              "'ray>=2.9')") from None
         self.ray, self.results, self.factory = ray, results, plugins_factory
         env = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -778,7 +792,7 @@ def sweep(path: str | os.PathLike, *, workers: int = 1, results: str | os.PathLi
         try:
             import ray as _ray  # noqa: F401
         except ImportError:
-            raise UsageError("--ray needs Ray: pip install 'harness[ray]' (or pip install "
+            raise UsageError("--ray needs Ray: pip install 'harness-marl[ray]' (or pip install "
                              "'ray>=2.9')") from None
     suite = load_suite(path, preset=preset)
     if not trust_suite:
@@ -886,7 +900,7 @@ def _run_points(suite, pending, counts, runs, root: Path, *, workers, ray, ray_a
                 registry, plugins_factory, progress_every, total) -> bool:
     """Run the pending points; returns whether the sweep was interrupted."""
     from harness import run as runner
-    from harness.run.lifecycle import reap_crashed
+    from harness.run.results import reap_crashed
 
     def finish(point, action, code):
         with runner.open_store(root) as store:
@@ -1039,17 +1053,13 @@ def _follow_ups(suite: Suite, root: Path, pm, registry) -> None:
             runner.match(a, b, games=games - had, seed=m.get("seed", 0) + had, task=m["task"],
                          results=root, registry=registry)
     if suite.report is not None:
-        from harness.cli import _write_report
+        from harness.experiments.report import suite_claims, write_report
 
         out = root / suite.report.get("out", f"report/{suite.name}")
         with runner.open_store(root) as store:
             tasks = suite.report.get("tasks") or list(dict.fromkeys(
                 [*(p.task for p in suite.points), *(m["task"] for m in suite.matches)]))
-            claims = None
-            if suite.claims:
-                from harness.claims import check_claims
-
-                claims = [(suite.name, suite.description, check_claims(store, suite.claims))]
-            _write_report(store, registry, tasks, out, reps=suite.report.get("bootstrap", 2000),
-                          claims=claims)
+            claims = suite_claims(store, [suite]) if suite.claims else None
+            write_report(store, registry, tasks, out, reps=suite.report.get("bootstrap", 2000),
+                         claims=claims)
         _say(f"sweep {suite.name}: report in {out}")

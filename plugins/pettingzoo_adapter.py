@@ -1,5 +1,9 @@
 """Any PettingZoo ``ParallelEnv`` as a task: ``--task pettingzoo:MODULE:CALLABLE``.
 
+A plugin like any other: it declares its name scheme in ``harness_register``
+(``registry.add_task_scheme``) and answers ``harness_resolve_task`` for the names of
+that scheme, as a third party's plugin would for its own.
+
 ``harness run --task pettingzoo:mpe2.simple_spread_v3:parallel_env --algo ppo``
 imports ``mpe2.simple_spread_v3``, calls its ``parallel_env`` with the run's
 ``--set task.KEY=VALUE`` options as keyword arguments, and runs the env like a
@@ -14,7 +18,7 @@ command). What it returns is checked afterwards (:func:`as_parallel`): a Paralle
 used, an AEC env converted with PettingZoo's ``aec_to_parallel``, anything else refused
 (exit 2) with a sentence naming what came back; the call has happened by then. So a
 ``--config`` file or a suite naming such a task runs code of its author's choosing;
-``harness sweep`` refuses such a suite unless ``--trust-suite`` (:mod:`harness.sweep`).
+``harness sweep`` refuses such a suite unless ``--trust-suite`` (:mod:`harness.experiments.sweep`).
 
 What the adapter makes of an env:
 
@@ -80,9 +84,10 @@ from typing import Any, ClassVar
 import numpy as np
 from gymnasium import spaces
 
-from harness.api import Metric, Task
+from harness.api import Metric, Task, action_kind_of, observation_kind_of
 from harness.config import ConfigError, option
 from harness.errors import UsageError
+from harness.hookspecs import hookimpl
 
 PREFIX = "pettingzoo:"
 EXAMPLE = "pettingzoo:mpe2.simple_spread_v3:parallel_env"
@@ -329,26 +334,8 @@ def _close(made) -> None:
 
 # -- the task --------------------------------------------------------------------------------
 
-def _kind(space) -> str:
-    if isinstance(space, spaces.Discrete):
-        return "discrete"
-    if isinstance(space, spaces.Box):
-        return "continuous"
-    if isinstance(space, spaces.MultiDiscrete):
-        return "multi_discrete"
-    return type(space).__name__.lower()
-
-
 _MIXABLE = {"discrete", "continuous", "multi_discrete"}
 """Action kinds that agents of one env may mix ('mixed'): ``random`` draws each."""
-
-
-def _obs_kind(space) -> str:
-    if isinstance(space, spaces.Box):
-        return "box"
-    if isinstance(space, spaces.Dict) and all(isinstance(s, spaces.Box) for s in space.spaces.values()):
-        return "dict"
-    return type(space).__name__.lower()
 
 
 class PettingZooTask(Task, metaclass=_Made):
@@ -542,7 +529,7 @@ def adapter_class(name: str) -> type[PettingZooTask]:
     config_cls._made_by = (_config_class, (name,))
     config_cls.__doc__ = f"Options of {name}: the keyword arguments of {module_name}.{attr}."
     description = (f"PettingZoo env {module_name}.{attr} through the adapter "
-                   "(harness.pettingzoo_adapter)")
+                   "(plugins.pettingzoo_adapter)")
     cls = _Made(f"PettingZooTask_{safe}", (PettingZooTask,), {
         "name": name, "description": description, "Config": config_cls,
         "factory": staticmethod(factory), "option_params": tuple(option_params),
@@ -585,8 +572,8 @@ def _configured(name: str, values: str) -> type[PettingZooTask]:
     finally:
         env.close()
     teams = parse_teams(config.teams, agents, name)
-    kinds = {_kind(s) for s in act.values()}
-    obs_kinds = {_obs_kind(s) for s in obs.values()}
+    kinds = {action_kind_of(s) for s in act.values()}
+    obs_kinds = {observation_kind_of(s) for s in obs.values()}
     shared = all(obs[a] == obs[agents[0]] and act[a] == act[agents[0]] for a in agents)
     distinct: dict[str, list[str]] = {}
     for a in agents:
@@ -603,3 +590,18 @@ def _configured(name: str, values: str) -> type[PettingZooTask]:
         "metadata": {**metadata, "name": name},
         "_made_by": (_configured, (name, values)), "__module__": __name__,
     })
+
+
+# -- the plugin ----------------------------------------------------------------------------
+
+@hookimpl
+def harness_register(registry) -> None:
+    registry.add_task_scheme(f"{PREFIX}MODULE:CALLABLE", "any PettingZoo ParallelEnv",
+                             example=EXAMPLE,
+                             note="no plugin needed (docs/guide/pettingzoo.md)")
+
+
+@hookimpl
+def harness_resolve_task(name: str, registry):
+    """The task class of a ``pettingzoo:MODULE:CALLABLE`` name; None for any other name."""
+    return adapter_class(name) if is_adapter_name(name) else None
