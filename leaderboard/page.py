@@ -37,7 +37,6 @@ import json
 import math
 import os
 import re
-import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 

@@ -82,7 +82,6 @@ import typing
 from typing import Any, ClassVar
 
 import numpy as np
-from gymnasium import spaces
 
 from harness.api import Metric, Task, action_kind_of, observation_kind_of
 from harness.config import ConfigError, option

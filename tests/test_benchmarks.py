@@ -63,10 +63,7 @@ def test_check_identical_has_help_and_keeps_its_algorithm_filter(capsys):
 def test_the_suites_that_replaced_thesis_scripts_resolve(name, preset, points):
     from harness import plugins
 
-    try:  # the restructure moves the suites' module; either place works
-        from harness.experiments.sweep import load_suite, validate
-    except ImportError:
-        from harness.sweep import load_suite, validate
+    from harness.experiments.sweep import load_suite, validate
 
     suite = load_suite(REPO / "suites" / f"{name}.toml", preset=preset)
     validate(suite, plugins.get()[1])

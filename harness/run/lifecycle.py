@@ -36,12 +36,11 @@ from harness.errors import UsageError
 from harness.run.evaluation import IN_FLIGHT, Evaluation, eval_seed_of, evaluate
 from harness.run.progress import Progress
 from harness.run.results import (MANIFEST, NO_MANIFEST, check_writable, checkpoint_dir,
-                                 drop_metrics_after, final_dir, load_run, lock_path,
-                                 metrics_path, new_run_id, open_store, plain,
-                                 previous_checkpoint_dir, rejected_checkpoint_dir, results_dir,
-                                 run_dir_of, store_path, verify_checkpoint, write_json,
-                                 write_manifest)
-from harness.run.results import one_writer, reap_crashed
+                                 drop_metrics_after, final_dir, load_run, metrics_path,
+                                 new_run_id, one_writer, open_store, plain,
+                                 previous_checkpoint_dir, reap_crashed, rejected_checkpoint_dir,
+                                 results_dir, run_dir_of, store_path, verify_checkpoint,
+                                 write_json, write_manifest)
 from harness.run.spec import Resolved, RunSpec, check_render_mode, resolve
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
