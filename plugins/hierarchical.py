@@ -293,6 +293,7 @@ class HRLAlgorithm(_Hierarchy, gail_plugin.StagedCheckpoints, ppo_plugin.PPOAlgo
 
 class HILAlgorithm(_Hierarchy, gail_plugin.PPOGAILAlgorithm):
     name = "hil"
+    imitates_an_expert = False   # the sub-controllers' demonstrations, not an expert's
     description = ("hierarchical imitation learning (thesis ch. 5): sub-controllers' demonstrations "
                    "of their sub-tasks teach PPO + GAIL on the sparse reward, primitive actions.")
     Config = HILConfig

@@ -132,6 +132,9 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
     Callback = GAILCallback
     presets = ppo_plugin.THESIS_PRESETS
     section_aliases = {"ppo": "", "gail": "gail_"}
+    imitates_an_expert = True
+    """Whether gail.expert=auto must find an expert (a PPO-dense one or the heuristic);
+    ``hil`` imitates its sub-controllers instead."""
 
     @classmethod
     def supports(cls, task_cls, task_config=None, config=None):
@@ -140,7 +143,8 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
             why = (f"ppo_gail's discriminator takes vector observations, and task "
                    f"{task_cls.name!r} observes through cameras")
         auto = config is None or (config.gail_expert == "auto" and not config.gail_demos)
-        if why is None and auto and EXPERT_REWARD not in _reward_choices_of(task_cls):
+        if (why is None and auto and cls.imitates_an_expert
+                and EXPERT_REWARD not in _reward_choices_of(task_cls)):
             try:
                 heuristic = task_cls.heuristic
             except TypeError:  # one that breaks the contract: the heuristic plugin says why

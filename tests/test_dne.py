@@ -313,7 +313,7 @@ def test_executor_ray_without_ray_is_refused_before_the_run(tmp_path, monkeypatc
     spec = runner.RunSpec(task="key_to_door", algo="dne", steps=1, sections={
         "dne": {"executor": "ray", "population_size": 3}})
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
-    with pytest.raises(UsageError, match=r"pip install 'harness\[ray\]'"):
+    with pytest.raises(UsageError, match=r"pip install 'harness-marl\[ray\]'"):
         runner.resolve(spec, plugins[1])
     assert main(["run", "--task", "key_to_door", "--algo", "dne", "--set", "dne.executor=ray",
                  "--results", str(tmp_path)], plugins=plugins) == 2

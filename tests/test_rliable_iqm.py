@@ -35,6 +35,6 @@ def test_five_heuristic_seeds_give_rliables_iqm_of_their_per_run_means(tmp_path,
     assert main(["report", "--results", results, "--out", str(tmp_path / "report"),
                  "--no-reference"]) == 0
     markdown = (tmp_path / "report" / "report.md").read_text()
-    from leaderboard.page import _fmt
+    from leaderboard.report import number as _fmt
 
     assert _fmt(length["iqm"]["value"]) in markdown

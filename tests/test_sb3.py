@@ -36,8 +36,11 @@ def test_the_core_imports_no_stable_baselines3():
     assert done.returncode == 0, done.stderr
 
 
-def test_the_self_play_schedule_imports_no_leaderboard():
-    done = _import_with_blocked("['harness.selfplay']", ("leaderboard", "stable_baselines3"))
+def test_the_self_play_schedule_imports_no_framework():
+    """harness.selfplay needs no SB3 (any algorithm may use it); its Elo rule is the
+    leaderboard's (leaderboard.ratings, the ground floor, which needs none either)."""
+    done = _import_with_blocked("['harness.selfplay', 'leaderboard.ratings']",
+                                ("stable_baselines3", "torch"))
     assert done.returncode == 0, done.stderr
 
 
