@@ -41,22 +41,23 @@ so wall is an upper bound). Each entry's ``reference.json`` holds these figures 
     collective_transport-standard-pymunk   460 (402)   136 (134)       -
     collective_transport-obstacles-pymunk  555 (542)   576 (556)       -
                                        (both with task.ray_casts=compiled, below)
+    key_to_door-door_opening-pybullet  1536 (657)      52 (18)         -
+    key_to_door-transport-pybullet     1254 (647)      1250 (727)      -
+    key_to_door-full-pybullet          968 (848)       1197 (715)      -
+                                       (the pybullet ones while the test suite and a
+                                       training shared the machine: wall is 1.5-2x CPU)
 
 The following groups are not made yet. These estimates come from 2 to 10 timed episodes
 on the same core, startup included; they overstate: the 100 evaluation episodes step 64 at
 a time, and collective_transport's estimate (~100 min a policy) was 5 to 40 times what the
 groups then took::
 
-    key_to_door-*-pybullet             heuristic ~20 s an episode, random ~40 s: ~35 + 65 min each
     collective_transport-*-pybullet    made with task.ray_casts=compiled (the same images and
                                        rewards, 2.6x faster, the same leaderboard setting): the
                                        pymunk groups took 10-20 min; pybullet not measured yet
 
 The command for each of them::
 
-    python scripts/make_reference.py --only key_to_door-full-pybullet
-    python scripts/make_reference.py --only key_to_door-door_opening-pybullet
-    python scripts/make_reference.py --only key_to_door-transport-pybullet
     python scripts/make_reference.py --only collective_transport-standard-pybullet
     python scripts/make_reference.py --only collective_transport-obstacles-pybullet
 
