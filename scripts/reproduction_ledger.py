@@ -132,6 +132,10 @@ def ledger(reference: Path, queue_file: Path = QUEUE) -> str:
     for k, item in enumerate(queue, 1):
         entry = made.get(item["name"])
         lines += [f"**{k}. {item['name']}.** {' '.join(item.get('why', '').split())}", ""]
+        if item.get("found"):
+            lines += [f"What was found: {' '.join(item['found'].split())}", ""]
+            if item.get("shows"):
+                lines += ["What shows it:", "", "```bash", item["shows"].strip(), "```", ""]
         if entry is not None and entry.status != "finished":
             lines += ["Continue it:", "", "```bash",
                       f"harness run --resume reference/{entry.name} --results results", "```", ""]

@@ -34,3 +34,16 @@ def test_every_queue_item_settles_claims_that_exist():
            for c in tomllib.loads((REPO / "suites" / f"{suite}.toml").read_text())["claim"]}
     queue = tomllib.loads((REPO / "suites" / "campaign.toml").read_text())["queue"]
     assert queue and all(set(item["settles"]) <= ids for item in queue)
+
+
+def test_the_transport_sub_controllers_finding_is_in_the_ledger_with_the_commands_that_show_it():
+    """Issue #31's must-hold: the transport sub-controller's cause, in the ledger, with its
+    command; and the reference entry the finding measured is in reference/."""
+    queue = tomllib.loads((REPO / "suites" / "campaign.toml").read_text())["queue"]
+    item = next(i for i in queue if i["name"].startswith("key_to_door-transport-"))
+    assert item.get("found") and "transport_signal" in item.get("shows", "")
+    text = _ledger().ledger(REPO / "reference")
+    assert "What was found: " + " ".join(item["found"].split()) in text
+    assert item["shows"].strip() in text
+    for entry in ("key_to_door-transport-pymunk-ppo-t52-s0",):
+        assert entry in item["shows"] and (REPO / "reference" / entry / "archive.json").is_file()
