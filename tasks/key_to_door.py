@@ -17,7 +17,9 @@ Observation space  Box(-1, 1, (4 + 12·(1 + 4),)) float32, default 64 values:
 Rewards            ``sparse``: R_sparse = 2.5 to every robot on the step the
                    door opens and on each step a food item reaches the goal.
                    ``opendoor``: R_opendoor = 1 per step a robot is on the button.
-                   ``transport``: R_transport = v_F · d_FtoG per touched moving food.
+                   ``transport``: R_transport = v_F · d_FtoG per touched moving food
+                   (d_FtoG straight to the goal's centre, or by the door:
+                   ``transport_direction``).
                    ``dense``: R_opendoor + R_transport.
 Variants           ``full`` — open the door, then deliver all food;
                    ``door_opening`` — the episode ends when the door opens;
@@ -94,6 +96,13 @@ class KeyToDoorConfig:
     food_size: float = option(0.6, "Food width across, m (thesis: not given; twice a robot).",
                               domain="positive")
     food_mass: float = option(5.0, "Food mass, kg.", domain="positive")
+    transport_direction: str = option(
+        "straight", "The d_FtoG of R_transport (Eq. 5.3, 'the direction from the food to the goal "
+        "area'): straight, the unit vector to the goal's centre (walls or not); or door, along the "
+        "way through the door: where the straight line to the goal's centre does not clear the "
+        "doorway by half the item's width, toward the nearest point of the doorway that does "
+        "(docs/notes/2026-12-transport-signal.md: for 25 % of items the straight line does not).",
+        choices=("straight", "door"))
     food_robots_needed: int = option(4, "Robots needed to move a food item (thesis: more than three).",
                                      domain="at_least_one")
     button: str = option("fixed", "Button position: fixed at (5.5, 1.5) or random in the room.",
@@ -388,14 +397,32 @@ class KeyToDoor(Task):
         if mode in ("opendoor", "dense"):
             r += on_button
         if mode in ("transport", "dense"):
-            to_goal = np.asarray(GOAL_CENTER) - food_pos
-            to_goal /= np.linalg.norm(to_goal, axis=-1, keepdims=True) + 1e-9
+            to_goal = KeyToDoor._transport_direction(c, food_pos)
             progress = np.einsum("...fk,...fk->...f", food_vel, to_goal)
             moving = np.linalg.norm(food_vel, axis=-1) > 1e-2
             push = np.where(moving, progress, 0.0)
             # Copy by copy: the same matrix-vector product as one copy alone, bit for bit.
             r += np.array([t @ p for t, p in zip(touching, push)])
         return r
+
+    @staticmethod
+    def _transport_direction(c, food_pos):
+        """R_transport's d_FtoG, unit vectors (..., food, 2), under ``transport_direction``."""
+        goal = np.asarray(GOAL_CENTER)
+        target = np.broadcast_to(goal, food_pos.shape)
+        if c.transport_direction == "door":
+            # Where the straight line from the food to the goal's centre crosses the inner
+            # wall; food west of the wall whose crossing is not clear of the door's jambs by
+            # half its width heads for the nearest crossing that is.
+            half = c.food_size / 2
+            lo, hi = DOOR_Y - DOOR_WIDTH / 2 + half, DOOR_Y + DOOR_WIDTH / 2 - half
+            x, y = food_pos[..., 0], food_pos[..., 1]
+            cross = y + (INNER_WALL_X - x) / (goal[0] - x) * (goal[1] - y)
+            detour = (x < INNER_WALL_X) & ((cross < lo) | (cross > hi))
+            waypoint = np.stack([np.full_like(x, INNER_WALL_X), np.clip(cross, lo, hi)], axis=-1)
+            target = np.where(detour[..., None], waypoint, target)
+        to_goal = target - food_pos
+        return to_goal / (np.linalg.norm(to_goal, axis=-1, keepdims=True) + 1e-9)
 
     def _doorway_clear(self):
         w = self.world

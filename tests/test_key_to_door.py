@@ -131,6 +131,24 @@ def test_transport_reward_rewards_pushing_toward_goal(backend):
     assert all(r == 0 for a, r in rewards.items() if int(a.split("_")[1]) >= 4)
 
 
+def test_transport_direction_door_detours_only_the_items_whose_straight_line_meets_the_wall():
+    from tasks.key_to_door import KeyToDoor, KeyToDoorConfig
+    # one item the straight line takes through the doorway, one it takes into the wall below
+    # the door, one beside the wall below the door, one already in the goal area
+    food = np.array([[[4.0, 3.0], [5.0, 0.8], [6.6, 1.0], [8.0, 2.0]]])
+    straight = KeyToDoor._transport_direction(KeyToDoorConfig(), food)
+    door = KeyToDoor._transport_direction(KeyToDoorConfig(transport_direction="door"), food)
+    assert np.allclose(np.linalg.norm(door, axis=-1), 1.0)
+    goal = np.array([8.75, 3.0])
+    assert np.allclose(straight[0, 1], (goal - food[0, 1]) / np.linalg.norm(goal - food[0, 1]))
+    for k in (0, 3):   # clear of the jambs, or past the wall: the straight line
+        assert np.allclose(door[0, k], straight[0, k])
+    # into the wall: toward the lowest point of the doorway the item clears, (7, 2.55)
+    want = np.array([7.0, 2.55]) - food[0, 1]
+    assert np.allclose(door[0, 1], want / np.linalg.norm(want))
+    assert door[0, 2, 1] > 0.9 and straight[0, 2, 1] < 0.8   # beside the wall: up along it
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_heuristic_completes_full_task(backend):
     # The scripted swarm succeeds in about two thirds of episodes
