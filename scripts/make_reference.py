@@ -46,6 +46,8 @@ so wall is an upper bound). Each entry's ``reference.json`` holds these figures 
     key_to_door-full-pybullet          968 (848)       1197 (715)      -
                                        (the pybullet ones while the test suite and a
                                        training shared the machine: wall is 1.5-2x CPU)
+    collective_transport-standard-pybullet 1118 (911)  345 (341)       -
+                                       (task.ray_casts=compiled; a training on the other core)
 
 The following groups are not made yet. These estimates come from 2 to 10 timed episodes
 on the same core, startup included; they overstate: the 100 evaluation episodes step 64 at
