@@ -477,8 +477,8 @@ def _cmd_leaderboard(args, pm, registry) -> int:
     if args.task:
         registry.task(args.task)  # unknown name -> UsageError listing valid ones
     # marl-eval is the user's data for another tool: no reference runs mixed in.
-    with Reading(args.results,
-                  reference=args.reference and args.format != "marl-eval") as reading:
+    with Reading(args.results, reference=args.reference and args.format != "marl-eval",
+                 curves=bool(args.report)) as reading:  # the tables read no curves
         store = reading.store
         tasks = [args.task] if args.task else reading.tasks()
         known = []

@@ -149,6 +149,23 @@ def test_add_to_store_records_every_entry_once_with_its_matches(results, ref):
         assert len(store.matches()) == 10
 
 
+def test_without_curves_an_entry_is_recorded_with_its_evaluations_and_no_metric_rows(
+        results, ref, toy_plugins):
+    run_id = _learner_entry(results, ref, toy_plugins)
+    with Store(":memory:") as bare, Store(":memory:") as full:
+        assert reference.add_to_store(bare, curves=False) == \
+            reference.add_to_store(full) == {run_id: "walk-learner"}
+        assert full.metric_keys(run_id) and not bare.metric_keys(run_id)
+        assert bare.evaluations(run_id) == full.evaluations(run_id) != []
+        assert bare.get_run(run_id) == full.get_run(run_id)
+    assert load_archive(ref / "walk-learner").run.metrics == full_rows(results, run_id)
+
+
+def full_rows(results, run_id):
+    with Store(results / "leaderboard.sqlite") as store:
+        return store.export_run(run_id)["metrics"]
+
+
 def test_a_match_against_a_reference_entry_is_recorded_under_its_name(tmp_path, ref, results,
                                                                       capsys):
     _tug_entries(results, ref)

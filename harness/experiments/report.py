@@ -22,11 +22,11 @@ def _err(message: str) -> None:
     print(message, file=sys.stderr)
 
 
-def reference_runs(store) -> dict[str, str]:
+def reference_runs(store, *, curves: bool = True) -> dict[str, str]:
     """Record the reference entries (harness.run.reference) into ``store``, an in-memory
-    copy; returns run id -> entry name, their stage runs (an expert, sub-controllers)
-    included. Reference results are an extra: what cannot be read is named on stderr and
-    left out, never a reason to fail."""
+    copy (their training curves only where ``curves``); returns run id -> entry name, their
+    stage runs (an expert, sub-controllers) included. Reference results are an extra: what
+    cannot be read is named on stderr and left out, never a reason to fail."""
     import warnings
 
     try:
@@ -36,7 +36,7 @@ def reference_runs(store) -> dict[str, str]:
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", reference.ReferenceWarning)
-            named = dict(reference.add_to_store(store))
+            named = dict(reference.add_to_store(store, curves=curves))
         for warning in caught:
             _err(f"harness: {warning.message}")
     except Exception as exc:
@@ -56,9 +56,10 @@ class Reading:
     """The results as ``leaderboard`` and ``report`` read them: an in-memory copy of the
     store (leaderboard.overlay; the file is only read, beyond recording runs whose process
     is gone as failed, as every command does) with the reference entries' runs recorded
-    beside the user's unless ``reference`` is False."""
+    beside the user's unless ``reference`` is False (with their training curves where
+    ``curves``: a report draws them, a leaderboard's tables do not read them)."""
 
-    def __init__(self, results, *, reference: bool):
+    def __init__(self, results, *, reference: bool, curves: bool = True):
         from harness import run as runner
         from harness.run.results import reap_crashed
         from leaderboard.overlay import StoreCopy
@@ -74,7 +75,7 @@ class Reading:
             self.store = StoreCopy(None, root=self.root)
         self.mine = {r["task"] for r in self.store.runs()} | {
             m["task"] for m in self.store.matches()}
-        self.reference = reference_runs(self.store) if reference else {}
+        self.reference = reference_runs(self.store, curves=curves) if reference else {}
         self.with_reference = reference
         self.flag = "" if self.root == runner.results_dir(None) else \
             f" --results {shlex.quote(str(self.root))}"

@@ -486,10 +486,24 @@ class ArchivedRun:
     record: dict
     """The run's store row: status, steps_done, steps_budget, error, created_at, updated_at,
     parent_run, stage, config (no run_dir: it is ``run_dir`` below once read)."""
-    metrics: list[tuple[int, str, float | None]]
+    metrics_file: Path
+    """Where its metric rows are (``.gz`` beside it where compressed): read on first use of
+    :attr:`metrics` (a 20 M-step volleyball run holds 3 M rows; a leaderboard needs none)."""
     evaluations: list[dict]
     matches: list[dict]
     stages: list[ArchivedRun] = field(default_factory=list)
+    _metrics: list | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def metrics(self) -> list[tuple[int, str, float | None]]:
+        """The ``(step, key, value)`` rows of its curves, in the order recorded."""
+        if self._metrics is None:
+            try:
+                self._metrics = _rows_of_jsonl(_read_text(self.metrics_file))
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                _refuse(self.folder, f"its metric rows cannot be read "
+                                     f"({type(exc).__name__}: {exc})")
+        return self._metrics
 
     @property
     def run_id(self) -> str:
@@ -515,9 +529,10 @@ class ArchivedRun:
         for stage in self.stages:
             yield from stage.runs()
 
-    def exported(self) -> dict:
-        """As :meth:`leaderboard.store.Store.export_run` gives it (for ``import_runs``)."""
-        return {"record": self.record, "metrics": self.metrics,
+    def exported(self, *, curves: bool = True) -> dict:
+        """As :meth:`leaderboard.store.Store.export_run` gives it (for ``import_runs``);
+        without its metric rows where ``curves`` is False."""
+        return {"record": self.record, "metrics": self.metrics if curves else [],
                 "evaluations": self.evaluations, "matches": self.matches}
 
 
@@ -600,8 +615,7 @@ def verify_archive(path: Path) -> dict:
 def _read_run(folder: Path, path: Path) -> ArchivedRun:
     store_metrics = folder / "store" / "metrics.jsonl"
     there = store_metrics.exists() or store_metrics.with_name("metrics.jsonl.gz").exists()
-    metrics = _rows_of_jsonl(_read_text(store_metrics if there
-                                        else folder / "run" / "metrics.jsonl"))
+    metrics = store_metrics if there else folder / "run" / "metrics.jsonl"
     evaluations = _read_json(folder / "store" / "evaluations.json", path)
     for ev in evaluations:  # null in JSON: a value that was not finite
         ev["episodes"] = [{k: float("nan") if v is None else v for k, v in e.items()}
@@ -612,7 +626,7 @@ def _read_run(folder: Path, path: Path) -> ArchivedRun:
             m[key] = float("nan") if m[key] is None else m[key]
     stages = sorted((folder / "stages").iterdir()) if (folder / "stages").is_dir() else []
     return ArchivedRun(folder=folder, record=_read_json(folder / "store" / "run.json", path),
-                       metrics=metrics,
+                       metrics_file=metrics,
                        evaluations=evaluations, matches=matches,
                        stages=[_read_run(d, path) for d in stages])
 

@@ -235,12 +235,15 @@ def import_entry(name: str, results: str | os.PathLike | None = None):
     return import_archive(resolve(name).archive, results)
 
 
-def add_to_store(store, root: str | os.PathLike | None = None) -> dict[str, str]:
+def add_to_store(store, root: str | os.PathLike | None = None, *,
+                 curves: bool = True) -> dict[str, str]:
     """Record every entry's runs (stage runs included) and their matches in ``store``
     (``Store(":memory:")``, or a copy of a results store), each run's directory read in place
     in its archive; returns ``{run_id: NAME}`` of the entries' runs. A run the store holds
     already (an entry imported before, say) is left as it is; a match two entries share
-    (they played each other) is recorded once."""
+    (they played each other) is recorded once. ``curves=False`` leaves out their metric
+    rows (training curves), which rankings and ratings do not read: a leaderboard over
+    ``reference/`` then records thousands of rows instead of millions."""
     named = {}
     for entry in entries(root):
         missing = []
@@ -250,7 +253,7 @@ def add_to_store(store, root: str | os.PathLike | None = None) -> dict[str, str]
             except KeyError:
                 missing.append(run)
         if missing:
-            store.import_runs([(r.exported(), r.run_dir) for r in missing])
+            store.import_runs([(r.exported(curves=curves), r.run_dir) for r in missing])
         named[entry.run_id] = entry.name
     return named
 
