@@ -47,21 +47,13 @@ so wall is an upper bound). Each entry's ``reference.json`` holds these figures 
                                        (the pybullet ones while the test suite and a
                                        training shared the machine: wall is 1.5-2x CPU)
     collective_transport-standard-pybullet 1118 (911)  345 (341)       -
-                                       (task.ray_casts=compiled; a training on the other core)
+    collective_transport-obstacles-pybullet 2040 (1515) 1656 (1405)    -
+                                       (task.ray_casts=compiled; a training on the other core,
+                                       the test suite or other work on this one)
 
-The following groups are not made yet. These estimates come from 2 to 10 timed episodes
-on the same core, startup included; they overstate: the 100 evaluation episodes step 64 at
-a time, and collective_transport's estimate (~100 min a policy) was 5 to 40 times what the
-groups then took::
+Every group is made (2026-12-24). To make one again, remove its folders and run::
 
-    collective_transport-*-pybullet    made with task.ray_casts=compiled (the same images and
-                                       rewards, 2.6x faster, the same leaderboard setting): the
-                                       pymunk groups took 10-20 min; pybullet not measured yet
-
-The command for each of them::
-
-    python scripts/make_reference.py --only collective_transport-standard-pybullet
-    python scripts/make_reference.py --only collective_transport-obstacles-pybullet
+    python scripts/make_reference.py --only GROUP     # e.g. collective_transport-standard-pybullet
 
 (or ``python scripts/make_reference.py`` to make every group that is not made yet)
 """
