@@ -666,7 +666,7 @@ def _cmd_report(args, pm, registry) -> int:
     # The claims are checked on the kept runs of reference/ (the reproduction's record,
     # docs/reproduction.md) beside your own; --no-reference: yours alone.
     with Reading(args.results, reference=args.reference) as reading:
-        checked = suite_claims(reading.store, suites)
+        checked = suite_claims(reading.store, suites, reference=reading.reference)
         if args.format == "md":
             print(claims.markdown(checked), end="")
             return 0

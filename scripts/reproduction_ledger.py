@@ -54,11 +54,11 @@ def ledger(reference: Path, queue_file: Path = QUEUE) -> str:
     entries = ref.entries(reference, registry=registry)
     with tempfile.TemporaryDirectory() as tmp:
         store = StoreCopy(None, root=tmp)
-        names = ref.add_to_store(store, reference)
+        names = ref.add_to_store(store, reference, curves=False)  # claims read no curves
         checked = []
         for suite_name in SUITES:
             suite = load_suite(REPO / "suites" / f"{suite_name}.toml")
-            checked.append((suite_name, suite, check_claims(store, suite.claims)))
+            checked.append((suite_name, suite, check_claims(store, suite.claims, reference=names)))
         store.close()
 
     lines = ["# Reproduction ledger", "",

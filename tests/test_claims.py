@@ -371,3 +371,30 @@ def test_claims_are_checked_on_reference_results_without_a_results_directory(
     assert not fresh.exists()
     assert main(["report", "--claims", str(suite), "--format", "md", "--results", str(fresh),
                  "--no-reference"], plugins=(pm, registry)) == 2
+
+
+def test_games_against_ref_name_count_as_the_reference_runs_games():
+    """A match played against ``ref:NAME`` names the player so; with the reference map
+    (run id -> name) head to head and ratings count those games as the entry's run's."""
+    from harness.experiments.claims import check_claims, parse_claims
+    from leaderboard.store import Store
+
+    (claim,) = parse_claims("test", [{"id": "h2h", "text": "a beats b", "thesis": "most",
+                                      "check": "head_to_head",
+                                      "a": {"task": "toy_tug", "algo": "heuristic"},
+                                      "b": {"task": "toy_tug", "algo": "random"}, "op": ">",
+                                      "value": 0.5}])
+    with Store(":memory:") as store:
+        for run_id, algo in (("h-run", "heuristic"), ("r-run", "random")):
+            store.create_run(run_id, task="toy_tug", algo=algo, backend="pymunk",
+                             variant="default", seed=0, config={"steps": 0}, run_dir=None,
+                             steps_budget=0)
+            store.set_status(run_id, "finished", steps_done=0)
+        for k in range(10):
+            store.add_match(task="toy_tug", player_a="h-run", player_b="ref:rand", side_a=None,
+                            winner="a" if k < 9 else "b", score_a=1.0, score_b=0.0, length=5,
+                            seed=k)
+        (blind,) = check_claims(store, [claim])
+        (seen,) = check_claims(store, [claim], reference={"r-run": "rand"})
+    assert blind["n"] == "0 games" and blind["verdict"] == "not measured"
+    assert seen["n"] == "10 games" and seen["verdict"] == "reproduced", seen

@@ -66,7 +66,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from harness.errors import UsageError
-from leaderboard.report import number as fmt
+from leaderboard.report import REFERENCE_PLAYER, number as fmt
 
 CLAIM_KEYS = {"id", "text", "thesis", "check", "select", "metric", "op", "value", "a", "b",
               "note"}
@@ -408,10 +408,15 @@ def _overlap(a: tuple, b: tuple) -> bool:
     return a[0] <= b[1] and b[0] <= a[1]
 
 
-def check_claim(store, claim: Claim, *, _ratings: dict | None = None) -> dict:
+def check_claim(store, claim: Claim, *, _ratings: dict | None = None,
+                reference: dict[str, str] | None = None) -> dict:
     """The verdict of one claim on ``store``: a dict with ``id``, ``text``, ``thesis``,
     ``check``, ``verdict``, ``value`` (the measured number), ``measured`` (in words),
-    ``n`` (in words), ``budget``, and per selection what it used (``sides``)."""
+    ``n`` (in words), ``budget``, and per selection what it used (``sides``).
+    ``reference`` (run id -> entry name, of the reference runs in ``store``): a game a
+    match recorded against ``ref:NAME`` counts as a game of that entry's run, in ratings
+    and head to head alike."""
+    alias = {f"{REFERENCE_PLAYER}{name}": run_id for run_id, name in (reference or {}).items()}
     out = {"id": claim.id, "text": claim.text, "thesis": claim.thesis, "check": claim.check,
            "metric": claim.metric, "op": claim.op, "bound": claim.value, "note": claim.note}
     if claim.check == "metric":
@@ -429,7 +434,7 @@ def check_claim(store, claim: Claim, *, _ratings: dict | None = None) -> dict:
 
                 _ratings = {r["player"]: r for r in
                             rating_rows(store, claim.selections["a"].task,
-                                        bootstrap=RATING_BOOTSTRAP)}
+                                        bootstrap=RATING_BOOTSTRAP, reference=reference)}
             a, b = (_rating_of(store, claim.selections[k], _ratings) for k in ("a", "b"))
             n = f"{a['games']} + {b['games']} games"
         else:
@@ -451,7 +456,8 @@ def check_claim(store, claim: Claim, *, _ratings: dict | None = None) -> dict:
         wins = draws = games = 0
         used_a, used_b = set(), set()
         for g in store.matches(claim.selections["a"].task):
-            x, y = g["player_a"], g["player_b"]
+            x, y = alias.get(g["player_a"], g["player_a"]), alias.get(g["player_b"],
+                                                                       g["player_b"])
             if x in sa and y in sb:
                 mine = "a"
             elif y in sa and x in sb:
@@ -501,8 +507,10 @@ def expectation(claim: Claim) -> str:
     return f"A's win share {claim.op} {bound}"
 
 
-def check_claims(store, claims: list[Claim]) -> list[dict]:
-    """:func:`check_claim` for each claim (ratings computed once per task)."""
+def check_claims(store, claims: list[Claim], *,
+                 reference: dict[str, str] | None = None) -> list[dict]:
+    """:func:`check_claim` for each claim (ratings computed once per task); ``reference``
+    as there."""
     from leaderboard.report import rating_rows
 
     ratings: dict[str, dict] = {}
@@ -512,9 +520,10 @@ def check_claims(store, claims: list[Claim]) -> list[dict]:
         if claim.metric == RATING:
             task = claim.selections["a"].task
             if task not in ratings:
-                ratings[task] = {r["player"]: r for r in rating_rows(store, task, bootstrap=0)}
+                ratings[task] = {r["player"]: r for r in rating_rows(store, task, bootstrap=0,
+                                                                      reference=reference)}
             extra["_ratings"] = ratings[task]
-        out.append(check_claim(store, claim, **extra))
+        out.append(check_claim(store, claim, reference=reference, **extra))
     return out
 
 

@@ -228,9 +228,11 @@ def write_report(store, registry, tasks: list[str], out, *, reps: int = 2000,
     _err(f"harness: report written to {paths['html']} (Markdown: {paths['markdown']})")
 
 
-def suite_claims(store, suites) -> list[dict]:
+def suite_claims(store, suites, *, reference: dict[str, str] | None = None) -> list[dict]:
     """Each suite's claims checked on ``store`` as the report's "Thesis claims" section and
-    ``harness report --format md`` take them (:func:`harness.experiments.claims.section`)."""
+    ``harness report --format md`` take them (:func:`harness.experiments.claims.section`);
+    ``reference``: run id -> name of the reference runs in ``store``."""
     from harness.experiments.claims import check_claims, section
 
-    return [section(s.name, s.description, check_claims(store, s.claims)) for s in suites]
+    return [section(s.name, s.description, check_claims(store, s.claims, reference=reference))
+            for s in suites]
