@@ -45,7 +45,8 @@ import numpy as np
 from leaderboard import stats
 from leaderboard.report import (ANCHORS, RATING_ANCHOR, REFERENCE_PLAYER, Metric, algo_label,
                                 default_command, is_reference_player, leaderboard_rows,
-                                number, setting_key, setting_of, source_label, unranked_rows,
+                                number, reference_aliases, setting_key, setting_of,
+                                source_label, unranked_rows,
                                 varying_algo_options, varying_options)
 from leaderboard.store import STANDARD_PROTOCOL, Store
 
@@ -709,7 +710,7 @@ class _Builder:
         varying = varying_options(list(runs.values()))
         score = {"a": 1.0, "b": 0.0, "draw": 0.5}
         # A match names a reference player ref:NAME: the reference run of that name.
-        alias = {f"{REFERENCE_PLAYER}{n}": run_id for run_id, n in self.reference.items()}
+        alias = reference_aliases(self.reference)
         by_setting: dict[tuple[str, str, str], list] = {}
         for m in matches:
             if not self.thesis and any(is_reference_player(m[p], self.reference)

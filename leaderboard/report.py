@@ -587,6 +587,12 @@ def is_reference_player(player: str, reference: Mapping[str, str]) -> bool:
     return player in reference or player.startswith(REFERENCE_PLAYER)
 
 
+def reference_aliases(reference: Mapping[str, str] | None) -> dict[str, str]:
+    """``ref:NAME`` -> run id, for ``reference`` (run id -> name): how a game a match
+    recorded against a reference player is counted as that reference run's."""
+    return {f"{REFERENCE_PLAYER}{name}": run_id for run_id, name in (reference or {}).items()}
+
+
 def rating_rows(store: Store, task: str, *, bootstrap: int = 1000, seed: int = 0,
                 level: float = 0.95, reference: Mapping[str, str] | None = None,
                 without_reference: bool = False) -> list[dict]:
@@ -608,7 +614,7 @@ def rating_rows(store: Store, task: str, *, bootstrap: int = 1000, seed: int = 0
     from leaderboard.ratings import INITIAL_RATING, bradley_terry, games_from_matches
 
     reference = reference or {}
-    alias = {f"{REFERENCE_PLAYER}{name}": run_id for run_id, name in reference.items()}
+    alias = reference_aliases(reference)
     games = []
     for a, b, score in games_from_matches(store.matches(task)):
         if without_reference and (is_reference_player(a, reference)

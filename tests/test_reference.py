@@ -158,12 +158,9 @@ def test_without_curves_an_entry_is_recorded_with_its_evaluations_and_no_metric_
         assert full.metric_keys(run_id) and not bare.metric_keys(run_id)
         assert bare.evaluations(run_id) == full.evaluations(run_id) != []
         assert bare.get_run(run_id) == full.get_run(run_id)
-    assert load_archive(ref / "walk-learner").run.metrics == full_rows(results, run_id)
-
-
-def full_rows(results, run_id):
-    with Store(results / "leaderboard.sqlite") as store:
-        return store.export_run(run_id)["metrics"]
+    with Store(results / "leaderboard.sqlite") as store:  # read on first use, all of them
+        assert load_archive(ref / "walk-learner").run.metrics == \
+            store.export_run(run_id)["metrics"]
 
 
 def test_a_match_against_a_reference_entry_is_recorded_under_its_name(tmp_path, ref, results,

@@ -66,7 +66,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from harness.errors import UsageError
-from leaderboard.report import REFERENCE_PLAYER, number as fmt
+from leaderboard.report import number as fmt, reference_aliases
 
 CLAIM_KEYS = {"id", "text", "thesis", "check", "select", "metric", "op", "value", "a", "b",
               "note"}
@@ -416,7 +416,7 @@ def check_claim(store, claim: Claim, *, _ratings: dict | None = None,
     ``reference`` (run id -> entry name, of the reference runs in ``store``): a game a
     match recorded against ``ref:NAME`` counts as a game of that entry's run, in ratings
     and head to head alike."""
-    alias = {f"{REFERENCE_PLAYER}{name}": run_id for run_id, name in (reference or {}).items()}
+    alias = reference_aliases(reference)
     out = {"id": claim.id, "text": claim.text, "thesis": claim.thesis, "check": claim.check,
            "metric": claim.metric, "op": claim.op, "bound": claim.value, "note": claim.note}
     if claim.check == "metric":
