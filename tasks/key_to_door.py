@@ -103,6 +103,12 @@ class KeyToDoorConfig:
         "doorway by half the item's width, toward the nearest point of the doorway that does "
         "(docs/notes/2026-12-transport-signal.md: for 25 % of items the straight line does not).",
         choices=("straight", "door"))
+    sparse_bonus: bool = option(
+        False, "Add R_sparse (2.5 to every robot when the door opens or a food item reaches the "
+        "goal) to the opendoor, transport and dense rewards: the sub-task's own success paid beside "
+        "its dense reward (our reading; R_transport alone pays a crowd on a jammed item as much as "
+        "a delivery, docs/notes/2026-12-transport-signal.md). Off: the thesis's dense rewards as "
+        "written.")
     food_robots_needed: int = option(4, "Robots needed to move a food item (thesis: more than three).",
                                      domain="at_least_one")
     button: str = option("fixed", "Button position: fixed at (5.5, 1.5) or random in the room.",
@@ -403,6 +409,8 @@ class KeyToDoor(Task):
             push = np.where(moving, progress, 0.0)
             # Copy by copy: the same matrix-vector product as one copy alone, bit for bit.
             r += np.array([t @ p for t, p in zip(touching, push)])
+        if c.sparse_bonus:
+            r += sparse[:, None]
         return r
 
     @staticmethod

@@ -149,6 +149,25 @@ def test_transport_direction_door_detours_only_the_items_whose_straight_line_mee
     assert door[0, 2, 1] > 0.9 and straight[0, 2, 1] < 0.8   # beside the wall: up along it
 
 
+def test_sparse_bonus_adds_r_sparse_to_the_dense_rewards_only_when_set():
+    from tasks.key_to_door import KeyToDoor, KeyToDoorConfig
+    sparse = np.array([2.5, 0.0])                     # copy 0: an item reached the goal
+    on_button = np.zeros((2, 3))
+    touching = np.zeros((2, 3, 1))
+    touching[:, 0, 0] = 1                             # robot 0 touches the item
+    food_pos = np.array([[[4.0, 3.0]], [[4.0, 3.0]]])
+    food_vel = np.array([[[0.5, 0.0]], [[0.5, 0.0]]])
+    plain = KeyToDoor._reward(KeyToDoorConfig(reward="transport"), sparse, on_button, touching,
+                              food_pos, food_vel)
+    bonus = KeyToDoor._reward(KeyToDoorConfig(reward="transport", sparse_bonus=True), sparse,
+                              on_button, touching, food_pos, food_vel)
+    assert plain[0, 0] > 0 and plain[0, 1] == 0
+    assert np.allclose(bonus - plain, [[2.5] * 3, [0.0] * 3])
+    alone = KeyToDoor._reward(KeyToDoorConfig(reward="sparse", sparse_bonus=True), sparse,
+                              on_button, touching, food_pos, food_vel)
+    assert np.allclose(alone, [[2.5] * 3, [0.0] * 3])   # R_sparse is not paid twice
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_heuristic_completes_full_task(backend):
     # The scripted swarm succeeds in about two thirds of episodes
