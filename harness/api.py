@@ -71,6 +71,12 @@ class Task(ParallelEnv):
     """Options that change how the task computes, not what: every observation and reward
     is the same whatever their value (collective_transport's ``ray_casts``). Runs that
     differ only in them share a leaderboard setting (the run's config records them)."""
+    appended_observation_options: ClassVar[tuple[str, ...]] = ()
+    """Options that only append values to each agent's flat observation (volleyball's IR
+    sensors): the values before them are the same whatever these options are. A policy
+    recorded with other values of them acts on that first part of the observation where a
+    demonstration is recorded with these set (a GAIL expert without the sensors showing a
+    learner that has them: :func:`harness.run.demonstrations.record_demos`)."""
     setting_options: ClassVar[tuple[str, ...]] = ("reward",)
     """Task options that make a leaderboard setting of their own, beside the variant: runs
     that differ in one are ranked apart whether or not their other options agree, and the

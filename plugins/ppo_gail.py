@@ -61,7 +61,8 @@ PIPELINE_ONLY = "pipeline_only"
 class Config(ppo_plugin.Config):
     gail_expert: str = option("auto", "The expert whose demonstrations GAIL imitates: auto (the "
                               "reference PPO-dense policy of the task's setting where reference/ "
-                              "holds one, else PPO with task.reward=dense trained as a stage run "
+                              "holds one, with this run's sensors or, where the task's sensors only "
+                              "append to the observation, without them, acting on the rest, else PPO with task.reward=dense trained as a stage run "
                               "where the task has a dense reward, else the heuristic), heuristic, "
                               "random, a run id, or ref:NAME (a reference entry).",
                               domain=Pattern(r"auto|heuristic|random|ref:[A-Za-z0-9][A-Za-z0-9_.-]*|"
@@ -187,8 +188,10 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
 
     def _reference_expert(self) -> str | None:
         """``ref:NAME`` of the reference PPO-dense policy of this run's task, variant, backend
-        and task options (every one as this run has it, the reward aside), the longest trained
-        if several; None when reference/ holds none."""
+        and task options (every one as this run has it, the reward and the task's
+        ``appended_observation_options`` aside), one with this run's values of those first,
+        then the longest trained; None when reference/ holds none. An expert without this
+        run's sensors acts on the part of the observation it knows (record_demos)."""
         try:
             from harness.run import reference
         except ImportError:
@@ -199,8 +202,12 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
             variant = getattr(task, "variant", None)  # None: a task that does not say
             backend = getattr(getattr(task, "backend_cls", None), "name", None)
             cfg = getattr(task, "cfg", None) or getattr(task, "config", None)
-            mine = {} if cfg is None else {k: v for k, v in dataclasses.asdict(cfg).items()
-                                           if k != "reward"}
+            # the reward aside, and the options that only append to the observation (the
+            # expert then acts on the part it knows: record_demos)
+            ignored = {"reward", *getattr(type(task), "appended_observation_options", ())}
+            full = {} if cfg is None else dataclasses.asdict(cfg)
+            mine = {k: v for k, v in full.items() if k not in ignored}
+            sensors = {k: v for k, v in full.items() if k in ignored and k != "reward"}
         finally:
             task.close()
         fits = []
@@ -216,12 +223,15 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
             theirs = dict((e.stored().config.get("sections") or {}).get("task") or {})
             if theirs.pop("reward", None) != EXPERT_REWARD:
                 continue
+            same_sensors = all(theirs.get(k) == v for k, v in sensors.items())
+            theirs = {k: v for k, v in theirs.items() if k not in ignored}
             # every task option but the reward as this run has it (JSON keeps tuples as lists)
             if {k: list(v) if isinstance(v, tuple) else v for k, v in mine.items()} == theirs:
-                fits.append(e)
+                fits.append((same_sensors, e.steps_done or 0, e.name))
         if not fits:
             return None
-        return f"ref:{max(fits, key=lambda e: e.steps_done or 0).name}"
+        # one with this run's sensors first, else one without that acts on the rest
+        return f"ref:{max(fits)[2]}"
 
     def planned_stages(self) -> list[tuple[str, str, int]]:
         c = self.config
@@ -286,9 +296,13 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
         variant, backend = task.variant, task.backend_cls.name
         task.close()
         ctx.log(f"recording {c.gail_demo_episodes} episodes of {source} as demonstrations")
+        # A fixed policy plays on this run's options; a trained expert on its own, with this
+        # run's sensors where they only append to the observation (it acts on the rest).
+        appended = getattr(type(task), "appended_observation_options", ())
+        sections = ({"task": options} if source in ("heuristic", "random") else
+                    {"task": {k: options[k] for k in appended}} if appended else None)
         record_demos(source, episodes=c.gail_demo_episodes, task=type(task).name, variant=variant,
-                     backend=backend, sections={"task": options} if source in ("heuristic", "random")
-                     else None, seed=self.seed, out=path, results=ctx.results_dir,
+                     backend=backend, sections=sections, seed=self.seed, out=path, results=ctx.results_dir,
                      registry=getattr(ctx, "registry", None), log=ctx.log)
         return path
 

@@ -196,6 +196,9 @@ class Volleyball(Task):
     variants = {"point": "one point per episode: the ball drops above a random half"}
     action_kind = "multi_discrete"
     competitive = True
+    # The IR sensors append 6 values a ray after the 11 base ones: an expert without them
+    # acts on those 11 where a learner with them records its demonstrations (Sim. 2).
+    appended_observation_options = ("n_rays", "ray_arc", "ray_range")
     stored_defaults = {"ball_direction": "scaled"}   # what runs recorded before the option saw
     ranking = ()   # competitive: ranked by ratings from matches
     required_features = frozenset({"vertical", "ball"})

@@ -46,3 +46,33 @@ def test_auto_takes_the_reference_expert_of_the_setting(tmp_path, monkeypatch, r
     assert _gail(registry, "task.half=2")._reference_expert() is None
     # an expert named explicitly, or demonstrations given, plan no stage either
     assert _gail(registry, "gail.expert=heuristic").planned_stages() == []
+
+
+def test_a_sim1_expert_records_sim2_demonstrations_on_the_observation_it_knows(tmp_path,
+                                                                              monkeypatch):
+    """The reference PPO-dense expert has no IR sensors; gail.expert=auto on task.n_rays=6
+    takes it, and its demonstrations hold the learner's whole observation (11 + 6 x 6
+    values) while it acts on the first 11."""
+    from harness.run.demonstrations import record_demos
+
+    from pathlib import Path
+
+    _, registry = plugins.get()
+    expert = "ref:volleyball-point-pymunk-ppo-dense-t43-s0"
+    # the repository's entry alone (conftest keeps reference/ out of the tests)
+    (tmp_path / "ref").mkdir()
+    (tmp_path / "ref" / expert[4:]).symlink_to(Path(__file__).parents[1] / "reference" / expert[4:])
+    monkeypatch.setenv("HARNESS_REFERENCE", str(tmp_path / "ref"))
+    spec = runner.RunSpec.from_sources(task="volleyball", algo="ppo_gail", steps=256,
+                                       sets=["task.n_rays=6", "run.progress=false"])
+    resolved = runner.resolve(spec, registry)
+    gail = resolved.algo_cls(resolved.algo_config, resolved.make_env, resolved.seed)
+    assert gail._reference_expert() == expert and gail.planned_stages() == []
+    lines = []
+    demos = record_demos(expert, episodes=1, sections={"task": {"n_rays": 6, "max_steps": 40}},
+                         out=tmp_path / "d.npz", results=tmp_path / "r", registry=registry,
+                         log=lines.append)
+    assert demos.obs.shape[1] == 11 + 36 and len(demos) >= 4
+    assert demos.meta["expert_observation_prefix"] == 11
+    assert any("acts on the first 11 values" in line for line in lines)
+    assert not (demos.obs[:, 11:] == 1).all()   # the rays saw something

@@ -360,3 +360,23 @@ def test_a_run_recorded_before_ball_direction_keeps_the_scaled_view():
     assert resolve(RunSpec.from_config(config), REGISTRY).task_config.ball_direction == "unit"
     del config["sections"]["task"]["ball_direction"]   # as recorded before the option
     assert resolve(RunSpec.from_config(config), REGISTRY).task_config.ball_direction == "scaled"
+
+
+def test_ir_sensors_only_append_to_the_observation():
+    """Volleyball.appended_observation_options: with IR rays the first N_BASE values are the
+    ones the task observes without them, step by step (what lets an expert without sensors
+    act where a Sim. 2 learner records its demonstrations)."""
+    assert set(Volleyball.appended_observation_options) == {"n_rays", "ray_arc", "ray_range"}
+    backend = BACKENDS[0]
+    plain, rays = make(backend), make(backend, n_rays=6, ray_arc=90.0)
+    a, _ = plain.reset(seed=3)
+    b, _ = rays.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        assert all(b[k].shape == (N_BASE + 36,) and np.array_equal(a[k], b[k][:N_BASE]) for k in a)
+        acts = {k: rng.integers(0, [3, 3, 3, 2]) for k in plain.agents}
+        a, *_ = plain.step(acts)
+        b, *_ = rays.step(acts)
+        if not plain.agents:
+            break
+    assert not np.array_equal(b["blue_0"][N_BASE:], np.ones(36))   # the rays see something

@@ -12,6 +12,9 @@ import os
 import time
 from pathlib import Path
 
+import numpy as np
+from gymnasium import spaces
+
 from harness import demos as hdemos
 from harness.errors import UsageError
 from harness.run.matches import FIXED_PLAYERS, run_policy
@@ -65,6 +68,7 @@ def record_demos(source: str, *, episodes: int, task: str | None = None,
                                        seed=seed, sections=extra.sections), registry)
             policy = resolved.algo_cls(resolved.algo_config, resolved.make_env, seed)
             source_run = None
+            act = policy.act
         else:
             policy, trained = run_policy(source, store, registry, root)
             if task is not None and task != trained.task:
@@ -77,13 +81,19 @@ def record_demos(source: str, *, episodes: int, task: str | None = None,
                 spec.sections.setdefault(section, {}).update(values)
             resolved = resolve(spec, registry)
             source_run = source
+            act = _view_for(policy, trained, resolved, source)
         if log is not None:
             log(f"recording {episodes} episode(s) of {source} on {resolved.task} "
                 f"(variant {resolved.variant}, backend {resolved.backend})")
+            if getattr(act, "prefix", None):
+                log(f"{source} acts on the first {act.prefix} values of each observation, "
+                    "the ones it was trained on; the demonstrations hold them all")
         meta = {"task": resolved.task, "variant": resolved.variant, "backend": resolved.backend,
                 "source": "run" if source_run else source, "source_run": source_run,
                 "task_config": dataclasses.asdict(resolved.task_config)}
-        recorded = hdemos.record(policy.act, resolved.make_env, episodes=episodes, seed=seed,
+        if getattr(act, "prefix", None):
+            meta["expert_observation_prefix"] = act.prefix
+        recorded = hdemos.record(act, resolved.make_env, episodes=episodes, seed=seed,
                                  meta=meta)
         path = Path(out) if out is not None else default_demo_path(root, resolved.task,
                                                                    source_run or source)
@@ -94,3 +104,35 @@ def record_demos(source: str, *, episodes: int, task: str | None = None,
                         episodes=episodes, agent_steps=len(recorded),
                         sha256=recorded.meta["sha256"])
         return recorded
+
+
+def _view_for(policy, trained, resolved, source: str):
+    """``policy.act``, or, where the options asked for change only what the task appends to
+    each observation (``Task.appended_observation_options``: volleyball's IR sensors), the
+    policy acting on the first part of each observation, the part it was trained on. The
+    demonstrations hold the whole observation. Any other change of the observation space is
+    refused: the policy could not read it."""
+    def space(r):
+        env = r.make_env(0)
+        try:
+            return env.observation_space(env.possible_agents[0])
+        finally:
+            env.close()
+
+    theirs, mine = space(trained), space(resolved)
+    if theirs == mine:
+        return policy.act
+    appended = tuple(getattr(resolved.task_cls, "appended_observation_options", ()))
+    a, b = dataclasses.asdict(trained.task_config), dataclasses.asdict(resolved.task_config)
+    changed = sorted(k for k in b if a.get(k) != b[k] and k in appended)
+    flat = all(isinstance(s, spaces.Box) and len(s.shape) == 1 for s in (theirs, mine))
+    if not (changed and flat and theirs.shape[0] < mine.shape[0]):
+        raise UsageError(f"{source} was trained on observations {theirs}; these options make "
+                         f"them {mine}, which it cannot read (only options that append to the "
+                         f"observation may change: {', '.join(appended) or 'none on this task'})")
+    n = theirs.shape[0]
+
+    def act(env, observations):
+        return policy.act(env, {k: np.asarray(o)[:n] for k, o in observations.items()})
+    act.prefix = n
+    return act
