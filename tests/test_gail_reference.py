@@ -76,3 +76,54 @@ def test_a_sim1_expert_records_sim2_demonstrations_on_the_observation_it_knows(t
     assert demos.meta["expert_observation_prefix"] == 11
     assert any("acts on the first 11 values" in line for line in lines)
     assert not (demos.obs[:, 11:] == 1).all()   # the rays saw something
+
+
+def test_an_expert_is_refused_observations_changed_by_other_options():
+    """record_demos' view: only the task's appended_observation_options may change the
+    expert's observation space (and only by appending); anything else is a usage error."""
+    import dataclasses
+
+    import numpy as np
+    import pytest
+    from gymnasium import spaces
+
+    from harness.errors import UsageError
+    from harness.run.demonstrations import _view_for
+
+    @dataclasses.dataclass
+    class Cfg:
+        rays: int = 0
+        width: int = 3
+
+    class Env:
+        possible_agents = ["a"]
+
+        def __init__(self, n):
+            self.n = n
+
+        def observation_space(self, agent):
+            return spaces.Box(-1, 1, (self.n,))
+
+        def close(self):
+            pass
+
+    class Task:
+        appended_observation_options = ("rays",)
+
+    class Resolved:
+        task_cls = Task
+
+        def __init__(self, cfg, n):
+            self.task_config, self.make_env = cfg, lambda seed=0: Env(n)
+
+    class Policy:
+        def act(self, env, observations):
+            return {k: int(len(o)) for k, o in observations.items()}
+
+    trained = Resolved(Cfg(), 3)
+    same = Policy()
+    assert _view_for(same, trained, Resolved(Cfg(), 3), "x") == same.act   # nothing changed
+    view = _view_for(Policy(), trained, Resolved(Cfg(rays=2), 5), "x")
+    assert view.prefix == 3 and view(None, {"a": np.zeros(5)}) == {"a": 3}
+    with pytest.raises(UsageError, match="only options that append"):
+        _view_for(Policy(), trained, Resolved(Cfg(width=5), 5), "x")
