@@ -39,6 +39,13 @@ def _table(header: list[str], rows: list[list]) -> list[str]:
     return out + [""]
 
 
+UNSETTLED = ("not reproduced", "inconclusive")
+"""Verdicts whose claims the ledger says more of: what they were measured at and what would
+settle them (campaign.toml's ``[takes]``, claim id -> text; tests/test_ledger.py checks that
+every such claim has its text)."""
+NOT_SAID = "(not said yet: add it to suites/campaign.toml's [takes])"
+
+
 def _steps(n) -> str:
     return "-" if n is None else f"{int(n):,}"
 
@@ -73,6 +80,7 @@ def ledger(reference: Path, queue_file: Path = QUEUE) -> str:
              "ratings whose 95 % intervals overlap). The same tables, with your own runs "
              "beside these: `harness report --claims suites/chapter4.toml --format md`.", ""]
 
+    takes = tomllib.loads(queue_file.read_text(encoding="utf-8")).get("takes", {})
     totals = {v: 0 for v in VERDICTS}
     summary = []
     for suite_name, suite, results in checked:
@@ -95,6 +103,15 @@ def ledger(reference: Path, queue_file: Path = QUEUE) -> str:
                          r["budget"], r["verdict"], behind])
         lines += _table(["claim", "thesis says", "thesis", "check", "measured", "n",
                          "budget (steps)", "verdict", "reference entries"], rows)
+        open_ones = [r for r in results if r["verdict"] in UNSETTLED]
+        if open_ones:
+            lines += ["What the claims not reproduced or inconclusive were measured at, and what "
+                      "would settle them (`suites/campaign.toml`'s `[takes]`):", ""]
+            for r in open_ones:
+                said = " ".join(takes.get(r["id"], NOT_SAID).split())
+                lines.append(f"- **{r['id']}** ({r['verdict']}: {_cell(r['measured'])} at "
+                             f"{r['budget']} agent-steps, {_cell(r['n'])}). {said}")
+            lines.append("")
 
     lines += ["## Reference entries", "",
               "Every entry of `reference/`, finished or not. An unfinished one continues on any "

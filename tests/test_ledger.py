@@ -47,3 +47,20 @@ def test_the_transport_sub_controllers_finding_is_in_the_ledger_with_the_command
     assert item["shows"].strip() in text
     for entry in ("key_to_door-transport-pymunk-ppo-t52-s0",):
         assert entry in item["shows"] and (REPO / "reference" / entry / "archive.json").is_file()
+
+
+def test_every_claim_not_reproduced_says_what_it_would_take():
+    """Issue #31: every "not reproduced" (and "inconclusive") says what it was measured at and
+    what would settle it: campaign.toml's [takes] has a text for each, and names only claims
+    that exist."""
+    ledger = _ledger()
+    text = ledger.ledger(REPO / "reference")
+    assert ledger.NOT_SAID not in text
+    ids = {c["id"] for suite in ledger.SUITES
+           for c in tomllib.loads((REPO / "suites" / f"{suite}.toml").read_text())["claim"]}
+    takes = tomllib.loads((REPO / "suites" / "campaign.toml").read_text()).get("takes", {})
+    assert set(takes) <= ids
+    for row in text.splitlines():
+        cells = [c.strip() for c in row.split("|")]
+        if len(cells) > 9 and cells[1] in ids and cells[8] in ledger.UNSETTLED:
+            assert f"- **{cells[1]}** ({cells[8]}:" in text and cells[1] in takes
