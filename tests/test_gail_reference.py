@@ -88,7 +88,7 @@ def test_an_expert_is_refused_observations_changed_by_other_options():
     from gymnasium import spaces
 
     from harness.errors import UsageError
-    from harness.run.demonstrations import _view_for
+    from harness.run.matches import prefix_view as _view_for
 
     @dataclasses.dataclass
     class Cfg:
@@ -127,3 +127,27 @@ def test_an_expert_is_refused_observations_changed_by_other_options():
     assert view.prefix == 3 and view(None, {"a": np.zeros(5)}) == {"a": 3}
     with pytest.raises(UsageError, match="only options that append"):
         _view_for(Policy(), trained, Resolved(Cfg(width=5), 5), "x")
+
+
+def test_a_run_with_ir_sensors_plays_the_sim1_expert_which_acts_on_the_base_values(
+        tmp_path, monkeypatch, results):
+    """A match between players whose observations differ only in what the task appends (a
+    Sim. 2 run with 6 IR rays against Sim. 1's PPO-dense reference, none): it is played on
+    the task of the one that sees more, in either order of players."""
+    from pathlib import Path
+
+    from harness.run.matches import match
+
+    pm, registry = plugins.get()
+    expert = "ref:volleyball-point-pymunk-ppo-dense-t43-s0"
+    (tmp_path / "ref").mkdir()
+    (tmp_path / "ref" / expert[4:]).symlink_to(Path(__file__).parents[1] / "reference" / expert[4:])
+    monkeypatch.setenv("HARNESS_REFERENCE", str(tmp_path / "ref"))
+    ir6 = runner.run(runner.RunSpec.from_sources(
+        task="volleyball", algo="ppo", steps=256,
+        sets=[*TINY, "task.n_rays=6", "run.n_envs=1", "ppo.selfplay_save_steps=100",
+              "ppo.selfplay_swap_steps=50"]), results=results, pm=pm, registry=registry)
+    assert ir6.status == "finished"
+    for a, b in ((ir6.run_id, expert), (expert, ir6.run_id)):
+        out = match(a, b, games=2, seed=7, results=results, registry=registry)
+        assert len(out.games) == 2 and all(g["length"] > 0 for g in out.games)

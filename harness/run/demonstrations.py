@@ -12,12 +12,10 @@ import os
 import time
 from pathlib import Path
 
-import numpy as np
-from gymnasium import spaces
 
 from harness import demos as hdemos
 from harness.errors import UsageError
-from harness.run.matches import FIXED_PLAYERS, run_policy
+from harness.run.matches import FIXED_PLAYERS, prefix_view, run_policy
 from harness.run.results import check_writable, open_store, results_dir, store_of_run
 from harness.run.spec import RunSpec, resolve
 
@@ -81,7 +79,7 @@ def record_demos(source: str, *, episodes: int, task: str | None = None,
                 spec.sections.setdefault(section, {}).update(values)
             resolved = resolve(spec, registry)
             source_run = source
-            act = _view_for(policy, trained, resolved, source)
+            act = prefix_view(policy, trained, resolved, source)
         if log is not None:
             log(f"recording {episodes} episode(s) of {source} on {resolved.task} "
                 f"(variant {resolved.variant}, backend {resolved.backend})")
@@ -105,34 +103,3 @@ def record_demos(source: str, *, episodes: int, task: str | None = None,
                         sha256=recorded.meta["sha256"])
         return recorded
 
-
-def _view_for(policy, trained, resolved, source: str):
-    """``policy.act``, or, where the options asked for change only what the task appends to
-    each observation (``Task.appended_observation_options``: volleyball's IR sensors), the
-    policy acting on the first part of each observation, the part it was trained on. The
-    demonstrations hold the whole observation. Any other change of the observation space is
-    refused: the policy could not read it."""
-    def space(r):
-        env = r.make_env(0)
-        try:
-            return env.observation_space(env.possible_agents[0])
-        finally:
-            env.close()
-
-    theirs, mine = space(trained), space(resolved)
-    if theirs == mine:
-        return policy.act
-    appended = tuple(getattr(resolved.task_cls, "appended_observation_options", ()))
-    a, b = dataclasses.asdict(trained.task_config), dataclasses.asdict(resolved.task_config)
-    changed = sorted(k for k in b if a.get(k) != b[k] and k in appended)
-    flat = all(isinstance(s, spaces.Box) and len(s.shape) == 1 for s in (theirs, mine))
-    if not (changed and flat and theirs.shape[0] < mine.shape[0]):
-        raise UsageError(f"{source} was trained on observations {theirs}; these options make "
-                         f"them {mine}, which it cannot read (only options that append to the "
-                         f"observation may change: {', '.join(appended) or 'none on this task'})")
-    n = theirs.shape[0]
-
-    def act(env, observations):
-        return policy.act(env, {k: np.asarray(o)[:n] for k, o in observations.items()})
-    act.prefix = n
-    return act

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
+from gymnasium import spaces
 
 from harness import config as hconfig
 from harness.api import Algorithm
@@ -116,8 +120,11 @@ def match(player_a: str, player_b: str, *, games: int, seed: int = 0, task: str 
                              "a match needs one task")
         if task is not None and tasks and task not in tasks:
             raise UsageError(f"--task {task} differs from the runs' task {tasks.pop()}")
+        views = {}
         if loaded:
             resolved = next(iter(loaded.values()))[1]
+            if len(loaded) == 2:
+                resolved, views = _common_task(loaded, player_a, player_b)
         elif task is None:
             raise UsageError("neither player is a run: name the task with --task")
         else:
@@ -127,18 +134,10 @@ def match(player_a: str, player_b: str, *, games: int, seed: int = 0, task: str 
                              "teams against each other")
         env = resolved.make_env(seed)
         try:
-            if len(loaded) == 2:  # the second run must see what the first's task shows
-                other = list(loaded.values())[1][1].make_env(seed)
-                agent = env.possible_agents[0]
-                if (other.observation_space(agent) != env.observation_space(agent)
-                        or other.action_space(agent) != env.action_space(agent)):
-                    raise UsageError(f"runs {player_a!r} and {player_b!r} were trained with task "
-                                     "options that give different observation or action spaces")
-                other.close()
             players = {}
             for k, name in enumerate((player_a, player_b)):
                 if name in loaded:
-                    players[name] = loaded[name][0]
+                    players[name] = views.get(name) or loaded[name][0]
                     continue
                 cls = registry.algorithm(name)
                 config = hconfig.build(config_class(cls), {}, name)
@@ -179,3 +178,75 @@ def match(player_a: str, player_b: str, *, games: int, seed: int = 0, task: str 
             return out
         finally:
             env.close()
+
+
+class _Viewed:
+    """A player acting through :func:`prefix_view` (what a match loop calls)."""
+
+    def __init__(self, act):
+        self.act = act
+
+
+def _common_task(loaded: dict, player_a: str, player_b: str):
+    """(the Resolved whose task two runs play on, {player: _Viewed}): the first run's task
+    where both see the same observation; where they differ only in what the task appends to
+    the observation (volleyball's IR sensors), the task of the one that sees more, the other
+    acting on the part it knows. Any other difference of spaces is a usage error."""
+    (pol_a, res_a), (pol_b, res_b) = loaded[player_a], loaded[player_b]
+
+    def spaces_of(r):
+        env = r.make_env(0)
+        try:
+            agent = env.possible_agents[0]
+            return env.observation_space(agent), env.action_space(agent)
+        finally:
+            env.close()
+
+    (obs_a, act_a), (obs_b, act_b) = spaces_of(res_a), spaces_of(res_b)
+    if obs_a == obs_b and act_a == act_b:
+        return res_a, {}
+    why = UsageError(f"runs {player_a!r} and {player_b!r} were trained with task options that "
+                     "give different observation or action spaces")
+    if act_a != act_b:
+        raise why
+    for (pol, res, name), host in (((pol_b, res_b, player_b), res_a),
+                                   ((pol_a, res_a, player_a), res_b)):
+        try:
+            return host, {name: _Viewed(prefix_view(pol, res, host, name))}
+        except UsageError:
+            continue
+    raise why
+
+
+def prefix_view(policy, trained, resolved, source: str):
+    """How ``policy`` (trained on ``trained``, a Resolved) acts on the task of ``resolved``:
+    ``policy.act`` where the observation spaces are the same; where ``resolved``'s options
+    differ only in what the task appends to each observation
+    (``Task.appended_observation_options``: volleyball's IR sensors), the policy acting on
+    the first part of each observation, the part it was trained on (``act.prefix`` values):
+    a Sim. 1 expert recording demonstrations for a Sim. 2 learner, or playing one. Any other
+    change of the observation space is refused: the policy could not read it."""
+    def space(r):
+        env = r.make_env(0)
+        try:
+            return env.observation_space(env.possible_agents[0])
+        finally:
+            env.close()
+
+    theirs, mine = space(trained), space(resolved)
+    if theirs == mine:
+        return policy.act
+    appended = tuple(getattr(resolved.task_cls, "appended_observation_options", ()))
+    a, b = dataclasses.asdict(trained.task_config), dataclasses.asdict(resolved.task_config)
+    changed = sorted(k for k in b if a.get(k) != b[k] and k in appended)
+    flat = all(isinstance(s, spaces.Box) and len(s.shape) == 1 for s in (theirs, mine))
+    if not (changed and flat and theirs.shape[0] < mine.shape[0]):
+        raise UsageError(f"{source} was trained on observations {theirs}; these options make "
+                         f"them {mine}, which it cannot read (only options that append to the "
+                         f"observation may change: {', '.join(appended) or 'none on this task'})")
+    n = theirs.shape[0]
+
+    def act(env, observations):
+        return policy.act(env, {k: np.asarray(o)[:n] for k, o in observations.items()})
+    act.prefix = n
+    return act
