@@ -99,6 +99,10 @@ height). The ball is 3D: a ray sees it as a circle of the ball's radius at its
 flying high over the court is out of the sensors' sight.
 :meth:`Volleyball.entity_layout` says how an observation splits into entities
 (the 11 base values, then one per ray) for an attention features extractor.
+The rays only append to the 11 base values (``appended_observation_options``),
+so a Sim. 1 policy (no rays) acts on those 11 where a Sim. 2 run records
+demonstrations from it (``gail.expert=auto`` takes the reference PPO-dense one)
+or plays it in a match; Sim. 2 runs with different rays never meet.
 
 The scripted heuristic (``Volleyball.heuristic``:
 :class:`tasks.volleyball_heuristic.VolleyballHeuristic`) wins 98 of 100 games

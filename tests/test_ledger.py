@@ -64,3 +64,33 @@ def test_every_claim_not_reproduced_says_what_it_would_take():
         cells = [c.strip() for c in row.split("|")]
         if len(cells) > 9 and cells[1] in ids and cells[8] in ledger.UNSETTLED:
             assert f"- **{cells[1]}** ({cells[8]}:" in text and cells[1] in takes
+
+
+def test_every_queue_command_names_options_that_exist():
+    """Each `harness run` line of the queue resolves (tasks, algorithms and every --set): a
+    command that would be refused on the next machine fails here first."""
+    import shlex
+
+    from harness import plugins
+    from harness import run as runner
+
+    registry = plugins.get()[1]
+    queue = tomllib.loads((REPO / "suites" / "campaign.toml").read_text())["queue"]
+    checked = 0
+    for item in queue:
+        for line in item["command"].replace("\\\n", " ").splitlines():
+            argv = shlex.split(line.split("#")[0])
+            if argv[:2] != ["harness", "run"]:
+                continue
+            kw, sets = {}, []
+            for flag, value in zip(argv[2::2], argv[3::2]):
+                if flag == "--set":
+                    sets.append(value)
+                elif flag in ("--steps", "--seed"):
+                    kw[flag[2:]] = int(value)
+                else:
+                    assert flag in ("--task", "--algo", "--variant", "--backend"), (item["name"], flag)
+                    kw[flag[2:]] = value
+            runner.resolve(runner.RunSpec.from_sources(sets=sets, **kw), registry)
+            checked += 1
+    assert checked >= len(queue) - 1   # every item but the ones that only match or sweep
