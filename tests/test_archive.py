@@ -473,3 +473,23 @@ def test_curves_that_differ_from_the_stores_travel_twice_and_version_1_still_rea
     assert load_archive(out).info["format_version"] == FORMAT_VERSION
     assert load_archive(out).run.metrics == stored
     assert upgrade_archive(out) is False
+
+
+def test_a_finished_run_leaves_its_recorded_demonstrations_out_an_unfinished_one_keeps_them(
+        tmp_path):
+    """HIL at 3 M agent-steps recorded 170 MB of its sub-controllers' demonstrations: a finished
+    run's policy no longer needs them (they are made again from the experts it names); an
+    unfinished one keeps them to resume."""
+    from harness.run.archive import _run_files
+
+    run_dir = tmp_path / "run"
+    (run_dir / "final").mkdir(parents=True)
+    for name in ("config.json", "demos.npz", "demos-transport.npz", "final/model.zip",
+                 "final/demos.npz"):
+        (run_dir / name).write_text("x")
+    kept, left = _run_files(run_dir, "finished")
+    assert {p.as_posix() for p in kept} == {"config.json", "final/model.zip", "final/demos.npz"}
+    assert set(left) == {"demos.npz", "demos-transport.npz"}
+    assert all("harness demo record" in why for why in left.values())
+    kept, left = _run_files(run_dir, "interrupted")
+    assert {"demos.npz", "demos-transport.npz"} <= {p.as_posix() for p in kept} and not left

@@ -154,6 +154,18 @@ def _checkpoints_left_out(run_dir: Path, status: str) -> dict[str, str]:
     return out
 
 
+def _finished_left_out(rel: Path, status: str) -> str | None:
+    """Why a file of a finished run stays out (None: it goes in): the demonstrations it
+    recorded from its own experts (ppo_gail's ``demos.npz``, hil's ``demos-SUBTASK.npz``):
+    its policy no longer needs them, they are made again from the experts its config names
+    (hil's at 3 M agent-steps: 170 MB), and an unfinished run keeps them to resume."""
+    if status == "finished" and len(rel.parts) == 1 and rel.name.startswith("demos") \
+            and rel.suffix == ".npz":
+        return ("demonstrations the finished run recorded from its experts: its policy no "
+                "longer needs them; harness demo record makes them again")
+    return None
+
+
 def _run_files(run_dir: Path, status: str) -> tuple[list[Path], dict[str, str]]:
     """(files of ``run_dir`` that go in, relative; what stays out -> why, by file or folder)."""
     skipped_dirs = _checkpoints_left_out(run_dir, status)
@@ -163,7 +175,7 @@ def _run_files(run_dir: Path, status: str) -> tuple[list[Path], dict[str, str]]:
             continue
         rel = path.relative_to(run_dir)
         folder = next((d for d in skipped_dirs if rel.as_posix().startswith(d + "/")), None)
-        why = skipped_dirs[folder] if folder else _left_out(rel)
+        why = skipped_dirs[folder] if folder else (_left_out(rel) or _finished_left_out(rel, status))
         if why is None:
             kept.append(rel)
         else:
