@@ -75,8 +75,8 @@ class Task(ParallelEnv):
     """Options that only append values to each agent's flat observation (volleyball's IR
     sensors): the values before them are the same whatever these options are. A policy
     recorded with other values of them acts on that first part of the observation where a
-    demonstration is recorded with these set (a GAIL expert without the sensors showing a
-    learner that has them: :func:`harness.run.demonstrations.record_demos`)."""
+    demonstration is recorded or a match is played with these set (a GAIL expert without the
+    sensors showing or playing a learner that has them: :func:`harness.run.matches.prefix_view`)."""
     setting_options: ClassVar[tuple[str, ...]] = ("reward",)
     """Task options that make a leaderboard setting of their own, beside the variant: runs
     that differ in one are ranked apart whether or not their other options agree, and the

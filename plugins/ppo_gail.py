@@ -62,8 +62,9 @@ class Config(ppo_plugin.Config):
     gail_expert: str = option("auto", "The expert whose demonstrations GAIL imitates: auto (the "
                               "reference PPO-dense policy of the task's setting where reference/ "
                               "holds one, with this run's sensors or, where the task's sensors only "
-                              "append to the observation, without them, acting on the rest, else PPO with task.reward=dense trained as a stage run "
-                              "where the task has a dense reward, else the heuristic), heuristic, "
+                              "append to the observation, without them, acting on the rest, else "
+                              "PPO with task.reward=dense trained as a stage run where the task "
+                              "has a dense reward, else the heuristic), heuristic, "
                               "random, a run id, or ref:NAME (a reference entry).",
                               domain=Pattern(r"auto|heuristic|random|ref:[A-Za-z0-9][A-Za-z0-9_.-]*|"
                                              r".+-s[0-9]+-[0-9]{8}-[0-9]{6}-[0-9a-f]{4}",
@@ -204,10 +205,11 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
             cfg = getattr(task, "cfg", None) or getattr(task, "config", None)
             # the reward aside, and the options that only append to the observation (the
             # expert then acts on the part it knows: record_demos)
-            ignored = {"reward", *getattr(type(task), "appended_observation_options", ())}
+            appended = getattr(type(task), "appended_observation_options", ())
+            ignored = {"reward", *appended}
             full = {} if cfg is None else dataclasses.asdict(cfg)
             mine = {k: v for k, v in full.items() if k not in ignored}
-            sensors = {k: v for k, v in full.items() if k in ignored and k != "reward"}
+            sensors = {k: full[k] for k in appended if k in full}
         finally:
             task.close()
         fits = []
@@ -302,8 +304,8 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
         sections = ({"task": options} if source in ("heuristic", "random") else
                     {"task": {k: options[k] for k in appended}} if appended else None)
         record_demos(source, episodes=c.gail_demo_episodes, task=type(task).name, variant=variant,
-                     backend=backend, sections=sections, seed=self.seed, out=path, results=ctx.results_dir,
-                     registry=getattr(ctx, "registry", None), log=ctx.log)
+                     backend=backend, sections=sections, seed=self.seed, out=path,
+                     results=ctx.results_dir, registry=getattr(ctx, "registry", None), log=ctx.log)
         return path
 
     def _learn(self, ctx) -> None:

@@ -88,7 +88,7 @@ def test_an_expert_is_refused_observations_changed_by_other_options():
     from gymnasium import spaces
 
     from harness.errors import UsageError
-    from harness.run.matches import prefix_view as _view_for
+    from harness.run.matches import prefix_view
 
     @dataclasses.dataclass
     class Cfg:
@@ -103,6 +103,9 @@ def test_an_expert_is_refused_observations_changed_by_other_options():
 
         def observation_space(self, agent):
             return spaces.Box(-1, 1, (self.n,))
+
+        def action_space(self, agent):
+            return spaces.Discrete(3)
 
         def close(self):
             pass
@@ -122,11 +125,11 @@ def test_an_expert_is_refused_observations_changed_by_other_options():
 
     trained = Resolved(Cfg(), 3)
     same = Policy()
-    assert _view_for(same, trained, Resolved(Cfg(), 3), "x") == same.act   # nothing changed
-    view = _view_for(Policy(), trained, Resolved(Cfg(rays=2), 5), "x")
+    assert prefix_view(same, trained, Resolved(Cfg(), 3), "x") == same.act   # nothing changed
+    view = prefix_view(Policy(), trained, Resolved(Cfg(rays=2), 5), "x")
     assert view.prefix == 3 and view(None, {"a": np.zeros(5)}) == {"a": 3}
     with pytest.raises(UsageError, match="only options that append"):
-        _view_for(Policy(), trained, Resolved(Cfg(width=5), 5), "x")
+        prefix_view(Policy(), trained, Resolved(Cfg(width=5), 5), "x")
 
 
 def test_a_run_with_ir_sensors_plays_the_sim1_expert_which_acts_on_the_base_values(

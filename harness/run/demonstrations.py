@@ -12,7 +12,6 @@ import os
 import time
 from pathlib import Path
 
-
 from harness import demos as hdemos
 from harness.errors import UsageError
 from harness.run.matches import FIXED_PLAYERS, prefix_view, run_policy
@@ -102,4 +101,3 @@ def record_demos(source: str, *, episodes: int, task: str | None = None,
                         episodes=episodes, agent_steps=len(recorded),
                         sha256=recorded.meta["sha256"])
         return recorded
-

@@ -180,6 +180,16 @@ def match(player_a: str, player_b: str, *, games: int, seed: int = 0, task: str 
             env.close()
 
 
+def _spaces(resolved):
+    """(observation space, action space) of the first agent of ``resolved``'s task."""
+    env = resolved.make_env(0)
+    try:
+        agent = env.possible_agents[0]
+        return env.observation_space(agent), env.action_space(agent)
+    finally:
+        env.close()
+
+
 class _Viewed:
     """A player acting through :func:`prefix_view` (what a match loop calls)."""
 
@@ -193,16 +203,7 @@ def _common_task(loaded: dict, player_a: str, player_b: str):
     the observation (volleyball's IR sensors), the task of the one that sees more, the other
     acting on the part it knows. Any other difference of spaces is a usage error."""
     (pol_a, res_a), (pol_b, res_b) = loaded[player_a], loaded[player_b]
-
-    def spaces_of(r):
-        env = r.make_env(0)
-        try:
-            agent = env.possible_agents[0]
-            return env.observation_space(agent), env.action_space(agent)
-        finally:
-            env.close()
-
-    (obs_a, act_a), (obs_b, act_b) = spaces_of(res_a), spaces_of(res_b)
+    (obs_a, act_a), (obs_b, act_b) = _spaces(res_a), _spaces(res_b)
     if obs_a == obs_b and act_a == act_b:
         return res_a, {}
     why = UsageError(f"runs {player_a!r} and {player_b!r} were trained with task options that "
@@ -226,14 +227,7 @@ def prefix_view(policy, trained, resolved, source: str):
     the first part of each observation, the part it was trained on (``act.prefix`` values):
     a Sim. 1 expert recording demonstrations for a Sim. 2 learner, or playing one. Any other
     change of the observation space is refused: the policy could not read it."""
-    def space(r):
-        env = r.make_env(0)
-        try:
-            return env.observation_space(env.possible_agents[0])
-        finally:
-            env.close()
-
-    theirs, mine = space(trained), space(resolved)
+    theirs, mine = _spaces(trained)[0], _spaces(resolved)[0]
     if theirs == mine:
         return policy.act
     appended = tuple(getattr(resolved.task_cls, "appended_observation_options", ()))
