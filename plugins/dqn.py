@@ -38,11 +38,20 @@ byte a pixel, about H·W + 150 bytes a transition (1.2 kB at 32×32, 16.5 kB at
 128×128: 100,000 transitions in 1.65 GB), with the same samples.
 Timeouts are bootstrapped (``handle_timeout_termination``): a 2000-step
 truncation is not a terminal state.
+
+Checkpoints hold the replay buffer by default (``dqn.save_replay_buffer``), gzipped
+(``replay_buffer.pkl.gz``, level 1): the camera frames are mostly floor, so the default
+50,000 transitions on collective_transport at 32×32 take about 4 MB instead of 76 MB (measured
+2026-12-24: 0.6 s to compress), small enough for an unfinished run's archive. A resumed run
+then samples from the buffer it had, not from an empty one refilled from the checkpoint on.
+A checkpoint of an older version (plain ``replay_buffer.pkl``) still loads.
 """
 
 from __future__ import annotations
 
+import gzip
 import os
+import pickle
 from dataclasses import dataclass
 from typing import Any
 
@@ -96,7 +105,9 @@ class Config:
                                domain="at_least_one")
     conv_channels: int = option(64, "Channels of each of the 4 conv layers (thesis: 64).",
                                 domain="at_least_one")
-    save_replay_buffer: bool = option(False, "Checkpoints include the replay buffer (buffer_size x ~25 kB).")
+    save_replay_buffer: bool = option(
+        True, "Checkpoints include the replay buffer, gzipped (collective_transport at 32x32: "
+              "about 4 MB for 50,000 transitions); false: a resumed run refills it from empty.")
     device: str = option("cpu", "Torch device: cpu, cuda or auto.", domain="torch_device")
     compact_buffer: bool = option(
         True, "On a task that stacks camera frames (frame_stack: collective_transport), the "
@@ -111,7 +122,9 @@ class Config:
                               "the replay buffer")
 
 
-REPLAY_FILE = "replay_buffer.pkl"
+REPLAY_FILE = "replay_buffer.pkl.gz"
+OLD_REPLAY_FILE = "replay_buffer.pkl"
+"""What checkpoints before the gzipped buffer wrote (SB3's ``save_replay_buffer``); still read."""
 
 
 class EpsilonStepDQN(DQN):
@@ -211,22 +224,30 @@ class DQNAlgorithm(SB3Algorithm):
         with_buffer = (self.config.save_replay_buffer and buffer is not None
                        and (buffer.full or buffer.pos > 0))
         if with_buffer:
-            tmp = os.path.join(path, "replay_buffer.tmp.pkl")
-            self.model.save_replay_buffer(tmp)
+            tmp = os.path.join(path, "replay_buffer.tmp.pkl.gz")
+            with open(tmp, "wb") as raw, gzip.GzipFile(filename="", mode="wb", fileobj=raw,
+                                                      compresslevel=1, mtime=0) as out:
+                pickle.dump(buffer, out, protocol=pickle.HIGHEST_PROTOCOL)
             os.replace(tmp, target)
-        elif os.path.exists(target):
-            os.remove(target)  # stale: from an older step
+        for stale in ((OLD_REPLAY_FILE,) if with_buffer else (REPLAY_FILE, OLD_REPLAY_FILE)):
+            if os.path.exists(os.path.join(path, stale)):
+                os.remove(os.path.join(path, stale))  # from an older step or version
         return {"replay_buffer": bool(with_buffer)}
 
     def _on_load(self, path: str, state: dict) -> None:
         # Read now, so a damaged buffer fails the load (and the runner falls back), and so a
         # checkpoint saved again before any training keeps it.
         self._loaded_buffer = None
-        target = os.path.join(path, REPLAY_FILE)
-        if state.get("replay_buffer") and os.path.exists(target):
-            self._loaded_buffer = load_from_pkl(target)
+        name = next((n for n in (REPLAY_FILE, OLD_REPLAY_FILE)
+                     if os.path.exists(os.path.join(path, n))), None)
+        if state.get("replay_buffer") and name is not None:
+            if name == REPLAY_FILE:
+                with gzip.open(os.path.join(path, name), "rb") as f:
+                    self._loaded_buffer = pickle.load(f)
+            else:
+                self._loaded_buffer = load_from_pkl(os.path.join(path, name))
             if not isinstance(self._loaded_buffer, ReplayBuffer):
-                raise TypeError(f"{REPLAY_FILE} holds a {type(self._loaded_buffer).__name__}, "
+                raise TypeError(f"{name} holds a {type(self._loaded_buffer).__name__}, "
                                 "not a replay buffer")
             self.model.replay_buffer = self._loaded_buffer
 

@@ -42,7 +42,7 @@ def test_registered_with_thesis_defaults():
     assert DQNAlgorithm.supports(CameraGoal) is None
     c = build(Config, {}, "dqn")
     assert (c.batch_size, c.exploration_initial_eps, c.exploration_final_eps, c.exploration_episodes) == (32, 1.0, 0.1, 1)
-    assert (c.buffer_size, c.conv_channels, c.save_replay_buffer) == (50_000, 64, False)
+    assert (c.buffer_size, c.conv_channels, c.save_replay_buffer) == (50_000, 64, True)
 
 
 def test_vec_env_stacks_dict_observations_per_key():
@@ -117,7 +117,7 @@ def test_tiny_training_run_reports_saves_loads_resumes_and_acts(tmp_path):
     episodes = [m for _, m in ctx.reports]
     assert episodes and all({"length", "success", "food_nest_distance", "exploration_rate"} <= set(m) for m in episodes)
     latest = tmp_path / "checkpoints" / "latest"
-    assert {"model.zip", "replay_buffer.pkl", "state.json"} <= set(os.listdir(latest))
+    assert {"model.zip", "replay_buffer.pkl.gz", "state.json"} <= set(os.listdir(latest))
     assert json.loads((latest / "state.json").read_text())["steps_done"] == algo.steps_done
     stored = algo.model.replay_buffer.pos
 
@@ -133,6 +133,22 @@ def test_tiny_training_run_reports_saves_loads_resumes_and_acts(tmp_path):
     assert resumed.steps_done >= 600 and ctx2.progress_steps[0] > algo.steps_done
     assert resumed.model.replay_buffer.pos == stored + (resumed.steps_done - algo.steps_done) // 6
     assert resumed.model.exploration_rate == 0.1  # the first episodes were played before the stop
+
+    # A checkpoint of an older version (SB3's plain pickle, signed so) still loads its buffer.
+    import shutil
+
+    from plugins.sb3 import continuation as cont
+    old = tmp_path / "old"
+    shutil.copytree(latest, old)
+    (old / "replay_buffer.pkl.gz").unlink()
+    algo.model.save_replay_buffer(str(old / "replay_buffer.pkl"))
+    state = json.loads((old / "state.json").read_text())
+    files = sorted(f for f in os.listdir(old) if f != "state.json" and f != cont.MANIFEST)
+    (old / "state.json").write_text(json.dumps(cont.sign(state, str(old), files)))
+    again = DQNAlgorithm(config, make_env, seed=0)
+    again.load(str(old))
+    assert again.model.replay_buffer.pos == algo.model.replay_buffer.pos == stored
+    assert np.array_equal(again.model.replay_buffer.actions, algo.model.replay_buffer.actions)
 
 
 def test_runs_on_key_to_door_through_the_runner(tmp_path):

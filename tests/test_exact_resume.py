@@ -401,7 +401,7 @@ def tamper_continuation(path: Path) -> None:
 DAMAGES = {
     "ppo": [("model.zip", flip), ("model.zip", truncate), ("state.json", tamper_continuation)],
     "ppo_lean": [("lean_ppo.pt", flip)],
-    "dqn": [("replay_buffer.pkl", flip)],
+    "dqn": [("replay_buffer.pkl.gz", flip)],
     "dne": [("population.npz", flip)],
     "ppo_gail": [("selfplay_snapshots.pt", flip)],
 }
