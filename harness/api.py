@@ -439,6 +439,13 @@ class Algorithm(abc.ABC):
     option names (``ppo_gail`` reads ``--set gail.strength=...`` as ``gail_strength`` and
     ``--set ppo.gamma=...`` as ``gamma``)."""
 
+    training_only: ClassVar[dict[str, str]] = {}
+    """Files of a run directory that only training (and so resuming it) reads: glob pattern
+    relative to the run directory (``final/...`` for what :meth:`save` writes there) -> why.
+    The archive of a *finished* run leaves them out (a finished run is never trained on), and
+    :meth:`load` of a ``final/`` without them must still give a policy that acts: a self-play
+    pool of past snapshots, a GAIL discriminator, demonstrations recorded from experts."""
+
     @classmethod
     def preset_for(cls, task_name: str) -> tuple[str, dict[str, Any]]:
         """(source, values) of this algorithm's preset on task ``task_name``; ("", {}) if none."""

@@ -299,6 +299,10 @@ class HILAlgorithm(_Hierarchy, gail_plugin.PPOGAILAlgorithm):
     Config = HILConfig
     presets = ppo_plugin.THESIS_PRESETS
     section_aliases = {"ppo": "", "gail": "gail_", "hier": "hier_"}
+    training_only = {
+        **gail_plugin.PPOGAILAlgorithm.training_only,
+        "demos-*.npz": "demonstrations recorded from the sub-controllers: harness demo record "
+                       "makes them again"}
     competitive_ok = False
     default_steps = 500_000
 

@@ -126,6 +126,21 @@ class StagedCheckpoints:
         pass
 
 
+def _setting_of(ctx, task) -> tuple[str, str | None, dict]:
+    """(variant, backend, task options) of this run: as its ``config.json`` records them (the
+    runner writes it before training), else as the task instance holds them (a task built
+    on :meth:`harness.api.Task._setup` keeps its options as ``cfg``; one that does not, none)."""
+    path = os.path.join(ctx.run_dir, "config.json")
+    if os.path.isfile(path):
+        with open(path) as f:
+            config = json.load(f)
+        return config["variant"], config["backend"], dict(config["sections"].get("task", {}))
+    cfg = getattr(task, "cfg", None)
+    backend = getattr(getattr(task, "backend_cls", None), "name", None)
+    return (getattr(task, "variant", "default"), backend,
+            dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) else {})
+
+
 class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
     name = "ppo_gail"
     description = ("PPO + GAIL (ML-Agents' reward signal) on the sparse reward, imitating a PPO-dense "
@@ -134,6 +149,10 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
     Callback = GAILCallback
     presets = ppo_plugin.THESIS_PRESETS
     section_aliases = {"ppo": "", "gail": "gail_"}
+    training_only = {
+        **ppo_plugin.PPOAlgorithm.training_only,
+        f"final/{GAIL_FILE}": "the discriminator: it makes training's reward, never an action",
+        DEMO_FILE: "demonstrations recorded from the expert: harness demo record makes them again"}
     imitates_an_expert = True
     """Whether gail.expert=auto must find an expert (a PPO-dense one or the heuristic);
     ``hil`` imitates its sub-controllers instead."""
@@ -294,8 +313,7 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
         from harness.run.demonstrations import record_demos
 
         task = self.make_env(self.seed)
-        options = dataclasses.asdict(task.cfg)
-        variant, backend = task.variant, task.backend_cls.name
+        variant, backend, options = _setting_of(ctx, task)
         task.close()
         ctx.log(f"recording {c.gail_demo_episodes} episodes of {source} as demonstrations")
         # A fixed policy plays on this run's options; a trained expert on its own, with this

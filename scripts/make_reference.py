@@ -11,7 +11,9 @@ Usage (the repository's venv; run it on an idle core: ``taskset -c 1 env OMP_NUM
     python scripts/make_reference.py --run RUN_ID --name NAME [--results DIR]
                                                             # any recorded run as an entry
     python scripts/make_reference.py --upgrade              # entries of an older archive
-                                                            # format rewritten in place
+                                                            # format rewritten in place, and
+                                                            # finished runs' training-only
+                                                            # files dropped
 
 A group (TASK-VARIANT-BACKEND) is made in a scratch results directory, as these commands
 would make it (``reference.json`` of each entry records them with their run ids, the
@@ -75,7 +77,7 @@ from harness import run as runner
 from harness.api import RunConfig
 from harness.errors import UsageError
 from harness.run import reference
-from harness.run.archive import (archive_run, archive_size, upgrade_archive,
+from harness.run.archive import (archive_run, archive_size, prune_archive, upgrade_archive,
                                  write_archive_manifest)
 
 FIXED = ("random", "heuristic")
@@ -252,7 +254,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--results", help="the results directory of --run")
     parser.add_argument("--upgrade", action="store_true",
                         help="instead: rewrite every entry of an older archive format version "
-                             "as the current one, in place (harness.run.archive.upgrade_archive)")
+                             "as the current one, and drop the files a finished run's algorithm "
+                             "declares only training reads, in place "
+                             "(harness.run.archive.upgrade_archive, prune_archive)")
     args = parser.parse_args(argv)
     from harness import plugins
 
@@ -263,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.upgrade:
             for entry in sorted(p for p in out.iterdir() if (p / "manifest.json").is_file()):
                 before = archive_size(entry)
-                if upgrade_archive(entry):
+                if upgrade_archive(entry) | bool(prune_archive(entry, registry)):
                     print(f"{entry.name}: {before / 1e6:.1f} MB -> "
                           f"{archive_size(entry) / 1e6:.1f} MB")
             return 0

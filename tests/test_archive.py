@@ -479,17 +479,20 @@ def test_a_finished_run_leaves_its_recorded_demonstrations_out_an_unfinished_one
         tmp_path):
     """HIL at 3 M agent-steps recorded 170 MB of its sub-controllers' demonstrations: a finished
     run's policy no longer needs them (they are made again from the experts it names); an
-    unfinished one keeps them to resume."""
+    unfinished one keeps them to resume. HIL declares them (Algorithm.training_only)."""
     from harness.run.archive import _run_files
+    from plugins.hierarchical import HILAlgorithm
 
     run_dir = tmp_path / "run"
     (run_dir / "final").mkdir(parents=True)
     for name in ("config.json", "demos.npz", "demos-transport.npz", "final/model.zip",
                  "final/demos.npz"):
         (run_dir / name).write_text("x")
-    kept, left = _run_files(run_dir, "finished")
+    kept, left = _run_files(run_dir, "finished", HILAlgorithm.training_only)
     assert {p.as_posix() for p in kept} == {"config.json", "final/model.zip", "final/demos.npz"}
     assert set(left) == {"demos.npz", "demos-transport.npz"}
     assert all("harness demo record" in why for why in left.values())
-    kept, left = _run_files(run_dir, "interrupted")
+    kept, left = _run_files(run_dir, "interrupted", HILAlgorithm.training_only)
+    assert {"demos.npz", "demos-transport.npz"} <= {p.as_posix() for p in kept} and not left
+    kept, left = _run_files(run_dir, "finished")  # an algorithm that declares nothing
     assert {"demos.npz", "demos-transport.npz"} <= {p.as_posix() for p in kept} and not left

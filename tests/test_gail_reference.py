@@ -154,3 +154,45 @@ def test_a_run_with_ir_sensors_plays_the_sim1_expert_which_acts_on_the_base_valu
     for a, b in ((ir6.run_id, expert), (expert, ir6.run_id)):
         out = match(a, b, games=2, seed=7, results=results, registry=registry)
         assert len(out.games) == 2 and all(g["length"] > 0 for g in out.games)
+
+
+def test_a_finished_runs_archive_leaves_out_what_only_training_reads_and_still_plays(
+        tmp_path, monkeypatch, results):
+    """ppo_gail declares its self-play pool, discriminator and recorded demonstrations
+    training-only (Algorithm.training_only): a finished run's archive leaves them out, says
+    why, and its policy still plays from reference/; prune_archive drops the same files from
+    an archive written without the registry (which keeps everything)."""
+    import json
+
+    from harness.run.archive import load_archive, prune_archive
+
+    pm, registry = _registry()
+    reference = tmp_path / "reference"
+    monkeypatch.setenv("HARNESS_REFERENCE", str(reference))
+    done = runner.run(runner.RunSpec.from_sources(
+        task="toy_tug", algo="ppo_gail", steps=256,
+        sets=[*TINY, "gail.expert=heuristic", "gail.demo_episodes=1",
+              "ppo.selfplay_save_steps=64"]), results=results, pm=pm, registry=registry)
+    assert done.status == "finished"
+    only = {"final/selfplay_snapshots.pt", "final/selfplay.json", "final/gail.pt", "demos.npz"}
+    assert all((done.run_dir / f).is_file() for f in only)  # the run directory keeps them
+
+    pruned = archive_run(done.run_id, out=reference / "tug-gail", results=results,
+                         registry=registry)
+    left = json.loads((pruned / "archive.json").read_text())["runs"]["left_out"]
+    assert only <= set(left) and all(left[f].startswith("only training reads it") for f in only)
+    assert not any((pruned / "run" / f).exists() for f in only)
+    assert (pruned / "run" / "final" / "model.zip").is_file()
+    played = runner.match("ref:tug-gail", "random", games=2, results=results,
+                          registry=registry)
+    assert len(played.games) == 2 and played.complete
+
+    kept = archive_run(done.run_id, out=tmp_path / "kept", results=results)  # no registry
+    assert all((kept / "run" / f).is_file() for f in only)
+    assert sorted(prune_archive(kept, registry)) == sorted(f"run/{f}" for f in only)
+    assert load_archive(kept).info["runs"]["left_out"] == left  # verifies, says the same
+    assert {p.relative_to(kept).as_posix() for p in kept.rglob("*") if p.is_file()} - \
+        {"archive.json", "manifest.json", "provenance.json"} == \
+        {p.relative_to(pruned).as_posix() for p in pruned.rglob("*") if p.is_file()} - \
+        {"archive.json", "manifest.json", "provenance.json"}
+    assert prune_archive(kept, registry) == []  # nothing more to drop

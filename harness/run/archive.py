@@ -32,7 +32,9 @@ Text is JSON with an indent or JSON lines wherever it can be; binaries (a policy
 deterministic: no name, no time; an import restores the plain file).
 Left out: TensorBoard event files (``metrics.jsonl`` holds the curves), the lock, half-written
 ``*.tmp`` files, GIFs (``harness render`` makes them again), rejected checkpoints, and the
-checkpoints of a finished run (``final/`` is its policy).
+checkpoints of a finished run (``final/`` is its policy), and of a finished run the files its
+algorithm declares only training reads (``Algorithm.training_only``: a self-play pool, a GAIL
+discriminator, recorded demonstrations; known through the plugins' registry).
 
 An archive of another format version, or one whose files do not match its manifest (a
 changed byte, a missing file, an extra one), is refused with a UsageError naming the file.
@@ -43,6 +45,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime
+import fnmatch
 import json
 import os
 import platform
@@ -154,20 +157,32 @@ def _checkpoints_left_out(run_dir: Path, status: str) -> dict[str, str]:
     return out
 
 
-def _finished_left_out(rel: Path, status: str) -> str | None:
-    """Why a file of a finished run stays out (None: it goes in): the demonstrations it
-    recorded from its own experts (ppo_gail's ``demos.npz``, hil's ``demos-SUBTASK.npz``):
-    its policy no longer needs them, they are made again from the experts its config names
-    (hil's at 3 M agent-steps: 170 MB), and an unfinished run keeps them to resume."""
-    if status == "finished" and len(rel.parts) == 1 and rel.name.startswith("demos") \
-            and rel.suffix == ".npz":
-        return ("demonstrations the finished run recorded from its experts: its policy no "
-                "longer needs them; harness demo record makes them again")
-    return None
+def _finished_left_out(rel: Path, status: str, training_only: dict[str, str]) -> str | None:
+    """Why a file of a finished run stays out (None: it goes in): what its algorithm declares
+    only training reads (:attr:`harness.api.Algorithm.training_only`, glob patterns relative to
+    the run directory: a self-play pool, a discriminator, demonstrations recorded from experts:
+    hil's at 3 M agent-steps were 170 MB). A finished run is never trained on again; an
+    unfinished one keeps them to resume."""
+    if status != "finished":
+        return None
+    path = rel.as_posix()
+    return next((f"only training reads it: {why}" for pattern, why in training_only.items()
+                 if fnmatch.fnmatchcase(path, pattern)), None)
 
 
-def _run_files(run_dir: Path, status: str) -> tuple[list[Path], dict[str, str]]:
-    """(files of ``run_dir`` that go in, relative; what stays out -> why, by file or folder)."""
+def training_only_of(config: dict, registry) -> dict[str, str]:
+    """The ``training_only`` files of the algorithm a run's ``config.json`` names; none without
+    ``registry`` or for an algorithm it does not hold (the archive then keeps everything)."""
+    if registry is None:
+        return {}
+    cls = registry.algorithms.get(config.get("algo"))
+    return dict(getattr(cls, "training_only", {}) or {})
+
+
+def _run_files(run_dir: Path, status: str, training_only: dict[str, str] | None = None
+               ) -> tuple[list[Path], dict[str, str]]:
+    """(files of ``run_dir`` that go in, relative; what stays out -> why, by file or folder);
+    ``training_only``: the run's algorithm's (:func:`training_only_of`)."""
     skipped_dirs = _checkpoints_left_out(run_dir, status)
     kept, left = [], {}
     for path in sorted(run_dir.rglob("*")):
@@ -175,7 +190,8 @@ def _run_files(run_dir: Path, status: str) -> tuple[list[Path], dict[str, str]]:
             continue
         rel = path.relative_to(run_dir)
         folder = next((d for d in skipped_dirs if rel.as_posix().startswith(d + "/")), None)
-        why = skipped_dirs[folder] if folder else (_left_out(rel) or _finished_left_out(rel, status))
+        why = skipped_dirs[folder] if folder else (
+            _left_out(rel) or _finished_left_out(rel, status, training_only or {}))
         if why is None:
             kept.append(rel)
         else:
@@ -221,9 +237,10 @@ def _jsonl_by_step(rows: list[tuple[int, str, float]]) -> str:
     return "".join(json.dumps(plain(line)) + "\n" for line in lines)
 
 
-def _write_run(store, run_id: str, root: Path, dest: Path) -> dict:
+def _write_run(store, run_id: str, root: Path, dest: Path, registry=None) -> dict:
     """One run's folder (store/, run/, stages/) into ``dest``; returns its summary for
-    ``archive.json`` (run id, status, stage, what was left out, its stages')."""
+    ``archive.json`` (run id, status, stage, what was left out, its stages'). ``registry``:
+    the plugins, for what each run's algorithm declares only training reads."""
     exported = store.export_run(run_id)
     stored = load_run(store, run_id, root)
     if not stored.run_dir.is_dir():
@@ -241,14 +258,16 @@ def _write_run(store, run_id: str, root: Path, dest: Path) -> dict:
            for ev in exported["evaluations"]])
     _dump(dest / "store" / "matches.json",
           [{k: v for k, v in m.items() if k != "match_id"} for m in exported["matches"]])
-    kept, left = _run_files(stored.run_dir, record["status"])
+    kept, left = _run_files(stored.run_dir, record["status"],
+                            training_only_of(stored.config, registry))
     for rel in kept:
         target = dest / "run" / rel
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(stored.run_dir / rel, target)
     _compress_large(dest / "store")
     _compress_large(dest / "run")
-    stages = [_write_run(store, child["run_id"], root, dest / "stages" / child["run_id"])
+    stages = [_write_run(store, child["run_id"], root, dest / "stages" / child["run_id"],
+                         registry)
               for child in store.stages(run_id)]
     return {"run_id": run_id, "status": record["status"], "stage": record.get("stage"),
             "left_out": left, "stages": stages}
@@ -264,7 +283,9 @@ def archive_run(run_id: str, *, out: str | os.PathLike | None = None,
                 results: str | os.PathLike | None = None, registry=None) -> Path:
     """Write run ``run_id`` (and its stage runs) as an archive folder at ``out`` (default
     ``./archives/RUN_ID``); returns its path. ``registry`` (the plugins) lets the command in
-    ``archive.json`` be checked to reproduce the run's config; without it, it is unchecked.
+    ``archive.json`` be checked to reproduce the run's config, and a finished run's archive
+    leave out what its algorithm declares only training reads; without it, the command is
+    unchecked and every such file kept.
 
     UsageError when there is no such run, ``out`` exists, or the run is being written by a
     live process. The folder appears whole or not at all (written beside it, then renamed).
@@ -285,7 +306,7 @@ def archive_run(run_id: str, *, out: str | os.PathLike | None = None,
             with contextlib.ExitStack() as locks:
                 for rid in _runs_of(store, run_id):
                     locks.enter_context(one_writer(load_run(store, rid, root).run_dir, rid))
-                summary = _write_run(store, run_id, root, partial)
+                summary = _write_run(store, run_id, root, partial, registry)
                 stored = load_run(store, run_id, root)
             argv, checked = reproduce_command(stored.config, registry)
             status = summary["status"]
@@ -331,6 +352,41 @@ def upgrade_archive(path: str | os.PathLike) -> bool:
     _dump(path / "archive.json", {**info, "format_version": FORMAT_VERSION})
     write_archive_manifest(path)
     return True
+
+
+def prune_archive(path: str | os.PathLike, registry) -> list[str]:
+    """Remove from the archive folder ``path``, in place once it verifies, the files of its
+    finished runs (stage runs included) that their algorithms declare only training reads
+    (:func:`training_only_of`), as :func:`archive_run` leaves them out now: for archives
+    written before a declaration. Each removal is added to its run's ``left_out`` in
+    ``archive.json``. Returns the removed paths (relative to ``path``), [] when none."""
+    path = Path(path).expanduser().resolve()
+    verify_archive(path)
+    info = _read_json(path / "archive.json", path)
+    removed: list[str] = []
+
+    def prune(folder: Path, summary: dict) -> None:
+        run_dir = folder / "run"
+        config = _read_json(run_dir / "config.json", path) if (run_dir / "config.json").is_file() \
+            else {}
+        patterns = training_only_of(config, registry)
+        for file in sorted(p for p in run_dir.rglob("*") if p.is_file()):
+            rel = file.relative_to(run_dir)
+            why = _finished_left_out(rel, summary.get("status"), patterns)
+            if why is not None:
+                file.unlink()
+                summary.setdefault("left_out", {})[rel.as_posix()] = why
+                removed.append(file.relative_to(path).as_posix())
+        if summary.get("left_out"):
+            summary["left_out"] = dict(sorted(summary["left_out"].items()))
+        for child in summary.get("stages", []):
+            prune(folder / "stages" / child["run_id"], child)
+
+    prune(path, info["runs"])
+    if removed:
+        _dump(path / "archive.json", info)
+        write_archive_manifest(path)
+    return removed
 
 
 def write_archive_manifest(folder: Path) -> None:

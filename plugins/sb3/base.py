@@ -73,6 +73,7 @@ from harness.api import Algorithm, RunContext, Task, shared_policy_refusal
 from harness.selfplay import SelfPlayConfig
 from plugins.sb3 import continuation as cont
 from plugins.sb3.distributions import use_fast_distribution
+from plugins.sb3 import selfplay as sp
 from plugins.sb3.selfplay import SelfPlay, save_schedule
 from plugins.sb3.vec import SharedPolicyVecEnv
 
@@ -160,6 +161,10 @@ class SB3Algorithm(Algorithm):
     sb3_class: ClassVar[type]
     """The SB3 model class: its constructor builds a new model, its ``load`` a saved one."""
     Callback: ClassVar[type[RunCallback]] = RunCallback
+    training_only = {
+        f"final/{sp.WEIGHTS_FILE}": "the self-play pool of past snapshots: training plays "
+                                   "against it, the finished policy does not",
+        f"final/{sp.STATE_FILE}": "the self-play schedule of that pool"}
 
     @classmethod
     def supports(cls, task_cls, task_config=None, config=None):
@@ -434,7 +439,9 @@ class SB3Algorithm(Algorithm):
         model_path = os.path.join(path, MODEL_FILE)
         if not os.path.exists(model_path):
             raise FileNotFoundError(f"{self.name} checkpoint {path!r} has {STATE_FILE} but no {MODEL_FILE}")
-        cont.check_signed(state, path, STATE_FILE)
+        # A finished run's archive leaves out what only training reads (Algorithm.training_only).
+        cont.check_signed(state, path, STATE_FILE, may_lack={
+            p.removeprefix("final/") for p in self.training_only if p.startswith("final/")})
         model = self.sb3_class.load(model_path, device=self.config.device)
         use_fast_distribution(model.policy)
         schedule = SelfPlay.read(path) if SelfPlay.saved_in(path) else None

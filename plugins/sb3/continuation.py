@@ -153,9 +153,10 @@ def sign(state: dict, directory: str, files: list[str]) -> dict:
     return signed
 
 
-def check_signed(state: dict, directory: str, what: str) -> None:
+def check_signed(state: dict, directory: str, what: str, may_lack=()) -> None:
     """Raise ValueError, naming the part, when a signed ``state`` or a file it names does
-    not match its digest; an unsigned state (from before signatures) passes."""
+    not match its digest; an unsigned state (from before signatures) passes. A file named in
+    ``may_lack`` may be missing (an archive left it out); when present it is checked."""
     signature = state.get(SIGNATURE)
     if signature is None:
         return
@@ -164,6 +165,8 @@ def check_signed(state: dict, directory: str, what: str) -> None:
     for name, digest in signature.get("files", {}).items():
         path = os.path.join(directory, name)
         if not os.path.isfile(path):
+            if name in may_lack:
+                continue
             raise FileNotFoundError(f"{what} names {name}, which is missing")
         if file_digest(path) != digest:
             raise ValueError(f"{name} does not match the sha256 that {what} recorded for it "
