@@ -44,7 +44,8 @@ Checkpoints hold the replay buffer by default (``dqn.save_replay_buffer``), gzip
 50,000 transitions on collective_transport at 32×32 take about 4 MB instead of 76 MB (measured
 2026-12-24: 0.6 s to compress), small enough for an unfinished run's archive. A resumed run
 then samples from the buffer it had, not from an empty one refilled from the checkpoint on.
-A checkpoint of an older version (plain ``replay_buffer.pkl``) still loads.
+A checkpoint of an older version (plain ``replay_buffer.pkl``) still loads. A finished run's
+archive leaves the buffer of its ``final/`` out (``training_only``): acting never reads it.
 """
 
 from __future__ import annotations
@@ -177,6 +178,10 @@ class DQNAlgorithm(SB3Algorithm):
     competitive_ok = False
     sb3_class = EpsilonStepDQN
     Callback = DQNCallback
+    training_only = {
+        **SB3Algorithm.training_only,
+        f"final/{REPLAY_FILE}": "the replay buffer: training samples from it, acting does not",
+        f"final/{OLD_REPLAY_FILE}": "the replay buffer (an older version's plain pickle)"}
 
     def _hyperparameters(self, num_envs: int) -> dict[str, Any]:
         c = self.config

@@ -150,6 +150,13 @@ def test_tiny_training_run_reports_saves_loads_resumes_and_acts(tmp_path):
     assert again.model.replay_buffer.pos == algo.model.replay_buffer.pos == stored
     assert np.array_equal(again.model.replay_buffer.actions, algo.model.replay_buffer.actions)
 
+    # A finished run's archive leaves the buffer out of final/ (training_only): it still acts.
+    assert "final/replay_buffer.pkl.gz" in DQNAlgorithm.training_only
+    (old / "replay_buffer.pkl").unlink()
+    bare = DQNAlgorithm(config, make_env, seed=0)
+    bare.load(str(old))
+    assert bare.act(env, obs) == algo.act(env, obs)
+
 
 def test_runs_on_key_to_door_through_the_runner(tmp_path):
     from harness import run as runner
