@@ -74,9 +74,10 @@ class Task(ParallelEnv):
     appended_observation_options: ClassVar[tuple[str, ...]] = ()
     """Options that only append values to each agent's flat observation (volleyball's IR
     sensors): the values before them are the same whatever these options are. A policy
-    recorded with other values of them acts on that first part of the observation where a
-    demonstration is recorded or a match is played with these set (a GAIL expert without the
-    sensors showing or playing a learner that has them: :func:`harness.run.matches.prefix_view`)."""
+    recorded on that first part alone (without the sensors) acts on it where a demonstration
+    is recorded or a match is played with these set (a GAIL expert without the sensors showing
+    or playing a learner that has them: :func:`harness.run.matches.prefix_view`); one recorded
+    with some of the appended part (other sensors) cannot, and is refused."""
     setting_options: ClassVar[tuple[str, ...]] = ("reward",)
     """Task options that make a leaderboard setting of their own, beside the variant: runs
     that differ in one are ranked apart whether or not their other options agree, and the

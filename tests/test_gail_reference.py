@@ -96,6 +96,7 @@ def test_an_expert_is_refused_observations_changed_by_other_options():
         width: int = 3
 
     class Env:
+        """3 base values, then 2 per ray, each holding its ray count (as a fan laid out anew)."""
         possible_agents = ["a"]
 
         def __init__(self, n):
@@ -106,6 +107,15 @@ def test_an_expert_is_refused_observations_changed_by_other_options():
 
         def action_space(self, agent):
             return spaces.Discrete(3)
+
+        def _obs(self):
+            return {"a": np.r_[np.zeros(3), np.full(self.n - 3, (self.n - 3) / 2)]}
+
+        def reset(self, seed=None):
+            return self._obs(), {}
+
+        def step(self, actions):
+            return self._obs(), {}, {}, {}, {}
 
         def close(self):
             pass
@@ -130,6 +140,33 @@ def test_an_expert_is_refused_observations_changed_by_other_options():
     assert view.prefix == 3 and view(None, {"a": np.zeros(5)}) == {"a": 3}
     with pytest.raises(UsageError, match="only options that append"):
         prefix_view(Policy(), trained, Resolved(Cfg(width=5), 5), "x")
+    # a policy with some of the appended part reads other values there: refused
+    with pytest.raises(UsageError, match="not the ones it was trained on"):
+        prefix_view(Policy(), Resolved(Cfg(rays=1), 5), Resolved(Cfg(rays=2), 7), "x")
+
+
+def test_volleyball_runs_with_different_ir_fans_never_read_each_other():
+    """On the real task: a policy without rays reads the 11 base values of a 6-ray
+    observation; one with 6 rays cannot read a 20-ray observation (its rays 1-5 point
+    elsewhere), though 53 values are a prefix of 151 in length."""
+    import pytest
+
+    from harness.errors import UsageError
+    from harness.run.matches import prefix_view
+
+    pm, registry = plugins.get()
+
+    def resolved(rays):
+        return runner.resolve(runner.RunSpec.from_sources(
+            task="volleyball", algo="random", sets=[f"task.n_rays={rays}"]), registry)
+
+    class Policy:
+        def act(self, env, observations):
+            return {}
+
+    assert prefix_view(Policy(), resolved(0), resolved(6), "sim1").prefix == 11
+    with pytest.raises(UsageError, match="not the ones it was trained on"):
+        prefix_view(Policy(), resolved(6), resolved(20), "ir6")
 
 
 def test_a_run_with_ir_sensors_plays_the_sim1_expert_which_acts_on_the_base_values(

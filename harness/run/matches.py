@@ -219,6 +219,36 @@ def _common_task(loaded: dict, player_a: str, player_b: str):
     raise why
 
 
+def _same_first_values(trained, resolved, n: int, steps: int = 8) -> bool:
+    """Whether every agent's first ``n`` observation values on the task of ``resolved`` are
+    those it would see on the task of ``trained`` (``n`` values), over the first ``steps``
+    steps of one episode played alike on both (the same reset seed and random actions). A
+    policy trained without the appended part sees exactly it; one trained with some of it
+    (6 IR rays read against 20, say) does not: the values after the common part differ."""
+    envs = [trained.make_env(0), resolved.make_env(0)]
+    try:
+        obs = [env.reset(seed=SAME_VALUES_SEED)[0] for env in envs]
+        space = envs[1].action_space(envs[1].possible_agents[0])
+        space.seed(SAME_VALUES_SEED)
+        for _ in range(steps + 1):
+            if set(obs[0]) != set(obs[1]) or not all(
+                    np.allclose(np.asarray(obs[0][a], float),
+                                np.asarray(obs[1][a], float)[:n]) for a in obs[0]):
+                return False
+            if not obs[1]:
+                break
+            actions = {a: space.sample() for a in obs[1]}
+            obs = [env.step(actions)[0] for env in envs]
+        return True
+    finally:
+        for env in envs:
+            env.close()
+
+
+SAME_VALUES_SEED = 424242
+"""Reset seed (and action seed) of :func:`_same_first_values`' check episode."""
+
+
 def prefix_view(policy, trained, resolved, source: str):
     """How ``policy`` (trained on ``trained``, a Resolved) acts on the task of ``resolved``:
     ``policy.act`` where the observation spaces are the same; where ``resolved``'s options
@@ -226,7 +256,9 @@ def prefix_view(policy, trained, resolved, source: str):
     (``Task.appended_observation_options``: volleyball's IR sensors), the policy acting on
     the first part of each observation, the part it was trained on (``act.prefix`` values):
     a Sim. 1 expert recording demonstrations for a Sim. 2 learner, or playing one. Any other
-    change of the observation space is refused: the policy could not read it."""
+    change of the observation space is refused: the policy could not read it; so is a policy
+    that has some of the appended part itself (6 IR rays against 20: the first values it would
+    read hold other rays), checked on a short episode played on both tasks."""
     theirs, mine = _spaces(trained)[0], _spaces(resolved)[0]
     if theirs == mine:
         return policy.act
@@ -239,6 +271,11 @@ def prefix_view(policy, trained, resolved, source: str):
                          f"them {mine}, which it cannot read (only options that append to the "
                          f"observation may change: {', '.join(appended) or 'none on this task'})")
     n = theirs.shape[0]
+    if not _same_first_values(trained, resolved, n):
+        raise UsageError(f"{source} reads {n} values of each observation, but the first {n} "
+                         f"with these options are not the ones it was trained on (it has some "
+                         f"of what {', '.join(changed)} append{'s' if len(changed) == 1 else ''}, "
+                         "laid out otherwise): it cannot read them")
 
     def act(env, observations):
         return policy.act(env, {k: np.asarray(o)[:n] for k, o in observations.items()})
