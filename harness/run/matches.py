@@ -219,6 +219,10 @@ def _common_task(loaded: dict, player_a: str, player_b: str):
     raise why
 
 
+SAME_VALUES_SEED = 424242
+"""Reset seed (and action seed) of :func:`_same_first_values`' check episode."""
+
+
 def _same_first_values(trained, resolved, n: int, steps: int = 8) -> bool:
     """Whether every agent's first ``n`` observation values on the task of ``resolved`` are
     those it would see on the task of ``trained`` (``n`` values), over the first ``steps``
@@ -243,10 +247,6 @@ def _same_first_values(trained, resolved, n: int, steps: int = 8) -> bool:
     finally:
         for env in envs:
             env.close()
-
-
-SAME_VALUES_SEED = 424242
-"""Reset seed (and action seed) of :func:`_same_first_values`' check episode."""
 
 
 def prefix_view(policy, trained, resolved, source: str):
