@@ -42,7 +42,9 @@ truncation is not a terminal state.
 Checkpoints hold the replay buffer by default (``dqn.save_replay_buffer``), gzipped
 (``replay_buffer.pkl.gz``, level 1): the camera frames are mostly floor, so the default
 50,000 transitions on collective_transport at 32×32 take about 4 MB instead of 76 MB (measured
-2026-12-24: 0.6 s to compress), small enough for an unfinished run's archive. A resumed run
+2026-12-24, 0.6 s to compress, on the checkpoint of ``harness run --task collective_transport
+--algo dqn --steps 60000 --set task.ray_casts=compiled --set run.checkpoint_every=55000``,
+its buffer full), small enough for an unfinished run's archive. A resumed run
 then samples from the buffer it had, not from an empty one refilled from the checkpoint on.
 A checkpoint of an older version (plain ``replay_buffer.pkl``) still loads. A finished run's
 archive leaves the buffer of its ``final/`` out (``training_only``): acting never reads it.

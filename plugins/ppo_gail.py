@@ -126,19 +126,24 @@ class StagedCheckpoints:
         pass
 
 
-def _setting_of(ctx, task) -> tuple[str, str | None, dict]:
+def _instance_setting(task) -> tuple[str | None, str | None, dict]:
+    """(variant, backend, task options) as a task instance holds them: None where it does not
+    say; options from ``cfg`` (a task built on :meth:`harness.api.Task._setup`) or ``config``."""
+    cfg = getattr(task, "cfg", None) or getattr(task, "config", None)
+    return (getattr(task, "variant", None),
+            getattr(getattr(task, "backend_cls", None), "name", None),
+            dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) else {})
+
+
+def _setting_of(ctx, task) -> tuple[str | None, str | None, dict]:
     """(variant, backend, task options) of this run: as its ``config.json`` records them (the
-    runner writes it before training), else as the task instance holds them (a task built
-    on :meth:`harness.api.Task._setup` keeps its options as ``cfg``; one that does not, none)."""
+    runner writes it before training), else as the task instance holds them."""
     path = os.path.join(ctx.run_dir, "config.json")
     if os.path.isfile(path):
         with open(path) as f:
             config = json.load(f)
         return config["variant"], config["backend"], dict(config["sections"].get("task", {}))
-    cfg = getattr(task, "cfg", None)
-    backend = getattr(getattr(task, "backend_cls", None), "name", None)
-    return (getattr(task, "variant", "default"), backend,
-            dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) else {})
+    return _instance_setting(task)
 
 
 class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
@@ -219,14 +224,11 @@ class PPOGAILAlgorithm(StagedCheckpoints, ppo_plugin.PPOAlgorithm):
         task = self.make_env(self.seed)
         try:
             name = type(task).name
-            variant = getattr(task, "variant", None)  # None: a task that does not say
-            backend = getattr(getattr(task, "backend_cls", None), "name", None)
-            cfg = getattr(task, "cfg", None) or getattr(task, "config", None)
+            variant, backend, full = _instance_setting(task)  # None: a task that does not say
             # the reward aside, and the options that only append to the observation (the
             # expert then acts on the part it knows: record_demos)
             appended = getattr(type(task), "appended_observation_options", ())
             ignored = {"reward", *appended}
-            full = {} if cfg is None else dataclasses.asdict(cfg)
             mine = {k: v for k, v in full.items() if k not in ignored}
             sensors = {k: full[k] for k in appended if k in full}
         finally:

@@ -73,7 +73,7 @@ from harness.api import Algorithm, RunContext, Task, shared_policy_refusal
 from harness.selfplay import SelfPlayConfig
 from plugins.sb3 import continuation as cont
 from plugins.sb3.distributions import use_fast_distribution
-from plugins.sb3 import selfplay as sp
+from plugins.sb3.selfplay import STATE_FILE as SELFPLAY_STATE_FILE, WEIGHTS_FILE as SELFPLAY_WEIGHTS_FILE
 from plugins.sb3.selfplay import SelfPlay, save_schedule
 from plugins.sb3.vec import SharedPolicyVecEnv
 
@@ -162,9 +162,9 @@ class SB3Algorithm(Algorithm):
     """The SB3 model class: its constructor builds a new model, its ``load`` a saved one."""
     Callback: ClassVar[type[RunCallback]] = RunCallback
     training_only = {
-        f"final/{sp.WEIGHTS_FILE}": "the self-play pool of past snapshots: training plays "
-                                   "against it, the finished policy does not",
-        f"final/{sp.STATE_FILE}": "the self-play schedule of that pool"}
+        f"final/{SELFPLAY_WEIGHTS_FILE}": "the self-play pool of past snapshots: training plays "
+                                           "against it, the finished policy does not",
+        f"final/{SELFPLAY_STATE_FILE}": "the self-play schedule of that pool"}
 
     @classmethod
     def supports(cls, task_cls, task_config=None, config=None):
