@@ -108,21 +108,44 @@ class EntityAttention(BaseFeaturesExtractor):
             self.register_buffer(f"index_{k}", index, persistent=False)
             self.embed.append(nn.Linear(members[0][1], units))
             self.counts.append(len(members))
+        # (types, entities): row t averages the entities of type t (they are grouped by type).
+        pool = torch.zeros(len(types), sum(self.counts))
+        start = 0
+        for k, count in enumerate(self.counts):
+            pool[k, start:start + count] = 1.0 / count
+            start += count
+        self.register_buffer("pool", pool, persistent=False)
         self.norm = nn.LayerNorm(units)
         self.query = nn.Linear(units, units, bias=False)
         self.key = nn.Linear(units, units, bias=False)
         self.value = nn.Linear(units, units, bias=False)
 
-    def entity_outputs(self, observations: torch.Tensor) -> torch.Tensor:
-        """(batch, entities, units): one attention output per entity, grouped by type."""
+    def _embedded(self, observations: torch.Tensor) -> torch.Tensor:
+        """(batch, entities, units): the layer-normalised entity embeddings, grouped by type."""
         embedded = [torch.relu(self.embed[k](observations[:, getattr(self, f"index_{k}")]))
                     for k in range(len(self.types))]
-        e = self.norm(torch.cat(embedded, dim=1))
+        return self.norm(torch.cat(embedded, dim=1))
+
+    def entity_outputs(self, observations: torch.Tensor) -> torch.Tensor:
+        """(batch, entities, units): one attention output per entity, grouped by type."""
+        e = self._embedded(observations)
         q, k, v = self.query(e), self.key(e), self.value(e)
         weights = torch.softmax(q @ k.transpose(1, 2) / math.sqrt(self.units), dim=-1)
         return e + weights @ v
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        outputs = self.entity_outputs(observations)
-        pooled = [part.mean(dim=1) for part in torch.split(outputs, self.counts, dim=1)]
-        return torch.cat(pooled, dim=-1)
+        """Per type, the mean of :meth:`entity_outputs`, concatenated; computed in a cheaper order.
+
+        Query, Key and Value have no bias, so ``Q Kᵀ = E (W_qᵀ W_k) Eᵀ`` and the type mean of
+        ``weights @ V`` is ``W_v`` applied to (the type mean of ``weights``) ``@ E``: one
+        ``units × units`` product instead of three embeddings by Query, Key and Value, and no
+        ``entities × entities × units`` product for the Values. The same function (tested against
+        :meth:`entity_outputs`); forward and backward at a 2,048 batch take 0.55-0.66 of the
+        reference order's time at volleyball's 7 / 21 / 101 entities, one thread
+        (``python -m benchmarks.perf.attention_cost``, 2026-12-25, beside two trainings).
+        """
+        e = self._embedded(observations)
+        similarity = (self.query.weight.t() @ self.key.weight) / math.sqrt(self.units)
+        weights = torch.softmax((e @ similarity) @ e.transpose(1, 2), dim=-1)
+        pooled = self.pool @ e + self.value((self.pool @ weights) @ e)  # (batch, types, units)
+        return pooled.flatten(start_dim=1)

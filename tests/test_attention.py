@@ -70,6 +70,34 @@ def test_per_entity_outputs_permute_with_the_entities_and_pooled_output_does_not
         assert not torch.allclose(net(changed), pooled, atol=1e-4)
 
 
+def test_forward_is_the_type_mean_of_the_entity_outputs_and_has_their_gradients():
+    # forward() computes in a cheaper order (Q Kᵀ as E W_qᵀ W_k Eᵀ, the Values after pooling);
+    # it must be the same function as pooling entity_outputs(), value and gradient, also with
+    # three types whose entities are interleaved in the observation.
+    layout = [(0, 3, "self"), (3, 2, "ray"), (5, 4, "food"), (9, 2, "ray"), (11, 4, "food"),
+              (15, 2, "ray")]
+    net = _extractor(layout, dim=17, units=8)
+    obs = torch.rand(6, 17) * 2 - 1
+
+    def pooled_outputs(x):
+        outputs = net.entity_outputs(x)
+        return torch.cat([part.mean(dim=1) for part in torch.split(outputs, net.counts, dim=1)], -1)
+
+    assert net.counts == [1, 3, 2]
+    fast, slow = net(obs), pooled_outputs(obs)
+    assert fast.shape == (6, 3 * 8)
+    assert torch.allclose(fast, slow, atol=1e-5)
+    target = torch.randn_like(fast)
+    grads = []
+    for out in (net(obs), pooled_outputs(obs)):
+        net.zero_grad()
+        ((out - target) ** 2).sum().backward()
+        grads.append({name: p.grad.clone() for name, p in net.named_parameters()})
+    assert grads[0].keys() == grads[1].keys() and "value.weight" in grads[0]
+    for name in grads[0]:
+        assert torch.allclose(grads[0][name], grads[1][name], atol=1e-4), name
+
+
 def test_entities_of_different_types_are_not_interchangeable():
     # Two entities of one size but different declared types get different embeddings.
     layout = [(0, 3, "self"), (3, 3, "ray"), (6, 3, "ray")]

@@ -71,6 +71,12 @@ BENCHMARKS: tuple[Benchmark, ...] = (
               against="its inverse bounds the end-to-end rate from above: is issue #11's 20 k "
                       "agent-steps/s within reach?",
               quick=("--threads", "1", "--repeats", "1")),
+    Benchmark("attention_cost",
+              measures="the entity attention layer's forward and backward pass per batch of 2,048 "
+                       "at volleyball's 6 / 20 / 100 rays (7 / 21 / 101 entities)",
+              against="its reference order of computation (entity_outputs, then each type's "
+                      "mean; peer): the same outputs, less time",
+              quick=("--rays", "6", "--batch", "256", "--repeats", "1")),
     Benchmark("dne_generation",
               measures="wall and CPU time of one thesis-size DNE generation (24 x 36 robots x "
                        "2,000 steps) per precision",
