@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+import zipfile
 from dataclasses import dataclass
 
 import pytest
@@ -77,6 +78,9 @@ def test_a_minimal_subclass_trains_checkpoints_resumes_and_acts(tmp_path):
     state = json.loads((latest / "state.json").read_text())
     assert state["algorithm"] == "a2c_toy" and state["steps_done"] == algo.steps_done
     assert len(state["episode_counts"]) == 2 and sorted(os.listdir(latest)) == ["model.zip", "state.json"]
+    with zipfile.ZipFile(latest / "model.zip") as z:  # deflated, SB3's members all there
+        assert {i.compress_type for i in z.infolist()} == {zipfile.ZIP_DEFLATED}
+        assert {"data", "policy.pth", "policy.optimizer.pth"} <= set(z.namelist())
 
     resumed = A2CAlgorithm(A2CConfig(), make_env, seed=0)
     resumed.load(str(latest))

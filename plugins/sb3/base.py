@@ -78,6 +78,23 @@ from plugins.sb3.selfplay import SelfPlay, save_schedule
 from plugins.sb3.vec import SharedPolicyVecEnv
 
 MODEL_FILE = "model.zip"
+
+
+def _deflate(zip_path: str) -> None:
+    """Rewrite SB3's zip (written stored, uncompressed) with its members deflated (level 1),
+    the same members, names and times: SB3 reads either. What it saves: the pickled last
+    observations in ``data`` (DQN at chapter 3's 36 robots x 4 frames of 32 x 32 cameras:
+    a 10.4 MB ``model.zip`` became 5.1 MB, in 0.4 s); float weights barely shrink."""
+    import zipfile
+
+    packed = zip_path + ".deflate"
+    with zipfile.ZipFile(zip_path) as src, \
+            zipfile.ZipFile(packed, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as dst:
+        for info in src.infolist():
+            dst.writestr(info, src.read(info), compress_type=zipfile.ZIP_DEFLATED, compresslevel=1)
+    os.replace(packed, zip_path)
+
+
 STATE_FILE = "state.json"
 ACT_STREAM = 0xAC7
 """Second word of the seed of an algorithm's acting generator (its first: the run's seed)."""
@@ -415,6 +432,7 @@ class SB3Algorithm(Algorithm):
         cont.drop_manifest(path)
         tmp = os.path.join(path, "model.tmp.zip")
         self.model.save(tmp)
+        _deflate(tmp)
         os.replace(tmp, os.path.join(path, MODEL_FILE))
         extra = self._save_extra(path)
         if boundary["selfplay"] is not None:  # snapshots and opponent, so a resume plays on as before
