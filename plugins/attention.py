@@ -33,6 +33,11 @@ from torch import nn
 
 Entity = tuple[int, int, str]
 """(start, size, type) of one entity in the flat observation."""
+CHUNK_WEIGHTS = 1 << 20
+"""At most this many attention weights (rows x entities²) in one piece: a larger batch goes
+through the layer in pieces of rows, each piece's tensors (and those autograd keeps of it)
+small enough for the CPU's cache. Rows are independent, so the pieces give the same output
+and gradients; at 101 entities a 2,048 batch is 21 pieces of 102 rows."""
 
 
 def normalise_layout(layout: Iterable[Any], obs_dim: int | None = None) -> list[Entity]:
@@ -140,12 +145,22 @@ class EntityAttention(BaseFeaturesExtractor):
         ``weights @ V`` is ``W_v`` applied to (the type mean of ``weights``) ``@ E``: one
         ``units × units`` product instead of three embeddings by Query, Key and Value, and no
         ``entities × entities × units`` product for the Values. The same function (tested against
-        :meth:`entity_outputs`); forward and backward at a 2,048 batch take 0.55-0.66 of the
-        reference order's time at volleyball's 7 / 21 / 101 entities, one thread
-        (``python -m benchmarks.perf.attention_cost``, 2026-12-25, beside two trainings).
+        :meth:`entity_outputs`), in pieces of rows (:data:`CHUNK_WEIGHTS`). Forward and backward
+        at a 2,048 batch take 0.58 / 0.54 / 0.31 of the reference order's time at volleyball's
+        7 / 21 / 101 entities, one thread (``python -m benchmarks.perf.attention_cost``,
+        2026-12-25, beside two trainings); GAIL's discriminator update with the attention layer
+        (its gradient penalty differentiates through it twice) went from 7.8 to 3.2 ms a sample
+        at 101 entities.
         """
-        e = self._embedded(observations)
         similarity = (self.query.weight.t() @ self.key.weight) / math.sqrt(self.units)
+        rows = max(1, CHUNK_WEIGHTS // self.pool.shape[1] ** 2)
+        if observations.shape[0] <= rows:
+            return self._pooled(observations, similarity)
+        return torch.cat([self._pooled(part, similarity)
+                          for part in torch.split(observations, rows)], dim=0)
+
+    def _pooled(self, observations: torch.Tensor, similarity: torch.Tensor) -> torch.Tensor:
+        e = self._embedded(observations)
         weights = torch.softmax((e @ similarity) @ e.transpose(1, 2), dim=-1)
         pooled = self.pool @ e + self.value((self.pool @ weights) @ e)  # (batch, types, units)
         return pooled.flatten(start_dim=1)

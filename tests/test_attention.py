@@ -70,10 +70,17 @@ def test_per_entity_outputs_permute_with_the_entities_and_pooled_output_does_not
         assert not torch.allclose(net(changed), pooled, atol=1e-4)
 
 
-def test_forward_is_the_type_mean_of_the_entity_outputs_and_has_their_gradients():
-    # forward() computes in a cheaper order (Q Kᵀ as E W_qᵀ W_k Eᵀ, the Values after pooling);
-    # it must be the same function as pooling entity_outputs(), value and gradient, also with
-    # three types whose entities are interleaved in the observation.
+@pytest.mark.parametrize("chunk", [None, 36 * 2])
+def test_forward_is_the_type_mean_of_the_entity_outputs_and_has_their_gradients(chunk, monkeypatch):
+    # forward() computes in a cheaper order (Q Kᵀ as E W_qᵀ W_k Eᵀ, the Values after pooling),
+    # in pieces of rows where the batch is large (chunk: 2 rows of 6 entities a piece here);
+    # it must be the same function as pooling entity_outputs(), value and gradients (of the
+    # weights and of the input, which GAIL's gradient penalty takes), also with three types
+    # whose entities are interleaved in the observation.
+    if chunk is not None:
+        import plugins.attention
+
+        monkeypatch.setattr(plugins.attention, "CHUNK_WEIGHTS", chunk)
     layout = [(0, 3, "self"), (3, 2, "ray"), (5, 4, "food"), (9, 2, "ray"), (11, 4, "food"),
               (15, 2, "ray")]
     net = _extractor(layout, dim=17, units=8)
@@ -89,10 +96,12 @@ def test_forward_is_the_type_mean_of_the_entity_outputs_and_has_their_gradients(
     assert torch.allclose(fast, slow, atol=1e-5)
     target = torch.randn_like(fast)
     grads = []
-    for out in (net(obs), pooled_outputs(obs)):
+    for forward in (net, pooled_outputs):
         net.zero_grad()
-        ((out - target) ** 2).sum().backward()
-        grads.append({name: p.grad.clone() for name, p in net.named_parameters()})
+        x = obs.clone().requires_grad_(True)
+        ((forward(x) - target) ** 2).sum().backward()
+        grads.append({"input": x.grad.clone(),
+                      **{name: p.grad.clone() for name, p in net.named_parameters()}})
     assert grads[0].keys() == grads[1].keys() and "value.weight" in grads[0]
     for name in grads[0]:
         assert torch.allclose(grads[0][name], grads[1][name], atol=1e-4), name
