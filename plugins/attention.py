@@ -148,9 +148,9 @@ class EntityAttention(BaseFeaturesExtractor):
         :meth:`entity_outputs`), in pieces of rows (:data:`CHUNK_WEIGHTS`). Forward and backward
         at a 2,048 batch take 0.58 / 0.54 / 0.31 of the reference order's time at volleyball's
         7 / 21 / 101 entities, one thread (``python -m benchmarks.perf.attention_cost``,
-        2026-12-25, beside two trainings); GAIL's discriminator update with the attention layer
-        (its gradient penalty differentiates through it twice) went from 7.8 to 3.2 ms a sample
-        at 101 entities.
+        2026-12-25, beside two trainings); one epoch of GAIL's update with the attention layer
+        (the discriminator, whose gradient penalty differentiates through the layer twice, and
+        GAIL's critic) went from 7.8 to 3.2 ms a sample at 101 entities.
         """
         similarity = (self.query.weight.t() @ self.key.weight) / math.sqrt(self.units)
         rows = max(1, CHUNK_WEIGHTS // self.pool.shape[1] ** 2)

@@ -60,6 +60,7 @@ from __future__ import annotations
 import abc
 import json
 import os
+import zipfile
 from typing import Any, ClassVar
 
 import numpy as np
@@ -85,8 +86,6 @@ def _deflate(zip_path: str) -> None:
     the same members, names and times: SB3 reads either. What it saves: the pickled last
     observations in ``data`` (DQN at chapter 3's 36 robots x 4 frames of 32 x 32 cameras:
     a 10.4 MB ``model.zip`` became 5.1 MB, in 0.4 s); float weights barely shrink."""
-    import zipfile
-
     packed = zip_path + ".deflate"
     with zipfile.ZipFile(zip_path) as src, \
             zipfile.ZipFile(packed, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as dst:
