@@ -146,9 +146,9 @@ class EntityAttention(BaseFeaturesExtractor):
         ``units × units`` product instead of three embeddings by Query, Key and Value, and no
         ``entities × entities × units`` product for the Values. The same function (tested against
         :meth:`entity_outputs`), in pieces of rows (:data:`CHUNK_WEIGHTS`). Forward and backward
-        at a 2,048 batch take 0.58 / 0.54 / 0.31 of the reference order's time at volleyball's
-        7 / 21 / 101 entities, one thread (``python -m benchmarks.perf.attention_cost``,
-        2026-12-25, beside two trainings); one epoch of GAIL's update with the attention layer
+        at a 2,048 batch take 0.62 / 0.70 / 0.29 of the reference order's time at volleyball's
+        7 / 21 / 101 entities (33 / 103 / 429 ms), one thread on a core of its own
+        (``python -m benchmarks.perf.attention_cost``, 2026-12-25, DNE on the other core); one epoch of GAIL's update with the attention layer
         (the discriminator, whose gradient penalty differentiates through the layer twice, and
         GAIL's critic) went from 7.8 to 3.2 ms a sample at 101 entities.
         """
