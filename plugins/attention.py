@@ -138,19 +138,27 @@ class EntityAttention(BaseFeaturesExtractor):
         weights = torch.softmax(q @ k.transpose(1, 2) / math.sqrt(self.units), dim=-1)
         return e + weights @ v
 
+    def reference_features(self, observations: torch.Tensor) -> torch.Tensor:
+        """What :meth:`forward` computes, in the order the module docstring states it: per
+        type, the mean of :meth:`entity_outputs`, concatenated (the peer of its tests and of
+        ``benchmarks/perf/attention_cost.py``)."""
+        outputs = self.entity_outputs(observations)
+        return torch.cat([part.mean(dim=1) for part in torch.split(outputs, self.counts, dim=1)],
+                         dim=-1)
+
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        """Per type, the mean of :meth:`entity_outputs`, concatenated; computed in a cheaper order.
+        """:meth:`reference_features`, computed in a cheaper order.
 
         Query, Key and Value have no bias, so ``Q Kᵀ = E (W_qᵀ W_k) Eᵀ`` and the type mean of
         ``weights @ V`` is ``W_v`` applied to (the type mean of ``weights``) ``@ E``: one
         ``units × units`` product instead of three embeddings by Query, Key and Value, and no
         ``entities × entities × units`` product for the Values. The same function (tested against
-        :meth:`entity_outputs`), in pieces of rows (:data:`CHUNK_WEIGHTS`). Forward and backward
+        :meth:`reference_features`), in pieces of rows (:data:`CHUNK_WEIGHTS`). Forward and backward
         at a 2,048 batch take 0.62 / 0.70 / 0.29 of the reference order's time at volleyball's
         7 / 21 / 101 entities (33 / 103 / 429 ms), one thread on a core of its own
-        (``python -m benchmarks.perf.attention_cost``, 2026-12-25, DNE on the other core); one epoch of GAIL's update with the attention layer
-        (the discriminator, whose gradient penalty differentiates through the layer twice, and
-        GAIL's critic) went from 7.8 to 3.2 ms a sample at 101 entities.
+        (``python -m benchmarks.perf.attention_cost``, 2026-12-25, DNE on the other core). Its
+        ``--gail`` row times one epoch of GAIL's update with the layer (the discriminator,
+        whose gradient penalty differentiates through the layer twice, and GAIL's critic).
         """
         similarity = (self.query.weight.t() @ self.key.weight) / math.sqrt(self.units)
         rows = max(1, CHUNK_WEIGHTS // self.pool.shape[1] ** 2)

@@ -86,17 +86,13 @@ def test_forward_is_the_type_mean_of_the_entity_outputs_and_has_their_gradients(
     net = _extractor(layout, dim=17, units=8)
     obs = torch.rand(6, 17) * 2 - 1
 
-    def pooled_outputs(x):
-        outputs = net.entity_outputs(x)
-        return torch.cat([part.mean(dim=1) for part in torch.split(outputs, net.counts, dim=1)], -1)
-
     assert net.counts == [1, 3, 2]
-    fast, slow = net(obs), pooled_outputs(obs)
+    fast, slow = net(obs), net.reference_features(obs)
     assert fast.shape == (6, 3 * 8)
     assert torch.allclose(fast, slow, atol=1e-5)
     target = torch.randn_like(fast)
     grads = []
-    for forward in (net, pooled_outputs):
+    for forward in (net, net.reference_features):
         net.zero_grad()
         x = obs.clone().requires_grad_(True)
         ((forward(x) - target) ** 2).sum().backward()

@@ -58,6 +58,7 @@ episodes in flight start again (docs/guide/resuming-and-archives.md).
 from __future__ import annotations
 
 import abc
+import io
 import json
 import os
 import zipfile
@@ -81,17 +82,19 @@ from plugins.sb3.vec import SharedPolicyVecEnv
 MODEL_FILE = "model.zip"
 
 
-def _deflate(zip_path: str) -> None:
-    """Rewrite SB3's zip (written stored, uncompressed) with its members deflated (level 1),
-    the same members, names and times: SB3 reads either. What it saves: the pickled last
-    observations in ``data`` (DQN at chapter 3's 36 robots x 4 frames of 32 x 32 cameras:
-    a 10.4 MB ``model.zip`` became 5.1 MB, in 0.4 s); float weights barely shrink."""
-    packed = zip_path + ".deflate"
-    with zipfile.ZipFile(zip_path) as src, \
-            zipfile.ZipFile(packed, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as dst:
+def _save_deflated(model, zip_path: str) -> None:
+    """``model.save`` to ``zip_path``, its members deflated (level 1): SB3 writes its zip
+    stored (uncompressed), into memory here, and reads either. The same members, names and
+    times. What it saves: the pickled last observations in ``data`` (DQN at chapter 3's 36
+    robots x 4 frames of 32 x 32 cameras: a 10.4 MB ``model.zip`` became 5.1 MB, in 0.4 s);
+    float weights barely shrink."""
+    stored = io.BytesIO()
+    model.save(stored)
+    stored.seek(0)
+    with zipfile.ZipFile(stored) as src, \
+            zipfile.ZipFile(zip_path, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as dst:
         for info in src.infolist():
             dst.writestr(info, src.read(info), compress_type=zipfile.ZIP_DEFLATED, compresslevel=1)
-    os.replace(packed, zip_path)
 
 
 STATE_FILE = "state.json"
@@ -430,8 +433,7 @@ class SB3Algorithm(Algorithm):
         os.makedirs(path, exist_ok=True)
         cont.drop_manifest(path)
         tmp = os.path.join(path, "model.tmp.zip")
-        self.model.save(tmp)
-        _deflate(tmp)
+        _save_deflated(self.model, tmp)
         os.replace(tmp, os.path.join(path, MODEL_FILE))
         extra = self._save_extra(path)
         if boundary["selfplay"] is not None:  # snapshots and opponent, so a resume plays on as before
