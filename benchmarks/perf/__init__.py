@@ -77,6 +77,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
               against="its reference order of computation (entity_outputs, then each type's "
                       "mean; peer): the same outputs, less time",
               quick=("--rays", "6", "--batch", "256", "--repeats", "1")),
+    Benchmark("seeding_cost",
+              measures="seeding a sampled action's draws (ppo.deterministic=false: once a step of "
+                       "every sampled game): the call alone, and one act_batch step of a PPO policy",
+              against="torch.manual_seed (peer: the same draws, plus a stack trace per accelerator)",
+              quick=("--calls", "100", "--repeats", "1")),
     Benchmark("dne_generation",
               measures="wall and CPU time of one thesis-size DNE generation (24 x 36 robots x "
                        "2,000 steps) per precision",

@@ -102,6 +102,19 @@ ACT_STREAM = 0xAC7
 """Second word of the seed of an algorithm's acting generator (its first: the run's seed)."""
 
 
+
+def seed_draws(device: torch.device, seed: int) -> None:
+    """Seed the generator that ``device``'s draws come from: on the CPU its default generator
+    alone, which is what :func:`torch.manual_seed` gives the CPU. ``torch.manual_seed`` also
+    queues a seed for every accelerator torch knows (CUDA, XPU, MTIA), each recording a
+    ``traceback.format_stack()`` while that accelerator is not initialised: on a CPU machine
+    that is most of its cost, and it ran once per step of every sampled match
+    (``benchmarks/perf/seeding_cost.py``)."""
+    if device.type == "cpu":
+        torch.default_generator.manual_seed(seed)
+    else:
+        torch.manual_seed(seed)
+
 class RunCallback(BaseCallback):
     """Connects an SB3 training loop to the runner: progress, one report per finished
     episode (the vec env's ``episode_summary``), self-play's clock, checkpoints at update
@@ -413,7 +426,7 @@ class SB3Algorithm(Algorithm):
         else:
             device = self.model.device
             with torch.random.fork_rng(devices=[] if device.type == "cpu" else [device]):
-                torch.manual_seed(int(self._act_rng.integers(2 ** 63)))
+                seed_draws(device, int(self._act_rng.integers(2 ** 63)))
                 actions, _ = self.model.predict(batch, deterministic=False)
         discrete = isinstance(self.model.action_space, spaces.Discrete)
         for (c, a), u in zip(members, actions.tolist() if discrete else actions):
