@@ -102,7 +102,6 @@ ACT_STREAM = 0xAC7
 """Second word of the seed of an algorithm's acting generator (its first: the run's seed)."""
 
 
-
 def seed_draws(device: torch.device, seed: int) -> None:
     """Seed the generator that ``device``'s draws come from: on the CPU its default generator
     alone, which is what :func:`torch.manual_seed` gives the CPU. ``torch.manual_seed`` also
@@ -114,6 +113,7 @@ def seed_draws(device: torch.device, seed: int) -> None:
         torch.default_generator.manual_seed(seed)
     else:
         torch.manual_seed(seed)
+
 
 class RunCallback(BaseCallback):
     """Connects an SB3 training loop to the runner: progress, one report per finished
