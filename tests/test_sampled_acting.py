@@ -3,6 +3,9 @@ algorithm's own generator (ML-Agents' inference samples; SB3's evaluation takes 
 
 from __future__ import annotations
 
+import copy
+
+import numpy as np
 import pytest
 import torch
 
@@ -45,10 +48,6 @@ def test_sampled_actions_are_reproducible_and_leave_torchs_generator_alone(tmp_p
 def test_sampled_actions_are_those_torch_manual_seed_gives(tmp_path):
     """``seed_draws`` seeds the CPU generator alone (not torch.manual_seed, whose accelerator
     seeding records a stack trace each call): the actions are the ones torch.manual_seed gives."""
-    import copy
-
-    import numpy as np
-
     envs, observations = _observations()
     algo = PPOAlgorithm(Config(impl="sb3", hidden_units=16, deterministic=False), make_env, seed=0)
     algo.learn(FakeContext(tmp_path / "run", total_steps=500))

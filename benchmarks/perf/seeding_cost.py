@@ -16,22 +16,12 @@ a match's stack is deeper, and ``traceback.format_stack`` costs in proportion to
 from __future__ import annotations
 
 import argparse
-import time
 from unittest import mock
 
 import numpy as np
 import torch
 
-
-def _alternated(fns: dict, repeats: int) -> dict[str, float]:
-    """Median seconds of each of ``fns``, called in turn; the first round warms up."""
-    times: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(repeats + 1):
-        for name, fn in fns.items():
-            start = time.perf_counter()
-            fn()
-            times[name].append(time.perf_counter() - start)
-    return {k: float(np.median(v[1:] or v)) for k, v in times.items()}
+from benchmarks.perf.attention_cost import _alternated
 
 
 def _policy():
@@ -74,12 +64,11 @@ def main() -> int:
                 fn(int(s))
         return run
 
-    t = _alternated({"seed_draws": calls(lambda s: seed_draws(cpu, s)),
-                     "torch.manual_seed": calls(torch.manual_seed)}, args.repeats)
+    new, old = _alternated(calls(lambda s: seed_draws(cpu, s)), calls(torch.manual_seed), args.repeats)
     print("| seeding call | microseconds a call (median) |\n|---|---|")
-    for name, sec in t.items():
+    for name, sec in (("seed_draws", new), ("torch.manual_seed", old)):
         print(f"| {name} | {1e6 * sec / args.calls:.1f} |")
-    print(f"\nratio seed_draws / torch.manual_seed: {t['seed_draws'] / t['torch.manual_seed']:.3f}\n")
+    print(f"\nratio seed_draws / torch.manual_seed: {new / old:.3f}\n")
 
     algo, env, obs = _policy()
     steps = max(1, args.calls // 10)
@@ -95,11 +84,11 @@ def main() -> int:
                     algo.act_batch([env], [obs])
         return run
 
-    t = _alternated({"seed_draws": acting(False), "torch.manual_seed": acting(True)}, args.repeats)
+    new, old = _alternated(acting(False), acting(True), args.repeats)
     print("| act_batch step, PPO 2 x 256, 4 agents, with | milliseconds a step (median) |\n|---|---|")
-    for name, sec in t.items():
+    for name, sec in (("seed_draws", new), ("torch.manual_seed", old)):
         print(f"| {name} | {1e3 * sec / steps:.3f} |")
-    print(f"\nratio: {t['seed_draws'] / t['torch.manual_seed']:.3f}")
+    print(f"\nratio: {new / old:.3f}")
     return 0
 
 
