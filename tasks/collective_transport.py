@@ -92,6 +92,17 @@ With ``nest_view=fov`` the nest counts as in view when it lies in the camera's
 field of view (hidden or not), so 2.5 rewards facing a food item from close by
 with the nest beyond it, the reading the thesis's results suggest.
 
+Read literally (``nest_view=pixels``), the image reward pays looking at food more
+than delivering it: it has no step cost and all food in the nest ends the episode
+(``end_on_success``), so the
+scripted heuristic, which delivers all four items in about 500 steps, earns 41.84
+per robot (1,506 summed over the 36 robots: DNE's fitness) where random play earns
+21.74 (783; 20 episodes each, seed 0:
+``ref:collective_transport-standard-pymunk-heuristic-image`` and ``-random-image``),
+while DNE's best individual scored 2,829 in generation 1 with no item in the nest
+(``ref:collective_transport-standard-pymunk-dne-image-s0``; docs/reproduction.md,
+3.7-image-*, for what DQN and DNE made of it).
+
 Fault tolerance (SPEC: evaluate it): with ``failed_robots`` = K > 0, K robots
 (a seeded choice made at reset) stop for good from step ``fail_at`` on: their
 commands are forced to zero (their brakes hold with their full traction), they
