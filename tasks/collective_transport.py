@@ -94,10 +94,9 @@ with the nest beyond it, the reading the thesis's results suggest.
 
 Read literally (``nest_view=pixels``), the image reward pays looking at food more
 than delivering it: it has no step cost and all food in the nest ends the episode
-(``end_on_success``), so the
-scripted heuristic, which delivers all four items in about 500 steps, earns 41.84
-per robot (1,506 summed over the 36 robots: DNE's fitness) where random play earns
-21.74 (783; 20 episodes each, seed 0:
+(``end_on_success``), so the scripted heuristic, which delivers all four items in
+about 500 steps, earns 41.84 per robot (1,506 summed over the 36 robots: DNE's
+fitness) where random play earns 21.74 (783; 20 episodes each, seed 0:
 ``ref:collective_transport-standard-pymunk-heuristic-image`` and ``-random-image``),
 while DNE's best individual scored 2,829 in generation 1 with no item in the nest
 (``ref:collective_transport-standard-pymunk-dne-image-s0``; docs/reproduction.md,
