@@ -83,14 +83,21 @@ numba kernels (:mod:`harness.sim.compiled`, the ``fast`` extra) with the same
 rules and formulas (docs/notes/2026-12-speed.md, "Fourth round: compiled ray
 casts").
 
-The same geometry makes Table 3.2's second row, read literally, all but
-unreachable: food fills more than 45 % of an image only within ~0.3 m of a food
-item and facing its centre, and from there the food's top hides the floor out to
-~17 m beyond it (the camera is 0.3 m above the food, whose far rim is ~5.5 m
-away); in a search over poses round a food item on the ring no robot earned 2.5.
-With ``nest_view=fov`` the nest counts as in view when it lies in the camera's
-field of view (hidden or not), so 2.5 rewards facing a food item from close by
-with the nest beyond it, the reading the thesis's results suggest.
+The same geometry decides where Table 3.2's second row pays (``python
+scripts/image_reward_poses.py [--nest-view fov] [--camera 128]``: one robot touching a food
+item and facing its centre from 108 poses round it, the item moved from the ring to the nest
+centre). Food fills more than 45 % of an image only within ~0.3 m of an item and facing its
+centre, and from there the item's top hides the floor out to ~17 m beyond it (the camera is
+0.3 m above the food, whose far rim is ~5.5 m away). Read literally (``nest_view=pixels``),
+2.5 is paid where nest floor shows past the item's side: with the 32 × 32 camera in 22-31 %
+of the poses while the item is 7.5-15 m from the nest centre (from 25-75° either side of the
+line beyond it) and in none once it is on the nest's rim or inside (it hides the floor round
+it); with 128 × 128 (the thesis's camera: one pixel of floor is enough) in 30-39 % at every
+distance. Either way it pays no more nearer the nest. With ``nest_view=fov`` the nest counts
+as in view when it lies in the camera's field of view (hidden or not): 2.5 in 39 % of the
+poses with the item on the ring (from beyond it, the nest ahead), 50 % at 10 m, 83 % at 7.5 m
+and all of them from the nest's rim in, at either camera size; the reading that pays more
+the nearer the item is to the nest, the one the thesis's results suggest.
 
 Read literally (``nest_view=pixels``), the image reward pays looking at food more
 than delivering it: it has no step cost and all food in the nest ends the episode
@@ -100,7 +107,12 @@ fitness) where random play earns 21.74 (783; 20 episodes each, seed 0:
 ``ref:collective_transport-standard-pymunk-heuristic-image`` and ``-random-image``),
 while DNE's best individual scored 2,829 in generation 1 with no item in the nest
 (``ref:collective_transport-standard-pymunk-dne-image-s0``; docs/reproduction.md,
-3.7-image-*, for what DQN and DNE made of it).
+3.7-image-*, for what DQN and DNE made of it). Ending the episode on success is this
+task's choice: chapter 3 says only that an episode has 2,000 steps (3.3.5). Under
+``nest_view=fov`` with ``end_on_success=false`` looking at food pays more the nearer the
+items are to the nest, to the episode's end: every robot touching and facing an item inside
+the nest earns 2.5 a step, round an item on the ring only those on the 39 % of its round
+beyond it.
 
 Fault tolerance (SPEC: evaluate it): with ``failed_robots`` = K > 0, K robots
 (a seeded choice made at reset) stop for good from step ``fail_at`` on: their

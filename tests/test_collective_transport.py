@@ -233,6 +233,25 @@ def test_camera_food_and_nest_pixels_and_image_reward(backend):
     assert rewards["robot_0"] == 2.5 and rewards["robot_3"] == 0.0
 
 
+def test_where_the_image_reward_pays_2_5():
+    """The task's docstring ("The same geometry"), from scripts/image_reward_poses.py: read
+    literally, the 2.5 row pays from some sides round an item on the ring and from none once the
+    item is in the nest; under nest_view=fov from every side of an item in the nest."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / "image_reward_poses.py"
+    spec = importlib.util.spec_from_file_location("image_reward_poses", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    ring, nest = module.shares("pixels", distances=(15.0, 0.0))
+    # from the sides (0 = straight beyond the item, away from the nest), not from beyond it
+    assert 0.1 < ring["2.5"] < 0.5 and min(map(abs, ring["sides_2.5"])) > 20 and ring["0"] == 0.0
+    assert nest["2.5"] == 0.0 and nest["1.5"] == 1.0
+    ring, nest = module.shares("fov", distances=(15.0, 0.0))
+    assert ring["2.5"] < 1.0 and min(map(abs, ring["sides_2.5"])) <= 5 and nest["2.5"] == 1.0
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_failed_robots_stop_at_fail_at(backend):
     env = make(backend, failed_robots=2, fail_at=5, **SMALL)
