@@ -125,7 +125,8 @@ Heuristic (``CollectiveTransport.heuristic``:
 tasks/collective_transport_heuristic.py, privileged state): the swarm splits into four
 groups by where robots stand in the nest, one per food item, and each group pushes
 its item to a spot of its own 3.6 m from the nest centre (with obstacles: to the
-centre, first round the obstacle's end that has more room). Its numbers:
+centre, first round the obstacle's end that has more room); once all food is in (an
+episode played on, ``end_on_success=false``) it holds. Its numbers:
 docs/reference-results.md.
 """
 

@@ -7,7 +7,8 @@ its robots' order round its food, sends them round it (two lanes, never across
 it) to slots in two rows on its back arc relative to the nest, and pushes; a
 group whose food is in helps at the nearest food item still out. Each item is
 pushed to a spot of its own 3.6 m from the nest centre (with obstacles: to the
-centre, first round the obstacle's end that has more room). Results: the task's
+centre, first round the obstacle's end that has more room). Once all food is in (seen only
+where the episode goes on: ``end_on_success=false``) every robot holds. Results: the task's
 docstring (tasks/collective_transport.py) and docs/reference-results.md.
 """
 
@@ -37,7 +38,8 @@ class CollectiveTransportHeuristic(HeuristicPolicy):
 
     def actions(self, env):
         """Each group gets behind its food item relative to the nest and pushes it there;
-        once its food is in, a group helps at the food item nearest to it that is not."""
+        once its food is in, a group helps at the food item nearest to it that is not; once
+        all food is in, every robot holds (stays, or turns on the spot)."""
         c, w = env.cfg, env.world
         pos, head = w.robot_positions(), w.robot_headings()
         food = w.body_positions()
@@ -45,7 +47,9 @@ class CollectiveTransportHeuristic(HeuristicPolicy):
         d /= np.linalg.norm(d, axis=1, keepdims=True) + 1e-9
         parked = np.linalg.norm(food - NEST_CENTER, axis=1) < HEURISTIC_PARK
         g = self._group.copy()
-        if parked.all():
+        # All food in (seen only where the episode goes on, end_on_success=false): hold, so no
+        # group walks through the nest to an item not yet parked and shoves the others out.
+        if parked.all() or env.food_in_nest().all():
             return {a: STAY if c.stay_action else ROTATE_LEFT for a in env.agents}
         if parked.any():
             left = np.flatnonzero(~parked)

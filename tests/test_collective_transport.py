@@ -294,6 +294,23 @@ def test_heuristic_brings_food_toward_the_nest(backend):
     assert s["food_in_nest"] >= 3
 
 
+def test_heuristic_holds_the_food_once_all_is_in():
+    # Played on past success (end_on_success=false, chapter 3's 2,000-step episodes) the
+    # heuristic holds still: no item moves farther out than where it left it.
+    # (pybullet, seed 2: all in at step 416; the heuristic that went on pushing had two
+    # items out again by 524 and left them 10.3 m out)
+    env = make("pybullet", max_steps=2000, end_on_success=False, camera_width=8, camera_height=8)
+    heuristic = env.heuristic(env)
+    obs, _ = env.reset(seed=2)
+    while env.agents and not env.food_in_nest().all():
+        obs, *_ = env.step(heuristic.act(env, obs))
+    assert env.agents and env.food_in_nest().all(), env.steps
+    left = env.food_nest_distances().copy()
+    for _ in range(200):
+        obs, *_ = env.step(heuristic.act(env, obs))
+    assert env.food_in_nest().all() and (env.food_nest_distances() < left + 0.05).all()
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_obstacles_lie_between_food_and_nest_except_food_3(backend):
     env = make(backend, "obstacles", **SMALL)
