@@ -73,8 +73,9 @@ def main(argv=None) -> int:
                     "(the task's default 32; the thesis's 128)")
     ap.add_argument("--backend", default="pymunk")
     args = ap.parse_args(argv)
-    print(f"nest_view={args.nest_view}, {args.camera}x{args.camera} camera, backend {args.backend}: robot 0 touching food item 0 and "
-          f"facing its centre, {len(SIDES) * len(GAPS)} poses per distance")
+    print(f"nest_view={args.nest_view}, {args.camera}x{args.camera} camera, backend {args.backend}: "
+          f"robot 0 touching food item 0 and facing its centre, {len(SIDES) * len(GAPS)} poses "
+          "per distance")
     for row in shares(args.nest_view, args.backend, args.camera):
         s = row["sides_2.5"]
         where = f"sides {s[0]}..{s[-1]} deg" if s else "no side"

@@ -93,11 +93,12 @@ centre, and from there the item's top hides the floor out to ~17 m beyond it (th
 of the poses while the item is 7.5-15 m from the nest centre (from 25-75° either side of the
 line beyond it) and in none once it is on the nest's rim or inside (it hides the floor round
 it); with 128 × 128 (the thesis's camera: one pixel of floor is enough) in 30-39 % at every
-distance. Either way it pays no more nearer the nest. With ``nest_view=fov`` the nest counts
-as in view when it lies in the camera's field of view (hidden or not): 2.5 in 39 % of the
-poses with the item on the ring (from beyond it, the nest ahead), 50 % at 10 m, 83 % at 7.5 m
-and all of them from the nest's rim in, at either camera size; the reading that pays more
-the nearer the item is to the nest, the one the thesis's results suggest.
+distance. Either way an item at the nest pays no more than one on the ring. With
+``nest_view=fov`` the nest counts as in view when it lies in the camera's field of view
+(hidden or not): 2.5 in 39 % of the poses with the item on the ring (from beyond it, the nest
+ahead), 50 % at 10 m, 83 % at 7.5 m and all of them from the nest's rim in, at either camera
+size; the reading that pays more the nearer the item is to the nest, the one the thesis's
+results suggest.
 
 Read literally (``nest_view=pixels``), the image reward pays looking at food more
 than delivering it: it has no step cost and all food in the nest ends the episode
