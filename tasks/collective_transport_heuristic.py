@@ -45,11 +45,12 @@ class CollectiveTransportHeuristic(HeuristicPolicy):
         food = w.body_positions()
         d = self._waypoints(env.obstacles, food) - food
         d /= np.linalg.norm(d, axis=1, keepdims=True) + 1e-9
-        parked = np.linalg.norm(food - NEST_CENTER, axis=1) < HEURISTIC_PARK
+        to_nest = np.linalg.norm(food - NEST_CENTER, axis=1)
+        parked = to_nest < HEURISTIC_PARK
         g = self._group.copy()
         # All food in (seen only where the episode goes on, end_on_success=false): hold, so no
         # group walks through the nest to an item not yet parked and shoves the others out.
-        if parked.all() or env.food_in_nest().all():
+        if parked.all() or (to_nest <= c.in_nest_distance).all():
             return {a: STAY if c.stay_action else ROTATE_LEFT for a in env.agents}
         if parked.any():
             left = np.flatnonzero(~parked)
