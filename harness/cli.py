@@ -884,6 +884,9 @@ def main(argv: list[str] | None = None, *, plugins: tuple | None = None) -> int:
 
             plugins = plugin_manager.get()
         pm, registry = plugins
+        from harness.run.allocator import tune_allocator
+
+        tune_allocator()  # the arrays of a run, an evaluation or a match (its docstring)
         return COMMANDS[args.command](args, pm, registry)
     except (UsageError, ConfigError) as exc:
         _err(f"harness: error: {exc}")

@@ -92,6 +92,13 @@ BENCHMARKS: tuple[Benchmark, ...] = (
                        "sensors and rewards, then env steps/s and key_to_door copies' rates",
               against="the peer is the numpy path (the same episodes; faster is the point)",
               quick=("--steps", "20", "--rounds", "1", "--speed-steps", "40")),
+    Benchmark("allocator_cost",
+              measures="a short DQN run on collective transport (training, then 4 evaluation "
+                       "episodes at once) with glibc's malloc thresholds fixed (every harness "
+                       "command) and as glibc starts: wall, user and system time, page faults",
+              against="the peer is HARNESS_MALLOC=default (the same run: equal evaluations, "
+                      "fewer faults and less system time)",
+              quick=("--repeats", "1", "--steps", "2000", "--episodes", "1")),
     Benchmark("bench_competing", default=False,
               why_not_default="spins extra CPU-bound processes: run it alone on an idle machine",
               measures="a short PPO run's wall time alone and beside --competitors busy processes, "
