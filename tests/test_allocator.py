@@ -1,4 +1,5 @@
-"""harness/run/allocator.py: glibc's mmap and trim thresholds, set in the running process.
+"""harness/run/allocator.py: glibc's per-block mmap off and its trim threshold, set in the
+running process.
 
 Each case runs in a fresh interpreter (the settings are process-wide and read at start),
 asks glibc itself (mallinfo2: blocks of their own mmap, the heap's size) what happened to
@@ -45,12 +46,14 @@ PROBE = textwrap.dedent("""
     libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t]
     libc.free.argtypes = [ctypes.c_void_p]
     tuned = [tune_allocator(), tune_allocator()]
-    size = 20 << 20                      # a tensor of a camera batch's size class
-    before = libc.mallinfo2()
-    block = libc.malloc(size)
-    ctypes.memset(block, 1, size)
-    own_mmap = libc.mallinfo2().hblks - before.hblks
-    libc.free(block)
+    own_mmap = []
+    for size in (20 << 20, 48 << 20):    # a camera batch's tensors: below and above 32 MiB
+        before = libc.mallinfo2()
+        block = libc.malloc(size)
+        ctypes.memset(block, 1, size)
+        own_mmap.append(libc.mallinfo2().hblks - before.hblks)
+        libc.free(block)
+    size = 20 << 20
     blocks = [libc.malloc(size) for _ in range(5)]
     for b in blocks:
         ctypes.memset(b, 1, size)
@@ -58,13 +61,15 @@ PROBE = textwrap.dedent("""
         libc.free(b)
     print(json.dumps({"tuned": tuned, "own_mmap": own_mmap, "heap_after_free": libc.mallinfo2().arena,
                       "env": {k: os.environ.get(k) for k in
-                              ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")}}))
+                              ("MALLOC_MMAP_MAX_", "MALLOC_TRIM_THRESHOLD_")}}))
 """)
 
 
 def _probe(**env_changes: str | None) -> dict:
+    from harness.run.allocator import OPT_OUT, USER_VARIABLES
+
     env = {k: v for k, v in os.environ.items()
-           if k not in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "HARNESS_MALLOC")}
+           if k not in (*USER_VARIABLES, OPT_OUT, "GLIBC_TUNABLES")}
     env.update({k: v for k, v in env_changes.items() if v is not None})
     done = subprocess.run([sys.executable, "-c", PROBE], env=env, cwd=REPO, capture_output=True,
                           text=True, timeout=120, check=True)
@@ -75,23 +80,22 @@ def _probe(**env_changes: str | None) -> dict:
 def test_tuned_process_keeps_large_blocks_on_the_heap():
     got = _probe()
     assert got["tuned"] == [True, True]
-    assert got["own_mmap"] == 0, "a 20 MB block got its own mmap below the 32 MB threshold"
+    assert got["own_mmap"] == [0, 0], "a 20 or 48 MB block got its own mmap"
     # five 20 MB blocks freed stay in the heap for the next step (trim threshold 256 MB)
     assert got["heap_after_free"] >= 100 << 20
-    from harness.run.allocator import MMAP_THRESHOLD, TRIM_THRESHOLD
+    from harness.run.allocator import TRIM_THRESHOLD
 
-    assert got["env"] == {"MALLOC_MMAP_THRESHOLD_": str(MMAP_THRESHOLD),
-                          "MALLOC_TRIM_THRESHOLD_": str(TRIM_THRESHOLD)}
+    assert got["env"] == {"MALLOC_MMAP_MAX_": "0", "MALLOC_TRIM_THRESHOLD_": str(TRIM_THRESHOLD)}
 
 
 @needs_glibc
 def test_opt_out_leaves_glibc_as_it_starts():
     got = _probe(HARNESS_MALLOC="default")
     assert got["tuned"] == [False, False]
-    assert got["env"] == {"MALLOC_MMAP_THRESHOLD_": None, "MALLOC_TRIM_THRESHOLD_": None}
-    # glibc's own start: a first block this large gets its own mmap (threshold 128 kB),
-    # so the tuned case above is the settings at work, not glibc's default
-    assert got["own_mmap"] == 1
+    assert got["env"] == {"MALLOC_MMAP_MAX_": None, "MALLOC_TRIM_THRESHOLD_": None}
+    # glibc's own start: a first block this large gets its own mmap (threshold 128 kB, and
+    # above 32 MiB always), so the tuned case above is the settings at work
+    assert got["own_mmap"] == [1, 1]
     assert got["heap_after_free"] < 100 << 20
 
 
@@ -99,5 +103,12 @@ def test_opt_out_leaves_glibc_as_it_starts():
 def test_the_users_own_glibc_variables_win():
     got = _probe(MALLOC_TRIM_THRESHOLD_="131072")
     assert got["tuned"] == [False, False]
-    assert got["env"] == {"MALLOC_MMAP_THRESHOLD_": None, "MALLOC_TRIM_THRESHOLD_": "131072"}
-    assert got["own_mmap"] == 1
+    assert got["env"] == {"MALLOC_MMAP_MAX_": None, "MALLOC_TRIM_THRESHOLD_": "131072"}
+    assert got["own_mmap"] == [1, 1]
+
+
+@needs_glibc
+def test_a_glibc_malloc_tunable_wins_too():
+    got = _probe(GLIBC_TUNABLES="glibc.malloc.trim_threshold=131072")
+    assert got["tuned"] == [False, False]
+    assert got["own_mmap"] == [1, 1]

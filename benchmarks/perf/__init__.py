@@ -94,8 +94,8 @@ BENCHMARKS: tuple[Benchmark, ...] = (
               quick=("--steps", "20", "--rounds", "1", "--speed-steps", "40")),
     Benchmark("allocator_cost",
               measures="a short DQN run on collective transport (training, then 4 evaluation "
-                       "episodes at once) with glibc's malloc thresholds fixed (every harness "
-                       "command) and as glibc starts: wall, user and system time, page faults",
+                       "episodes at once) with glibc's malloc set (every harness command: no "
+                       "per-block mmap, trim threshold 256 MB) and as glibc starts: wall, user and system time, page faults",
               against="the peer is HARNESS_MALLOC=default (the same run: equal evaluations, "
                       "fewer faults and less system time)",
               quick=("--repeats", "1", "--steps", "2000", "--episodes", "1")),

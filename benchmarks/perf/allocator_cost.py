@@ -1,20 +1,20 @@
-"""What fixing glibc's malloc thresholds (harness/run/allocator.py) changes, beside its peer.
+"""What setting glibc's malloc (harness/run/allocator.py) changes, beside its peer.
 
     python -m benchmarks.perf.allocator_cost [--repeats 2] [--steps 30000] [--episodes 4]
     python -m benchmarks.perf.allocator_cost -- --task volleyball --algo ppo --steps 20000
 
 The same short ``harness run`` twice a round, in fresh processes on this core: once as every
-``harness`` command now runs (tune_allocator: mmap threshold 32 MB, trim threshold 256 MB),
-once with ``HARNESS_MALLOC=default`` (glibc as it starts: the peer), alternated, into scratch
+``harness`` command now runs (tune_allocator: no block gets its own mmap, the heap keeps up
+to 256 MB free at its top), once with ``HARNESS_MALLOC=default`` (glibc as it starts: the peer), alternated, into scratch
 results directories. Per peer it prints the median wall time and the child's CPU time, split
 into user and system (where page faults are paid), minor page faults and peak memory; then
 the ratios tuned / default, and whether the two runs' evaluations agree (they must: the
 allocator moves no number). The default run: DQN on collective transport at the thesis's
 size (36 robots, 4 env copies of 32 x 32 cameras, task.ray_casts=compiled where numba is
 there), ``--steps`` agent-steps of training, then ``--episodes`` evaluation episodes of 300
-steps played at once, the step pattern where the kernel's share was largest (a 4-episode
-evaluation of ref:collective_transport-standard-pymunk-dqn-s0: 27 s of system time in 124 s
-untuned, 0.9 s tuned). Anything after ``--`` replaces the run's arguments (``--results`` and
+steps played at once, the step pattern where the kernel's share was largest (a 20-episode
+evaluation of ref:collective_transport-standard-pymunk-dqn-s0, all 20 in flight: 5 min 44 s
+of system time in 13 min untuned; ``--episodes 20`` plays that many). Anything after ``--`` replaces the run's arguments (``--results`` and
 ``run.threads=1`` are added). Run it on a core of its own; beside other work, the wall
 times say less than the system time and the faults, which do not depend on the neighbours.
 """
