@@ -59,7 +59,8 @@ PROBE = textwrap.dedent("""
         ctypes.memset(b, 1, size)
     for b in reversed(blocks):
         libc.free(b)
-    print(json.dumps({"tuned": tuned, "own_mmap": own_mmap, "heap_after_free": libc.mallinfo2().arena,
+    print(json.dumps({"tuned": tuned, "own_mmap": own_mmap,
+                      "heap_after_free": libc.mallinfo2().arena,
                       "env": {k: os.environ.get(k) for k in
                               ("MALLOC_MMAP_MAX_", "MALLOC_TRIM_THRESHOLD_")}}))
 """)

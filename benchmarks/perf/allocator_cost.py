@@ -4,19 +4,20 @@
     python -m benchmarks.perf.allocator_cost -- --task volleyball --algo ppo --steps 20000
 
 The same short ``harness run`` twice a round, in fresh processes on this core: once as every
-``harness`` command now runs (tune_allocator: no block gets its own mmap, the heap keeps up
-to 256 MB free at its top), once with ``HARNESS_MALLOC=default`` (glibc as it starts: the peer), alternated, into scratch
-results directories. Per peer it prints the median wall time and the child's CPU time, split
-into user and system (where page faults are paid), minor page faults and peak memory; then
-the ratios tuned / default, and whether the two runs' evaluations agree (they must: the
-allocator moves no number). The default run: DQN on collective transport at the thesis's
-size (36 robots, 4 env copies of 32 x 32 cameras, task.ray_casts=compiled where numba is
-there), ``--steps`` agent-steps of training, then ``--episodes`` evaluation episodes of 300
+``harness`` command now runs (tune_allocator: no block gets its own mmap, the heap keeps up to
+256 MB free at its top), once with ``HARNESS_MALLOC=default`` (glibc as it starts: the peer),
+alternated, into scratch results directories. Per peer it prints the median wall time and the
+child's CPU time, split into user and system (where page faults are paid), minor page faults
+and peak memory; then the ratios tuned / default, and whether the two runs' evaluations agree
+(they must: the allocator moves no number). The default run: DQN on collective transport at the
+thesis's size (36 robots, 4 env copies of 32 x 32 cameras, task.ray_casts=compiled where numba
+is there), ``--steps`` agent-steps of training, then ``--episodes`` evaluation episodes of 300
 steps played at once, the step pattern where the kernel's share was largest (a 20-episode
-evaluation of ref:collective_transport-standard-pymunk-dqn-s0, all 20 in flight: 5 min 44 s
-of system time in 13 min untuned; ``--episodes 20`` plays that many). Anything after ``--`` replaces the run's arguments (``--results`` and
-``run.threads=1`` are added). Run it on a core of its own; beside other work, the wall
-times say less than the system time and the faults, which do not depend on the neighbours.
+evaluation of ref:collective_transport-standard-pymunk-dqn-s0, all 20 in flight: 5 min 44 s of
+system time in 13 min untuned; ``--episodes 20`` plays that many). Anything after ``--``
+replaces the run's arguments (``--results`` and ``run.threads=1`` are added). Run it on a core
+of its own; beside other work, the wall times say less than the system time and the faults,
+which do not depend on the neighbours.
 """
 
 from __future__ import annotations
@@ -61,7 +62,8 @@ def _one(run_args: list[str], tuned: bool) -> dict:
         wall = time.perf_counter() - start
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         if done.returncode != 0:
-            raise SystemExit(f"{' '.join(command)} failed ({done.returncode}):\n{done.stderr[-2000:]}")
+            raise SystemExit(f"{' '.join(command)} failed ({done.returncode}):\n"
+                             f"{done.stderr[-2000:]}")
         evals = sorted(Path(scratch).glob("runs/*/eval.json"))
         summary = json.loads(evals[0].read_text()).get("mean", {}) if evals else {}
     return {"wall": wall, "user": after.ru_utime - before.ru_utime,
@@ -73,11 +75,15 @@ def _one(run_args: list[str], tuned: bool) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    own, run_args = (argv[:argv.index("--")], argv[argv.index("--") + 1:]) if "--" in argv else (argv, [])
+    own, run_args = argv, []
+    if "--" in argv:
+        own, run_args = argv[:argv.index("--")], argv[argv.index("--") + 1:]
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=2, help="rounds of the two peers (median)")
-    ap.add_argument("--steps", type=int, default=30000, help="training agent-steps of the default run")
-    ap.add_argument("--episodes", type=int, default=4, help="evaluation episodes of the default run")
+    ap.add_argument("--steps", type=int, default=30000,
+                    help="training agent-steps of the default run")
+    ap.add_argument("--episodes", type=int, default=4,
+                    help="evaluation episodes of the default run (played at once)")
     args = ap.parse_args(own)
     run_args = run_args or _default_args(args.steps, args.episodes)
     print(f"harness run {' '.join(run_args)}: {args.repeats} round(s), alternated, one thread")
@@ -85,8 +91,10 @@ def main(argv: list[str] | None = None) -> int:
     for _ in range(args.repeats):
         for name in ("default", "tuned"):
             results[name].append(_one(run_args, name == "tuned"))
-    med = {name: {k: statistics.median(r[k] for r in rows) for k in ("wall", "user", "sys", "faults")}
-           | {"rss_mb": max(r["rss_mb"] for r in rows)} for name, rows in results.items()}
+    keys = ("wall", "user", "sys", "faults")
+    med = {name: {k: statistics.median(r[k] for r in rows) for k in keys}
+           | {"rss_mb": max(r["rss_mb"] for r in rows)}
+           for name, rows in results.items()}
     print("\n| malloc | wall (s) | user (s) | system (s) | minor faults | peak RSS (MB) |")
     print("|---|---|---|---|---|---|")
     for name in ("default", "tuned"):
@@ -97,7 +105,8 @@ def main(argv: list[str] | None = None) -> int:
              for k in ("wall", "sys", "faults")}
     print(f"\ntuned / default: wall {ratio['wall']:.2f}, system time {ratio['sys']:.2f}, "
           f"minor faults {ratio['faults']:.3f}")
-    same = all(r["eval"] == results["default"][0]["eval"] for rows in results.values() for r in rows)
+    first = results["default"][0]["eval"]
+    same = all(r["eval"] == first for rows in results.values() for r in rows)
     print("evaluations: " + ("the same in every run" if same else
                              f"DIFFER: {[r['eval'] for rows in results.values() for r in rows]}"))
     return 0 if same else 1

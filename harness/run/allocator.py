@@ -20,10 +20,11 @@ notes, "glibc's malloc": system time and page faults down by one to two orders o
 the same evaluations).
 
 The cost is memory the process keeps instead of returning: blocks freed inside the heap stay
-there for the next step's, and up to :data:`TRIM_THRESHOLD` free at its top (peak RSS 1.03 GB
-against 0.78 GB for 20 collective-transport episodes in flight). ``HARNESS_MALLOC=default``
-leaves glibc as it starts; so do glibc's malloc variables (:data:`USER_VARIABLES`) or a
-``glibc.malloc`` tunable when the user has set them, and any C library but glibc.
+there for the next step's, and up to :data:`TRIM_THRESHOLD` free at its top (peak RSS 953 MB
+against 759 MB for 20 collective-transport episodes in flight, allocator_cost).
+``HARNESS_MALLOC=default`` leaves glibc as it starts; so do glibc's malloc variables
+(:data:`USER_VARIABLES`) or a ``glibc.malloc`` tunable when the user has set them, and any C
+library but glibc.
 """
 
 from __future__ import annotations
@@ -50,9 +51,9 @@ _tuned: bool | None = None
 
 def tune_allocator() -> bool:
     """Set glibc's malloc as the module docstring says, in this process (once) and in the
-    environment its children inherit; returns whether this process's first call set them (a child that
-    inherits the variables has them from its start and gets False). See the module docstring
-    for what it changes, what it costs and when it does nothing."""
+    environment its children inherit; returns whether this process's first call set it (a
+    child that inherits the variables has it from its start and gets False). See the module
+    docstring for what it changes, what it costs and when it does nothing."""
     global _tuned
     if _tuned is not None:
         return _tuned
