@@ -125,6 +125,35 @@ def test_a_finished_run_is_archived_with_its_files_and_a_manifest(tmp_path, toy_
     assert import_archive(out, results).added == []
 
 
+def test_an_imported_run_archived_again_still_says_what_was_left_out(tmp_path, toy_plugins,
+                                                                     results):
+    """A reference entry is re-archived from its import (a longer evaluation recorded, say):
+    what the first archive left out is not in the imported directory either, so the second
+    archive lists it, saying where it was left out, rather than dropping the reasons."""
+    pm, registry = toy_plugins
+    done = _toy_run(results, pm, registry, sets=["run.checkpoint_every=40"])
+    first = archive_run(done.run_id, out=tmp_path / "first", results=results, registry=registry)
+    before = json.loads((first / "archive.json").read_text())["runs"]["left_out"]
+    assert {"checkpoints/latest", "checkpoints/previous"} <= set(before)
+    elsewhere = tmp_path / "elsewhere"
+    import_archive(first, elsewhere)
+    run_dir = elsewhere / "runs" / done.run_id
+    assert not (run_dir / "checkpoints").exists()
+    (run_dir / "notes.txt").write_text("a file the first archive never saw\n")
+    second = archive_run(done.run_id, out=tmp_path / "second", results=elsewhere,
+                         registry=registry)
+    after = json.loads((second / "archive.json").read_text())["runs"]["left_out"]
+    for key in ("checkpoints/latest", "checkpoints/previous"):
+        assert after[key] == f"left out of the archive it was imported from: {before[key]}"
+    assert "run/notes.txt" in _files(second)
+    assert not any("archive_left_out" in name for name in _files(second))
+    # a third round does not say it twice
+    third_dir = tmp_path / "third-results"
+    import_archive(second, third_dir)
+    third = archive_run(done.run_id, out=tmp_path / "third", results=third_dir, registry=registry)
+    assert json.loads((third / "archive.json").read_text())["runs"]["left_out"] == after
+
+
 def test_an_archived_crashed_run_resumes_elsewhere_as_if_never_stopped(
         tmp_path, toy_plugins, results, toy_cli, capsys):
     """A run that crashed after a checkpoint (a kill, say: its latest checkpoint has no

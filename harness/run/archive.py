@@ -10,7 +10,8 @@ and continues it. Layout of format version :data:`FORMAT_VERSION`::
     ARCHIVE/
       manifest.json           format, format version, size and sha256 of every other file
       archive.json            run id, status, the command that reproduces the run, what
-                              was left out and why
+                              was left out and why (of a run imported from an archive:
+                              that archive's too, :data:`EARLIER_LEFT_OUT`)
       provenance.json         what the run recorded of itself (harness version, times,
                               wall time, budget) and the code and machine that archived it
       store/run.json          the run's row in the results store (status, steps_done,
@@ -123,6 +124,12 @@ def _read_text(path: Path) -> str:
 
 # --- what of a run directory goes in -------------------------------------------------------
 
+EARLIER_LEFT_OUT = "archive_left_out.json"
+"""Written into a run directory by :func:`import_archive`: what the archive it came from had
+left out, and why; an archive made of the run again lists those (they are not in the run
+directory either) instead of holding the file."""
+
+
 def _left_out(rel: Path) -> str | None:
     """Why a file of a run directory stays out of every archive (None: it goes in)."""
     if rel.parts[0] == "tensorboard":
@@ -179,6 +186,9 @@ def training_only_of(config: dict, registry) -> dict[str, str]:
     return dict(getattr(cls, "training_only", {}) or {})
 
 
+_EARLIER = "left out of the archive it was imported from: "
+
+
 def _run_files(run_dir: Path, status: str, training_only: dict[str, str] | None = None
                ) -> tuple[list[Path], dict[str, str]]:
     """(files of ``run_dir`` that go in, relative; what stays out -> why, by file or folder);
@@ -192,12 +202,19 @@ def _run_files(run_dir: Path, status: str, training_only: dict[str, str] | None 
         folder = next((d for d in skipped_dirs if rel.as_posix().startswith(d + "/")), None)
         why = skipped_dirs[folder] if folder else (
             _left_out(rel) or _finished_left_out(rel, status, training_only or {}))
+        if rel.as_posix() == EARLIER_LEFT_OUT:
+            continue
         if why is None:
             kept.append(rel)
         else:
             key = folder or ("tensorboard/" if rel.parts[0] == "tensorboard" else rel.as_posix())
             left[key] = why
-    return kept, left
+    earlier = run_dir / EARLIER_LEFT_OUT
+    if earlier.is_file():
+        for key, why in json.loads(earlier.read_text(encoding="utf-8")).items():
+            if key not in left and not (run_dir / key).exists():
+                left[key] = why if why.startswith(_EARLIER) else f"{_EARLIER}{why}"
+    return kept, dict(sorted(left.items()))
 
 
 # --- writing -------------------------------------------------------------------------------
@@ -762,6 +779,7 @@ def import_archive(path: str | os.PathLike | Archive,
                     f"{store_path(root)} holds run {run.run_id!r} already, and not as archived "
                     f"(its {', '.join(differ)} differ); import into another --results DIR, or "
                     f"continue the run there with `harness run --resume {run.run_id}`")
+        left_out = _left_out_by_run(archive.info.get("runs") or {})
         copied = []
         try:
             for run in missing:
@@ -772,6 +790,8 @@ def import_archive(path: str | os.PathLike | Archive,
                     _decompress(partial)
                 else:  # an archive of a run whose directory held nothing it keeps
                     partial.mkdir(parents=True)
+                if left_out.get(run.run_id):
+                    _dump(partial / EARLIER_LEFT_OUT, left_out[run.run_id])
                 partial.rename(target)
                 copied.append(target)
             if missing:
@@ -781,6 +801,14 @@ def import_archive(path: str | os.PathLike | Archive,
                 shutil.rmtree(target, ignore_errors=True)
             raise
     return Imported(archive, root, [r.run_id for r in missing])
+
+
+def _left_out_by_run(summary: dict) -> dict[str, dict[str, str]]:
+    """Run id -> what the archive left out of its directory (``archive.json``'s ``runs``)."""
+    out = {summary["run_id"]: dict(summary.get("left_out") or {})} if "run_id" in summary else {}
+    for stage in summary.get("stages") or []:
+        out.update(_left_out_by_run(stage))
+    return out
 
 
 def is_archive_path(value: str) -> bool:
