@@ -34,7 +34,7 @@ needs_glibc = pytest.mark.skipif(not (sys.platform.startswith("linux") and _glib
 
 PROBE = textwrap.dedent("""
     import ctypes, json, os
-    from harness.run.allocator import tune_allocator
+    from harness.run.allocator import describe, tune_allocator
 
     class Info(ctypes.Structure):
         _fields_ = [(name, ctypes.c_size_t) for name in (
@@ -59,7 +59,7 @@ PROBE = textwrap.dedent("""
         ctypes.memset(b, 1, size)
     for b in reversed(blocks):
         libc.free(b)
-    print(json.dumps({"tuned": tuned, "own_mmap": own_mmap,
+    print(json.dumps({"tuned": tuned, "own_mmap": own_mmap, "described": describe(),
                       "heap_after_free": libc.mallinfo2().arena,
                       "env": {k: os.environ.get(k) for k in
                               ("MALLOC_MMAP_MAX_", "MALLOC_TRIM_THRESHOLD_")}}))
@@ -87,6 +87,7 @@ def test_tuned_process_keeps_large_blocks_on_the_heap():
     from harness.run.allocator import TRIM_THRESHOLD
 
     assert got["env"] == {"MALLOC_MMAP_MAX_": "0", "MALLOC_TRIM_THRESHOLD_": str(TRIM_THRESHOLD)}
+    assert got["described"] == f"MALLOC_MMAP_MAX_=0, MALLOC_TRIM_THRESHOLD_={TRIM_THRESHOLD}"
 
 
 @needs_glibc
@@ -94,6 +95,7 @@ def test_opt_out_leaves_glibc_as_it_starts():
     got = _probe(HARNESS_MALLOC="default")
     assert got["tuned"] == [False, False]
     assert got["env"] == {"MALLOC_MMAP_MAX_": None, "MALLOC_TRIM_THRESHOLD_": None}
+    assert got["described"] == "glibc's defaults"
     # glibc's own start: a first block this large gets its own mmap (threshold 128 kB, and
     # above 32 MiB always), so the tuned case above is the settings at work
     assert got["own_mmap"] == [1, 1]

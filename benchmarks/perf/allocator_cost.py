@@ -39,12 +39,10 @@ REPO = Path(__file__).resolve().parents[2]
 def _default_args(steps: int, episodes: int) -> list[str]:
     args = ["--task", "collective_transport", "--algo", "dqn", "--steps", str(steps), "--seed", "0",
             "--set", f"run.eval_episodes={episodes}", "--set", "task.max_steps=300"]
-    try:
-        import numba  # noqa: F401
+    from harness.sim import compiled
 
+    if compiled.available():
         args += ["--set", "task.ray_casts=compiled"]
-    except ImportError:
-        pass
     return args
 
 

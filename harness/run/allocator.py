@@ -65,11 +65,12 @@ def tune_allocator() -> bool:
         return False
     try:
         libc = ctypes.CDLL(None)  # the process's own symbols: its C library among them
-        mallopt = libc.mallopt
-        gnu = libc.gnu_get_libc_version  # glibc only: musl's mallopt does nothing
-    except (OSError, AttributeError):
+    except OSError:
         return False
-    del gnu
+    # glibc only (musl's mallopt does nothing)
+    if not (hasattr(libc, "mallopt") and hasattr(libc, "gnu_get_libc_version")):
+        return False
+    mallopt = libc.mallopt
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
     if not (mallopt(M_MMAP_MAX, 0) and mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD)):
         return False
@@ -77,3 +78,10 @@ def tune_allocator() -> bool:
         os.environ[name] = str(value)
     _tuned = True
     return True
+
+
+def describe() -> str:
+    """glibc's malloc settings this process runs with, as the environment carries them (where
+    :func:`tune_allocator` set them, or they came from the process's start): for a log line."""
+    found = [f"{name}={os.environ[name]}" for name in USER_VARIABLES if name in os.environ]
+    return ", ".join(found) or "glibc's defaults"

@@ -199,11 +199,11 @@ def _run_files(run_dir: Path, status: str, training_only: dict[str, str] | None 
         if not path.is_file():
             continue
         rel = path.relative_to(run_dir)
+        if rel.as_posix() == EARLIER_LEFT_OUT:
+            continue
         folder = next((d for d in skipped_dirs if rel.as_posix().startswith(d + "/")), None)
         why = skipped_dirs[folder] if folder else (
             _left_out(rel) or _finished_left_out(rel, status, training_only or {}))
-        if rel.as_posix() == EARLIER_LEFT_OUT:
-            continue
         if why is None:
             kept.append(rel)
         else:

@@ -33,7 +33,7 @@ from typing import Iterator
 
 from harness.api import Algorithm, RunContext, StageResult
 from harness.errors import UsageError
-from harness.run.allocator import TRIM_THRESHOLD, tune_allocator
+from harness.run import allocator
 from harness.run.evaluation import IN_FLIGHT, Evaluation, eval_seed_of, evaluate
 from harness.run.progress import Progress
 from harness.run.results import (MANIFEST, NO_MANIFEST, check_writable, checkpoint_dir,
@@ -749,15 +749,13 @@ def _execute(resolved: Resolved, *, store, pm, root: Path, run_id: str, run_dir:
             def build() -> Algorithm:
                 return resolved.algo_cls(resolved.algo_config, resolved.make_env, resolved.seed)
 
-            tuned = tune_allocator()  # before the algorithm starts its worker processes
+            allocator.tune_allocator()  # before the algorithm starts its worker processes
             algorithm = build()
             threads = apply_threads(resolved.run_config.threads, algorithm.worker_processes())
             logger.debug(f"torch/BLAS threads per process: {threads} "
                          f"({algorithm.worker_processes()} worker process(es), "
                          f"{usable_cores()} usable cores)")
-            logger.debug("glibc malloc: " + (f"every block from the heap, trim threshold "
-                                             f"{TRIM_THRESHOLD >> 20} MB" if tuned
-                                             else "as it started"))
+            logger.debug(f"glibc malloc: {allocator.describe()}")
             if resume_from is not None and resolved.algo_cls.trains:
                 algorithm, loaded = _load_good_checkpoint(algorithm, build, run_dir, logger)
                 if loaded is not None:
